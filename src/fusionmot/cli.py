@@ -1,0 +1,53 @@
+"""The ``fusionmot`` console script.
+
+Sub-commands are thin: each lives in its own module exposing
+``add_arguments(parser)`` and ``run(args) -> int``, imported only when used so that
+``fusionmot --help`` stays fast and the core installs without the heavy extras.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+from collections.abc import Sequence
+
+__all__ = ["main"]
+
+#: sub-command -> (module, help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "demo": ("fusionmot.apps.demo", "run the full pipeline on a simulated scenario and report"),
+    "kitti": ("fusionmot.apps.kitti", "track KITTI published detections and evaluate HOTA"),
+    "train-detector": ("fusionmot.camera.train", "train the monocular 3D detector"),
+    "eval-detector": ("fusionmot.camera.evaluate", "evaluate the monocular 3D detector"),
+}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``fusionmot`` command."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = argparse.ArgumentParser(prog="fusionmot", description=__doc__.splitlines()[0])
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (_, help_text) in COMMANDS.items():
+        sub.add_parser(name, help=help_text, add_help=False)
+    # Parse the command name first, then let its own module define the rest.
+    head, _ = parser.parse_known_args(argv[:1] if argv and not argv[0].startswith("-") else argv)
+    if head.command is None:
+        parser.print_help()
+        return 2
+    module = importlib.import_module(COMMANDS[head.command][0])
+    cmd_parser = argparse.ArgumentParser(
+        prog=f"fusionmot {head.command}", description=COMMANDS[head.command][1]
+    )
+    cmd_parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging")
+    module.add_arguments(cmd_parser)
+    args = cmd_parser.parse_args(argv[1:])
+    level = logging.WARNING - 10 * min(args.verbose, 2)
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    return int(module.run(args) or 0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

@@ -1,0 +1,226 @@
+"""The data that flows between the sensor modules and the tracker.
+
+All quantities are in the ego body frame (x forward, y left, z up), SI units and
+radians. Measurements are immutable and validated on construction, so a bad value
+is caught where it is made, never deep inside the filter.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+
+from ._validate import finite_array, finite_float, positive_float, prob_float
+
+__all__ = [
+    "EgoMotion",
+    "LidarMeasurement",
+    "CameraMeasurement",
+    "TrackStatus",
+    "Track",
+]
+
+
+@dataclass(frozen=True)
+class EgoMotion:
+    """Speeds of the ego vehicle over ground, expressed in its own body frame.
+
+    Attributes
+    ----------
+    v : float
+        Forward speed ``v_x^ego`` [m/s].
+    omega : float
+        Yaw rate ``omega^ego`` [rad/s], counter-clockwise positive.
+    vy : float, optional
+        Leftward speed ``v_y^ego`` [m/s] (side slip); 0 by default.
+    """
+
+    v: float
+    omega: float
+    vy: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("v", "omega", "vy"):
+            object.__setattr__(self, name, finite_float(f"EgoMotion.{name}", getattr(self, name)))
+
+
+def _optional_cov(name: str, value: object, dim: int) -> np.ndarray | None:
+    if value is None:
+        return None
+    cov = finite_array(name, value, (dim, dim))
+    if not np.allclose(cov, cov.T, atol=1e-12):
+        raise ValueError(f"{name} must be symmetric, got {cov!r}")
+    if np.any(np.linalg.eigvalsh(cov) <= 0):
+        raise ValueError(f"{name} must be positive definite, got {cov!r}")
+    cov.setflags(write=False)
+    return cov
+
+
+@dataclass(frozen=True)
+class LidarMeasurement:
+    """A LiDAR cluster centroid ``z_lidar = (x, y)``.
+
+    Attributes
+    ----------
+    x, y : float
+        Centroid position in the ego frame [m].
+    covariance : ndarray, shape (2, 2), optional
+        Per-measurement noise covariance [m^2]; when ``None`` the tracker uses the
+        configured LiDAR ``R``.
+    n_points : int, optional
+        Number of points in the cluster (informational).
+    """
+
+    x: float
+    y: float
+    covariance: np.ndarray | None = field(default=None, compare=False)
+    n_points: int | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("x", "y"):
+            object.__setattr__(
+                self, name, finite_float(f"LidarMeasurement.{name}", getattr(self, name))
+            )
+        object.__setattr__(
+            self, "covariance", _optional_cov("LidarMeasurement.covariance", self.covariance, 2)
+        )
+
+    @property
+    def position(self) -> np.ndarray:
+        """``(x, y)`` as a (2,) array [m]."""
+        return np.array([self.x, self.y])
+
+
+@dataclass(frozen=True)
+class CameraMeasurement:
+    """A monocular 3D detection ``z_cam = (x, y, psi, class)``.
+
+    Attributes
+    ----------
+    x, y : float
+        Object centre in the ego frame [m].
+    psi : float
+        Object yaw, counter-clockwise from ego x [rad]. Any finite value is accepted;
+        the tracker wraps it.
+    cls : str
+        Lower-case class name, one of the tracker config's classes (``"car"``, ...).
+    score : float
+        Detection confidence in [0, 1].
+    dims : tuple of float, optional
+        Box ``(l, w, h)`` [m].
+    z : float, optional
+        Height of the box centre in the ego frame [m].
+    covariance : ndarray, shape (3, 3), optional
+        Per-detection noise covariance of ``(x, y, psi)`` (e.g. from a detector with depth
+        uncertainty); ``None`` means the tracker's configured camera ``R``.
+    box2d : tuple of float, optional
+        Image box ``(x1, y1, x2, y2)`` [px], kept for 2D outputs such as KITTI results.
+    """
+
+    x: float
+    y: float
+    psi: float
+    cls: str
+    score: float = 1.0
+    dims: tuple[float, float, float] | None = None
+    z: float | None = None
+    covariance: np.ndarray | None = field(default=None, compare=False)
+    box2d: tuple[float, float, float, float] | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("x", "y", "psi"):
+            object.__setattr__(
+                self, name, finite_float(f"CameraMeasurement.{name}", getattr(self, name))
+            )
+        if not isinstance(self.cls, str) or not self.cls:
+            raise ValueError(f"CameraMeasurement.cls must be a non-empty str, got {self.cls!r}")
+        object.__setattr__(self, "score", prob_float("CameraMeasurement.score", self.score))
+        if self.dims is not None:
+            dims = finite_array("CameraMeasurement.dims", self.dims, (3,))
+            for value in dims:
+                positive_float("CameraMeasurement.dims", value)
+            object.__setattr__(self, "dims", tuple(float(d) for d in dims))
+        if self.z is not None:
+            object.__setattr__(self, "z", finite_float("CameraMeasurement.z", self.z))
+        if self.box2d is not None:
+            box = finite_array("CameraMeasurement.box2d", self.box2d, (4,))
+            object.__setattr__(self, "box2d", tuple(float(b) for b in box))
+        object.__setattr__(
+            self, "covariance", _optional_cov("CameraMeasurement.covariance", self.covariance, 3)
+        )
+
+    @property
+    def position(self) -> np.ndarray:
+        """``(x, y)`` as a (2,) array [m]."""
+        return np.array([self.x, self.y])
+
+
+class TrackStatus(str, Enum):
+    """Life-cycle state of a track (section II-E of the paper)."""
+
+    TENTATIVE = "tentative"
+    CONFIRMED = "confirmed"
+    DELETED = "deleted"
+
+
+@dataclass(eq=False)
+class Track:
+    """One tracked object, owned and updated by :class:`fusionmot.Tracker`.
+
+    Attributes
+    ----------
+    id : int
+        Unique, never reused within one tracker.
+    cls : str
+        Class name (from the camera detections).
+    status : TrackStatus
+        Tentative, confirmed or deleted.
+    state : ndarray, shape (5,)
+        ``(x, y, psi, v, omega)``: relative position [m] and heading [rad] in the ego frame,
+        absolute speed [m/s] and yaw rate [rad/s].
+    covariance : ndarray, shape (5, 5)
+        State covariance, in the units of ``state`` squared.
+    age : int
+        Frames since birth (0 on the birth frame).
+    hits : int
+        Frames with at least one associated measurement, birth included.
+    history : list of bool
+        Hit (True) or miss (False) per frame since birth, most recent last.
+    dims : tuple of float, optional
+        Smoothed ``(l, w, h)`` [m] from camera detections.
+    z : float, optional
+        Smoothed centre height [m].
+    score : float
+        Smoothed detection score in [0, 1].
+    box2d : tuple of float, optional
+        Image box of the last associated camera detection, if any.
+    last_update : str
+        Which measurement updated the track this frame: ``"lidar"``, ``"camera"``,
+        ``"fused"``, ``"birth"`` or ``"none"``.
+    """
+
+    id: int
+    cls: str
+    state: np.ndarray
+    covariance: np.ndarray
+    status: TrackStatus = TrackStatus.TENTATIVE
+    age: int = 0
+    hits: int = 1
+    history: list[bool] = field(default_factory=lambda: [True])
+    dims: tuple[float, float, float] | None = None
+    z: float | None = None
+    score: float = 1.0
+    box2d: tuple[float, float, float, float] | None = None
+    last_update: str = "birth"
+
+    @property
+    def position(self) -> np.ndarray:
+        """``(x, y)`` [m]."""
+        return self.state[:2].copy()
+
+    @property
+    def is_confirmed(self) -> bool:
+        """True once the track passed the M_c-of-N_c confirmation test."""
+        return self.status is TrackStatus.CONFIRMED
