@@ -1,0 +1,1 @@
+"""Evaluation: KITTI tracking metrics (trackeval) and state-estimation errors."""
