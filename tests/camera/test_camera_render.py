@@ -1,0 +1,94 @@
+"""Tests of the pinhole renderer (fusionmot.sim.render)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fusionmot.geometry import Box3D, CameraCalib
+from fusionmot.sim.render import RenderConfig, render, render_image
+from fusionmot.sim.world import Ground, SceneObject, World
+
+F, CX, CY = 500.0, 320.0, 120.0
+H_CAM = 1.65
+
+
+@pytest.fixture()
+def calib() -> CameraCalib:
+    P = np.array([[F, 0, CX, 0], [0, F, CY, 0], [0, 0, 1, 0]])
+    return CameraCalib(P=P, T_cam_ego=CameraCalib.level_extrinsics(H_CAM), width=640, height=240)
+
+
+def _car(oid: int, x: float, y: float, psi: float = 0.0) -> SceneObject:
+    return SceneObject(oid, "car", Box3D(x, y, 0.75, 4.0, 1.8, 1.5, psi), (0.8, 0.1, 0.1), True)
+
+
+def test_render_shape_dtype_and_seeded_noise(calib: CameraCalib) -> None:
+    world = World(0.0, (_car(1, 15.0, 0.0),))
+    a = render_image(world, calib, rng=3)
+    b = render_image(world, calib, rng=3)
+    c = render_image(world, calib, rng=4)
+    assert a.shape == (240, 640, 3) and a.dtype == np.uint8
+    np.testing.assert_array_equal(a, b)
+    assert np.any(a != c)
+
+
+def test_flat_ground_depth_matches_pinhole_formula(calib: CameraCalib) -> None:
+    # level camera at height h over flat ground: depth of pixel row v is f h / (v - cy)
+    r = render(World(0.0, ()), calib, rng=0, config=RenderConfig(noise_sigma=0.0))
+    for v in (130, 160, 239):
+        expected = F * H_CAM / (v + 0.5 - CY)
+        np.testing.assert_allclose(r.depth[v, 100], expected, rtol=1e-5)
+        assert r.object_ids[v, 100] == 0
+    assert np.isinf(r.depth[50, 100]) and r.object_ids[50, 100] == -1
+
+
+def test_object_at_its_projection_with_correct_depth(calib: CameraCalib) -> None:
+    car = _car(7, 20.0, 0.0)
+    r = render(World(0.0, (car,)), calib, rng=0)
+    uv, depth = calib.project(np.array([[20.0, 0.0, 0.75]]))
+    u, v = np.round(uv[0] - 0.5).astype(int)
+    assert r.object_ids[v, u] == 7
+    # the centre ray passes over the body (top 0.78 m) and hits the cabin's rear face, set back
+    # 0.32 l from the centre: depth 20 - 0.32 * 4 = 18.72 m
+    np.testing.assert_allclose(r.depth[v, u], 18.72, atol=0.01)
+    # projected box and rendered silhouette agree to a pixel or two
+    x1, y1, x2, y2 = calib.box_to_image(car.box)
+    rows, cols = np.nonzero(r.object_ids == 7)
+    assert abs(cols.min() - x1) <= 2 and abs(cols.max() - x2) <= 2
+    assert abs(rows.max() - y2) <= 2
+
+
+def test_near_object_occludes_far_one(calib: CameraCalib) -> None:
+    near, far = _car(1, 10.0, 0.0), _car(2, 25.0, 0.0)
+    r = render(World(0.0, (far, near)), calib, rng=0)
+    alone = render(World(0.0, (far,)), calib, rng=0)
+    assert alone.visible_pixels(2) > 500
+    assert r.visible_pixels(2) < 0.3 * alone.visible_pixels(2)  # its roof peeks over
+    assert r.visible_pixels(1) > alone.visible_pixels(2)
+
+
+def test_hill_hides_object_behind_crest(calib: CameraCalib) -> None:
+    # ground rises 3 m over 20-30 m, then is flat: a car at 60 m sits behind the crest
+    ground = Ground(breaks=(20.0, 30.0), grades=(0.0, 0.3, 0.0))
+    car = SceneObject(1, "car", Box3D(60.0, 0.0, 3.75, 4.0, 1.8, 1.5, 0.0), (0.8, 0.1, 0.1), True)
+    r = render(World(0.0, (car,), ground), calib, rng=0)
+    flat = render(World(0.0, (_car(1, 60.0, 0.0),)), calib, rng=0)
+    assert flat.visible_pixels(1) > 50
+    assert r.visible_pixels(1) < flat.visible_pixels(1)
+
+
+def test_object_behind_camera_is_clipped_not_crashing(calib: CameraCalib) -> None:
+    straddling = SceneObject(1, "wall", Box3D(0.0, -4.0, 1.0, 30.0, 0.3, 2.0, 0.0), (0.5, 0.5, 0.5))
+    r = render(World(0.0, (straddling, _car(2, -10.0, 0.0))), calib, rng=0)
+    assert r.visible_pixels(1) > 0
+    assert r.visible_pixels(2) == 0
+
+
+def test_bad_inputs(calib: CameraCalib) -> None:
+    with pytest.raises(ValueError, match="world"):
+        render_image("not a world", calib)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="calib"):
+        render_image(World(0.0, ()), None)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="noise_sigma"):
+        RenderConfig(noise_sigma=-1.0)
