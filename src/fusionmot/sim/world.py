@@ -91,7 +91,7 @@ class Ground:
                 f"Ground.grades must have len(breaks) + 1 = {len(self.breaks) + 1} values, "
                 f"got {len(self.grades)}"
             )
-        if any(b2 <= b1 for b1, b2 in zip(self.breaks, self.breaks[1:])):
+        if any(b2 <= b1 for b1, b2 in zip(self.breaks, self.breaks[1:], strict=False)):
             raise ValueError(f"Ground.breaks must be increasing, got {self.breaks}")
 
     def height(self, x: np.ndarray | float, y: np.ndarray | float) -> np.ndarray:
@@ -100,7 +100,7 @@ class Ground:
         y = np.asarray(y, dtype=float)
         z = np.full(np.broadcast(x, y).shape, self.z0) + self.cross_slope * y
         edges = [-np.inf, *self.breaks, np.inf]
-        for grade, lo, hi in zip(self.grades, edges[:-1], edges[1:]):
+        for grade, lo, hi in zip(self.grades, edges[:-1], edges[1:], strict=True):
             # part of the signed interval [0, x] that lies in segment [lo, hi)
             z = z + grade * (np.clip(x, lo, hi) - np.clip(0.0, lo, hi))
         return z
