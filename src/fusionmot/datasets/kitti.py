@@ -208,9 +208,9 @@ class KittiCalib:
                 raise ValueError(f"KittiCalib.{name} must be a finite {shape} array, got {arr!r}")
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
-        R_rect4 = make_transform(self.R_rect, np.zeros(3))
-        # The files store rotations to 1e-7: re-orthonormalise so the exact rigid inverse holds.
-        T_cv = R_rect4 @ _rigid(self.Tr_velo_cam)
+        # The files store rotations to ~1e-7: re-orthonormalise (SVD) so that the exact rigid
+        # inverse holds; the change is below 1e-6 everywhere.
+        T_cv = _rigid(self.R_rect @ self.Tr_velo_cam)
         T_ve = _rigid(self.Tr_imu_velo)
         T_ce = T_cv @ T_ve
         derived = {
@@ -735,8 +735,8 @@ class KittiResult:
         alpha = observation_angle(self.x, self.z, self.rotation_y)
         x1, y1, x2, y2 = self.bbox
         return (
-            f"{self.frame} {self.track_id} {self.type} 0 0 {alpha:.6f} {x1:.2f} {y1:.2f} "
-            f"{x2:.2f} {y2:.2f} {self.h:.6f} {self.w:.6f} {self.l:.6f} {self.x:.6f} "
+            f"{self.frame} {self.track_id} {self.type} 0 0 {alpha:.6f} {x1:.4f} {y1:.4f} "
+            f"{x2:.4f} {y2:.4f} {self.h:.6f} {self.w:.6f} {self.l:.6f} {self.x:.6f} "
             f"{self.y:.6f} {self.z:.6f} {self.rotation_y:.6f} {self.score:.6f}"
         )
 
