@@ -199,6 +199,15 @@ class Track:
     last_update : str
         Which measurement updated the track this frame: ``"lidar"``, ``"camera"``,
         ``"fused"``, ``"birth"`` or ``"none"``.
+    camera_index : int, optional
+        Index, in this frame's ``camera`` list, of the detection that updated (or started)
+        the track this frame; ``None`` when no camera detection did.
+    lidar_index : int, optional
+        Index, in this frame's ``lidar`` list, of the cluster that updated (or started) the
+        track this frame; ``None`` when no cluster did.
+    class_votes : dict of str to float
+        Sum of the scores of the camera detections associated so far, per class; ``cls`` is
+        the class with the largest sum.
     """
 
     id: int
@@ -214,6 +223,9 @@ class Track:
     score: float = 1.0
     box2d: tuple[float, float, float, float] | None = None
     last_update: str = "birth"
+    camera_index: int | None = None
+    lidar_index: int | None = None
+    class_votes: dict[str, float] = field(default_factory=dict)
 
     @property
     def position(self) -> np.ndarray:

@@ -1,0 +1,75 @@
+# fusionmot default configuration.
+# The `tracker:` section is read by fusionmot.TrackerConfig.from_yaml(); other top-level
+# sections (lidar, camera, sim, pipeline) belong to other modules' configs.
+# Units: SI and radians. Values equal the built-in defaults of fusionmot.tracking.config
+# (see its module docstring for why each was chosen).
+tracker:
+  mode: fused                 # fused | camera | lidar (single-modality runs of Table III)
+  classes: [car, pedestrian, cyclist]
+  default_class: car          # class of tracks born in lidar mode (no camera class there)
+  ego_sigma_v: 0.05           # ego speed error [m/s], propagated into Q (0 disables)
+  ego_sigma_vy: 0.05          # ego side-slip speed error [m/s]
+  ego_sigma_omega: 0.005      # ego yaw-rate error [rad/s]
+  attribute_smoothing: 0.3    # weight of a new detection in dims / z / score smoothing
+  reverse_speed_threshold: 0.5  # v < -this [m/s] -> use (psi + pi, -v)
+  per_class:
+    car:
+      sigma_accel: 2.0              # process noise: longitudinal acceleration std [m/s^2]
+      sigma_yaw_accel: 0.6          # process noise: yaw acceleration std [rad/s^2]
+      lidar_sigma: 0.15             # LiDAR centroid std along x and y [m]
+      camera_sigma_depth: [0.1, 0.03]     # camera std along line of sight: a + b*range [m]
+      camera_sigma_lateral: [0.05, 0.005] # camera std across line of sight: a + b*range [m]
+      camera_sigma_psi: 0.1         # camera heading std [rad]
+      lidar_gate_prob: 0.999        # LiDAR-track chi-square (2 dof) gate probability
+      camera_gate: 13.8             # camera-track gate on squared Mahalanobis distance
+      camera_lidar_gate: 4.0        # camera-LiDAR gate on squared Euclidean distance [m^2]
+      init_sigma_psi: 1.5707963267948966  # initial heading std without a camera [rad]
+      init_sigma_v: 6.0             # initial speed std [m/s] (speed starts at 0)
+      init_sigma_omega: 0.5         # initial yaw-rate std [rad/s] (starts at 0)
+      confirm_hits: 2               # M_c (birth counts as a hit)
+      confirm_window: 3             # N_c
+      delete_hits: 2                # M_e
+      delete_window: 6              # N_e
+      birth_min_score: 0.3          # weaker detections never start a track
+      heading_flip: true            # correct front/back flips of the camera heading
+      heading_flip_threshold: 1.5707963267948966  # flip when |wrapped innovation| > this [rad]
+    pedestrian:
+      sigma_accel: 1.0
+      sigma_yaw_accel: 2.0
+      lidar_sigma: 0.08
+      camera_sigma_depth: [0.1, 0.04]
+      camera_sigma_lateral: [0.05, 0.006]
+      camera_sigma_psi: 0.3
+      lidar_gate_prob: 0.999
+      camera_gate: 13.8
+      camera_lidar_gate: 2.0
+      init_sigma_psi: 1.5707963267948966
+      init_sigma_v: 1.5
+      init_sigma_omega: 1.0
+      confirm_hits: 2
+      confirm_window: 3
+      delete_hits: 2
+      delete_window: 6
+      birth_min_score: 0.3
+      heading_flip: true
+      heading_flip_threshold: 1.5707963267948966
+    cyclist:
+      sigma_accel: 1.5
+      sigma_yaw_accel: 1.0
+      lidar_sigma: 0.1
+      camera_sigma_depth: [0.1, 0.035]
+      camera_sigma_lateral: [0.05, 0.006]
+      camera_sigma_psi: 0.2
+      lidar_gate_prob: 0.999
+      camera_gate: 13.8
+      camera_lidar_gate: 3.0
+      init_sigma_psi: 1.5707963267948966
+      init_sigma_v: 4.0
+      init_sigma_omega: 0.8
+      confirm_hits: 2
+      confirm_window: 3
+      delete_hits: 2
+      delete_window: 6
+      birth_min_score: 0.3
+      heading_flip: true
+      heading_flip_threshold: 1.5707963267948966

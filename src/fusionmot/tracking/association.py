@@ -1,0 +1,240 @@
+"""Gated global-nearest-neighbour association and the paper's three stages (section II-C).
+
+Distances
+---------
+LiDAR-track and camera-track pairs are scored with the squared Mahalanobis distance
+
+.. math::  d_{ij} = \\nu_{ij}^T S_{ij}^{-1} \\nu_{ij}, \\qquad
+           \\nu_{ij} = z_i - H x_j, \\quad S_{ij} = H P_j H^T + R_i
+
+The paper writes ``nu^T S nu``, which is dimensionally wrong (m^4 instead of unitless) and
+backwards: it would make a pair look *farther* the *more uncertain* the track is, so an
+uncertain (e.g. just-born or coasting) track would lose every measurement. With ``S^{-1}``, ``d``
+is chi-square distributed with ``dim(z)`` degrees of freedom for a correct pair, which is what
+makes a chi-square gate meaningful. The camera-LiDAR distance is the plain squared Euclidean
+distance between the two positions, as in the paper (no track covariance exists yet).
+
+Assignment
+----------
+Each stage solves a rectangular assignment with
+:func:`scipy.optimize.linear_sum_assignment`. Gated pairs (cost above the gate, or not finite)
+are replaced by a large finite cost ``BIG`` larger than the sum of any set of admissible
+costs, so the solver (which raises on infeasible matrices with ``inf``) always runs; it then
+maximises the number of admissible pairs first and minimises their total cost second, and every
+pair using ``BIG`` is dropped afterwards. Rows or columns with no admissible entry are removed
+before solving. Hence a gated pair is never returned, no row or column is used twice, and an
+all-gated or empty matrix simply returns no pairs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+__all__ = [
+    "gated_assignment",
+    "mahalanobis_sq",
+    "squared_euclidean",
+    "AssociationResult",
+    "three_stage_association",
+]
+
+
+def _empty_pairs() -> tuple[np.ndarray, np.ndarray]:
+    return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
+
+
+def gated_assignment(
+    cost: np.ndarray, gate: float | np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Minimum-cost assignment of rows to columns, never using a pair whose cost exceeds the gate.
+
+    Parameters
+    ----------
+    cost : ndarray, shape (n, m)
+        Pair costs; ``nan`` / ``inf`` mean "not allowed".
+    gate : float or ndarray broadcastable to (n, m)
+        A pair is admissible iff ``cost <= gate``.
+
+    Returns
+    -------
+    rows, cols : ndarray of int, shape (k,)
+        Matched pairs ``(rows[i], cols[i])``, sorted by row, ``k <= min(n, m)``.
+    """
+    cost = np.asarray(cost, dtype=float)
+    if cost.ndim != 2:
+        raise ValueError(f"cost must be a 2-D matrix, got shape {cost.shape}")
+    if cost.size == 0:
+        return _empty_pairs()
+    with np.errstate(invalid="ignore"):
+        valid = np.isfinite(cost) & (cost <= np.asarray(gate, dtype=float))
+    row_ok = valid.any(axis=1)
+    col_ok = valid.any(axis=0)
+    if not row_ok.any():
+        return _empty_pairs()
+    row_idx = np.flatnonzero(row_ok)
+    col_idx = np.flatnonzero(col_ok)
+    sub_valid = valid[np.ix_(row_idx, col_idx)]
+    sub = cost[np.ix_(row_idx, col_idx)]
+    admissible = sub[sub_valid]
+    big = (np.abs(admissible).sum() + 1.0) * 2.0
+    sub = np.where(sub_valid, sub, big)
+    r, c = linear_sum_assignment(sub)
+    keep = sub_valid[r, c]
+    return row_idx[r[keep]], col_idx[c[keep]]
+
+
+def _inv2x2(S: np.ndarray) -> np.ndarray:
+    a, b, c, d = S[..., 0, 0], S[..., 0, 1], S[..., 1, 0], S[..., 1, 1]
+    det = a * d - b * c
+    inv = np.empty_like(S)
+    inv[..., 0, 0] = d / det
+    inv[..., 0, 1] = -b / det
+    inv[..., 1, 0] = -c / det
+    inv[..., 1, 1] = a / det
+    return inv
+
+
+def mahalanobis_sq(z: np.ndarray, mean: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """Pairwise squared Mahalanobis distances ``(z_i - m_j)^T S_ij^{-1} (z_i - m_j)`` in 2-D.
+
+    Parameters
+    ----------
+    z : ndarray, shape (M, 2)
+        Measured positions.
+    mean : ndarray, shape (N, 2)
+        Predicted positions ``H x_j``.
+    S : ndarray, shape (M, N, 2, 2) or (N, 2, 2)
+        Innovation covariances (per pair, or per track).
+
+    Returns
+    -------
+    ndarray, shape (M, N)
+    """
+    z = np.asarray(z, dtype=float).reshape(-1, 2)
+    mean = np.asarray(mean, dtype=float).reshape(-1, 2)
+    nu = z[:, None, :] - mean[None, :, :]
+    Sinv = _inv2x2(np.asarray(S, dtype=float))
+    return np.einsum("...i,...ij,...j->...", nu, Sinv, nu)
+
+
+def squared_euclidean(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Pairwise ``|a_i - b_j|^2``; shapes (M, 2), (W, 2) -> (M, W)."""
+    a = np.asarray(a, dtype=float).reshape(-1, 2)
+    b = np.asarray(b, dtype=float).reshape(-1, 2)
+    d = a[:, None, :] - b[None, :, :]
+    return np.einsum("...i,...i->...", d, d)
+
+
+def _pairs(rows: np.ndarray, cols: np.ndarray) -> list[tuple[int, int]]:
+    return [(int(r), int(c)) for r, c in zip(rows, cols, strict=True)]
+
+
+@dataclass
+class AssociationResult:
+    """The four sets of section II-C, plus what was left over.
+
+    Attributes
+    ----------
+    lidar_track : list of (i, j)
+        LiDAR measurement ``i`` updates track ``j``; no camera measurement for ``j``.
+    camera_track : list of (w, j)
+        Camera measurement ``w`` updates track ``j``; no LiDAR measurement for ``j``.
+    groups : list of (i, w, j)
+        LiDAR ``i`` and camera ``w`` both belong to track ``j``.
+    lidar_camera : list of (i, w)
+        LiDAR ``i`` and camera ``w`` pair up with no track (birth candidates in fused mode).
+    unmatched_lidar, unmatched_camera, unmatched_tracks : list of int
+        Indices in no set above.
+    extra_lidar : list of int
+        The subset of ``unmatched_lidar`` inside some track's gate that lost to another
+        cluster: over-clustering fragments, ignored (never used for births in LiDAR-only mode).
+    """
+
+    lidar_track: list[tuple[int, int]] = field(default_factory=list)
+    camera_track: list[tuple[int, int]] = field(default_factory=list)
+    groups: list[tuple[int, int, int]] = field(default_factory=list)
+    lidar_camera: list[tuple[int, int]] = field(default_factory=list)
+    unmatched_lidar: list[int] = field(default_factory=list)
+    unmatched_camera: list[int] = field(default_factory=list)
+    unmatched_tracks: list[int] = field(default_factory=list)
+    extra_lidar: list[int] = field(default_factory=list)
+
+
+def three_stage_association(
+    d_lidar_track: np.ndarray,
+    gate_lidar_track: float | np.ndarray,
+    d_camera_track: np.ndarray,
+    gate_camera_track: float | np.ndarray,
+    d_lidar_camera: np.ndarray,
+    gate_lidar_camera: float | np.ndarray,
+) -> AssociationResult:
+    """The paper's three association stages on precomputed distance matrices.
+
+    1. LiDAR-track: ``d_lidar_track`` (M, N) against ``gate_lidar_track`` (broadcastable).
+    2. Camera-track: ``d_camera_track`` (W, N) against ``gate_camera_track`` (e.g. (W, 1) for a
+       gate chosen by each detection's class). Stages 1 and 2 see all tracks and all
+       measurements of their sensor, independently.
+    3. Camera-LiDAR: among measurements unused by stages 1 and 2, ``d_lidar_camera`` (M, W)
+       against ``gate_lidar_camera`` (e.g. (1, W)).
+
+    A track matched in both stages 1 and 2 forms a group. Each track gets at most one LiDAR
+    cluster (the assignment is one-to-one).
+
+    Parameters
+    ----------
+    d_lidar_track, d_camera_track, d_lidar_camera : ndarray
+        Distance matrices with shapes (M, N), (W, N), (M, W); any of M, W, N may be 0.
+    gate_lidar_track, gate_camera_track, gate_lidar_camera : float or ndarray
+        Gates broadcastable to the matching matrix.
+
+    Returns
+    -------
+    AssociationResult
+    """
+    d_lt = np.asarray(d_lidar_track, dtype=float)
+    d_ct = np.asarray(d_camera_track, dtype=float)
+    d_lc = np.asarray(d_lidar_camera, dtype=float)
+    n_lidar, n_tracks = d_lt.shape
+    n_cam = d_ct.shape[0]
+    if d_ct.shape[1] != n_tracks or d_lc.shape != (n_lidar, n_cam):
+        raise ValueError(
+            "inconsistent distance matrices: "
+            f"lidar-track {d_lt.shape}, camera-track {d_ct.shape}, lidar-camera {d_lc.shape}"
+        )
+    li, lj = gated_assignment(d_lt, gate_lidar_track)
+    cw, cj = gated_assignment(d_ct, gate_camera_track)
+    lidar_of_track = dict(zip(lj.tolist(), li.tolist(), strict=True))
+    cam_of_track = dict(zip(cj.tolist(), cw.tolist(), strict=True))
+
+    out = AssociationResult()
+    for j in range(n_tracks):
+        i, w = lidar_of_track.get(j), cam_of_track.get(j)
+        if i is not None and w is not None:
+            out.groups.append((i, w, j))
+        elif i is not None:
+            out.lidar_track.append((i, j))
+        elif w is not None:
+            out.camera_track.append((w, j))
+        else:
+            out.unmatched_tracks.append(j)
+
+    free_lidar = np.setdiff1d(np.arange(n_lidar), li)
+    free_cam = np.setdiff1d(np.arange(n_cam), cw)
+    gate_lc = np.broadcast_to(np.asarray(gate_lidar_camera, dtype=float), d_lc.shape)
+    if free_lidar.size and free_cam.size:
+        sub = d_lc[np.ix_(free_lidar, free_cam)]
+        r, c = gated_assignment(sub, gate_lc[np.ix_(free_lidar, free_cam)])
+        out.lidar_camera = _pairs(free_lidar[r], free_cam[c])
+    used_l = {i for i, _ in out.lidar_camera}
+    used_c = {w for _, w in out.lidar_camera}
+    out.unmatched_lidar = [int(i) for i in free_lidar if i not in used_l]
+    out.unmatched_camera = [int(w) for w in free_cam if w not in used_c]
+    if out.unmatched_lidar and n_tracks:
+        gate_lt = np.broadcast_to(np.asarray(gate_lidar_track, dtype=float), d_lt.shape)
+        with np.errstate(invalid="ignore"):
+            in_gate = (d_lt <= gate_lt).any(axis=1)
+        out.extra_lidar = [i for i in out.unmatched_lidar if in_gate[i]]
+    return out

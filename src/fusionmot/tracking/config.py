@@ -1,0 +1,346 @@
+"""Tracker configuration: frozen, validated dataclasses loaded from YAML.
+
+Per-class values (noise, gates, M/N logic, ...) live in the ``per_class`` mapping of
+:class:`TrackerConfig`, one :class:`ClassParams` per class name, never in code branches. The
+built-in defaults below are written out in ``configs/default.yaml`` too.
+
+Default noise values and why (10 Hz data, urban scene)
+------------------------------------------------------
+* ``sigma_accel`` (longitudinal acceleration): 2.0 m/s^2 for cars (a firm brake is ~4, normal
+  driving changes speed at 1-2), 1.0 for pedestrians (walk/stop), 1.5 for cyclists.
+* ``sigma_yaw_accel``: cars reach ~0.5 rad/s in a 90-degree turn within ~1 s, so 0.6 rad/s^2;
+  cyclists 1.0; pedestrians turn quickly, 2.0.
+* LiDAR centroid noise ``lidar_sigma``: cluster centroids are biased towards the visible side
+  of an object, so larger for cars (0.15 m) than for pedestrians (0.08 m).
+* Camera position noise grows with range (monocular depth is the weak direction): along the
+  line of sight ``sigma = a + b * range``, across it ``sigma = a' + b' * range``.
+  Cars: depth 0.1 m + 3 %, lateral 0.05 m + 0.5 %; pedestrians and cyclists a bit worse.
+* Camera heading ``camera_sigma_psi``: 0.1 rad (cars), 0.3 (pedestrians), 0.2 (cyclists).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .._validate import finite_float
+from ..config import from_dict, load_yaml, to_dict
+
+__all__ = ["ClassParams", "TrackerConfig", "MODES", "DEFAULT_PER_CLASS"]
+
+MODES = ("fused", "camera", "lidar")
+
+
+def _positive(where: str, value: Any) -> float:
+    out = finite_float(where, value)
+    if out <= 0.0:
+        raise ValueError(f"{where} must be > 0, got {out!r}")
+    return out
+
+
+def _nonneg(where: str, value: Any) -> float:
+    out = finite_float(where, value)
+    if out < 0.0:
+        raise ValueError(f"{where} must be >= 0, got {out!r}")
+    return out
+
+
+def _int_at_least(where: str, value: Any, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ValueError(f"{where} must be an int, got {value!r}")
+    if value < low:
+        raise ValueError(f"{where} must be >= {low}, got {value!r}")
+    return value
+
+
+def _linear_sigma(where: str, value: Any) -> tuple[float, float]:
+    if not isinstance(value, (tuple, list)) or len(value) != 2:
+        raise ValueError(f"{where} must be a pair (a [m], b [m/m]), got {value!r}")
+    a = _positive(f"{where}[0]", value[0])
+    b = _nonneg(f"{where}[1]", value[1])
+    return (a, b)
+
+
+@dataclass(frozen=True)
+class ClassParams:
+    """Settings for one object class.
+
+    Attributes
+    ----------
+    sigma_accel : float
+        Std of the object's longitudinal acceleration [m/s^2] (process noise).
+    sigma_yaw_accel : float
+        Std of the object's yaw acceleration [rad/s^2] (process noise).
+    lidar_sigma : float
+        Std of a LiDAR centroid along x and along y [m] (used when a measurement has no
+        covariance of its own).
+    camera_sigma_depth : (float, float)
+        ``(a, b)``: camera position std along the line of sight is ``a + b * range`` [m].
+    camera_sigma_lateral : (float, float)
+        ``(a, b)``: camera position std across the line of sight is ``a + b * range`` [m].
+    camera_sigma_psi : float
+        Std of the camera heading [rad].
+    lidar_gate_prob : float
+        LiDAR-track gate: a pair is allowed when its squared Mahalanobis distance is below the
+        chi-square (2 dof) quantile of this probability, in (0, 1).
+    camera_gate : float
+        Camera-track gate on the squared Mahalanobis distance of ``(x, y)`` (chi-square
+        2 dof: 9.21 is the 99 % quantile), chosen by the camera detection's class.
+    camera_lidar_gate : float
+        Camera-LiDAR gate on the squared Euclidean distance [m^2], chosen by the camera
+        detection's class.
+    init_sigma_psi : float
+        Initial heading std [rad] when the birth measurement has no heading (LiDAR-only mode).
+    init_sigma_v : float
+        Initial speed std [m/s] (speed is initialised to 0).
+    init_sigma_omega : float
+        Initial yaw-rate std [rad/s] (yaw rate is initialised to 0).
+    confirm_hits, confirm_window : int
+        ``M_c`` and ``N_c``: a tentative track is confirmed once it has ``M_c`` hits among its
+        first ``N_c`` frames (the birth frame counts as the first hit), else it is deleted.
+    delete_hits, delete_window : int
+        ``M_e`` and ``N_e``: a confirmed track is deleted when it has fewer than ``M_e`` hits in
+        its last ``N_e`` frames.
+    birth_min_score : float
+        Camera detections below this score never start a track (they may still update one).
+    heading_flip : bool
+        Treat camera headings as ambiguous by pi (front/back flips of the detector): when the
+        wrapped heading innovation exceeds ``heading_flip_threshold`` in magnitude, the
+        measurement is turned by pi before the update.
+    heading_flip_threshold : float
+        Threshold for ``heading_flip`` [rad], in (0, pi]; pi/2 means "use whichever of
+        ``psi`` and ``psi + pi`` is closer to the prediction".
+    """
+
+    sigma_accel: float = 2.0
+    sigma_yaw_accel: float = 0.6
+    lidar_sigma: float = 0.15
+    camera_sigma_depth: tuple[float, float] = (0.1, 0.03)
+    camera_sigma_lateral: tuple[float, float] = (0.05, 0.005)
+    camera_sigma_psi: float = 0.1
+    lidar_gate_prob: float = 0.999
+    camera_gate: float = 13.8
+    camera_lidar_gate: float = 4.0
+    init_sigma_psi: float = math.pi / 2
+    init_sigma_v: float = 6.0
+    init_sigma_omega: float = 0.5
+    confirm_hits: int = 2
+    confirm_window: int = 3
+    delete_hits: int = 2
+    delete_window: int = 6
+    birth_min_score: float = 0.3
+    heading_flip: bool = True
+    heading_flip_threshold: float = math.pi / 2
+
+    def __post_init__(self) -> None:
+        w = "ClassParams"
+        for name in (
+            "sigma_accel",
+            "sigma_yaw_accel",
+            "lidar_sigma",
+            "camera_sigma_psi",
+            "camera_gate",
+            "camera_lidar_gate",
+            "init_sigma_psi",
+            "init_sigma_v",
+            "init_sigma_omega",
+        ):
+            object.__setattr__(self, name, _positive(f"{w}.{name}", getattr(self, name)))
+        for name in ("camera_sigma_depth", "camera_sigma_lateral"):
+            object.__setattr__(self, name, _linear_sigma(f"{w}.{name}", getattr(self, name)))
+        p = finite_float(f"{w}.lidar_gate_prob", self.lidar_gate_prob)
+        if not 0.0 < p < 1.0:
+            raise ValueError(f"{w}.lidar_gate_prob must be in (0, 1), got {p!r}")
+        object.__setattr__(self, "lidar_gate_prob", p)
+        s = finite_float(f"{w}.birth_min_score", self.birth_min_score)
+        if not 0.0 <= s <= 1.0:
+            raise ValueError(f"{w}.birth_min_score must be in [0, 1], got {s!r}")
+        object.__setattr__(self, "birth_min_score", s)
+        for name in ("confirm_hits", "confirm_window", "delete_hits", "delete_window"):
+            _int_at_least(f"{w}.{name}", getattr(self, name), 1)
+        if self.confirm_hits > self.confirm_window:
+            raise ValueError(
+                f"{w}.confirm_hits (M_c={self.confirm_hits}) must be <= confirm_window "
+                f"(N_c={self.confirm_window})"
+            )
+        if self.delete_hits > self.delete_window:
+            raise ValueError(
+                f"{w}.delete_hits (M_e={self.delete_hits}) must be <= delete_window "
+                f"(N_e={self.delete_window})"
+            )
+        if not isinstance(self.heading_flip, bool):
+            raise ValueError(f"{w}.heading_flip must be a bool, got {self.heading_flip!r}")
+        thr = finite_float(f"{w}.heading_flip_threshold", self.heading_flip_threshold)
+        if not 0.0 < thr <= math.pi:
+            raise ValueError(f"{w}.heading_flip_threshold must be in (0, pi], got {thr!r}")
+        object.__setattr__(self, "heading_flip_threshold", thr)
+
+
+#: Built-in per-class defaults (also spelled out in configs/default.yaml).
+DEFAULT_PER_CLASS: dict[str, ClassParams] = {
+    "car": ClassParams(),
+    "pedestrian": ClassParams(
+        sigma_accel=1.0,
+        sigma_yaw_accel=2.0,
+        lidar_sigma=0.08,
+        camera_sigma_depth=(0.1, 0.04),
+        camera_sigma_lateral=(0.05, 0.006),
+        camera_sigma_psi=0.3,
+        camera_lidar_gate=2.0,
+        init_sigma_v=1.5,
+        init_sigma_omega=1.0,
+    ),
+    "cyclist": ClassParams(
+        sigma_accel=1.5,
+        sigma_yaw_accel=1.0,
+        lidar_sigma=0.1,
+        camera_sigma_depth=(0.1, 0.035),
+        camera_sigma_lateral=(0.05, 0.006),
+        camera_sigma_psi=0.2,
+        camera_lidar_gate=3.0,
+        init_sigma_v=4.0,
+        init_sigma_omega=0.8,
+    ),
+}
+
+
+def _default_per_class() -> dict[str, ClassParams]:
+    return dict(DEFAULT_PER_CLASS)
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Configuration of :class:`fusionmot.Tracker`.
+
+    Attributes
+    ----------
+    mode : {"fused", "camera", "lidar"}
+        ``fused``: the paper's three-stage association, births from camera-LiDAR pairs only.
+        ``camera`` / ``lidar``: single-modality runs (Table III of the paper); only that
+        sensor's measurements are used (the other list is ignored) and births come from it
+        alone.
+    classes : tuple of str
+        Lower-case class names accepted in camera detections.
+    default_class : str
+        Class given to tracks born in ``lidar`` mode (no camera class available).
+    per_class : dict of str to ClassParams
+        Settings of every class in ``classes`` (exactly those keys).
+    ego_sigma_v, ego_sigma_vy, ego_sigma_omega : float
+        Std of the errors of the measured ego speeds [m/s, m/s, rad/s], propagated into Q
+        through the input Jacobian (0 disables).
+    attribute_smoothing : float
+        Weight of a new detection in the exponential smoothing of ``dims``, ``z`` and
+        ``score``, in (0, 1] (1 = keep the latest).
+    reverse_speed_threshold : float
+        When a track's estimated speed drops below ``-reverse_speed_threshold`` [m/s], the
+        equivalent state ``(psi + pi, -v)`` is used instead, so ``psi`` is the direction of
+        travel (a heading born flipped heals itself).
+    """
+
+    mode: str = "fused"
+    classes: tuple[str, ...] = ("car", "pedestrian", "cyclist")
+    default_class: str = "car"
+    per_class: dict[str, ClassParams] = field(default_factory=_default_per_class)
+    ego_sigma_v: float = 0.05
+    ego_sigma_vy: float = 0.05
+    ego_sigma_omega: float = 0.005
+    attribute_smoothing: float = 0.3
+    reverse_speed_threshold: float = 0.5
+
+    def __post_init__(self) -> None:
+        w = "TrackerConfig"
+        if self.mode not in MODES:
+            raise ValueError(f"{w}.mode must be one of {MODES}, got {self.mode!r}")
+        if not isinstance(self.classes, (tuple, list)) or not self.classes:
+            raise ValueError(f"{w}.classes must be a non-empty sequence, got {self.classes!r}")
+        for c in self.classes:
+            if not isinstance(c, str) or not c or c != c.lower():
+                raise ValueError(f"{w}.classes entries must be lower-case names, got {c!r}")
+        if len(set(self.classes)) != len(self.classes):
+            raise ValueError(f"{w}.classes has duplicates: {self.classes!r}")
+        object.__setattr__(self, "classes", tuple(self.classes))
+        if self.default_class not in self.classes:
+            raise ValueError(
+                f"{w}.default_class must be one of {self.classes}, got {self.default_class!r}"
+            )
+        if not isinstance(self.per_class, dict):
+            raise ValueError(f"{w}.per_class must be a mapping, got {self.per_class!r}")
+        missing = [c for c in self.classes if c not in self.per_class]
+        extra = sorted(set(self.per_class) - set(self.classes))
+        if missing or extra:
+            raise ValueError(
+                f"{w}.per_class must have exactly the classes {self.classes}; "
+                f"missing {missing}, unknown {extra}"
+            )
+        for name, params in self.per_class.items():
+            if not isinstance(params, ClassParams):
+                raise ValueError(f"{w}.per_class[{name!r}] must be ClassParams, got {params!r}")
+        for name in ("ego_sigma_v", "ego_sigma_vy", "ego_sigma_omega", "reverse_speed_threshold"):
+            object.__setattr__(self, name, _nonneg(f"{w}.{name}", getattr(self, name)))
+        a = finite_float(f"{w}.attribute_smoothing", self.attribute_smoothing)
+        if not 0.0 < a <= 1.0:
+            raise ValueError(f"{w}.attribute_smoothing must be in (0, 1], got {a!r}")
+        object.__setattr__(self, "attribute_smoothing", a)
+
+    def params(self, cls: str) -> ClassParams:
+        """The :class:`ClassParams` of class ``cls`` (ValueError if unknown)."""
+        try:
+            return self.per_class[cls]
+        except KeyError:
+            raise ValueError(
+                f"unknown class {cls!r}; configured classes are {self.classes}"
+            ) from None
+
+    def replace(self, **changes: Any) -> TrackerConfig:
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def from_mapping(cls, data: Any) -> TrackerConfig:
+        """Build a config from plain data (as read from YAML).
+
+        If ``data`` has a top-level ``tracker`` key, only that section is read (other sections
+        such as ``lidar`` or ``camera`` belong to other configs); otherwise the whole mapping
+        is the tracker config. Each ``per_class`` entry may be partial: its keys override the
+        built-in defaults of that class (:data:`DEFAULT_PER_CLASS`, or :class:`ClassParams`'
+        defaults for a new class). A class listed in ``classes`` but absent from ``per_class``
+        gets those defaults too. Unknown keys are a ValueError.
+        """
+        if data is None:
+            data = {}
+        if not isinstance(data, dict):
+            raise ValueError(f"tracker config must be a mapping, got {data!r}")
+        if "tracker" in data:
+            data = data["tracker"] or {}
+            if not isinstance(data, dict):
+                raise ValueError(f"tracker config section must be a mapping, got {data!r}")
+        data = dict(data)
+        classes = data.get("classes", TrackerConfig.classes)
+        given = data.get("per_class") or {}
+        if not isinstance(given, dict):
+            raise ValueError(f"TrackerConfig.per_class must be a mapping, got {given!r}")
+        merged: dict[str, Any] = {}
+        names = list(classes) if isinstance(classes, (list, tuple)) else []
+        for name in names + [n for n in given if n not in names]:
+            base = to_dict(DEFAULT_PER_CLASS.get(name, ClassParams()))
+            override = given.get(name) or {}
+            if not isinstance(override, dict):
+                raise ValueError(
+                    f"TrackerConfig.per_class.{name} must be a mapping, got {override!r}"
+                )
+            base.update(override)
+            merged[name] = base
+        data["per_class"] = merged
+        return from_dict(cls, data)
+
+    @classmethod
+    def from_yaml(cls, path: str | Path) -> TrackerConfig:
+        """Load a config from a YAML file (see :meth:`from_mapping` for the layout)."""
+        return cls.from_mapping(load_yaml(path))
+
+    def to_mapping(self) -> dict[str, Any]:
+        """Plain-data form (round-trips through :meth:`from_mapping`)."""
+        return to_dict(self)

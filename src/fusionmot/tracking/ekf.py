@@ -1,0 +1,145 @@
+"""Extended Kalman filter predict / update as pure, filterpy-style functions.
+
+The functions work on one state (``x`` shape (n,), ``P`` shape (n, n)) or on a batch of
+independent tracks (``x`` shape (N, n), ``P`` shape (N, n, n)); batch inputs are updated in one
+vectorised call, which is what makes :class:`fusionmot.Tracker` fast. They never modify their
+inputs.
+
+The measurement model is linear (``H`` selects rows of the state, section II-D.2 of the
+paper), so the only "extended" part is the prediction through the nonlinear ``f``. Angles need
+care: the residual ``z - H x`` of a heading row must be wrapped to (-pi, pi], otherwise a track
+at ``psi = 3.1`` measured at ``psi = -3.1`` would be pulled the long way round. :func:`update`
+takes a ``residual`` hook for that, like filterpy's ``residual_z``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+__all__ = ["predict", "update", "joseph_covariance", "angle_residual", "symmetrize"]
+
+Residual = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+def symmetrize(P: np.ndarray) -> np.ndarray:
+    """Return ``(P + P^T) / 2`` over the last two axes."""
+    return 0.5 * (P + np.swapaxes(P, -1, -2))
+
+
+def angle_residual(angle_rows: Sequence[int]) -> Residual:
+    """Build a residual ``a - b`` that wraps the given rows to (-pi, pi].
+
+    Parameters
+    ----------
+    angle_rows : sequence of int
+        Indices (in measurement space) of the angular components.
+
+    Returns
+    -------
+    callable
+        ``residual(a, b)`` working on (m,) or (N, m) arrays.
+    """
+    rows = list(angle_rows)
+
+    def residual(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        y = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
+        if rows:
+            y = np.array(y, copy=True)
+            y[..., rows] = np.pi - np.mod(np.pi - y[..., rows], 2.0 * np.pi)
+        return y
+
+    return residual
+
+
+def predict(
+    fx: np.ndarray, P: np.ndarray, F: np.ndarray, Q: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """EKF prediction.
+
+    .. math::  x^- = f(x), \\qquad P^- = F P F^T + Q
+
+    Parameters
+    ----------
+    fx : ndarray, shape (n,) or (N, n)
+        The propagated mean ``f(x)`` (computed by the motion model).
+    P : ndarray, shape (n, n) or (N, n, n)
+        Prior covariance.
+    F : ndarray, shape (n, n) or (N, n, n)
+        Jacobian of ``f`` at the prior mean.
+    Q : ndarray, shape (n, n) or (N, n, n)
+        Process noise.
+
+    Returns
+    -------
+    x, P : ndarray
+        Predicted mean (a copy of ``fx``) and symmetric covariance.
+    """
+    P_pred = F @ P @ np.swapaxes(F, -1, -2) + Q
+    return np.array(fx, dtype=float, copy=True), symmetrize(P_pred)
+
+
+def joseph_covariance(P: np.ndarray, K: np.ndarray, H: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Joseph-form posterior covariance ``(I - K H) P (I - K H)^T + K R K^T`` (symmetrised).
+
+    Valid for any gain ``K`` and positive semi-definite by construction, unlike the short form
+    ``(I - K H) P``, which loses symmetry and definiteness to round-off over long runs.
+    """
+    n = P.shape[-1]
+    A = np.eye(n) - K @ H
+    return symmetrize(A @ P @ np.swapaxes(A, -1, -2) + K @ R @ np.swapaxes(K, -1, -2))
+
+
+def update(
+    x: np.ndarray,
+    P: np.ndarray,
+    z: np.ndarray,
+    R: np.ndarray,
+    H: np.ndarray,
+    residual: Residual = np.subtract,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Kalman measurement update with a linear ``H``, in Joseph form.
+
+    .. math::
+
+        \\nu = r(z, H x), \\quad S = H P H^T + R, \\quad K = P H^T S^{-1}, \\\\
+        x^+ = x + K \\nu, \\quad P^+ = (I - K H) P (I - K H)^T + K R K^T
+
+    where ``r`` is the residual function (plain subtraction, or :func:`angle_residual` for
+    heading rows). ``S^{-1}`` is never formed: ``K`` comes from solving ``S K^T = H P``.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n,) or (N, n)
+        Predicted mean(s).
+    P : ndarray, shape (n, n) or (N, n, n)
+        Predicted covariance(s).
+    z : ndarray, shape (m,) or (N, m)
+        Measurement(s).
+    R : ndarray, shape (m, m) or (N, m, m)
+        Measurement noise covariance(s).
+    H : ndarray, shape (m, n)
+        Measurement matrix (shared by the batch).
+    residual : callable, optional
+        ``residual(z, H x) -> nu``.
+
+    Returns
+    -------
+    x, P : ndarray
+        Posterior mean and covariance.
+    nu, S : ndarray
+        Innovation (m,)/(N, m) and its covariance (m, m)/(N, m, m).
+    """
+    x = np.asarray(x, dtype=float)
+    P = np.asarray(P, dtype=float)
+    H = np.asarray(H, dtype=float)
+    nu = residual(np.asarray(z, dtype=float), x @ H.T)
+    PHt = P @ H.T
+    S = symmetrize(H @ PHt + R)
+    # K^T = S^{-1} (H P)  (S and P symmetric)
+    Kt = np.linalg.solve(S, np.swapaxes(PHt, -1, -2))
+    K = np.swapaxes(Kt, -1, -2)
+    x_post = x + (K @ nu[..., None])[..., 0]
+    P_post = joseph_covariance(P, K, H, R)
+    return x_post, P_post, nu, S

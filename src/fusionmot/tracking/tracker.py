@@ -1,0 +1,616 @@
+"""The multi-object tracker: predict, associate, update, manage (Fig. 1 of the paper).
+
+:meth:`Tracker.step` runs one frame:
+
+1. **Validate** every input (see *Bad input* below) before touching any state.
+2. **Predict** all tracks with the ego-frame CTRV model over ``T_s = t - t_prev`` (the first
+   call only starts the clock).
+3. **Associate** with the three gated stages of :mod:`.association` (only the stage of the
+   active sensor in single-modality modes).
+4. **Update** each matched track once, with the measurement vector of its set (LiDAR
+   ``(x, y)``, camera ``(x, y, psi)``, or group ``(x_lidar, y_lidar, psi_cam)``); camera headings
+   are flip-corrected first (:func:`.measurement.resolve_heading_flip`).
+5. **Manage**: start tentative tracks (fused: camera-LiDAR pairs; camera / lidar mode: that
+   sensor's unmatched measurements), apply the M/N rules, drop deleted tracks.
+
+All tracks are processed as stacked arrays, so the cost per frame is a handful of vectorised
+numpy calls plus three small assignment problems.
+
+Bad input
+---------
+Each of these raises ``ValueError`` naming the field and the value, and leaves the tracker
+exactly as it was (the frame is rejected as a whole, nothing is half-applied): ``t`` not a
+finite number or not increasing; ``ego`` not an :class:`EgoMotion` or not finite; ``lidar`` /
+``camera`` not sequences of :class:`LidarMeasurement` / :class:`CameraMeasurement`; a
+measurement with a non-finite value or a covariance of the wrong shape, non-finite, asymmetric
+or not positive definite; a camera class not in the config. **Rule for one bad measurement in
+a frame: the whole frame is rejected** (the caller may drop it and call again with the same
+``t``), so no track state can ever become NaN. The measurement dataclasses already refuse such
+values when built; the tracker checks again because arrays can be mutated and objects can be
+built around their checks.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.stats import chi2
+
+from ..types import CameraMeasurement, EgoMotion, LidarMeasurement, Track, TrackStatus
+from . import ekf
+from .association import (
+    AssociationResult,
+    mahalanobis_sq,
+    squared_euclidean,
+    three_stage_association,
+)
+from .config import TrackerConfig
+from .management import next_status
+from .measurement import (
+    H_CAMERA,
+    H_GROUP,
+    H_LIDAR,
+    camera_noise,
+    group_noise,
+    lidar_noise,
+    resolve_heading_flip,
+)
+from .motion import (
+    IPSI,
+    IV,
+    STATE_DIM,
+    ctrv_ego_f,
+    ctrv_ego_jacobian,
+    ego_input_noise,
+    process_noise,
+)
+
+__all__ = ["Tracker", "FrameReport"]
+
+logger = logging.getLogger(__name__)
+
+_RESIDUAL_PSI = ekf.angle_residual([2])
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+
+
+@dataclass
+class _LidarFrame:
+    pos: np.ndarray  # (M, 2)
+    cov: np.ndarray  # (M, 2, 2), valid where has_cov
+    has_cov: np.ndarray  # (M,) bool
+
+
+@dataclass
+class _CameraFrame:
+    meas: Sequence[CameraMeasurement]
+    pos: np.ndarray  # (W, 2)
+    psi: np.ndarray  # (W,)
+    cls: np.ndarray  # (W,) int class index
+    score: np.ndarray  # (W,)
+    R: np.ndarray  # (W, 3, 3)
+
+
+@dataclass
+class FrameReport:
+    """What happened in the last :meth:`Tracker.step` (for logging and debugging).
+
+    Attributes
+    ----------
+    t : float
+        Frame time [s].
+    dt : float
+        ``T_s`` used for the prediction [s] (0 on the first frame).
+    association : AssociationResult
+        The four sets, in indices of this frame's measurement lists and of ``tracks_before``.
+    births : list of int
+        Ids of tracks started this frame.
+    deleted : list of int
+        Ids of tracks deleted this frame.
+    flipped : int
+        Number of camera headings turned by pi (flip handling).
+    """
+
+    t: float
+    dt: float
+    association: AssociationResult
+    births: list[int]
+    deleted: list[int]
+    flipped: int
+
+
+class Tracker:
+    """Camera-LiDAR fusion tracker (Pieroni et al.), ego-frame CTRV EKF per track.
+
+    Parameters
+    ----------
+    config : TrackerConfig, optional
+        Settings; ``TrackerConfig()`` by default.
+
+    Examples
+    --------
+    >>> from fusionmot import Tracker, EgoMotion, LidarMeasurement, CameraMeasurement
+    >>> tracker = Tracker()
+    >>> tracks = tracker.step(0.0, EgoMotion(v=8.0, omega=0.0),
+    ...                       lidar=[LidarMeasurement(12.0, -1.5)],
+    ...                       camera=[CameraMeasurement(12.3, -1.4, 0.1, "car", 0.9)])
+    >>> len(tracker.tracks), len(tracks)   # one tentative track, none confirmed yet
+    (1, 0)
+    """
+
+    def __init__(self, config: TrackerConfig | None = None) -> None:
+        if config is None:
+            config = TrackerConfig()
+        if not isinstance(config, TrackerConfig):
+            raise ValueError(f"config must be a TrackerConfig, got {type(config).__name__}")
+        self.config = config
+        self._class_index = {c: k for k, c in enumerate(config.classes)}
+        params = [config.params(c) for c in config.classes]
+
+        def arr(name: str) -> np.ndarray:
+            return np.array([getattr(p, name) for p in params], dtype=float)
+
+        self._sigma_accel = arr("sigma_accel")
+        self._sigma_yaw_accel = arr("sigma_yaw_accel")
+        self._lidar_sigma = arr("lidar_sigma")
+        self._cam_depth = np.array([p.camera_sigma_depth for p in params], dtype=float)
+        self._cam_lateral = np.array([p.camera_sigma_lateral for p in params], dtype=float)
+        self._cam_sigma_psi = arr("camera_sigma_psi")
+        self._lidar_gate = chi2.ppf(arr("lidar_gate_prob"), df=2)
+        self._camera_gate = arr("camera_gate")
+        self._camera_lidar_gate = arr("camera_lidar_gate")
+        self._init_sigma = np.stack(
+            [arr("init_sigma_psi"), arr("init_sigma_v"), arr("init_sigma_omega")], axis=1
+        )
+        self._birth_min_score = arr("birth_min_score")
+        self._flip_enabled = np.array([p.heading_flip for p in params], dtype=bool)
+        self._flip_threshold = arr("heading_flip_threshold")
+        self._mn = [
+            (p.confirm_hits, p.confirm_window, p.delete_hits, p.delete_window) for p in params
+        ]
+        self.reset()
+
+    # ------------------------------------------------------------------ public API
+    def reset(self) -> None:
+        """Forget all tracks and the clock; ids start again from 1."""
+        self._tracks: list[Track] = []
+        self._next_id = 1
+        self._t: float | None = None
+        self.last_report: FrameReport | None = None
+
+    @property
+    def tracks(self) -> list[Track]:
+        """All live tracks (tentative and confirmed), in birth order."""
+        return list(self._tracks)
+
+    @property
+    def time(self) -> float | None:
+        """Time of the last processed frame [s], ``None`` before the first."""
+        return self._t
+
+    def step(
+        self,
+        t: float,
+        ego: EgoMotion,
+        lidar: Sequence[LidarMeasurement] = (),
+        camera: Sequence[CameraMeasurement] = (),
+        *,
+        include_tentative: bool = False,
+    ) -> list[Track]:
+        """Process one frame of measurements taken at time ``t``.
+
+        Parameters
+        ----------
+        t : float
+            Measurement time [s], strictly increasing from call to call.
+        ego : EgoMotion
+            Ego speeds over the interval since the previous frame.
+        lidar : sequence of LidarMeasurement
+            Cluster centroids (ignored in ``camera`` mode).
+        camera : sequence of CameraMeasurement
+            3D detections (ignored in ``lidar`` mode).
+        include_tentative : bool, optional
+            Also return tentative tracks.
+
+        Returns
+        -------
+        list of Track
+            Confirmed tracks (plus tentative ones if asked), in birth order. Their
+            ``last_update``, ``camera_index`` and ``lidar_index`` describe this frame.
+
+        Raises
+        ------
+        ValueError
+            On any bad input (see the module docstring); the tracker is then unchanged.
+        """
+        t, dt = self._check_time(t)
+        ego = _check_ego(ego)
+        mode = self.config.mode
+        lid = self._lidar_frame(lidar if mode != "camera" else (), "lidar")
+        cam = self._camera_frame(camera if mode != "lidar" else (), "camera")
+        if mode == "camera":
+            _check_sequence(lidar, LidarMeasurement, "lidar")
+        if mode == "lidar":
+            _check_sequence(camera, CameraMeasurement, "camera")
+
+        n = len(self._tracks)
+        if n:
+            X = np.array([trk.state for trk in self._tracks], dtype=float)
+            P = np.array([trk.covariance for trk in self._tracks], dtype=float)
+        else:
+            X = np.zeros((0, STATE_DIM))
+            P = np.zeros((0, STATE_DIM, STATE_DIM))
+        tcls = np.array([self._class_index[trk.cls] for trk in self._tracks], dtype=int)
+
+        if n and dt > 0.0:
+            X, P = self._predict(X, P, tcls, dt, ego)
+
+        R_lt = self._lidar_track_noise(lid, tcls)  # (M, N, 2, 2)
+        assoc = self._associate(X, P, tcls, lid, cam, R_lt)
+        X, P, flipped = self._update(X, P, tcls, lid, cam, R_lt, assoc)
+        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(P))):
+            # Cannot happen with validated inputs; refuse to corrupt the state if it does.
+            raise FloatingPointError("non-finite track state after the update; frame rejected")
+
+        # ---- commit: from here on the tracker state changes
+        births, deleted = self._manage(X, P, lid, cam, assoc)
+        self._t = t
+        self.last_report = FrameReport(t, dt, assoc, births, deleted, flipped)
+        if births or deleted:
+            logger.debug("t=%.3f births %s deleted %s", t, births, deleted)
+        return [
+            trk
+            for trk in self._tracks
+            if trk.status is TrackStatus.CONFIRMED or include_tentative
+        ]
+
+    # ------------------------------------------------------------------ validation
+    def _check_time(self, t: object) -> tuple[float, float]:
+        if isinstance(t, bool) or not isinstance(t, (int, float, np.integer, np.floating)):
+            raise ValueError(f"t must be a real number [s], got {t!r} ({type(t).__name__})")
+        t = float(t)
+        if not math.isfinite(t):
+            raise ValueError(f"t must be finite, got {t!r}")
+        if self._t is None:
+            return t, 0.0
+        if t <= self._t:
+            raise ValueError(f"t must be increasing: got t={t!r} after t={self._t!r}")
+        return t, t - self._t
+
+    def _lidar_frame(self, lidar: object, name: str) -> _LidarFrame:
+        items = _check_sequence(lidar, LidarMeasurement, name)
+        m = len(items)
+        pos = np.array([(z.x, z.y) for z in items], dtype=float).reshape(m, 2)
+        bad = ~np.isfinite(pos).all(axis=1)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise ValueError(f"{name}[{i}] has a non-finite position {tuple(pos[i])!r}")
+        has_cov = np.array([z.covariance is not None for z in items], dtype=bool)
+        cov = np.zeros((m, 2, 2))
+        for i in np.flatnonzero(has_cov):
+            cov[i] = _check_cov(f"{name}[{i}].covariance", items[i].covariance, 2)
+        return _LidarFrame(pos, cov, has_cov)
+
+    def _camera_frame(self, camera: object, name: str) -> _CameraFrame:
+        items = _check_sequence(camera, CameraMeasurement, name)
+        w = len(items)
+        vals = np.array([(z.x, z.y, z.psi, z.score) for z in items], dtype=float).reshape(w, 4)
+        bad = ~np.isfinite(vals).all(axis=1)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise ValueError(
+                f"{name}[{i}] has a non-finite value in (x, y, psi, score) {tuple(vals[i])!r}"
+            )
+        out_of_range = (vals[:, 3] < 0.0) | (vals[:, 3] > 1.0)
+        if out_of_range.any():
+            i = int(np.flatnonzero(out_of_range)[0])
+            raise ValueError(f"{name}[{i}].score must be in [0, 1], got {vals[i, 3]!r}")
+        cls = np.empty(w, dtype=int)
+        for i, z in enumerate(items):
+            k = self._class_index.get(z.cls) if isinstance(z.cls, str) else None
+            if k is None:
+                raise ValueError(
+                    f"{name}[{i}].cls {z.cls!r} is not a configured class {self.config.classes}"
+                )
+            cls[i] = k
+        pos = vals[:, :2]
+        R = camera_noise(
+            pos, self._cam_depth[cls], self._cam_lateral[cls], self._cam_sigma_psi[cls]
+        )
+        for i, z in enumerate(items):
+            if z.covariance is not None:
+                R[i] = _check_cov(f"{name}[{i}].covariance", z.covariance, 3)
+        return _CameraFrame(items, pos, _wrap(vals[:, 2]), cls, vals[:, 3], R)
+
+    # ------------------------------------------------------------------ filter steps
+    def _predict(
+        self, X: np.ndarray, P: np.ndarray, tcls: np.ndarray, dt: float, ego: EgoMotion
+    ) -> tuple[np.ndarray, np.ndarray]:
+        u = (dt, ego.v, ego.vy, ego.omega)
+        fx = ctrv_ego_f(X, *u)
+        F = ctrv_ego_jacobian(X, *u)
+        Q = process_noise(X, dt, self._sigma_accel[tcls], self._sigma_yaw_accel[tcls], ego.omega)
+        cfg = self.config
+        if cfg.ego_sigma_v or cfg.ego_sigma_vy or cfg.ego_sigma_omega:
+            Q = Q + ego_input_noise(
+                X, *u, cfg.ego_sigma_v, cfg.ego_sigma_vy, cfg.ego_sigma_omega
+            )
+        X, P = ekf.predict(fx, P, F, Q)
+        X[:, IPSI] = _wrap(X[:, IPSI])
+        return X, P
+
+    def _lidar_track_noise(self, lid: _LidarFrame, tcls: np.ndarray) -> np.ndarray:
+        """R of each (cluster, track) pair: the cluster's covariance, else the track class's."""
+        m, n = lid.pos.shape[0], tcls.shape[0]
+        R = np.broadcast_to(lidar_noise(self._lidar_sigma[tcls])[None], (m, n, 2, 2)).copy()
+        if lid.has_cov.any():
+            R[lid.has_cov] = lid.cov[lid.has_cov][:, None]
+        return R
+
+    def _associate(
+        self,
+        X: np.ndarray,
+        P: np.ndarray,
+        tcls: np.ndarray,
+        lid: _LidarFrame,
+        cam: _CameraFrame,
+        R_lt: np.ndarray,
+    ) -> AssociationResult:
+        pos, Ppos = X[:, :2], P[:, :2, :2]
+        d_lt = mahalanobis_sq(lid.pos, pos, Ppos[None] + R_lt)
+        d_ct = mahalanobis_sq(cam.pos, pos, Ppos[None] + cam.R[:, None, :2, :2])
+        d_lc = squared_euclidean(lid.pos, cam.pos)
+        result = three_stage_association(
+            d_lt,
+            self._lidar_gate[tcls][None, :],
+            d_ct,
+            self._camera_gate[cam.cls][:, None],
+            d_lc,
+            self._camera_lidar_gate[cam.cls][None, :],
+        )
+        return result
+
+    def _update(
+        self,
+        X: np.ndarray,
+        P: np.ndarray,
+        tcls: np.ndarray,
+        lid: _LidarFrame,
+        cam: _CameraFrame,
+        R_lt: np.ndarray,
+        assoc: AssociationResult,
+    ) -> tuple[np.ndarray, np.ndarray, int]:
+        X, P = X.copy(), P.copy()
+        flipped_total = 0
+        if assoc.lidar_track:
+            li, tj = np.array(assoc.lidar_track, dtype=int).T
+            X[tj], P[tj], _, _ = ekf.update(X[tj], P[tj], lid.pos[li], R_lt[li, tj], H_LIDAR)
+        if assoc.camera_track:
+            cw, tj = np.array(assoc.camera_track, dtype=int).T
+            psi, flipped = self._flip(cam.psi[cw], X[tj, IPSI], tcls[tj])
+            flipped_total += int(flipped.sum())
+            z = np.column_stack([cam.pos[cw], psi])
+            X[tj], P[tj], _, _ = ekf.update(
+                X[tj], P[tj], z, cam.R[cw], H_CAMERA, residual=_RESIDUAL_PSI
+            )
+        if assoc.groups:
+            li, cw, tj = np.array(assoc.groups, dtype=int).T
+            psi, flipped = self._flip(cam.psi[cw], X[tj, IPSI], tcls[tj])
+            flipped_total += int(flipped.sum())
+            z = np.column_stack([lid.pos[li], psi])
+            R = group_noise(R_lt[li, tj], cam.R[cw])
+            X[tj], P[tj], _, _ = ekf.update(X[tj], P[tj], z, R, H_GROUP, residual=_RESIDUAL_PSI)
+        if len(X):
+            X[:, IPSI] = _wrap(X[:, IPSI])
+            self._normalise_reverse(X, P)
+        return X, P, flipped_total
+
+    def _flip(
+        self, psi_meas: np.ndarray, psi_pred: np.ndarray, tcls: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        return resolve_heading_flip(
+            psi_meas, psi_pred, self._flip_enabled[tcls], self._flip_threshold[tcls]
+        )
+
+    def _normalise_reverse(self, X: np.ndarray, P: np.ndarray) -> None:
+        """Replace ``(psi, v)`` by the equivalent ``(psi + pi, -v)`` where v is clearly negative.
+
+        The map ``J = diag(1, 1, 1, -1, 1)`` (plus a constant on psi) gives ``P' = J P J``.
+        """
+        rev = X[:, IV] < -self.config.reverse_speed_threshold
+        if not rev.any():
+            return
+        X[rev, IPSI] = _wrap(X[rev, IPSI] + np.pi)
+        X[rev, IV] = -X[rev, IV]
+        sign = np.ones(STATE_DIM)
+        sign[IV] = -1.0
+        P[rev] = P[rev] * sign[:, None] * sign[None, :]
+
+    # ------------------------------------------------------------------ management
+    def _manage(
+        self,
+        X: np.ndarray,
+        P: np.ndarray,
+        lid: _LidarFrame,
+        cam: _CameraFrame,
+        assoc: AssociationResult,
+    ) -> tuple[list[int], list[int]]:
+        lidar_of: dict[int, int] = {}
+        cam_of: dict[int, int] = {}
+        for i, j in assoc.lidar_track:
+            lidar_of[j] = i
+        for w, j in assoc.camera_track:
+            cam_of[j] = w
+        for i, w, j in assoc.groups:
+            lidar_of[j] = i
+            cam_of[j] = w
+
+        survivors: list[Track] = []
+        deleted: list[int] = []
+        for j, trk in enumerate(self._tracks):
+            trk.state = X[j].copy()
+            trk.covariance = P[j].copy()
+            i, w = lidar_of.get(j), cam_of.get(j)
+            hit = i is not None or w is not None
+            trk.age += 1
+            trk.history.append(hit)
+            trk.hits += int(hit)
+            trk.lidar_index = i
+            trk.camera_index = w
+            if i is not None and w is not None:
+                trk.last_update = "fused"
+            elif i is not None:
+                trk.last_update = "lidar"
+            elif w is not None:
+                trk.last_update = "camera"
+            else:
+                trk.last_update = "none"
+            if w is not None:
+                self._absorb_camera(trk, cam.meas[w], first=False)
+            m_c, n_c, m_e, n_e = self._mn[self._class_index[trk.cls]]
+            trk.status = next_status(trk.status, trk.history, m_c, n_c, m_e, n_e)
+            if trk.status is TrackStatus.DELETED:
+                deleted.append(trk.id)
+            else:
+                survivors.append(trk)
+
+        births: list[int] = []
+        for state, cov, cls, i, w in self._birth_candidates(lid, cam, assoc):
+            trk = Track(
+                id=self._next_id,
+                cls=cls,
+                state=state,
+                covariance=cov,
+                last_update="birth",
+                lidar_index=i,
+                camera_index=w,
+            )
+            if w is not None:
+                self._absorb_camera(trk, cam.meas[w], first=True)
+            self._next_id += 1
+            m_c, n_c, m_e, n_e = self._mn[self._class_index[cls]]
+            trk.status = next_status(TrackStatus.TENTATIVE, trk.history, m_c, n_c, m_e, n_e)
+            survivors.append(trk)
+            births.append(trk.id)
+        self._tracks = survivors
+        return births, deleted
+
+    def _birth_candidates(
+        self, lid: _LidarFrame, cam: _CameraFrame, assoc: AssociationResult
+    ) -> list[tuple[np.ndarray, np.ndarray, str, int | None, int | None]]:
+        cfg = self.config
+        out: list[tuple[np.ndarray, np.ndarray, str, int | None, int | None]] = []
+        classes = cfg.classes
+        if cfg.mode == "fused":
+            for i, w in assoc.lidar_camera:
+                k = int(cam.cls[w])
+                if cam.score[w] < self._birth_min_score[k]:
+                    continue
+                R_pos = lid.cov[i] if lid.has_cov[i] else lidar_noise(self._lidar_sigma[[k]])[0]
+                state = np.array([lid.pos[i, 0], lid.pos[i, 1], cam.psi[w], 0.0, 0.0])
+                cov = self._birth_cov(R_pos, cam.R[w, 2, 2], k)
+                out.append((state, cov, classes[k], i, w))
+        elif cfg.mode == "camera":
+            for w in assoc.unmatched_camera:
+                k = int(cam.cls[w])
+                if cam.score[w] < self._birth_min_score[k]:
+                    continue
+                state = np.array([cam.pos[w, 0], cam.pos[w, 1], cam.psi[w], 0.0, 0.0])
+                cov = self._birth_cov(cam.R[w, :2, :2], cam.R[w, 2, 2], k)
+                cov[:2, 2] = cov[2, :2] = cam.R[w, :2, 2]
+                out.append((state, cov, classes[k], None, w))
+        else:  # lidar
+            k = self._class_index[cfg.default_class]
+            extra = set(assoc.extra_lidar)
+            for i in assoc.unmatched_lidar:
+                if i in extra:
+                    continue
+                R_pos = lid.cov[i] if lid.has_cov[i] else lidar_noise(self._lidar_sigma[[k]])[0]
+                state = np.array([lid.pos[i, 0], lid.pos[i, 1], 0.0, 0.0, 0.0])
+                var_psi = self._init_sigma[k, 0] ** 2
+                cov = self._birth_cov(R_pos, var_psi, k)
+                out.append((state, cov, classes[k], i, None))
+        return out
+
+    def _birth_cov(self, R_pos: np.ndarray, var_psi: float, k: int) -> np.ndarray:
+        cov = np.zeros((STATE_DIM, STATE_DIM))
+        cov[:2, :2] = R_pos
+        cov[2, 2] = var_psi
+        cov[3, 3] = self._init_sigma[k, 1] ** 2
+        cov[4, 4] = self._init_sigma[k, 2] ** 2
+        return cov
+
+    def _absorb_camera(self, trk: Track, z: CameraMeasurement, first: bool) -> None:
+        """Keep the detection's class vote, smoothed dims / z / score and its 2D box."""
+        a = 1.0 if first else self.config.attribute_smoothing
+        trk.class_votes[z.cls] = trk.class_votes.get(z.cls, 0.0) + max(z.score, 1e-6)
+        if self.config.mode != "lidar":
+            trk.cls = max(trk.class_votes, key=trk.class_votes.__getitem__)
+        trk.score = z.score if first else (1 - a) * trk.score + a * z.score
+        if z.dims is not None:
+            if trk.dims is None or first:
+                trk.dims = z.dims
+            else:
+                trk.dims = tuple(  # type: ignore[assignment]
+                    (1 - a) * d + a * e for d, e in zip(trk.dims, z.dims, strict=True)
+                )
+        if z.z is not None:
+            trk.z = z.z if trk.z is None or first else (1 - a) * trk.z + a * z.z
+        if z.box2d is not None:
+            trk.box2d = z.box2d
+
+
+# ---------------------------------------------------------------------- helpers
+def _check_ego(ego: object) -> EgoMotion:
+    if not isinstance(ego, EgoMotion):
+        raise ValueError(f"ego must be an EgoMotion, got {ego!r} ({type(ego).__name__})")
+    for name in ("v", "omega", "vy"):
+        value = getattr(ego, name)
+        if not isinstance(value, (int, float, np.integer, np.floating)) or not math.isfinite(
+            value
+        ):
+            raise ValueError(f"ego.{name} must be a finite number, got {value!r}")
+    return ego
+
+
+def _check_sequence(items: object, kind: type, name: str) -> Sequence:
+    if isinstance(items, (str, bytes)) or isinstance(items, kind) or not isinstance(
+        items, (Sequence, np.ndarray)
+    ):
+        raise ValueError(
+            f"{name} must be a sequence of {kind.__name__}, got {type(items).__name__}"
+        )
+    for i, z in enumerate(items):
+        if not isinstance(z, kind):
+            raise ValueError(
+                f"{name}[{i}] must be a {kind.__name__}, got {z!r} ({type(z).__name__})"
+            )
+    return items  # type: ignore[return-value]
+
+
+def _check_cov(name: str, cov: object, dim: int) -> np.ndarray:
+    arr = np.asarray(cov, dtype=float) if isinstance(cov, np.ndarray) else None
+    if arr is None:
+        try:
+            arr = np.asarray(cov, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} must be a ({dim}, {dim}) array, got {cov!r}") from None
+    if arr.shape != (dim, dim):
+        raise ValueError(f"{name} must have shape ({dim}, {dim}), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {arr!r}")
+    if not np.allclose(arr, arr.T, atol=1e-12):
+        raise ValueError(f"{name} must be symmetric, got {arr!r}")
+    if dim == 2:
+        pd = arr[0, 0] > 0 and arr[0, 0] * arr[1, 1] - arr[0, 1] * arr[1, 0] > 0
+    else:
+        pd = bool(np.all(np.linalg.eigvalsh(arr) > 0))
+    if not pd:
+        raise ValueError(f"{name} must be positive definite, got {arr!r}")
+    return arr
