@@ -1,0 +1,150 @@
+# The paper's urban validation scene (Sec. III-B, Table II): the ego drives along a city street,
+# slows down and turns left at an intersection, then accelerates along the cross street.
+# Agents: 3 cars, 1 cyclist, 3 pedestrians; static clutter: parked cars, building walls, poles,
+# trees; occlusions by parked cars and by the agents themselves.
+#
+# Map frame: x east, y north [m]. Our street runs along x (ego lane y = 0, oncoming lane
+# y = 3.5, parking lane y = -2.75, sidewalks y < -3.75 and y > 5.25). The cross street runs
+# along y (north-bound lane x = 85, south-bound lane x = 81.5, bike lane x = 87.5).
+scenario:
+  name: urban
+  duration: 20.0
+  rate: 10.0
+  seed: 0
+  ego:
+    start: [0.0, 0.0]
+    heading_deg: 0.0
+    profile:
+      - {t: 0.0, v: 8.0}
+      - {t: 4.0, v: 9.0}
+      - {t: 6.0, v: 9.0}
+      - {t: 8.55, v: 4.75, omega_deg: 0.0}
+      - {t: 9.0, v: 4.0, omega_deg: 8.1}
+      - {t: 9.55, v: 4.0, omega_deg: 18.0}
+      - {t: 13.55, v: 4.0, omega_deg: 18.0}
+      - {t: 14.55, v: 4.0, omega_deg: 0.0}
+      - {t: 15.0, v: 4.0}
+      - {t: 19.0, v: 8.0}
+  agents:
+    # lead car in the ego lane: speeds up, brakes for the intersection, goes straight on
+    # while the ego turns
+    - name: car_1
+      kind: car
+      model: bicycle
+      start: [16.0, 0.0]
+      heading_deg: 0.0
+      dims: [4.4, 1.8, 1.5]
+      profile:
+        - {t: 0.0, v: 8.0}
+        - {t: 3.0, v: 10.0}
+        - {t: 4.6, v: 10.0}
+        - {t: 7.0, v: 6.0}
+        - {t: 9.0, v: 6.0}
+        - {t: 12.0, v: 9.0}
+    # waits at a red light on the cross street, then pulls away north with a small weave;
+    # the ego follows it after its turn
+    - name: car_2
+      kind: car
+      model: bicycle
+      start: [81.5, 38.0]
+      heading_deg: 90.0
+      dims: [4.7, 1.85, 1.45]
+      profile:
+        - {t: 0.0, v: 0.0}
+        - {t: 7.0, v: 0.0}
+        - {t: 12.0, v: 7.0}
+        - {t: 16.0, v: 8.0, steer_deg: 0.0}
+        - {t: 16.6, v: 8.0, steer_deg: -2.0}
+        - {t: 17.2, v: 8.0, steer_deg: 0.0}
+        - {t: 17.8, v: 8.0, steer_deg: 2.0}
+        - {t: 18.4, v: 8.0, steer_deg: 0.0}
+    # oncoming car that brakes, turns right into the cross street (northwards) and speeds up
+    - name: car_3
+      kind: car
+      model: bicycle
+      start: [125.0, 3.5]
+      heading_deg: 180.0
+      dims: [4.2, 1.75, 1.55]
+      profile:
+        - {t: 0.0, v: 9.0}
+        - {t: 3.0, v: 6.0}
+        - {t: 4.0, v: 4.0, steer_deg: 0.0}
+        - {t: 4.62, v: 4.0, steer_deg: 0.0}
+        - {t: 5.12, v: 4.0, steer_deg: -17.0}
+        - {t: 8.09, v: 4.0, steer_deg: -17.0}
+        - {t: 8.59, v: 4.0, steer_deg: 0.0}
+        - {t: 12.0, v: 7.0}
+    # cyclist riding north in the cross street's bike lane, crossing in front of the ego
+    - name: cyclist_1
+      kind: cyclist
+      model: bicycle
+      wheelbase: 1.1
+      start: [87.5, -48.0]
+      heading_deg: 90.0
+      profile:
+        - {t: 0.0, v: 4.5}
+        - {t: 6.0, v: 5.5}
+        - {t: 12.0, v: 4.0}
+        - {t: 16.0, v: 5.0}
+    # pedestrian on the far corner: walks west, stops at the kerb, turns right (north)
+    - name: pedestrian_1
+      kind: pedestrian
+      start: [102.0, -5.0]
+      heading_deg: 180.0
+      profile:
+        - {t: 0.0, v: 1.4}
+        - {t: 7.0, v: 1.4}
+        - {t: 8.0, v: 0.0}
+        - {t: 10.0, v: 0.0, omega_deg: 0.0}
+        - {t: 10.5, v: 0.6, omega_deg: -90.0}
+        - {t: 11.0, v: 1.0, omega_deg: -90.0}
+        - {t: 11.5, v: 1.3, omega_deg: 0.0}
+    # pedestrian walking south on the cross street's west sidewalk, waiting, turning back
+    - name: pedestrian_2
+      kind: pedestrian
+      start: [78.0, 58.0]
+      heading_deg: -90.0
+      profile:
+        - {t: 0.0, v: 1.2}
+        - {t: 9.0, v: 1.2}
+        - {t: 10.0, v: 0.0, omega_deg: 0.0}
+        - {t: 12.0, v: 0.0, omega_deg: 0.0}
+        - {t: 12.5, v: 0.3, omega_deg: 90.0}
+        - {t: 14.0, v: 0.6, omega_deg: 90.0}
+        - {t: 14.5, v: 1.0, omega_deg: 0.0}
+        - {t: 16.0, v: 1.3}
+    # pedestrian strolling along the left sidewalk of our street, weaving, slowing down
+    - name: pedestrian_3
+      kind: pedestrian
+      start: [48.0, 6.5]
+      heading_deg: 0.0
+      profile:
+        - {t: 0.0, v: 1.0, omega_deg: 0.0}
+        - {t: 2.0, v: 1.0, omega_deg: 20.0}
+        - {t: 4.0, v: 1.1, omega_deg: -20.0}
+        - {t: 6.0, v: 1.1, omega_deg: 0.0}
+        - {t: 8.0, v: 0.3}
+        - {t: 10.0, v: 1.2}
+  clutter:
+    # building fronts along our street (gap for the intersection at 75 < x < 95)
+    - {kind: building, position: [35.0, -16.0], dims: [70.0, 16.0, 12.0]}
+    - {kind: building, position: [35.0, 18.0], dims: [70.0, 16.0, 15.0]}
+    - {kind: building, position: [125.0, -16.0], dims: [50.0, 16.0, 10.0]}
+    - {kind: building, position: [125.0, 18.0], dims: [50.0, 16.0, 12.0]}
+    # along the cross street
+    - {kind: building, position: [66.0, 60.0], dims: [18.0, 80.0, 14.0]}
+    - {kind: building, position: [104.0, 60.0], dims: [18.0, 80.0, 12.0]}
+    - {kind: wall, position: [60.0, -7.8], heading_deg: 0.0, dims: [20.0, 0.3, 1.2]}
+    - {kind: wall, position: [93.5, 30.0], heading_deg: 90.0, dims: [16.0, 0.3, 1.0]}
+  rows:
+    - {kind: car, start: [4.0, -2.75], end: [62.0, -2.75], spacing: 6.5, jitter: 0.3, fill: 0.6}
+    - {kind: car, start: [100.0, -2.75], end: [140.0, -2.75], spacing: 6.5, jitter: 0.3, fill: 0.5}
+    - {kind: pole, start: [2.0, -4.1], end: [72.0, -4.1], spacing: 18.0, jitter: 0.5}
+    - {kind: pole, start: [5.0, 5.6], end: [72.0, 5.6], spacing: 20.0, jitter: 0.5}
+    - {kind: pole, start: [89.6, 14.0], end: [89.6, 80.0], spacing: 17.0, jitter: 0.5}
+    - {kind: vegetation, start: [8.0, -6.0], end: [70.0, -6.0], spacing: 14.0, jitter: 0.8,
+       fill: 0.8, dims: [2.6, 2.6, 3.0]}
+    - {kind: vegetation, start: [100.0, -6.0], end: [140.0, -6.0], spacing: 14.0, jitter: 0.8,
+       fill: 0.8, dims: [2.6, 2.6, 3.0]}
+    - {kind: vegetation, start: [76.0, 20.0], end: [76.0, 80.0], spacing: 12.0, jitter: 0.5,
+       fill: 0.7, dims: [2.0, 2.0, 2.8]}

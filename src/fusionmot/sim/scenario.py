@@ -1,0 +1,631 @@
+"""YAML-defined driving scenarios with exact ground truth.
+
+A scenario is an ego vehicle and a set of agents (cars, cyclists, pedestrians) that move in
+a flat-or-sloped *map* frame, plus static clutter (parked cars, walls, poles, vegetation,
+buildings). Each frame the simulator emits
+
+* a :class:`~fusionmot.sim.world.World` snapshot in the ego frame (for the sensor models),
+* the ego's :class:`~fusionmot.types.EgoMotion` (speeds over ground, body frame),
+* the ground truth of every agent: relative ``x, y, psi`` in the ego frame and absolute
+  ``v, omega``, the state the tracker estimates (paper, eq. for ``x = (x, y, psi, v, omega)``).
+
+Motion
+------
+Every mover follows a *profile* of keyframes ``(t, v, omega)`` or ``(t, v, steer)``; speed and
+yaw rate (or steering angle) are linear in time between keyframes, so accelerations are
+piecewise constant and no quantity jumps. Two motion models turn the profile into a path:
+
+``ctrv``
+    Constant turn rate and velocity within each integration sub-step: the yaw rate is the
+    profile's ``omega`` (pedestrians turning, the ego).
+``bicycle``
+    Kinematic bicycle: ``omega = v tan(delta) / L`` with steering angle ``delta`` and
+    wheelbase ``L``. The box centre is taken as the reference point and the side-slip
+    angle ``beta`` is neglected (small at urban lateral accelerations), so the velocity
+    stays along the heading, as the tracker's CTRV model assumes.
+
+Positions are integrated in closed form per sub-step (default 5 ms) with the mid-step
+``v`` and ``omega`` (exact CTRV arcs), so the frame-to-frame truth is consistent with the
+tracker's motion model to well below a millimetre per frame for constant controls.
+
+Frames
+------
+The map frame is x east-ish, y north-ish, z up, with the ego starting where the YAML puts
+it. The ego frame is the ego's yaw-only body frame (x forward, y left, z up, origin on the
+ground under the ego's reference point). The ego's pitch and roll on a slope are neglected:
+a grade ahead therefore appears as a rising/falling ground in the ego frame, which is the
+case a ground-removal stage must handle. The map ground is a piecewise grade along map x
+plus a cross slope along map y; in the ego frame it is approximated by rotating the grade
+by the ego's heading (exact on a single-grade road and for an ego driving along map x).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._validate import finite_float, nonneg_float, positive_float
+from ..config import CONFIG_DIR, from_dict, load_yaml
+from ..geometry import Box3D, wrap_angle
+from ..types import EgoMotion
+from .world import OBJECT_KINDS, Ground, SceneObject, World
+
+__all__ = [
+    "Keyframe",
+    "AgentConfig",
+    "EgoConfig",
+    "ClutterConfig",
+    "ClutterRowConfig",
+    "GroundConfig",
+    "ScenarioConfig",
+    "AgentTruth",
+    "Frame",
+    "Scenario",
+    "AGENT_KINDS",
+    "DEFAULT_DIMS",
+    "scenario_path",
+]
+
+AGENT_KINDS = ("car", "pedestrian", "cyclist")
+
+#: Default box ``(l, w, h)`` [m] per kind (KITTI mean sizes for the road users).
+DEFAULT_DIMS: dict[str, tuple[float, float, float]] = {
+    "car": (3.9, 1.6, 1.56),
+    "pedestrian": (0.8, 0.6, 1.73),
+    "cyclist": (1.76, 0.6, 1.74),
+    "wall": (10.0, 0.3, 2.5),
+    "pole": (0.3, 0.3, 4.0),
+    "vegetation": (2.5, 2.5, 2.5),
+    "building": (15.0, 10.0, 12.0),
+}
+
+#: Default RGB colour per kind, for rendering.
+DEFAULT_COLORS: dict[str, tuple[float, float, float]] = {
+    "car": (0.7, 0.1, 0.1),
+    "pedestrian": (0.2, 0.3, 0.8),
+    "cyclist": (0.9, 0.6, 0.1),
+    "wall": (0.6, 0.6, 0.55),
+    "pole": (0.3, 0.3, 0.3),
+    "vegetation": (0.2, 0.55, 0.2),
+    "building": (0.55, 0.5, 0.45),
+}
+
+
+@dataclass(frozen=True)
+class Keyframe:
+    """Control at time ``t``: speed and either yaw rate (ctrv) or steering angle (bicycle).
+
+    Attributes
+    ----------
+    t : float
+        Time [s] from the scenario start.
+    v : float
+        Speed over ground [m/s], >= 0.
+    omega_deg : float
+        Yaw rate [deg/s] (``ctrv`` model).
+    steer_deg : float
+        Front-wheel steering angle [deg] (``bicycle`` model), |steer| < 60.
+    """
+
+    t: float
+    v: float
+    omega_deg: float = 0.0
+    steer_deg: float = 0.0
+
+    def __post_init__(self) -> None:
+        nonneg_float("Keyframe.t", self.t)
+        nonneg_float("Keyframe.v", self.v)
+        finite_float("Keyframe.omega_deg", self.omega_deg)
+        if abs(finite_float("Keyframe.steer_deg", self.steer_deg)) >= 60.0:
+            raise ValueError(f"Keyframe.steer_deg must be in (-60, 60), got {self.steer_deg}")
+
+
+def _check_profile(where: str, profile: tuple[Keyframe, ...]) -> None:
+    if not profile:
+        raise ValueError(f"{where}.profile must hold at least one Keyframe")
+    times = [k.t for k in profile]
+    if any(b <= a for a, b in zip(times, times[1:], strict=False)):
+        raise ValueError(f"{where}.profile times must be strictly increasing, got {times}")
+
+
+@dataclass(frozen=True)
+class EgoConfig:
+    """The ego vehicle: start pose in the map and its speed / yaw-rate profile (ctrv)."""
+
+    start: tuple[float, float] = (0.0, 0.0)
+    heading_deg: float = 0.0
+    profile: tuple[Keyframe, ...] = (Keyframe(t=0.0, v=8.0),)
+
+    def __post_init__(self) -> None:
+        finite_float("EgoConfig.heading_deg", self.heading_deg)
+        for i, s in enumerate(self.start):
+            finite_float(f"EgoConfig.start[{i}]", s)
+        _check_profile("EgoConfig", self.profile)
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """A moving road user.
+
+    Attributes
+    ----------
+    name : str
+        Unique name used in reports (``car_1``).
+    kind : str
+        ``car``, ``pedestrian`` or ``cyclist``.
+    start : tuple of float
+        Map position at ``t = 0`` [m].
+    heading_deg : float
+        Map heading at ``t = 0`` [deg].
+    profile : tuple of Keyframe
+        Speed and turn controls.
+    model : str
+        ``ctrv`` (keyframes give ``omega_deg``) or ``bicycle`` (``steer_deg``).
+    wheelbase : float
+        Bicycle wheelbase [m].
+    dims : tuple of float, optional
+        ``(l, w, h)`` [m]; the kind's default when omitted.
+    color : tuple of float, optional
+        RGB in [0, 1].
+    """
+
+    name: str
+    kind: str
+    start: tuple[float, float]
+    heading_deg: float
+    profile: tuple[Keyframe, ...]
+    model: str = "ctrv"
+    wheelbase: float = 2.7
+    dims: tuple[float, float, float] | None = None
+    color: tuple[float, float, float] | None = None
+
+    def __post_init__(self) -> None:
+        if not self.name:
+            raise ValueError("AgentConfig.name must be a non-empty string")
+        if self.kind not in AGENT_KINDS:
+            raise ValueError(f"AgentConfig.kind must be one of {AGENT_KINDS}, got {self.kind!r}")
+        if self.model not in ("ctrv", "bicycle"):
+            raise ValueError(f"AgentConfig.model must be 'ctrv' or 'bicycle', got {self.model!r}")
+        positive_float("AgentConfig.wheelbase", self.wheelbase)
+        finite_float("AgentConfig.heading_deg", self.heading_deg)
+        for i, s in enumerate(self.start):
+            finite_float(f"AgentConfig.start[{i}]", s)
+        if self.dims is not None:
+            for d in self.dims:
+                positive_float(f"AgentConfig({self.name}).dims", d)
+        _check_profile(f"AgentConfig({self.name})", self.profile)
+
+
+@dataclass(frozen=True)
+class ClutterConfig:
+    """One static object: a clutter kind, or a parked (``moving = False``) road user."""
+
+    kind: str
+    position: tuple[float, float]
+    heading_deg: float = 0.0
+    dims: tuple[float, float, float] | None = None
+
+    def __post_init__(self) -> None:
+        if self.kind not in OBJECT_KINDS:
+            raise ValueError(f"ClutterConfig.kind must be one of {OBJECT_KINDS}, got {self.kind!r}")
+        finite_float("ClutterConfig.heading_deg", self.heading_deg)
+        if self.dims is not None:
+            for d in self.dims:
+                positive_float("ClutterConfig.dims", d)
+
+
+@dataclass(frozen=True)
+class ClutterRowConfig:
+    """Objects placed along a segment from ``start`` to ``end`` every ``spacing`` metres.
+
+    Each placement is jittered by ``N(0, jitter^2)`` along and across the row and kept with
+    probability ``fill`` (seeded), which gives irregular rows of parked cars, poles or trees.
+    """
+
+    kind: str
+    start: tuple[float, float]
+    end: tuple[float, float]
+    spacing: float
+    heading_deg: float | None = None
+    dims: tuple[float, float, float] | None = None
+    jitter: float = 0.0
+    fill: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in OBJECT_KINDS:
+            raise ValueError(
+                f"ClutterRowConfig.kind must be one of {OBJECT_KINDS}, got {self.kind!r}"
+            )
+        positive_float("ClutterRowConfig.spacing", self.spacing)
+        nonneg_float("ClutterRowConfig.jitter", self.jitter)
+        if not 0.0 < self.fill <= 1.0:
+            raise ValueError(f"ClutterRowConfig.fill must be in (0, 1], got {self.fill}")
+
+
+@dataclass(frozen=True)
+class GroundConfig:
+    """Map ground: piecewise grade along map x plus a cross slope along map y."""
+
+    breaks: tuple[float, ...] = ()
+    grades: tuple[float, ...] = (0.0,)
+    cross_slope: float = 0.0
+
+    def __post_init__(self) -> None:
+        Ground(breaks=self.breaks, grades=self.grades, cross_slope=self.cross_slope)
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    """A complete scenario.
+
+    Attributes
+    ----------
+    name : str
+        Scenario name.
+    duration : float
+        Length [s].
+    rate : float
+        Frame rate [Hz].
+    seed : int
+        Seed of the clutter placement (and of nothing else in the truth).
+    substep : float
+        Integration step [s].
+    ego, agents, clutter, rows, ground
+        The content, see the respective configs.
+    """
+
+    name: str = "scenario"
+    duration: float = 20.0
+    rate: float = 10.0
+    seed: int = 0
+    substep: float = 0.005
+    ego: EgoConfig = field(default_factory=EgoConfig)
+    agents: tuple[AgentConfig, ...] = ()
+    clutter: tuple[ClutterConfig, ...] = ()
+    rows: tuple[ClutterRowConfig, ...] = ()
+    ground: GroundConfig = field(default_factory=GroundConfig)
+
+    def __post_init__(self) -> None:
+        positive_float("ScenarioConfig.duration", self.duration)
+        positive_float("ScenarioConfig.rate", self.rate)
+        if positive_float("ScenarioConfig.substep", self.substep) > 1.0 / self.rate:
+            raise ValueError(
+                f"ScenarioConfig.substep must be <= 1/rate = {1 / self.rate}, got {self.substep}"
+            )
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
+            raise ValueError(f"ScenarioConfig.seed must be an int, got {self.seed!r}")
+        names = [a.name for a in self.agents]
+        if len(set(names)) != len(names):
+            raise ValueError(f"ScenarioConfig.agents names must be unique, got {names}")
+
+
+@dataclass(frozen=True)
+class AgentTruth:
+    """Ground truth of one agent at one frame.
+
+    ``x, y, psi`` are relative to the ego (ego frame), ``v, omega`` absolute over ground,
+    exactly the tracker's state ``(x, y, psi, v, omega)``. ``map_*`` are the map-frame pose.
+    """
+
+    name: str
+    id: int
+    cls: str
+    x: float
+    y: float
+    psi: float
+    v: float
+    omega: float
+    dims: tuple[float, float, float]
+    z: float
+    map_x: float
+    map_y: float
+    map_psi: float
+
+    @property
+    def state(self) -> np.ndarray:
+        """``(x, y, psi, v, omega)`` as a (5,) array."""
+        return np.array([self.x, self.y, self.psi, self.v, self.omega])
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One simulated instant.
+
+    Attributes
+    ----------
+    index : int
+        Frame number.
+    t : float
+        Time [s].
+    ego : EgoMotion
+        Ego speeds (body frame).
+    ego_pose : tuple of float
+        Ego ``(x, y, psi)`` in the map [m, m, rad].
+    world : World
+        Everything in the ego frame, for the sensors.
+    truth : tuple of AgentTruth
+        The moving agents.
+    """
+
+    index: int
+    t: float
+    ego: EgoMotion
+    ego_pose: tuple[float, float, float]
+    world: World
+    truth: tuple[AgentTruth, ...]
+
+    def truth_by_name(self) -> dict[str, AgentTruth]:
+        """Map name -> truth."""
+        return {a.name: a for a in self.truth}
+
+
+# ----------------------------------------------------------------------------- motion
+
+
+def _profile_arrays(profile: tuple[Keyframe, ...], model: str) -> tuple[np.ndarray, ...]:
+    t = np.array([k.t for k in profile])
+    v = np.array([k.v for k in profile])
+    u = np.radians([k.steer_deg if model == "bicycle" else k.omega_deg for k in profile])
+    return t, v, np.asarray(u, dtype=float)
+
+
+def integrate_path(
+    start: tuple[float, float],
+    heading: float,
+    profile: tuple[Keyframe, ...],
+    times: np.ndarray,
+    model: str = "ctrv",
+    wheelbase: float = 2.7,
+    substep: float = 0.005,
+) -> np.ndarray:
+    """Integrate a mover's profile and sample it at ``times``.
+
+    Per sub-step of length ``h`` with mid-step speed ``v`` and yaw rate ``w``
+    (``w = v tan(delta) / L`` for the bicycle) the exact CTRV arc is applied::
+
+        x += v/w (sin(psi + w h) - sin psi),  y += v/w (cos psi - cos(psi + w h)),  psi += w h
+
+    (``x += v h cos psi``, ``y += v h sin psi`` when ``|w h| < 1e-9``).
+
+    Returns
+    -------
+    ndarray, shape (len(times), 5)
+        ``(x, y, psi, v, omega)`` in the map frame; ``psi`` unwrapped.
+    """
+    tk, vk, uk = _profile_arrays(profile, model)
+    times = np.asarray(times, dtype=float)
+    t_end = float(times.max()) if len(times) else 0.0
+    n_sub = int(np.ceil(t_end / substep - 1e-9))
+    grid = np.linspace(0.0, n_sub * substep, n_sub + 1)
+
+    def controls(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        v = np.interp(t, tk, vk)
+        u = np.interp(t, tk, uk)
+        w = v * np.tan(u) / wheelbase if model == "bicycle" else u
+        return v, w
+
+    mid = 0.5 * (grid[:-1] + grid[1:])
+    v_mid, w_mid = controls(mid)
+    h = np.diff(grid)
+    dpsi = w_mid * h
+    psi = heading + np.concatenate([[0.0], np.cumsum(dpsi)])
+    p0 = psi[:-1]
+    small = np.abs(dpsi) < 1e-9
+    w_safe = np.where(small, 1.0, w_mid)
+    dx = np.where(small, v_mid * h * np.cos(p0), v_mid / w_safe * (np.sin(p0 + dpsi) - np.sin(p0)))
+    dy = np.where(small, v_mid * h * np.sin(p0), v_mid / w_safe * (np.cos(p0) - np.cos(p0 + dpsi)))
+    x = start[0] + np.concatenate([[0.0], np.cumsum(dx)])
+    y = start[1] + np.concatenate([[0.0], np.cumsum(dy)])
+    # sample at times: all requested times lie on the grid when substep divides 1/rate;
+    # otherwise interpolate linearly between grid points (error O(substep^2)).
+    xs = np.interp(times, grid, x)
+    ys = np.interp(times, grid, y)
+    ps = np.interp(times, grid, psi)
+    v_t, w_t = controls(times)
+    return np.column_stack([xs, ys, ps, v_t, w_t])
+
+
+# ----------------------------------------------------------------------------- scenario
+
+
+def scenario_path(name: str | Path) -> Path:
+    """Resolve a scenario name (``urban``) to ``configs/sim/<name>.yaml``, or pass a path."""
+    p = Path(name)
+    if p.suffix in (".yaml", ".yml"):
+        return p
+    path = CONFIG_DIR / "sim" / f"{name}.yaml"
+    if not path.is_file():
+        avail = sorted(q.stem for q in (CONFIG_DIR / "sim").glob("*.yaml"))
+        raise ValueError(f"unknown scenario {str(name)!r}; available: {avail}")
+    return path
+
+
+class Scenario:
+    """A scenario ready to simulate.
+
+    Parameters
+    ----------
+    config : ScenarioConfig
+        The scenario.
+    seed : int, optional
+        Overrides ``config.seed`` (clutter placement).
+
+    Examples
+    --------
+    >>> scen = Scenario.load("urban", seed=0)   # doctest: +SKIP
+    >>> for frame in scen.frames():               # doctest: +SKIP
+    ...     scan = lidar.scan(frame.world, rng=...)
+    """
+
+    def __init__(self, config: ScenarioConfig, seed: int | None = None) -> None:
+        if not isinstance(config, ScenarioConfig):
+            raise ValueError(f"config must be a ScenarioConfig, got {type(config).__name__}")
+        self.config = config
+        self.seed = config.seed if seed is None else int(seed)
+        n = int(np.floor(config.duration * config.rate + 1e-9)) + 1
+        self.times = np.arange(n) / config.rate
+        self._ground_map = config.ground
+        ego = config.ego
+        self._ego = integrate_path(
+            ego.start, np.radians(ego.heading_deg), ego.profile, self.times,
+            substep=config.substep,
+        )
+        self._agents: list[tuple[AgentConfig, np.ndarray, tuple[float, float, float]]] = []
+        for a in config.agents:
+            path = integrate_path(
+                a.start, np.radians(a.heading_deg), a.profile, self.times, a.model, a.wheelbase,
+                config.substep,
+            )
+            self._agents.append((a, path, a.dims or DEFAULT_DIMS[a.kind]))
+        self._static = self._place_clutter()
+
+    # -- construction helpers
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any], seed: int | None = None) -> Scenario:
+        """Build from a mapping holding a ``scenario:`` section (other sections ignored)."""
+        if not isinstance(data, Mapping) or "scenario" not in data:
+            raise ValueError("a scenario file must have a top-level 'scenario:' section")
+        return cls(from_dict(ScenarioConfig, data["scenario"], "scenario"), seed=seed)
+
+    @classmethod
+    def from_yaml(cls, path: str | Path, seed: int | None = None) -> Scenario:
+        """Load the ``scenario:`` section of a YAML file."""
+        return cls.from_mapping(load_yaml(path), seed=seed)
+
+    @classmethod
+    def load(cls, name: str | Path, seed: int | None = None) -> Scenario:
+        """Load ``configs/sim/<name>.yaml`` (or a path)."""
+        return cls.from_yaml(scenario_path(name), seed=seed)
+
+    def _place_clutter(self) -> list[tuple[str, float, float, float, tuple[float, float, float]]]:
+        rng = np.random.default_rng(self.seed)
+        out = []
+        for c in self.config.clutter:
+            dims = c.dims or DEFAULT_DIMS[c.kind]
+            out.append((c.kind, *c.position, float(np.radians(c.heading_deg)), dims))
+        for row in self.config.rows:
+            a, b = np.asarray(row.start, float), np.asarray(row.end, float)
+            length = float(np.linalg.norm(b - a))
+            along = (b - a) / max(length, 1e-9)
+            across = np.array([-along[1], along[0]])
+            heading = (
+                np.arctan2(along[1], along[0])
+                if row.heading_deg is None
+                else np.radians(row.heading_deg)
+            )
+            n = int(np.floor(length / row.spacing)) + 1
+            for i in range(n):
+                jit = rng.normal(0.0, row.jitter, 2) if row.jitter else np.zeros(2)
+                keep = rng.random() < row.fill
+                if not keep:
+                    continue
+                p = a + along * (i * row.spacing + jit[0]) + across * jit[1]
+                out.append((row.kind, float(p[0]), float(p[1]), float(heading),
+                            row.dims or DEFAULT_DIMS[row.kind]))
+        return out
+
+    # -- frames
+    def __len__(self) -> int:
+        return len(self.times)
+
+    @property
+    def agent_names(self) -> list[str]:
+        """Names of the moving agents, in id order."""
+        return [a.name for a, _, _ in self._agents]
+
+    @property
+    def agent_classes(self) -> dict[str, str]:
+        """Map agent name -> class."""
+        return {a.name: a.kind for a, _, _ in self._agents}
+
+    def ego_ground(self, k: int) -> Ground:
+        """The map ground expressed in the ego frame of frame ``k`` (see module notes)."""
+        ex, ey, epsi = self._ego[k, :3]
+        g = self._ground_map
+        c, s = np.cos(epsi), np.sin(epsi)
+        cos_safe = c if abs(c) > 1e-3 else 1e-3
+        full = Ground(breaks=g.breaks, grades=g.grades, cross_slope=g.cross_slope)
+        z0 = float(full.height(ex, ey))
+        # grade at the ego's map x, used for the cross-slope mixing term
+        idx = int(np.searchsorted(np.asarray(g.breaks, float), ex, side="right"))
+        g_here = g.grades[idx]
+        breaks = tuple(float((b - ex) / cos_safe) for b in g.breaks)
+        grades = tuple(float(gr * c + g.cross_slope * s) for gr in g.grades)
+        if cos_safe < 0:  # driving towards -x: reverse the order along ego x
+            breaks = tuple(reversed(breaks))
+            grades = tuple(reversed(grades))
+        cross = float(g.cross_slope * c - g_here * s)
+        # Ground.height integrates grades from ego x = 0, so z0 is the height under the ego;
+        # we express heights relative to the ground under the ego (origin on the ground).
+        del z0
+        return Ground(z0=0.0, breaks=breaks, grades=grades, cross_slope=cross)
+
+    def frame(self, k: int) -> Frame:
+        """Build frame ``k`` (0-based)."""
+        if not 0 <= k < len(self.times):
+            raise ValueError(f"frame index must be in [0, {len(self.times)}), got {k}")
+        ex, ey, epsi, ev, ew = self._ego[k]
+        c, s = np.cos(epsi), np.sin(epsi)
+        ground = self.ego_ground(k)
+
+        def to_ego(px: float, py: float) -> tuple[float, float]:
+            dx, dy = px - ex, py - ey
+            return c * dx + s * dy, -s * dx + c * dy
+
+        objects: list[SceneObject] = []
+        truth: list[AgentTruth] = []
+        for i, (a, path, dims) in enumerate(self._agents):
+            mx, my, mpsi, v, w = path[k]
+            x, y = to_ego(mx, my)
+            psi = float(wrap_angle(mpsi - epsi))
+            z = float(ground.height(x, y)) + dims[2] / 2.0
+            box = Box3D(x, y, z, *dims, psi)
+            color = a.color or DEFAULT_COLORS[a.kind]
+            objects.append(SceneObject(i + 1, a.kind, box, color, True, a.name))
+            truth.append(
+                AgentTruth(
+                    a.name, i + 1, a.kind, float(x), float(y), psi, float(v), float(w),
+                    tuple(float(d) for d in dims), z, float(mx), float(my),
+                    float(wrap_angle(mpsi)),
+                )
+            )
+        base = len(self._agents) + 1
+        for j, (kind, px, py, ph, dims) in enumerate(self._static):
+            x, y = to_ego(px, py)
+            z = float(ground.height(x, y)) + dims[2] / 2.0
+            box = Box3D(x, y, z, *dims, float(wrap_angle(ph - epsi)))
+            name = f"parked_{kind}_{j}" if kind in AGENT_KINDS else f"{kind}_{j}"
+            objects.append(SceneObject(base + j, kind, box, DEFAULT_COLORS[kind], False, name))
+        world = World(t=float(self.times[k]), objects=tuple(objects), ground=ground)
+        return Frame(
+            index=k,
+            t=float(self.times[k]),
+            ego=EgoMotion(v=float(ev), omega=float(ew)),
+            ego_pose=(float(ex), float(ey), float(wrap_angle(epsi))),
+            world=world,
+            truth=tuple(truth),
+        )
+
+    def frames(self) -> Iterator[Frame]:
+        """Iterate over all frames in time order."""
+        for k in range(len(self.times)):
+            yield self.frame(k)
+
+    def ego_path(self) -> np.ndarray:
+        """``(n_frames, 5)`` ego ``(x, y, psi, v, omega)`` in the map frame."""
+        return self._ego.copy()
+
+    def agent_path(self, name: str) -> np.ndarray:
+        """``(n_frames, 5)`` map-frame ``(x, y, psi, v, omega)`` of agent ``name``."""
+        for a, path, _ in self._agents:
+            if a.name == name:
+                return path.copy()
+        raise ValueError(f"unknown agent {name!r}; agents are {self.agent_names}")
+
+    def static_objects(self) -> list[tuple[str, float, float, float, tuple[float, float, float]]]:
+        """Static objects in the map frame as ``(kind, x, y, psi, dims)``."""
+        return list(self._static)
