@@ -89,6 +89,7 @@ def evaluate_kitti(
     label_dir: str | Path,
     seqs: Sequence[tuple[str, int]],
     classes: Sequence[str] = KITTI_CLASSES,
+    per_sequence: dict[str, dict[str, dict[str, float]]] | None = None,
 ) -> dict[str, dict[str, float]]:
     """Evaluate KITTI tracking results with TrackEval's ``Kitti2DBox``.
 
@@ -102,6 +103,8 @@ def evaluate_kitti(
         Sequence names and frame counts (e.g. from :func:`~fusionmot.datasets.kitti.read_seqmap`).
     classes : sequence of str
         Subset of ``("car", "pedestrian")``.
+    per_sequence : dict, optional
+        When given, filled with ``{sequence: {class: {metric: value}}}``.
 
     Returns
     -------
@@ -169,26 +172,30 @@ def evaluate_kitti(
     res = output["Kitti2DBox"]["tracker"]
     if not isinstance(res, dict) or "COMBINED_SEQ" not in res:  # pragma: no cover
         raise ValueError(f"TrackEval failed: {res!r}")
-    combined = res["COMBINED_SEQ"]
-    table: dict[str, dict[str, float]] = {}
-    for cls in classes:
-        h, c, i = combined[cls]["HOTA"], combined[cls]["CLEAR"], combined[cls]["Identity"]
-        n = combined[cls]["Count"]
-        table[cls] = {
-            "HOTA": 100.0 * float(np.mean(h["HOTA"])),
-            "DetA": 100.0 * float(np.mean(h["DetA"])),
-            "AssA": 100.0 * float(np.mean(h["AssA"])),
-            "LocA": 100.0 * float(np.mean(h["LocA"])),
-            "MOTA": 100.0 * float(c["MOTA"]),
-            "MOTP": 100.0 * float(c["MOTP"]),
-            "IDF1": 100.0 * float(i["IDF1"]),
-            "IDSW": int(c["IDSW"]),
-            "FP": int(c["CLR_FP"]),
-            "FN": int(c["CLR_FN"]),
-            "GT_IDs": int(n["GT_IDs"]),
-            "IDs": int(n["IDs"]),
-        }
+    table = {cls: _summarise(res["COMBINED_SEQ"][cls]) for cls in classes}
+    if per_sequence is not None:
+        for seq, _ in seqs:
+            per_sequence[seq] = {cls: _summarise(res[seq][cls]) for cls in classes}
     return table
+
+
+def _summarise(r: dict[str, Any]) -> dict[str, float]:
+    """TrackEval's per-class result dict -> the :data:`METRIC_KEYS` row (percentages)."""
+    h, c, i, n = r["HOTA"], r["CLEAR"], r["Identity"], r["Count"]
+    return {
+        "HOTA": 100.0 * float(np.mean(h["HOTA"])),
+        "DetA": 100.0 * float(np.mean(h["DetA"])),
+        "AssA": 100.0 * float(np.mean(h["AssA"])),
+        "LocA": 100.0 * float(np.mean(h["LocA"])),
+        "MOTA": 100.0 * float(c["MOTA"]),
+        "MOTP": 100.0 * float(c["MOTP"]),
+        "IDF1": 100.0 * float(i["IDF1"]),
+        "IDSW": int(c["IDSW"]),
+        "FP": int(c["CLR_FP"]),
+        "FN": int(c["CLR_FN"]),
+        "GT_IDs": int(n["GT_IDs"]),
+        "IDs": int(n["IDs"]),
+    }
 
 
 def _fmt(key: str, value: Any) -> str:

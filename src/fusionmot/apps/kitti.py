@@ -1,0 +1,570 @@
+"""``fusionmot kitti``: track KITTI published detections and evaluate them with TrackEval.
+
+Pipeline per sequence (tracking-by-detection, as AB3DMOT / PC3T / EagerMOT do on KITTI)::
+
+    calib/SSSS.txt ─► KittiCalib (camera-rect <-> velodyne <-> ego = IMU frame)
+    oxts/SSSS.txt  ─► EgoMotion(v=vf, vy=vl, omega=wu) per frame            (no global pose)
+    detections     ─► score filter ─► Box3D in ego ─► CameraMeasurement(x, y, psi, cls, score,
+                                                      dims, z, box2d)
+                   ─► Tracker.step(t, ego, lidar=[], camera=[...])        (timed: tracker FPS)
+                   ─► confirmed tracks ─► KITTI box + 2D box ─► DIR/data/SSSS.txt
+    label_02       ─► TrackEval Kitti2DBox (HOTA, DetA, AssA, LocA, MOTA, IDSW) ─► metrics.json
+
+Why the 3D detections go in as *camera* measurements: a PointRCNN / PV-RCNN detection is exactly
+what the paper's camera branch produces, ``(x, y, psi, class)`` plus dims, z and score. Feeding
+the same box also as a LiDAR centroid would count one observation twice; the tracker's
+``camera`` mode uses it once, with the full ``(x, y, psi)`` update and camera-born tracks.
+
+PointRCNN scores are logits (about -1 ... 16) and are mapped to [0, 1] with a sigmoid; PV-RCNN
+scores already are probabilities. The per-class ``min_score`` filters of ``configs/kitti.yaml``
+are in the detector's *raw* units.
+
+The official KITTI evaluation is in the image plane, so each output row needs a 2D box. With
+``box2d: detection`` a track updated this frame reports the 2D box of its associated detection
+and a coasting track reports its 3D box projected through ``P2`` and clipped to the image; with
+``box2d: projection`` every row is the projection. (Which scores better is measured in the
+project note.)
+
+Optional RRC 2D fusion (``--use-2d``; beyond the paper, in the spirit of EagerMOT): after the
+tracker step, confirmed tracks that were *not* updated by a 3D detection this frame are matched
+to the RRC 2D detections of their class by image-plane IoU between the track's projected box and
+the 2D box (Hungarian, IoU >= ``rrc2d.min_iou``). A matched track is reported this frame with the
+RRC box (the camera still sees the object the LiDAR detector missed). The 2D box carries no
+depth, so it does not correct the filter state.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..config import CONFIG_DIR, from_dict, load_yaml, to_dict
+from ..datasets.kitti import (
+    DETECTORS,
+    KITTI_DT,
+    Detection2D,
+    KittiCalib,
+    KittiDetection,
+    KittiResult,
+    ego_box_to_kitti,
+    group_by_frame,
+    read_calib,
+    read_detections,
+    read_oxts,
+    read_rrc2d,
+    read_seqmap,
+    sigmoid,
+    write_tracking_results,
+)
+from ..geometry import Box3D, CameraCalib
+from ..types import CameraMeasurement, EgoMotion, Track
+
+__all__ = [
+    "DetectorSettings",
+    "Rrc2dSettings",
+    "KittiRunConfig",
+    "SequenceInput",
+    "SequenceOutput",
+    "load_config",
+    "load_sequence",
+    "track_sequence",
+    "resolve_split",
+    "add_arguments",
+    "run",
+]
+
+log = logging.getLogger(__name__)
+
+DEFAULT_CONFIG = CONFIG_DIR / "kitti.yaml"
+_SPLITS = ("train", "val", "all")
+_BOX2D_MODES = ("detection", "projection")
+_KITTI_TYPE = {"car": "Car", "pedestrian": "Pedestrian", "cyclist": "Cyclist"}
+
+
+# --------------------------------------------------------------------------------------------
+# Configuration
+# --------------------------------------------------------------------------------------------
+
+
+def _check_class_map(where: str, mapping: dict[str, Any], classes: tuple[str, ...]) -> None:
+    missing = [c for c in classes if c not in mapping]
+    if missing:
+        raise ValueError(f"{where} has no value for class(es) {missing}; it has {sorted(mapping)}")
+    for k, v in mapping.items():
+        if k not in _KITTI_TYPE:
+            raise ValueError(f"{where}: unknown class {k!r}; expected one of {sorted(_KITTI_TYPE)}")
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+            raise ValueError(f"{where}.{k} must be a finite number, got {v!r}")
+
+
+@dataclass(frozen=True)
+class DetectorSettings:
+    """Per-detector input filter.
+
+    Attributes
+    ----------
+    min_score : dict
+        Class -> minimum raw detector score kept (logit for PointRCNN, probability for PV-RCNN).
+    """
+
+    min_score: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Rrc2dSettings:
+    """The optional RRC 2D stream.
+
+    Attributes
+    ----------
+    min_score : dict
+        Class -> minimum RRC score kept (RRC scores are in [0, 1]).
+    min_iou : float
+        Minimum IoU between a track's projected box and an RRC box to associate them.
+    """
+
+    min_score: dict[str, float] = field(
+        default_factory=lambda: {"car": 0.5, "pedestrian": 0.5}
+    )
+    min_iou: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.min_iou <= 1.0:
+            raise ValueError(f"rrc2d.min_iou must be in (0, 1], got {self.min_iou!r}")
+
+
+@dataclass(frozen=True)
+class KittiRunConfig:
+    """The ``kitti:`` section of ``configs/kitti.yaml`` (the ``tracker:`` section is the
+    :class:`fusionmot.TrackerConfig`).
+
+    Attributes
+    ----------
+    classes : tuple of str
+        Detection classes fed to the tracker (and written out).
+    detectors : dict
+        Detector name -> :class:`DetectorSettings`.
+    box2d : str
+        ``"detection"`` or ``"projection"`` (see the module docstring).
+    output_max_age : int
+        Also write confirmed tracks that were not updated for up to this many frames (their
+        predicted box, projected); 0 writes only tracks updated this frame.
+    default_dims : dict
+        Class -> ``(l, w, h)`` [m] used when a track carries no dims.
+    rrc2d : Rrc2dSettings
+        Settings of the ``--use-2d`` stream.
+    """
+
+    classes: tuple[str, ...] = ("car", "pedestrian")
+    detectors: dict[str, DetectorSettings] = field(default_factory=dict)
+    box2d: str = "detection"
+    output_max_age: int = 0
+    default_dims: dict[str, tuple[float, float, float]] = field(
+        default_factory=lambda: {"car": (3.9, 1.6, 1.5), "pedestrian": (0.8, 0.6, 1.75),
+                                 "cyclist": (1.8, 0.6, 1.7)}
+    )
+    rrc2d: Rrc2dSettings = field(default_factory=Rrc2dSettings)
+
+    def __post_init__(self) -> None:
+        if not self.classes:
+            raise ValueError("kitti.classes must not be empty")
+        for c in self.classes:
+            if c not in _KITTI_TYPE:
+                raise ValueError(
+                    f"kitti.classes: unknown class {c!r}; expected {sorted(_KITTI_TYPE)}"
+                )
+        for name, settings in self.detectors.items():
+            if name not in DETECTORS:
+                raise ValueError(f"kitti.detectors: unknown detector {name!r}; "
+                                 f"expected {sorted(DETECTORS)}")
+            _check_class_map(f"kitti.detectors.{name}.min_score", settings.min_score, self.classes)
+        if self.box2d not in _BOX2D_MODES:
+            raise ValueError(f"kitti.box2d must be one of {_BOX2D_MODES}, got {self.box2d!r}")
+        if isinstance(self.output_max_age, bool) or not isinstance(self.output_max_age, int) \
+                or self.output_max_age < 0:
+            raise ValueError(
+                f"kitti.output_max_age must be an int >= 0, got {self.output_max_age!r}"
+            )
+        for c in self.classes:
+            dims = self.default_dims.get(c)
+            if dims is None or len(dims) != 3 or min(dims) <= 0:
+                raise ValueError(
+                    f"kitti.default_dims.{c} must be three positive (l, w, h), got {dims!r}"
+                )
+
+
+def load_config(path: str | Path | None = None) -> tuple[Any, KittiRunConfig]:
+    """Load ``(TrackerConfig, KittiRunConfig)`` from a YAML file with ``tracker:`` and ``kitti:``.
+
+    Raises
+    ------
+    ValueError
+        On unknown top-level sections or keys, or invalid values.
+    """
+    from ..tracking import TrackerConfig
+
+    path = Path(path) if path is not None else DEFAULT_CONFIG
+    data = load_yaml(path) or {}
+    if not isinstance(data, dict):
+        raise ValueError(
+            f"config file {str(path)!r} must hold a mapping, got {type(data).__name__}"
+        )
+    unknown = sorted(set(data) - {"tracker", "kitti"})
+    if unknown:
+        raise ValueError(f"config file {str(path)!r}: unknown section(s) {unknown}; "
+                         "expected 'tracker' and 'kitti'")
+    tracker_cfg = TrackerConfig.from_mapping(data.get("tracker") or {})
+    run_cfg = from_dict(KittiRunConfig, data.get("kitti") or {}, "kitti")
+    return tracker_cfg, run_cfg
+
+
+# --------------------------------------------------------------------------------------------
+# Inputs and outputs of one sequence
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class SequenceInput:
+    """Everything the tracker needs for one sequence, read and converted up front (so that the
+    timed loop contains only the tracker)."""
+
+    name: str
+    n_frames: int
+    calib: KittiCalib
+    camera: CameraCalib
+    ego: list[EgoMotion]
+    measurements: list[list[CameraMeasurement]]
+    detections2d: list[list[Detection2D]] | None = None
+
+
+@dataclass
+class SequenceOutput:
+    """Rows written for one sequence and the time spent inside ``Tracker.step`` [s]."""
+
+    name: str
+    rows: list[KittiResult]
+    step_seconds: float
+    n_frames: int
+
+
+def _detection_to_measurement(
+    det: KittiDetection, calib: KittiCalib, logit: bool
+) -> CameraMeasurement:
+    box = det.to_ego(calib)
+    score = sigmoid(det.score) if logit else min(max(det.score, 0.0), 1.0)
+    return CameraMeasurement(
+        x=box.x, y=box.y, psi=box.psi, cls=det.cls, score=score,
+        dims=(box.l, box.w, box.h), z=box.z, box2d=det.bbox,
+    )
+
+
+def load_sequence(
+    data: str | Path,
+    seq: str,
+    n_frames: int,
+    detector: str,
+    run_cfg: KittiRunConfig,
+    use_2d: bool = False,
+) -> SequenceInput:
+    """Read calib, oxts and detections of one sequence and convert them to tracker inputs.
+
+    Parameters
+    ----------
+    data : path
+        The ``kitti`` folder (with ``tracking/training`` and ``detections``).
+    seq : str
+        Sequence name, e.g. ``"0000"``.
+    n_frames : int
+        Frame count (from the seqmap); the oxts file must have exactly this many lines.
+    detector : str
+        ``"pointrcnn"`` or ``"pvrcnn"``.
+    run_cfg : KittiRunConfig
+    use_2d : bool
+        Also read the RRC 2D detections.
+
+    Raises
+    ------
+    ValueError
+        On missing/malformed files, an oxts length that differs from ``n_frames`` or a detection
+        outside the sequence.
+    """
+    if detector not in DETECTORS:
+        raise ValueError(f"detector must be one of {sorted(DETECTORS)}, got {detector!r}")
+    if detector not in run_cfg.detectors:
+        raise ValueError(f"config has no kitti.detectors.{detector} section")
+    data = Path(data)
+    root = data / "tracking" / "training"
+    calib = read_calib(root / "calib" / f"{seq}.txt")
+    ego = read_oxts(root / "oxts" / f"{seq}.txt")
+    if len(ego) != n_frames:
+        raise ValueError(
+            f"{root / 'oxts' / f'{seq}.txt'}: {len(ego)} frames, but the seqmap says {n_frames}"
+        )
+    min_score = run_cfg.detectors[detector].min_score
+    logit = DETECTORS[detector]
+    dets: list[KittiDetection] = []
+    for cls in run_cfg.classes:
+        path = data / "detections" / detector / cls.capitalize() / f"{seq}.txt"
+        dets += [d for d in read_detections(path) if d.score >= min_score[cls]]
+    per_frame = group_by_frame(dets, n_frames)
+    measurements = [[_detection_to_measurement(d, calib, logit) for d in frame]
+                    for frame in per_frame]
+    det2d = None
+    if use_2d:
+        boxes: list[Detection2D] = []
+        for cls in run_cfg.classes:
+            path = data / "detections" / "rrc2d" / cls.capitalize() / f"{seq}.txt"
+            if cls not in run_cfg.rrc2d.min_score:
+                continue
+            if not path.is_file():
+                raise ValueError(f"RRC 2D detection file {str(path)!r} does not exist")
+            thr = run_cfg.rrc2d.min_score[cls]
+            boxes += [d for d in read_rrc2d(path, cls) if d.score >= thr]
+        det2d = group_by_frame(boxes, n_frames)
+    return SequenceInput(seq, n_frames, calib, calib.camera_calib(), ego, measurements, det2d)
+
+
+# --------------------------------------------------------------------------------------------
+# Tracks -> KITTI rows
+# --------------------------------------------------------------------------------------------
+
+
+def _misses(track: Track) -> int:
+    """Frames since the track was last updated (trailing misses of its history)."""
+    n = 0
+    for hit in reversed(track.history):
+        if hit:
+            break
+        n += 1
+    return n
+
+
+def track_box(track: Track, run_cfg: KittiRunConfig) -> Box3D:
+    """The track's ego-frame box: state (x, y, psi), smoothed dims and centre height."""
+    l, w, h = track.dims if track.dims is not None else run_cfg.default_dims[track.cls]
+    z = track.z if track.z is not None else h / 2.0
+    x, y, psi = (float(v) for v in track.state[:3])
+    return Box3D(x=x, y=y, z=float(z), l=float(l), w=float(w), h=float(h), psi=psi)
+
+
+def _iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """IoU of (N, 4) and (M, 4) ``x1 y1 x2 y2`` boxes, shape (N, M)."""
+    x1 = np.maximum(a[:, None, 0], b[None, :, 0])
+    y1 = np.maximum(a[:, None, 1], b[None, :, 1])
+    x2 = np.minimum(a[:, None, 2], b[None, :, 2])
+    y2 = np.minimum(a[:, None, 3], b[None, :, 3])
+    inter = np.clip(x2 - x1, 0, None) * np.clip(y2 - y1, 0, None)
+    area_a = (a[:, 2] - a[:, 0]) * (a[:, 3] - a[:, 1])
+    area_b = (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])
+    union = area_a[:, None] + area_b[None, :] - inter
+    return np.where(union > 0, inter / np.where(union > 0, union, 1.0), 0.0)
+
+
+def match_2d(
+    track_boxes: np.ndarray, det_boxes: np.ndarray, min_iou: float
+) -> list[tuple[int, int]]:
+    """Hungarian matching of image boxes maximising IoU, keeping pairs with IoU >= ``min_iou``."""
+    from scipy.optimize import linear_sum_assignment
+
+    if len(track_boxes) == 0 or len(det_boxes) == 0:
+        return []
+    iou = _iou_matrix(np.asarray(track_boxes, float), np.asarray(det_boxes, float))
+    rows, cols = linear_sum_assignment(-iou)
+    return [(int(r), int(c)) for r, c in zip(rows, cols, strict=True) if iou[r, c] >= min_iou]
+
+
+def tracks_to_rows(
+    frame: int,
+    tracks: list[Track],
+    seq: SequenceInput,
+    run_cfg: KittiRunConfig,
+) -> list[KittiResult]:
+    """Turn the tracker's confirmed tracks of one frame into KITTI result rows.
+
+    Rows are written for tracks updated this frame, for coasting tracks up to
+    ``output_max_age`` frames, and (with RRC 2D detections loaded) for coasting tracks that an
+    RRC box confirms in the image. Tracks whose box does not project into the image are not
+    written (KITTI evaluates in the image only).
+    """
+    rows: list[KittiResult] = []
+    coasting: list[tuple[Track, Box3D, np.ndarray]] = []
+    for track in tracks:
+        if not track.is_confirmed or track.cls not in run_cfg.classes:
+            continue
+        box = track_box(track, run_cfg)
+        updated = track.last_update != "none"
+        if updated and run_cfg.box2d == "detection" and track.box2d is not None:
+            box2d = np.asarray(track.box2d, dtype=float)
+        else:
+            box2d = seq.camera.box_to_image(box)
+            if box2d is None:
+                continue
+        if not updated and _misses(track) > run_cfg.output_max_age:
+            coasting.append((track, box, box2d))
+            continue
+        rows.append(_row(frame, track, box, box2d, seq.calib))
+    if seq.detections2d is not None and coasting:
+        for cls in run_cfg.classes:
+            cand = [c for c in coasting if c[0].cls == cls]
+            dets = [d for d in seq.detections2d[frame] if d.cls == cls]
+            pairs = match_2d(np.array([c[2] for c in cand]).reshape(-1, 4),
+                             np.array([d.bbox for d in dets]).reshape(-1, 4),
+                             run_cfg.rrc2d.min_iou)
+            for i, j in pairs:
+                track, box, _ = cand[i]
+                rows.append(_row(frame, track, box, np.asarray(dets[j].bbox), seq.calib))
+    return rows
+
+
+def _row(frame: int, track: Track, box: Box3D, box2d: np.ndarray, calib: KittiCalib) -> KittiResult:
+    h, w, l, x, y, z, ry = ego_box_to_kitti(box, calib)
+    x1, y1, x2, y2 = (float(v) for v in box2d)
+    offset = ID_STRIDE * list(_KITTI_TYPE).index(track.cls)
+    return KittiResult(frame=frame, track_id=offset + int(track.id), type=_KITTI_TYPE[track.cls],
+                       bbox=(x1, y1, x2, y2), h=h, w=w, l=l, x=x, y=y, z=z, rotation_y=ry,
+                       score=float(track.score))
+
+
+def track_sequence(
+    seq: SequenceInput, tracker_cfg: Any, run_cfg: KittiRunConfig, progress: Any = None
+) -> SequenceOutput:
+    """Run a fresh :class:`fusionmot.Tracker` over one sequence.
+
+    Only ``Tracker.step`` is timed (``time.perf_counter``), so ``n_frames / step_seconds`` is the
+    tracker's own throughput, excluding file I/O, conversion and output.
+    """
+    trackers = per_class_trackers(tracker_cfg, run_cfg.classes)
+    # Split each frame's detections by class once, outside the timed loop.
+    split = [{c: [m for m in frame if m.cls == c] for c in run_cfg.classes}
+             for frame in seq.measurements]
+    rows: list[KittiResult] = []
+    step_seconds = 0.0
+    for frame in range(seq.n_frames):
+        t = frame * KITTI_DT
+        tracks: list[Track] = []
+        t0 = time.perf_counter()
+        for cls, tracker in trackers.items():
+            tracks += tracker.step(t, ego=seq.ego[frame], lidar=[], camera=split[frame][cls])
+        step_seconds += time.perf_counter() - t0
+        rows += tracks_to_rows(frame, tracks, seq, run_cfg)
+        if progress is not None:
+            progress.update(1)
+    return SequenceOutput(seq.name, rows, step_seconds, seq.n_frames)
+
+
+#: Track ids of class k are offset by k * ID_STRIDE so they stay unique across trackers.
+ID_STRIDE = 1_000_000
+
+
+def per_class_trackers(tracker_cfg: Any, classes: tuple[str, ...]) -> dict[str, Any]:
+    """One :class:`fusionmot.Tracker` per class, each configured with that class alone.
+
+    The tracker's camera-track association is class-agnostic (a pedestrian detection may update
+    a car track when it falls inside the gate); on KITTI, as in AB3DMOT, classes are tracked
+    independently instead, so a detection can only ever update a track of its own class.
+    """
+    from ..tracking import Tracker
+
+    out = {}
+    for cls in classes:
+        cfg = tracker_cfg.replace(classes=(cls,), default_class=cls,
+                                  per_class={cls: tracker_cfg.params(cls)})
+        out[cls] = Tracker(cfg)
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# CLI
+# --------------------------------------------------------------------------------------------
+
+
+def resolve_split(data: str | Path, split: str) -> tuple[list[tuple[str, int]], str]:
+    """Return the ``(sequence, n_frames)`` list of a split name or seqmap path, and its name."""
+    data = Path(data)
+    if split in _SPLITS:
+        return read_seqmap(data / "seqmaps" / f"{split}.seqmap"), split
+    path = Path(split)
+    if not path.is_file():
+        raise ValueError(f"--split must be one of {_SPLITS} or a seqmap file, got {split!r}")
+    return read_seqmap(path), path.stem
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Define the ``fusionmot kitti`` options."""
+    parser.add_argument("--data", default="../shared/data/kitti",
+                        help="KITTI folder with tracking/training, detections and seqmaps")
+    parser.add_argument("--detector", choices=sorted(DETECTORS), default="pointrcnn")
+    parser.add_argument("--split", default="train",
+                        help="train, val, all or the path of a seqmap file")
+    parser.add_argument("--out", default="runs/kitti",
+                        help="output folder: OUT/data/SSSS.txt and OUT/metrics.json")
+    parser.add_argument("--config", default=str(DEFAULT_CONFIG),
+                        help="YAML with 'tracker:' and 'kitti:' sections")
+    parser.add_argument("--use-2d", action="store_true",
+                        help="also associate the RRC 2D detections in the image plane")
+    parser.add_argument("--box2d", choices=_BOX2D_MODES, default=None,
+                        help="override kitti.box2d: the detection's 2D box or the projection")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the tracker on every sequence of the split, write results, evaluate and report."""
+    import dataclasses
+
+    from tqdm import tqdm
+
+    from ..eval.kitti import KITTI_CLASSES, evaluate_kitti, format_table, write_metrics
+
+    tracker_cfg, run_cfg = load_config(args.config)
+    if args.box2d is not None:
+        run_cfg = dataclasses.replace(run_cfg, box2d=args.box2d)
+    seqs, split_name = resolve_split(args.data, args.split)
+    out = Path(args.out)
+    (out / "data").mkdir(parents=True, exist_ok=True)
+    label_dir = Path(args.data) / "tracking" / "training" / "label_02"
+
+    total_frames = sum(n for _, n in seqs)
+    step_seconds = 0.0
+    n_rows = 0
+    with tqdm(total=total_frames, desc=f"kitti {args.detector} {split_name}", unit="frame",
+              disable=args.no_progress) as bar:
+        for name, n in seqs:
+            bar.set_postfix_str(name)
+            seq_in = load_sequence(args.data, name, n, args.detector, run_cfg, args.use_2d)
+            result = track_sequence(seq_in, tracker_cfg, run_cfg, progress=bar)
+            n_rows += write_tracking_results(out / "data" / f"{name}.txt", result.rows)
+            step_seconds += result.step_seconds
+    fps = total_frames / step_seconds if step_seconds > 0 else float("inf")
+
+    labelled = [(s, n) for s, n in seqs if (label_dir / f"{s}.txt").is_file()]
+    unlabelled = [s for s, _ in seqs if (label_dir / f"{s}.txt").is_file() is False]
+    classes = [c for c in KITTI_CLASSES if c in run_cfg.classes]
+    info: dict[str, Any] = {
+        "detector": args.detector, "split": split_name, "use_2d": bool(args.use_2d),
+        "box2d": run_cfg.box2d, "sequences": [s for s, _ in seqs], "frames": total_frames,
+        "rows": n_rows, "tracker_seconds": step_seconds, "tracker_fps": fps,
+        "config": {"tracker": to_dict(tracker_cfg), "kitti": to_dict(run_cfg)},
+    }
+    print(f"wrote {n_rows} rows for {len(seqs)} sequences to {out / 'data'}")
+    print(f"tracker only (no I/O): {total_frames} frames in {step_seconds:.3f} s = {fps:.1f} FPS")
+    if not labelled or not classes:
+        print(f"evaluation skipped: no ground-truth labels for split {split_name!r} "
+              f"(labels of {', '.join(unlabelled)} are not available)")
+        info["evaluated_sequences"] = []
+        write_metrics(out / "metrics.json", {}, **info, evaluation="skipped: no labels")
+        return 0
+    if unlabelled:
+        print(f"evaluating the {len(labelled)} labelled sequences only; no labels for "
+              f"{', '.join(unlabelled)}")
+    table = evaluate_kitti(out, label_dir, labelled, classes)
+    info["evaluated_sequences"] = [s for s, _ in labelled]
+    write_metrics(out / "metrics.json", table, **info)
+    md = format_table(table)
+    (out / "metrics.md").write_text(md + "\n")
+    print(md)
+    return 0

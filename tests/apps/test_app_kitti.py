@@ -1,0 +1,143 @@
+"""``fusionmot kitti`` end to end on two real sequences, plus its config and output helpers."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fusionmot.apps import kitti as app
+from fusionmot.cli import main
+from fusionmot.config import from_dict
+from fusionmot.datasets.kitti import read_calib, read_seqmap, read_tracking_labels
+from fusionmot.types import Track, TrackStatus
+
+
+@pytest.fixture(scope="module")
+def kitti(shared_data: Path) -> Path:
+    return shared_data / "kitti"
+
+
+@pytest.mark.shared_data
+def test_cli_two_sequences_end_to_end(kitti: Path, tmp_path: Path, capsys) -> None:
+    seqmap = tmp_path / "two.seqmap"
+    seqmap.write_text("0000 empty 000000 000154\n0017 empty 000000 000145\n")
+    out = tmp_path / "run"
+    rc = main(["kitti", "--data", str(kitti), "--detector", "pointrcnn", "--split", str(seqmap),
+               "--out", str(out), "--no-progress"])
+    assert rc == 0
+    printed = capsys.readouterr().out
+    assert "FPS" in printed and "| Car |" in printed and "| Pedestrian |" in printed
+    for seq, n in (("0000", 154), ("0017", 145)):
+        rows = read_tracking_labels(out / "data" / f"{seq}.txt")  # 18-column result format
+        assert rows and all(0 <= r.frame < n and r.score is not None for r in rows)
+        assert {r.type for r in rows} <= {"Car", "Pedestrian"}
+        # At most one row per (frame, id).
+        assert len({(r.frame, r.track_id) for r in rows}) == len(rows)
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["evaluated_sequences"] == ["0000", "0017"]
+    assert metrics["frames"] == 299 and metrics["tracker_fps"] > 0
+    car, ped = metrics["metrics"]["car"], metrics["metrics"]["pedestrian"]
+    # Sequence 0000 has 9 evaluated cars, tracked well by PointRCNN; 0017 has 9 pedestrians.
+    assert 60.0 < car["HOTA"] <= 100.0
+    assert 30.0 < ped["HOTA"] <= 100.0
+    assert (out / "metrics.md").read_text().startswith("| class | HOTA |")
+
+
+@pytest.mark.shared_data
+def test_cli_unlabelled_split_skips_evaluation(kitti: Path, tmp_path: Path, capsys) -> None:
+    seqmap = tmp_path / "val1.seqmap"
+    seqmap.write_text("0001 empty 000000 000447\n")
+    out = tmp_path / "val"
+    assert main(["kitti", "--data", str(kitti), "--detector", "pvrcnn", "--split", str(seqmap),
+                 "--out", str(out), "--no-progress"]) == 0
+    assert "evaluation skipped" in capsys.readouterr().out
+    assert (out / "data" / "0001.txt").stat().st_size > 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["metrics"] == {} and metrics["evaluation"].startswith("skipped")
+
+
+def test_split_names(kitti: Path, tmp_path: Path) -> None:
+    seqs, name = app.resolve_split(kitti, "val")
+    assert name == "val" and len(seqs) == 11 and seqs[0] == ("0001", 447)
+    assert len(app.resolve_split(kitti, "all")[0]) == 21
+    with pytest.raises(ValueError, match="--split must be one of"):
+        app.resolve_split(kitti, "nope")
+
+
+def test_config_loads_and_validates(tmp_path: Path) -> None:
+    tracker_cfg, run_cfg = app.load_config()
+    assert tracker_cfg.mode == "camera"
+    assert set(run_cfg.detectors) == {"pointrcnn", "pvrcnn"}
+    with pytest.raises(ValueError, match="unknown key"):
+        from_dict(app.KittiRunConfig, {"bogus": 1})
+    with pytest.raises(ValueError, match="box2d must be one of"):
+        from_dict(app.KittiRunConfig, {"box2d": "nope"})
+    with pytest.raises(ValueError, match="no value for class"):
+        from_dict(app.KittiRunConfig, {"detectors": {"pointrcnn": {"min_score": {"car": 1}}}})
+    with pytest.raises(ValueError, match="unknown detector"):
+        from_dict(app.KittiRunConfig, {"detectors": {"yolo": {"min_score": {}}}})
+    with pytest.raises(ValueError, match="min_iou"):
+        from_dict(app.KittiRunConfig, {"rrc2d": {"min_iou": 0.0}})
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("tracker: {}\nlidar: {}\n")
+    with pytest.raises(ValueError, match=r"unknown section\(s\) \['lidar'\]"):
+        app.load_config(bad)
+
+
+def test_match_2d_hungarian() -> None:
+    tracks = np.array([[0, 0, 10, 10], [20, 0, 30, 10], [100, 100, 110, 110]], float)
+    dets = np.array([[21, 0, 31, 10], [1, 0, 11, 10], [50, 50, 60, 60]], float)
+    # IoU 9/11 = 0.818 for both true pairs; the third track and detection do not overlap.
+    assert sorted(app.match_2d(tracks, dets, 0.5)) == [(0, 1), (1, 0)]
+    assert app.match_2d(tracks, dets, 0.9) == []
+    assert app.match_2d(tracks[:0], dets, 0.5) == []
+
+
+def _track(track_id: int, x: float, updated: bool, box2d=None) -> Track:
+    history = [True, True] + ([] if updated else [False])
+    return Track(id=track_id, cls="car", state=np.array([x, 0.0, 0.0, 5.0, 0.0]),
+                 covariance=np.eye(5), status=TrackStatus.CONFIRMED, history=history,
+                 dims=(4.0, 1.7, 1.5), z=-0.2, score=0.9, box2d=box2d,
+                 last_update="camera" if updated else "none")
+
+
+@pytest.mark.shared_data
+def test_tracks_to_rows(kitti: Path) -> None:
+    calib = read_calib(kitti / "tracking" / "training" / "calib" / "0000.txt")
+    seq = app.SequenceInput("0000", 3, calib, calib.camera_calib(), [], [], None)
+    cfg = from_dict(app.KittiRunConfig, {})
+    tracks = [_track(1, 15.0, True, box2d=(1.0, 2.0, 3.0, 40.0)), _track(2, 25.0, False),
+              _track(3, -10.0, True)]  # the third is behind the camera
+    rows = app.tracks_to_rows(0, tracks, seq, cfg)
+    assert [r.track_id for r in rows] == [1]  # coasting track 2 is not written at max_age 0
+    assert rows[0].bbox == (1.0, 2.0, 3.0, 40.0) and rows[0].type == "Car"
+    assert rows[0].z == pytest.approx(15.0 - 1.09, abs=0.1)  # 15 m ahead of the IMU, in cam z
+    aged = from_dict(app.KittiRunConfig, {"output_max_age": 1, "box2d": "projection"})
+    rows = app.tracks_to_rows(0, tracks, seq, aged)
+    assert [r.track_id for r in rows] == [1, 2]
+    projected = calib.camera_calib().box_to_image(app.track_box(tracks[0], aged))
+    np.testing.assert_allclose(rows[0].bbox, projected)
+    # RRC fusion: a coasting track confirmed by an overlapping 2D box is written with that box.
+    box = calib.camera_calib().box_to_image(app.track_box(tracks[1], cfg))
+    det = app.Detection2D(frame=0, cls="car", bbox=tuple(box + [2, 1, 2, 1]), score=0.9)
+    with_2d = app.SequenceInput("0000", 3, calib, calib.camera_calib(), [], [], [[det]])
+    rows = app.tracks_to_rows(0, tracks, with_2d, cfg)
+    assert [r.track_id for r in rows] == [1, 2] and rows[1].bbox == det.bbox
+
+
+@pytest.mark.shared_data
+def test_load_sequence_filters_and_converts(kitti: Path) -> None:
+    _, cfg = app.load_config()
+    n = dict(read_seqmap(kitti / "seqmaps" / "train.seqmap"))["0000"]
+    seq = app.load_sequence(kitti, "0000", n, "pointrcnn", cfg)
+    assert len(seq.ego) == n == len(seq.measurements)
+    ms = [m for frame in seq.measurements for m in frame]
+    assert ms and all(0.0 <= m.score <= 1.0 and m.dims is not None for m in ms)
+    assert {m.cls for m in ms} == {"car", "pedestrian"}
+    with pytest.raises(ValueError, match="seqmap says 10"):
+        app.load_sequence(kitti, "0000", 10, "pointrcnn", cfg)
+    with pytest.raises(ValueError, match="detector must be one of"):
+        app.load_sequence(kitti, "0000", n, "yolo", cfg)
