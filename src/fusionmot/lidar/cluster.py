@@ -1,0 +1,509 @@
+"""Euclidean clustering of non-ground points, footprints and L-shape box fits.
+
+Default method (``cluster_method="euclidean"``): exact Euclidean cluster extraction (Rusu
+2009, the paper's reference [14]; PCL's ``EuclideanClusterExtraction``): clusters are the
+connected components of the graph that links every two points at most ``tolerance`` apart.
+It is the same partition as DBSCAN with ``min_points = 1`` (tested against scipy's
+``cKDTree.query_pairs`` + ``connected_components``), computed much faster, numba-compiled and
+single-threaded, on a grid (the idea of grid-based DBSCAN, Gunawan 2013):
+
+1. Points are binned into cubic cells of edge ``tolerance / sqrt(3)``, so all points of a cell
+   are within ``tolerance`` of each other: a cell is one node of a union-find.
+2. Two cells can hold linked points only if their index offsets are at most 2 on every axis
+   (and not a ``(2, 2, 2)`` corner). Each such pair of occupied cells is examined once, column
+   by column, and the cells are joined as soon as one point pair within ``tolerance`` is found
+   (skipped when the cells are already in one component; the points of one cell farther than
+   the tolerance from the other cell's box are skipped).
+3. The cells are sorted without a global sort: a counting sort into 8 x 8-column blocks, then
+   a small sort inside each block.
+
+Baseline: open3d ``cluster_dbscan`` with ``eps = tolerance`` (optionally after a voxel
+downsampling), whose ``min_points > 1`` also drops isolated points as noise.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from .ground import _counting_sort
+
+__all__ = [
+    "euclidean_clusters",
+    "dbscan_clusters",
+    "convex_hull",
+    "fit_lshape",
+    "cluster_statistics",
+]
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _find(parent, i):
+    while parent[i] != i:
+        parent[i] = parent[parent[i]]
+        i = parent[i]
+    return i
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True, inline="always")
+def _link(parent, v, w, vstart, px, py, pz, tol2, cell, bx0, by0, bz0):
+    """Union cells v and w if some point of v is within sqrt(tol2) of some point of w.
+
+    ``(bx0, by0, bz0)`` is the low corner of cell w (edge ``cell``): points of v farther
+    than the tolerance from that box are skipped.
+    """
+    ra = _find(parent, v)
+    rb = _find(parent, w)
+    if ra == rb:
+        return
+    for i in range(vstart[v], vstart[v + 1]):
+        ex = max(bx0 - px[i], 0.0, px[i] - bx0 - cell)
+        ey = max(by0 - py[i], 0.0, py[i] - by0 - cell)
+        ez = max(bz0 - pz[i], 0.0, pz[i] - bz0 - cell)
+        if ex * ex + ey * ey + ez * ez > tol2:
+            continue
+        for j in range(vstart[w], vstart[w + 1]):
+            ddx = px[j] - px[i]
+            ddy = py[j] - py[i]
+            ddz = pz[j] - pz[i]
+            if ddx * ddx + ddy * ddy + ddz * ddz <= tol2:
+                if ra < rb:
+                    parent[rb] = ra
+                else:
+                    parent[ra] = rb
+                return
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True)
+def _grid_euclidean(pts, tol):
+    """Exact Euclidean clustering on a grid of cells with diagonal ``tol``; see module docs.
+
+    Returns (labels (M,) int64 in [0, K), K, cell_centroids (V, 3), cell_labels (V,)).
+    """
+    m = pts.shape[0]
+    if m == 0:
+        return np.zeros(0, np.int64), 0, np.zeros((0, 3)), np.zeros(0, np.int64)
+    cell = tol / math.sqrt(3.0) * (1.0 - 1e-9)
+    tol2 = tol * tol
+    xmin = pts[0, 0]
+    ymin = pts[0, 1]
+    zmin = pts[0, 2]
+    xmax = xmin
+    ymax = ymin
+    zmax = zmin
+    for i in range(m):
+        xmin = min(xmin, pts[i, 0])
+        xmax = max(xmax, pts[i, 0])
+        ymin = min(ymin, pts[i, 1])
+        ymax = max(ymax, pts[i, 1])
+        zmin = min(zmin, pts[i, 2])
+        zmax = max(zmax, pts[i, 2])
+    nvx = int((xmax - xmin) / cell) + 1
+    nvy = int((ymax - ymin) / cell) + 1
+    nvz = int((zmax - zmin) / cell) + 1
+    # Blocks of 8 x 8 cell columns: a counting sort by block, then a small sort by
+    # (ix, iy, iz) inside each block, puts the cells of every (ix, iy) column next to each
+    # other with iz increasing, without a global O(M log M) sort.
+    blk = 8
+    ncx = nvx // blk + 1
+    ncy = nvy // blk + 1
+    fkey = np.empty(m, np.int64)
+    bcol = np.empty(m, np.int64)
+    for i in range(m):
+        ix = int((pts[i, 0] - xmin) / cell)
+        iy = int((pts[i, 1] - ymin) / cell)
+        iz = int((pts[i, 2] - zmin) / cell)
+        fkey[i] = (ix * nvy + iy) * nvz + iz
+        bcol[i] = (ix // blk) * ncy + iy // blk
+    order, start = _counting_sort(bcol, ncx * ncy)
+
+    perm = np.empty(m, np.int64)  # point indices sorted by cell
+    vkey = np.empty(m, np.int64)
+    vstart = np.empty(m + 1, np.int64)
+    nv = 0
+    q = 0
+    for c in range(ncx * ncy):
+        a0 = start[c]
+        a1 = start[c + 1]
+        if a1 == a0:
+            continue
+        idx = order[a0:a1]
+        keys = fkey[idx]
+        srt = np.argsort(keys)
+        prev = -1
+        for j in range(a1 - a0):
+            key = keys[srt[j]]
+            if key != prev:
+                prev = key
+                vkey[nv] = key
+                vstart[nv] = q
+                nv += 1
+            perm[q] = idx[srt[j]]
+            q += 1
+    vstart[nv] = m
+    px = np.empty(m)
+    py = np.empty(m)
+    pz = np.empty(m)
+    for j in range(m):
+        p = perm[j]
+        px[j] = pts[p, 0]
+        py[j] = pts[p, 1]
+        pz[j] = pts[p, 2]
+    vfc = np.empty(nv, np.int64)  # cell column ix * nvy + iy
+    viz = np.empty(nv, np.int64)
+    for v in range(nv):
+        vfc[v] = vkey[v] // nvz
+        viz[v] = vkey[v] - vfc[v] * nvz
+
+    # First cell of every occupied column: compact block ids, then a dense 8 x 8 table per
+    # occupied block (small and cache friendly; one dense table over the whole grid would
+    # cost a page fault per touched page).
+    btab = np.full(ncx * ncy, -1, np.int64)
+    nblocks = 0
+    for c in range(ncx * ncy):
+        if start[c + 1] > start[c]:
+            btab[c] = nblocks
+            nblocks += 1
+    mini = np.full((nblocks, blk * blk), -1, np.int64)
+    for v in range(nv):
+        if v == 0 or vfc[v] != vfc[v - 1]:
+            ix = vfc[v] // nvy
+            iy = vfc[v] - ix * nvy
+            mini[btab[(ix // blk) * ncy + iy // blk], (ix % blk) * blk + iy % blk] = v
+
+    # Union-find. Points of one cell are within tol of each other (cell diagonal < tol), so
+    # cells are the nodes; two cells are linked when some pair of their points is within
+    # tol. Candidate cells are at offsets |d| <= 2 per axis (cell edge tol / sqrt(3)),
+    # except the 8 corners (2, 2, 2). Work goes column by column: each column run is merged
+    # with itself and with its 12 "forward" neighbour columns (each pair of columns once),
+    # two sorted runs of iz walked together.
+    parent = np.arange(nv)
+    c0 = 0
+    while c0 < nv:
+        col = vfc[c0]
+        c1 = c0 + 1
+        while c1 < nv and vfc[c1] == col:
+            c1 += 1
+        ix = col // nvy
+        iy = col - ix * nvy
+        for v in range(c0, c1):
+            for w in range(v + 1, c1):
+                if viz[w] - viz[v] > 2:
+                    break
+                _link(
+                    parent,
+                    v,
+                    w,
+                    vstart,
+                    px,
+                    py,
+                    pz,
+                    tol2,
+                    cell,
+                    xmin + ix * cell,
+                    ymin + iy * cell,
+                    zmin + viz[w] * cell,
+                )
+        for dx in range(0, 3):
+            jx = ix + dx
+            if jx >= nvx:
+                break
+            for dy in range(-2, 3):
+                if dx == 0 and dy <= 0:
+                    continue
+                jy = iy + dy
+                if jy < 0 or jy >= nvy:
+                    continue
+                cb = btab[(jx // blk) * ncy + jy // blk]
+                if cb < 0:
+                    continue
+                w0 = mini[cb, (jx % blk) * blk + jy % blk]
+                if w0 < 0:
+                    continue
+                key = jx * nvy + jy
+                corner_xy = dx == 2 and (dy == 2 or dy == -2)
+                bx0 = xmin + jx * cell
+                by0 = ymin + jy * cell
+                lo = w0
+                for v in range(c0, c1):
+                    izv = viz[v]
+                    while lo < nv and vfc[lo] == key and viz[lo] < izv - 2:
+                        lo += 1
+                    w = lo
+                    while w < nv and vfc[w] == key:
+                        dz = viz[w] - izv
+                        if dz > 2:
+                            break
+                        if not (corner_xy and (dz == 2 or dz == -2)):
+                            _link(
+                                parent,
+                                v,
+                                w,
+                                vstart,
+                                px,
+                                py,
+                                pz,
+                                tol2,
+                                cell,
+                                bx0,
+                                by0,
+                                zmin + viz[w] * cell,
+                            )
+                        w += 1
+        c0 = c1
+
+    # Compact component ids (in order of first cell), per-point labels, cell centroids.
+    vlabel = np.empty(nv, np.int64)
+    remap = np.full(nv, -1, np.int64)
+    k = 0
+    for v in range(nv):
+        r = _find(parent, v)
+        if remap[r] < 0:
+            remap[r] = k
+            k += 1
+        vlabel[v] = remap[r]
+    labels = np.empty(m, np.int64)
+    vc = np.zeros((nv, 3))
+    for v in range(nv):
+        for j in range(vstart[v], vstart[v + 1]):
+            labels[perm[j]] = vlabel[v]
+            vc[v, 0] += px[j]
+            vc[v, 1] += py[j]
+            vc[v, 2] += pz[j]
+        cnt = vstart[v + 1] - vstart[v]
+        vc[v, 0] /= cnt
+        vc[v, 1] /= cnt
+        vc[v, 2] /= cnt
+    return labels, k, vc, vlabel
+
+
+def euclidean_clusters(
+    xyz: np.ndarray, tolerance: float
+) -> tuple[np.ndarray, int, np.ndarray, np.ndarray]:
+    """Exact Euclidean clustering (module docstring): connected components of the graph
+    linking every two points closer than ``tolerance``.
+
+    Parameters
+    ----------
+    xyz : ndarray, shape (M, 3)
+        Finite points [m].
+    tolerance : float
+        Linking distance [m] (``<=`` links).
+
+    Returns
+    -------
+    labels : ndarray of int64, shape (M,)
+        Cluster id in ``[0, K)`` of every point (no noise label; filter by size afterwards).
+    n_clusters : int
+        ``K``.
+    cell_centroids : ndarray, shape (V, 3)
+        Centroid of the points of each occupied grid cell (edge ``tolerance / sqrt(3)``).
+    cell_labels : ndarray of int64, shape (V,)
+        Cluster id of each cell.
+    """
+    pts = np.ascontiguousarray(xyz, dtype=np.float64)
+    labels, k, vc, vlabel = _grid_euclidean(pts, float(tolerance))
+    return labels, int(k), vc, vlabel
+
+
+def dbscan_clusters(
+    xyz: np.ndarray, eps: float, min_points: int, voxel_size: float = 0.0
+) -> tuple[np.ndarray, int]:
+    """open3d ``cluster_dbscan`` (baseline), optionally on voxel centroids.
+
+    Returns ``labels`` (M,) with -1 for DBSCAN noise, and the number of clusters. With
+    ``voxel_size > 0`` the points are replaced by their voxel centroids (computed here with
+    numpy so every point keeps its voxel) before DBSCAN and get their voxel's label.
+    """
+    import open3d as o3d
+
+    pts = np.ascontiguousarray(xyz, dtype=np.float64)
+    if pts.shape[0] == 0:
+        return np.zeros(0, np.int64), 0
+    inverse = None
+    if voxel_size > 0:
+        keys = np.floor((pts - pts.min(axis=0)) / voxel_size).astype(np.int64)
+        _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+        inverse = inverse.reshape(-1)
+        sums = np.zeros((counts.shape[0], 3))
+        np.add.at(sums, inverse, pts)
+        pts = sums / counts[:, None]
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+    labels = np.asarray(pcd.cluster_dbscan(eps=eps, min_points=min_points), dtype=np.int64)
+    if inverse is not None:
+        labels = labels[inverse]
+    n = int(labels.max()) + 1 if labels.size else 0
+    return labels, n
+
+
+@nb.njit(cache=True, nogil=True)
+def _cluster_stats(pts, labels, k, vc, vlabel, aux):
+    """Per-cluster count, point sums, z range, xy bounding box, cell-centroid sums, max aux."""
+    cnt = np.zeros(k, np.int64)
+    amax = np.full(k, -np.inf)
+    s = np.zeros((k, 3))
+    zlo = np.full(k, np.inf)
+    zhi = np.full(k, -np.inf)
+    bb = np.empty((k, 4))
+    for c in range(k):
+        bb[c, 0] = np.inf
+        bb[c, 1] = -np.inf
+        bb[c, 2] = np.inf
+        bb[c, 3] = -np.inf
+    for i in range(pts.shape[0]):
+        c = labels[i]
+        if c < 0:
+            continue
+        cnt[c] += 1
+        for j in range(3):
+            s[c, j] += pts[i, j]
+        zlo[c] = min(zlo[c], pts[i, 2])
+        zhi[c] = max(zhi[c], pts[i, 2])
+        bb[c, 0] = min(bb[c, 0], pts[i, 0])
+        bb[c, 1] = max(bb[c, 1], pts[i, 0])
+        bb[c, 2] = min(bb[c, 2], pts[i, 1])
+        bb[c, 3] = max(bb[c, 3], pts[i, 1])
+        amax[c] = max(amax[c], aux[i])
+    vs = np.zeros((k, 2))
+    vn = np.zeros(k, np.int64)
+    for v in range(vc.shape[0]):
+        c = vlabel[v]
+        if c < 0:
+            continue
+        vs[c, 0] += vc[v, 0]
+        vs[c, 1] += vc[v, 1]
+        vn[c] += 1
+    return cnt, s, zlo, zhi, bb, vs, vn, amax
+
+
+def cluster_statistics(
+    xyz: np.ndarray,
+    labels: np.ndarray,
+    n_clusters: int,
+    cell_centroids: np.ndarray | None = None,
+    cell_labels: np.ndarray | None = None,
+    aux: np.ndarray | None = None,
+) -> dict[str, np.ndarray]:
+    """Per-cluster statistics of labelled points (label < 0 = unclustered).
+
+    Returns a dict of arrays indexed by cluster id: ``count`` (K,), ``mean`` (K, 3),
+    ``z_min``, ``z_max`` (K,), ``bbox`` (K, 4) as ``(x_min, x_max, y_min, y_max)``,
+    ``cell_mean`` (K, 2), the mean of the cluster's cell centroids (the point mean's xy when
+    no cells are given), and ``aux_max`` (K,), the per-cluster maximum of ``aux`` (e.g. the
+    height above ground; -inf when not given).
+    """
+    pts = np.ascontiguousarray(xyz, dtype=np.float64)
+    if cell_centroids is None or cell_labels is None:
+        cell_centroids = np.zeros((0, 3))
+        cell_labels = np.zeros(0, np.int64)
+    if aux is None:
+        aux = np.full(pts.shape[0], -np.inf)
+    cnt, s, zlo, zhi, bb, vs, vn, amax = _cluster_stats(
+        pts,
+        np.asarray(labels, np.int64),
+        int(n_clusters),
+        np.ascontiguousarray(cell_centroids, np.float64),
+        np.asarray(cell_labels, np.int64),
+        np.ascontiguousarray(aux, np.float64),
+    )
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = s / cnt[:, None]
+        vmean = np.where(vn[:, None] > 0, vs / np.maximum(vn, 1)[:, None], mean[:, :2])
+    return {
+        "count": cnt,
+        "mean": mean,
+        "z_min": zlo,
+        "z_max": zhi,
+        "bbox": bb,
+        "cell_mean": vmean,
+        "aux_max": amax,
+    }
+
+
+def convex_hull(xy: np.ndarray) -> np.ndarray:
+    """2D convex hull by Andrew's monotone chain.
+
+    Parameters
+    ----------
+    xy : ndarray, shape (K, 2)
+
+    Returns
+    -------
+    ndarray, shape (H, 2)
+        Hull vertices counter-clockwise, no repeated first vertex. Degenerate inputs (fewer
+        than 3 distinct points, or collinear points) return the distinct extreme points.
+    """
+    pts = np.unique(np.asarray(xy, dtype=np.float64).reshape(-1, 2), axis=0)  # sorted x, y
+    if pts.shape[0] < 3:
+        return pts
+
+    def half(seq: np.ndarray) -> list[np.ndarray]:
+        chain: list[np.ndarray] = []
+        for p in seq:
+            while len(chain) >= 2:
+                o, a = chain[-2], chain[-1]
+                if (a[0] - o[0]) * (p[1] - o[1]) - (a[1] - o[1]) * (p[0] - o[0]) > 0:
+                    break
+                chain.pop()
+            chain.append(p)
+        return chain
+
+    lower = half(pts)
+    upper = half(pts[::-1])
+    hull = np.array(lower[:-1] + upper[:-1])
+    return hull
+
+
+def fit_lshape(xy: np.ndarray, step_deg: float = 1.0, d0: float = 0.01) -> tuple[float, ...]:
+    """Search-based rectangle (L-shape) fit with the closeness criterion.
+
+    After Zhang et al., "Efficient L-shape fitting for vehicle detection using laser
+    scanners" (IV 2017): for each heading ``theta`` in ``[0, 90)`` degrees (step
+    ``step_deg``) the points are projected on ``e1 = (cos, sin)`` and ``e2 = (-sin, cos)``;
+    each point's distance to the nearer of the two closest rectangle edges is
+    ``d = min(d1, d2)`` with ``d_k = min(max c_k - c_k, c_k - min c_k)``, and the score is
+    ``sum 1 / max(d, d0)``. The best heading's bounding rectangle is returned.
+
+    Parameters
+    ----------
+    xy : ndarray, shape (K, 2)
+        Footprint points [m], ``K >= 1``.
+    step_deg : float
+        Heading search step [deg].
+    d0 : float
+        Floor of the edge distance [m], so points exactly on an edge do not dominate.
+
+    Returns
+    -------
+    (cx, cy, length, width, psi) : tuple of float
+        Rectangle centre [m], its sides with ``length >= width`` [m], and the heading of the
+        long side in ``(-pi/2, pi/2]`` [rad] (a rectangle has no front).
+    """
+    pts = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    if pts.shape[0] == 0:
+        raise ValueError("fit_lshape needs at least one point, got shape (0, 2)")
+    theta = np.radians(np.arange(0.0, 90.0, step_deg))
+    c, s = np.cos(theta), np.sin(theta)
+    c1 = pts[:, 0][None, :] * c[:, None] + pts[:, 1][None, :] * s[:, None]  # (A, K)
+    c2 = -pts[:, 0][None, :] * s[:, None] + pts[:, 1][None, :] * c[:, None]
+    lo1, hi1 = c1.min(axis=1, keepdims=True), c1.max(axis=1, keepdims=True)
+    lo2, hi2 = c2.min(axis=1, keepdims=True), c2.max(axis=1, keepdims=True)
+    d1 = np.minimum(hi1 - c1, c1 - lo1)
+    d2 = np.minimum(hi2 - c2, c2 - lo2)
+    score = (1.0 / np.maximum(np.minimum(d1, d2), d0)).sum(axis=1)
+    a = int(np.argmax(score))
+    m1 = 0.5 * (lo1[a, 0] + hi1[a, 0])
+    m2 = 0.5 * (lo2[a, 0] + hi2[a, 0])
+    cx = m1 * c[a] - m2 * s[a]
+    cy = m1 * s[a] + m2 * c[a]
+    ext1 = hi1[a, 0] - lo1[a, 0]
+    ext2 = hi2[a, 0] - lo2[a, 0]
+    psi = float(theta[a])
+    if ext2 > ext1:
+        ext1, ext2 = ext2, ext1
+        psi += 0.5 * math.pi
+    if psi > 0.5 * math.pi:
+        psi -= math.pi
+    return float(cx), float(cy), float(ext1), float(ext2), psi

@@ -1,0 +1,606 @@
+"""Ground removal: a concentric-zone polar grid of local planes, plus two baselines.
+
+The default method (``ground_method="grid"``) is this package's own; it follows the idea of
+Patchwork / Patchwork++ (Lim et al. 2021; Lee et al. 2022, the kind of method the paper's
+reference [13] describes) but is written from scratch, numba-compiled and single-threaded:
+
+1. **Binning.** Each point goes to a bin of a polar grid of concentric zones
+   (``zone_radii``); zone ``k`` has ``zone_rings[k]`` rings and ``zone_sectors[k]`` azimuth
+   sectors, so bins stay a few metres wide at every range. No ring index or scan pattern is
+   used, so a 360-degree spinning HDL-64E and 120-degree solid-state units are treated alike
+   (empty sectors are simply empty).
+2. **Local plane fit.** In each bin with at least ``min_bin_points`` points, the mean of the
+   ``lpr_points`` lowest heights is the *lowest point representative* ``z_lpr``; the points
+   with ``z < z_lpr + seed_height`` seed a least-squares plane (PCA: the normal ``n`` is the
+   eigenvector of the smallest eigenvalue of the seeds' 3x3 covariance, oriented ``n_z > 0``,
+   offset ``d = -n . mean``). The plane is refit ``plane_iterations`` times on the points with
+   ``|n . p + d| < ground_threshold``.
+3. **Consistency walk.** Rings are visited from the inside out. A bin keeps its own plane
+   only if it is upright (``n_z >= cos(max_tilt)``) and its height at the bin centre ``c``
+   is within ``[-2 tol, +tol]`` of the inner neighbour's final plane extrapolated to ``c``,
+   with ``tol = max_step + max_grade_change * |c - c_inner|``; otherwise (a bin whose lowest
+   points are a car roof, a wall, or too few points) it inherits the inner neighbour's plane.
+   The innermost ring is compared with the median height of its upright bins. Extrapolating
+   the neighbour's plane carries the road grade outwards, so slopes and crowned roads are
+   followed while objects are not mistaken for ground. Nothing assumes the ground is at
+   ``z = 0`` or at a known sensor height.
+4. **Classification.** Every point gets its signed height ``h = n . p + d`` above its bin's
+   final plane; ground is ``h < ground_threshold`` (points below the plane, e.g. multipath
+   returns, count as ground).
+
+Baselines: Patchwork++ (``pypatchworkpp``, imported lazily) and one global open3d RANSAC
+plane, which fails on slopes and is there to show it.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+
+from .config import LidarConfig
+
+__all__ = [
+    "GroundResult",
+    "PolarGrid",
+    "GridGround",
+    "PatchworkGround",
+    "RansacGround",
+    "make_ground",
+]
+
+log = logging.getLogger(__name__)
+
+TWO_PI = 2.0 * math.pi
+
+
+@dataclass(frozen=True)
+class GroundResult:
+    """Output of a ground segmenter.
+
+    Attributes
+    ----------
+    mask : ndarray of bool, shape (N,)
+        True for ground points.
+    height : ndarray of float64, shape (N,)
+        Signed height of each point above the local ground model [m] (the local plane for
+        ``grid``, the global plane for ``ransac``, the estimated sensor-height plane for
+        ``patchworkpp``). Used to drop canopies above ``max_height_above_ground``.
+    """
+
+    mask: np.ndarray
+    height: np.ndarray
+
+
+@dataclass(frozen=True)
+class PolarGrid:
+    """Ring/sector tables of the concentric-zone polar grid (built from a LidarConfig).
+
+    Attributes
+    ----------
+    zone_radii : ndarray, shape (Z+1,)
+    zone_ring_start : ndarray of int64, shape (Z,)
+        Global index of each zone's first ring.
+    zone_ring_width : ndarray, shape (Z,)
+    ring_r0, ring_r1 : ndarray, shape (R,)
+        Inner/outer radius of each ring [m].
+    ring_nsec : ndarray of int64, shape (R,)
+    ring_offset : ndarray of int64, shape (R,)
+        Bin index of each ring's first sector; bins are numbered ring-major.
+    n_bins : int
+    """
+
+    zone_radii: np.ndarray
+    zone_ring_start: np.ndarray
+    zone_ring_width: np.ndarray
+    ring_r0: np.ndarray
+    ring_r1: np.ndarray
+    ring_nsec: np.ndarray
+    ring_offset: np.ndarray
+    n_bins: int
+
+    @classmethod
+    def from_config(cls, cfg: LidarConfig) -> PolarGrid:
+        radii = np.asarray(cfg.zone_radii, dtype=np.float64)
+        rings = np.asarray(cfg.zone_rings, dtype=np.int64)
+        secs = np.asarray(cfg.zone_sectors, dtype=np.int64)
+        widths = np.diff(radii) / rings
+        r0, r1, nsec = [], [], []
+        for k in range(len(rings)):
+            for j in range(rings[k]):
+                r0.append(radii[k] + j * widths[k])
+                r1.append(radii[k] + (j + 1) * widths[k])
+                nsec.append(secs[k])
+        nsec_arr = np.asarray(nsec, dtype=np.int64)
+        offset = np.concatenate([[0], np.cumsum(nsec_arr)[:-1]]).astype(np.int64)
+        return cls(
+            zone_radii=radii,
+            zone_ring_start=np.concatenate([[0], np.cumsum(rings)[:-1]]).astype(np.int64),
+            zone_ring_width=widths,
+            ring_r0=np.asarray(r0),
+            ring_r1=np.asarray(r1),
+            ring_nsec=nsec_arr,
+            ring_offset=offset,
+            n_bins=int(nsec_arr.sum()),
+        )
+
+
+# --------------------------------------------------------------------------------------
+# numba kernels
+# --------------------------------------------------------------------------------------
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True, inline="always")
+def fast_atan2(y, x):
+    """atan2 to about 1e-5 rad (odd minimax polynomial on [0, 1]); enough for binning."""
+    ax = abs(x)
+    ay = abs(y)
+    mx = max(ax, ay)
+    if mx == 0.0:
+        return 0.0
+    t = min(ax, ay) / mx
+    t2 = t * t
+    r = t * (0.9998660 + t2 * (-0.3302995 + t2 * (0.1801410 + t2 * (-0.0851330 + t2 * 0.0208351))))
+    if ay > ax:
+        r = 0.5 * math.pi - r
+    if x < 0.0:
+        r = math.pi - r
+    if y < 0.0:
+        r = -r
+    return r
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True)
+def _bin_index(x, y, zone_radii, zone_ring_start, zone_ring_width, ring_nsec, ring_offset):
+    """Bin of every point (radius clamped into the grid, so every point has a bin)."""
+    n = x.shape[0]
+    n_zones = zone_radii.shape[0] - 1
+    out = np.empty(n, dtype=np.int64)
+    r_min = zone_radii[0]
+    r_max = zone_radii[n_zones]
+    for i in range(n):
+        r = math.sqrt(x[i] * x[i] + y[i] * y[i])
+        if r < r_min:
+            r = r_min
+        elif r >= r_max:
+            r = r_max - 1e-9
+        z = 0
+        while z < n_zones - 1 and r >= zone_radii[z + 1]:
+            z += 1
+        ring = int((r - zone_radii[z]) / zone_ring_width[z])
+        g = zone_ring_start[z] + ring
+        if z < n_zones - 1 and g >= zone_ring_start[z + 1]:
+            g = zone_ring_start[z + 1] - 1
+        elif g >= ring_nsec.shape[0]:
+            g = ring_nsec.shape[0] - 1
+        ns = ring_nsec[g]
+        a = fast_atan2(y[i], x[i]) + math.pi
+        s = int(a * ns / (2.0 * math.pi))
+        if s >= ns:
+            s = ns - 1
+        out[i] = ring_offset[g] + s
+    return out
+
+
+@nb.njit(cache=True, nogil=True)
+def _counting_sort(keys, n_keys):
+    """Stable counting sort: (order, start) with bin b's items at order[start[b]:start[b+1]]."""
+    counts = np.zeros(n_keys + 1, dtype=np.int64)
+    for k in keys:
+        counts[k + 1] += 1
+    for b in range(n_keys):
+        counts[b + 1] += counts[b]
+    start = counts.copy()
+    pos = counts[:-1].copy()
+    order = np.empty(keys.shape[0], dtype=np.int64)
+    for i in range(keys.shape[0]):
+        k = keys[i]
+        order[pos[k]] = i
+        pos[k] += 1
+    return order, start
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True)
+def _fit_plane(xs, ys, zs, a0, a1, use, ridge):
+    """Ridge least-squares plane ``z = mz + a (x - mx) + b (y - my)`` through the used points.
+
+    Minimises ``sum (z_j - mz - a dx_j - b dy_j)^2 + ridge * m * (a^2 + b^2)`` over the ``m``
+    used points (``dx = x - mean x``). The ridge term pulls the slope towards horizontal when
+    the points barely span the bin (one scan line at long range lies almost on a curve, where a
+    plain fit, or PCA, would pick an arbitrary tilt). One pass of sums taken relative to the
+    bin's first point (so they stay well conditioned far from the origin). Returns the unit
+    normal with ``n_z > 0`` and the offset ``d`` (``n . p + d = 0`` on the plane) as
+    ``(nx, ny, nz, d, ok)``.
+    """
+    ox = xs[a0]
+    oy = ys[a0]
+    oz = zs[a0]
+    m = 0
+    sx = 0.0
+    sy = 0.0
+    sz = 0.0
+    sxx = 0.0
+    sxy = 0.0
+    syy = 0.0
+    sxz = 0.0
+    syz = 0.0
+    for j in range(a0, a1):
+        if use[j]:
+            dx = xs[j] - ox
+            dy = ys[j] - oy
+            dz = zs[j] - oz
+            sx += dx
+            sy += dy
+            sz += dz
+            sxx += dx * dx
+            sxy += dx * dy
+            syy += dy * dy
+            sxz += dx * dz
+            syz += dy * dz
+            m += 1
+    if m < 3:
+        return 0.0, 0.0, 1.0, 0.0, False
+    mx = sx / m
+    my = sy / m
+    mz = sz / m
+    cxx = sxx - m * mx * mx
+    cxy = sxy - m * mx * my
+    cyy = syy - m * my * my
+    cxz = sxz - m * mx * mz
+    cyz = syz - m * my * mz
+    lam = ridge * m
+    a11 = cxx + lam
+    a22 = cyy + lam
+    det = a11 * a22 - cxy * cxy
+    if det <= 0.0:
+        return 0.0, 0.0, 1.0, -(mz + oz), True
+    a = (a22 * cxz - cxy * cyz) / det
+    b = (a11 * cyz - cxy * cxz) / det
+    inv = 1.0 / math.sqrt(1.0 + a * a + b * b)
+    nx = -a * inv
+    ny = -b * inv
+    nz = inv
+    d = -(nx * (mx + ox) + ny * (my + oy) + nz * (mz + oz))
+    return nx, ny, nz, d, True
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True)
+def _grid_ground(
+    pts,
+    zone_radii,
+    zone_ring_start,
+    zone_ring_width,
+    ring_r0,
+    ring_r1,
+    ring_nsec,
+    ring_offset,
+    n_bins,
+    lpr_points,
+    seed_height,
+    threshold,
+    iterations,
+    min_bin_points,
+    cos_tilt,
+    max_step,
+    grade,
+    reference_radius,
+    ridge,
+):
+    """Signed height of every point above its bin's final local plane; see module docs.
+
+    Returns (height (N,), planes (n_bins, 4), own (n_bins,) bool: bin kept its own plane).
+    """
+    n = pts.shape[0]
+    bins = _bin_index(
+        pts[:, 0], pts[:, 1], zone_radii, zone_ring_start, zone_ring_width, ring_nsec, ring_offset
+    )
+    order, start = _counting_sort(bins, n_bins)
+    xs = np.empty(n)
+    ys = np.empty(n)
+    zs = np.empty(n)
+    for j in range(n):
+        p = order[j]
+        xs[j] = pts[p, 0]
+        ys[j] = pts[p, 1]
+        zs[j] = pts[p, 2]
+    use = np.zeros(n, dtype=np.bool_)
+    low = np.empty(max(lpr_points, 3))
+
+    # Pass 1: independent local plane per bin.
+    fit = np.zeros((n_bins, 4))
+    fitted = np.zeros(n_bins, dtype=np.bool_)
+    for b in range(n_bins):
+        a0 = start[b]
+        a1 = start[b + 1]
+        m = a1 - a0
+        if m < min_bin_points:
+            continue
+        # lowest point representative: mean of the k lowest heights (insertion selection)
+        k = min(lpr_points, m)
+        nlow = 0
+        for j in range(a0, a1):
+            z = zs[j]
+            if nlow < k:
+                q = nlow
+                nlow += 1
+            elif z < low[k - 1]:
+                q = k - 1
+            else:
+                continue
+            while q > 0 and low[q - 1] > z:
+                low[q] = low[q - 1]
+                q -= 1
+            low[q] = z
+        lpr = 0.0
+        for j in range(k):
+            lpr += low[j]
+        lpr /= k
+        zseed = lpr + seed_height
+        if zseed < low[min(2, k - 1)]:
+            zseed = low[min(2, k - 1)]
+        for j in range(a0, a1):
+            use[j] = zs[j] <= zseed
+        nx, ny, nz, d, ok = _fit_plane(xs, ys, zs, a0, a1, use, ridge)
+        if not ok:
+            continue
+        for _ in range(iterations):
+            for j in range(a0, a1):
+                dist = nx * xs[j] + ny * ys[j] + nz * zs[j] + d
+                use[j] = abs(dist) < threshold
+            nx2, ny2, nz2, d2, ok2 = _fit_plane(xs, ys, zs, a0, a1, use, ridge)
+            if not ok2:
+                break
+            nx, ny, nz, d = nx2, ny2, nz2, d2
+        fit[b, 0] = nx
+        fit[b, 1] = ny
+        fit[b, 2] = nz
+        fit[b, 3] = d
+        fitted[b] = True
+
+    # Bin centres.
+    n_rings = ring_nsec.shape[0]
+    cx = np.empty(n_bins)
+    cy = np.empty(n_bins)
+    cr = np.empty(n_bins)
+    for g in range(n_rings):
+        rc = 0.5 * (ring_r0[g] + ring_r1[g])
+        ns = ring_nsec[g]
+        for s in range(ns):
+            a = (s + 0.5) * 2.0 * math.pi / ns - math.pi
+            cx[ring_offset[g] + s] = rc * math.cos(a)
+            cy[ring_offset[g] + s] = rc * math.sin(a)
+            cr[ring_offset[g] + s] = rc
+
+    # Reference height for the innermost ring: median fitted height of the upright bins
+    # within reference_radius (most of them are road near the vehicle).
+    hs = np.empty(n_bins)
+    nh = 0
+    for b in range(n_bins):
+        if fitted[b] and fit[b, 2] >= cos_tilt and cr[b] <= reference_radius:
+            hs[nh] = -(fit[b, 0] * cx[b] + fit[b, 1] * cy[b] + fit[b, 3]) / fit[b, 2]
+            nh += 1
+    if nh == 0:
+        for b in range(n_bins):
+            if fitted[b] and fit[b, 2] >= cos_tilt:
+                hs[nh] = -(fit[b, 0] * cx[b] + fit[b, 1] * cy[b] + fit[b, 3]) / fit[b, 2]
+                nh += 1
+    if nh > 0:
+        ref_h = np.median(hs[:nh])
+    elif n > 0:
+        ref_h = np.min(pts[:, 2])
+    else:
+        ref_h = 0.0
+
+    # Pass 2: consistency walk, inside out.
+    planes = np.zeros((n_bins, 4))
+    own = np.zeros(n_bins, dtype=np.bool_)
+    for g in range(n_rings):
+        ns = ring_nsec[g]
+        for s in range(ns):
+            b = ring_offset[g] + s
+            if g == 0:
+                rnx, rny, rnz, rd = 0.0, 0.0, 1.0, -ref_h
+                dist_c = cr[b]
+            else:
+                a = (s + 0.5) * 2.0 * math.pi / ns
+                si = int(a * ring_nsec[g - 1] / (2.0 * math.pi))
+                if si >= ring_nsec[g - 1]:
+                    si = ring_nsec[g - 1] - 1
+                ib = ring_offset[g - 1] + si
+                rnx = planes[ib, 0]
+                rny = planes[ib, 1]
+                rnz = planes[ib, 2]
+                rd = planes[ib, 3]
+                dist_c = math.sqrt((cx[b] - cx[ib]) ** 2 + (cy[b] - cy[ib]) ** 2)
+            keep = False
+            if fitted[b] and fit[b, 2] >= cos_tilt:
+                h_ref = -(rnx * cx[b] + rny * cy[b] + rd) / rnz
+                h_fit = -(fit[b, 0] * cx[b] + fit[b, 1] * cy[b] + fit[b, 3]) / fit[b, 2]
+                tol = max_step + grade * dist_c
+                dh = h_fit - h_ref
+                keep = -2.0 * tol <= dh <= tol
+            if keep:
+                for c in range(4):
+                    planes[b, c] = fit[b, c]
+                own[b] = True
+            else:
+                planes[b, 0] = rnx
+                planes[b, 1] = rny
+                planes[b, 2] = rnz
+                planes[b, 3] = rd
+
+    # Pass 3: signed height of every point above its bin's plane.
+    height = np.empty(n)
+    for i in range(n):
+        b = bins[i]
+        height[i] = (
+            planes[b, 0] * pts[i, 0]
+            + planes[b, 1] * pts[i, 1]
+            + planes[b, 2] * pts[i, 2]
+            + planes[b, 3]
+        )
+    return height, planes, own
+
+
+# --------------------------------------------------------------------------------------
+# segmenters
+# --------------------------------------------------------------------------------------
+
+
+class GridGround:
+    """This package's concentric-zone local-plane ground segmenter (see module docstring).
+
+    Parameters
+    ----------
+    config : LidarConfig
+    """
+
+    def __init__(self, config: LidarConfig) -> None:
+        self.config = config
+        self.grid = PolarGrid.from_config(config)
+        #: (n_bins, 4) final planes ``(nx, ny, nz, d)`` of the last call, for inspection.
+        self.last_planes: np.ndarray | None = None
+        #: (n_bins,) bool, bins that kept their own fitted plane in the last call.
+        self.last_own: np.ndarray | None = None
+
+    def __call__(self, xyz: np.ndarray) -> GroundResult:
+        """Segment (N, 3) finite float64 points; returns mask and signed heights."""
+        c = self.config
+        g = self.grid
+        pts = np.ascontiguousarray(xyz, dtype=np.float64)
+        height, planes, own = _grid_ground(
+            pts,
+            g.zone_radii,
+            g.zone_ring_start,
+            g.zone_ring_width,
+            g.ring_r0,
+            g.ring_r1,
+            g.ring_nsec,
+            g.ring_offset,
+            g.n_bins,
+            c.lpr_points,
+            c.seed_height,
+            c.ground_threshold,
+            c.plane_iterations,
+            c.min_bin_points,
+            math.cos(c.max_tilt_rad),
+            c.max_step,
+            c.max_grade_change,
+            c.reference_radius,
+            c.plane_ridge,
+        )
+        self.last_planes = planes
+        self.last_own = own
+        return GroundResult(mask=height < c.ground_threshold, height=height)
+
+
+def estimate_sensor_height(xyz: np.ndarray) -> float:
+    """Height of the origin above the ground: minus the median of the lowest returns.
+
+    Takes the points at 3-15 m horizontal range, the lowest 10 % of them per 10-degree
+    sector, and returns ``-median(z)``. Used only to parameterise Patchwork++, which assumes
+    a flat ground at ``z = -sensor_height`` near the origin.
+    """
+    r = np.hypot(xyz[:, 0], xyz[:, 1])
+    near = xyz[(r > 3.0) & (r < 15.0)]
+    if near.shape[0] < 10:
+        near = xyz
+    if near.shape[0] == 0:
+        return 0.0
+    sector = ((np.arctan2(near[:, 1], near[:, 0]) + np.pi) / np.radians(10.0)).astype(int)
+    lows = []
+    for s in np.unique(sector):
+        z = near[sector == s, 2]
+        lows.append(z[z <= np.quantile(z, 0.1)])
+    return float(-np.median(np.concatenate(lows)))
+
+
+class PatchworkGround:
+    """Patchwork++ (``pypatchworkpp``) as a ground segmenter (baseline / optional backend).
+
+    Patchwork++ works in the sensor frame with ground at ``z = -sensor_height``; points are
+    shifted so that this holds with ``config.patchwork_sensor_height`` or, when ``None``,
+    :func:`estimate_sensor_height`. Its ``min_range``/``max_range`` follow the config. Heights
+    are reported above that flat plane (Patchwork++ does not expose its per-bin planes).
+    """
+
+    def __init__(self, config: LidarConfig) -> None:
+        try:
+            import pypatchworkpp
+        except ImportError as exc:  # pragma: no cover - environment dependent
+            raise ImportError(
+                "ground_method='patchworkpp' needs pypatchworkpp: pip install "
+                "'fusionmot[patchwork]'"
+            ) from exc
+        self.config = config
+        self._pw_mod = pypatchworkpp
+        self._pw = None
+        self._height_used: float | None = None
+
+    def _estimator(self, sensor_height: float):
+        if self._pw is None or self._height_used != sensor_height:
+            params = self._pw_mod.Parameters()
+            params.verbose = False
+            params.sensor_height = sensor_height
+            params.min_range = max(self.config.min_range, 0.5)
+            params.max_range = self.config.max_range
+            self._pw = self._pw_mod.patchworkpp(params)
+            self._height_used = sensor_height
+        return self._pw
+
+    def __call__(self, xyz: np.ndarray, intensity: np.ndarray | None = None) -> GroundResult:
+        n = xyz.shape[0]
+        if n == 0:
+            return GroundResult(np.zeros(0, dtype=bool), np.zeros(0))
+        h = self.config.patchwork_sensor_height
+        if h is None:
+            h = round(estimate_sensor_height(xyz), 2)
+        pw = self._estimator(h)
+        cloud = np.empty((n, 4))
+        cloud[:, :3] = xyz
+        cloud[:, 3] = 0.0 if intensity is None else intensity
+        pw.estimateGround(cloud)
+        mask = np.zeros(n, dtype=bool)
+        mask[np.asarray(pw.getGroundIndices(), dtype=np.int64)] = True
+        return GroundResult(mask=mask, height=xyz[:, 2] + h)
+
+
+class RansacGround:
+    """One global plane by open3d RANSAC ``segment_plane`` (baseline; fails on slopes)."""
+
+    def __init__(self, config: LidarConfig) -> None:
+        try:
+            import open3d as o3d
+        except ImportError as exc:  # pragma: no cover - environment dependent
+            raise ImportError(
+                "ground_method='ransac' needs open3d: pip install 'fusionmot[lidar]'"
+            ) from exc
+        self.config = config
+        self._o3d = o3d
+
+    def __call__(self, xyz: np.ndarray) -> GroundResult:
+        n = xyz.shape[0]
+        if n < 3:
+            return GroundResult(np.zeros(n, dtype=bool), np.full(n, np.inf))
+        o3d = self._o3d
+        o3d.utility.random.seed(self.config.seed)
+        pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.ascontiguousarray(xyz)))
+        plane, _ = pcd.segment_plane(
+            distance_threshold=self.config.ransac_distance,
+            ransac_n=3,
+            num_iterations=self.config.ransac_iterations,
+        )
+        a, b, c, d = plane
+        norm = math.sqrt(a * a + b * b + c * c)
+        sign = 1.0 if c >= 0 else -1.0
+        height = sign * (xyz @ np.array([a, b, c]) + d) / norm
+        return GroundResult(mask=np.abs(height) < self.config.ransac_distance, height=height)
+
+
+def make_ground(config: LidarConfig) -> GridGround | PatchworkGround | RansacGround:
+    """The ground segmenter named by ``config.ground_method``."""
+    makers = {"grid": GridGround, "patchworkpp": PatchworkGround, "ransac": RansacGround}
+    return makers[config.ground_method](config)

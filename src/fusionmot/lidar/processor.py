@@ -1,0 +1,369 @@
+"""The LiDAR processing module of the paper (section II-B): point cloud -> cluster centroids.
+
+``LidarProcessor(LidarConfig()).process(points)`` runs
+
+1. input checks: an (N, 3) or (N, 4) array in the ego frame (x forward, y left, z up);
+   rows with NaN/inf are dropped and counted in :attr:`LidarProcessor.last_stats`;
+2. ground removal (:mod:`fusionmot.lidar.ground`), which also gives every point its height
+   above the local ground;
+3. a region of interest: horizontal range in ``[min_range, max_range]`` and height above
+   ground below ``max_height_above_ground``;
+4. Euclidean clustering (:mod:`fusionmot.lidar.cluster`);
+5. cluster filters (point count, vertical extent, top height above ground, footprint size:
+   the paper's "outliers are removed"),
+
+and returns one :class:`Cluster` per object candidate, whose :meth:`Cluster.to_measurement`
+is the paper's ``z_lidar = (x, y)``.
+
+The paper takes the centroid of the cluster's points. That centroid is biased toward the
+sensor (only the near faces of an object are seen): the ``position`` option also offers the
+mean of the occupied grid-cell centroids and the centre of an L-shape box fit; the
+benchmark ``benchmarks/lidar_accuracy.py`` measures which is closer to the true box centre.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numba as nb
+import numpy as np
+
+from ..geometry import Box3D
+from ..types import LidarMeasurement
+from .cluster import (
+    cluster_statistics,
+    convex_hull,
+    dbscan_clusters,
+    euclidean_clusters,
+    fit_lshape,
+)
+from .config import LidarConfig
+from .ground import GroundResult, PatchworkGround, _counting_sort, make_ground
+
+__all__ = ["Cluster", "LidarProcessor", "as_point_array"]
+
+log = logging.getLogger(__name__)
+
+
+@nb.njit(cache=True, nogil=True)
+def _finite_rows(arr):
+    """(xyz float64 (M, 3) of the rows whose every column is finite, their row indices)."""
+    n = arr.shape[0]
+    ncol = arr.shape[1]
+    rows = np.empty(n, np.int64)
+    m = 0
+    for i in range(n):
+        # x - x is 0 for a finite x and NaN for NaN/inf (no fastmath here, so it stays)
+        acc = 0.0
+        for j in range(ncol):
+            v = np.float64(arr[i, j])
+            acc += v - v
+        if acc == 0.0:
+            rows[m] = i
+            m += 1
+    xyz = np.empty((m, 3))
+    for q in range(m):
+        for j in range(3):
+            xyz[q, j] = arr[rows[q], j]
+    return xyz, rows[:m]
+
+
+@nb.njit(cache=True, nogil=True)
+def _candidates(xyz, ground, height, max_height, r_min2, r_max2):
+    """Rows of the non-ground points inside the ROI and their coordinates."""
+    n = xyz.shape[0]
+    idx = np.empty(n, np.int64)
+    m = 0
+    for i in range(n):
+        if ground[i] or height[i] >= max_height:
+            continue
+        r2 = xyz[i, 0] * xyz[i, 0] + xyz[i, 1] * xyz[i, 1]
+        if r2 < r_min2 or r2 > r_max2:
+            continue
+        idx[m] = i
+        m += 1
+    sub = np.empty((m, 3))
+    for q in range(m):
+        for j in range(3):
+            sub[q, j] = xyz[idx[q], j]
+    return idx[:m], sub
+
+
+@dataclass(frozen=True, eq=False)
+class Cluster:
+    """One cluster of non-ground points.
+
+    Attributes
+    ----------
+    x, y : float
+        Position reported to the tracker [m], ego frame: the point centroid, the cell-
+        centroid mean or the box-fit centre, as ``LidarConfig.position`` says.
+    n_points : int
+        Number of points.
+    z_min, z_max : float
+        Lowest / highest point [m].
+    centroid : ndarray, shape (3,)
+        Mean of the points [m].
+    height_above_ground : float
+        Highest point's height above the local ground plane [m].
+    points : ndarray, shape (n_points, 3)
+        The points [m] (read-only).
+    indices : ndarray of int64, shape (n_points,)
+        Row of each point in the array given to :meth:`LidarProcessor.process`.
+    """
+
+    x: float
+    y: float
+    n_points: int
+    z_min: float
+    z_max: float
+    centroid: np.ndarray = field(repr=False)
+    height_above_ground: float = field(repr=False)
+    points: np.ndarray = field(repr=False)
+    indices: np.ndarray = field(repr=False)
+    box_fit_step_deg: float = field(default=1.0, repr=False)
+
+    @cached_property
+    def footprint(self) -> np.ndarray:
+        """Convex hull of the points' ``(x, y)``, counter-clockwise, shape (H, 2) [m]."""
+        return convex_hull(self.points[:, :2])
+
+    @cached_property
+    def box(self) -> Box3D:
+        """L-shape (closeness-criterion) rectangle fit of the footprint, as a Box3D.
+
+        ``z`` is the middle of ``[z_min, z_max]``, ``h`` the vertical extent; ``psi`` is the
+        long side's direction in ``(-pi/2, pi/2]`` (no front/back). Sides shorter than 1 cm
+        (a single point, a flat wall) are set to 1 cm.
+        """
+        cx, cy, length, width, psi = fit_lshape(self.points[:, :2], self.box_fit_step_deg)
+        return Box3D(
+            x=cx,
+            y=cy,
+            z=0.5 * (self.z_min + self.z_max),
+            l=max(length, 0.01),
+            w=max(width, 0.01),
+            h=max(self.z_max - self.z_min, 0.01),
+            psi=psi,
+        )
+
+    def to_measurement(self, covariance: np.ndarray | None = None) -> LidarMeasurement:
+        """The paper's ``z_lidar = (x, y)``, with an optional (2, 2) covariance [m^2]."""
+        return LidarMeasurement(x=self.x, y=self.y, covariance=covariance, n_points=self.n_points)
+
+
+def as_point_array(points: object, name: str = "points") -> np.ndarray:
+    """Check a point cloud: an (N, 3) or (N, 4) real array; returns it as a float array.
+
+    Empty inputs of shape (0,), (0, 3) or (0, 4) give an empty (0, 3)/(0, 4) array.
+
+    Raises
+    ------
+    ValueError
+        If the shape is not (N, 3) or (N, 4) or the values are not real numbers.
+    """
+    try:
+        arr = np.asarray(points)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be an (N, 3) or (N, 4) array, got {points!r}") from exc
+    if arr.ndim == 1 and arr.size == 0:
+        arr = arr.reshape(0, 3)
+    if arr.ndim != 2 or arr.shape[1] not in (3, 4):
+        raise ValueError(f"{name} must have shape (N, 3) or (N, 4), got {arr.shape}")
+    if arr.dtype.kind not in "fiu" or arr.dtype == np.bool_:
+        raise ValueError(f"{name} must hold real numbers, got dtype {arr.dtype}")
+    return arr
+
+
+class LidarProcessor:
+    """Ground removal + Euclidean clustering of one LiDAR scan (paper section II-B).
+
+    Parameters
+    ----------
+    config : LidarConfig, optional
+        Defaults to ``LidarConfig()``.
+
+    Attributes
+    ----------
+    last_stats : dict
+        Counts and stage timings of the last call: ``n_input``, ``n_nonfinite`` (rows
+        dropped for NaN/inf), ``n_ground``, ``n_candidates`` (non-ground points in the ROI),
+        ``n_raw_clusters``, ``n_clusters``, ``t_ground_ms``, ``t_cluster_ms``,
+        ``t_filter_ms``, ``t_total_ms``.
+
+    Examples
+    --------
+    >>> proc = LidarProcessor(LidarConfig())
+    >>> clusters = proc.process(points)                       # doctest: +SKIP
+    >>> measurements = [c.to_measurement() for c in clusters]  # doctest: +SKIP
+    """
+
+    def __init__(self, config: LidarConfig | None = None) -> None:
+        self.config = config if config is not None else LidarConfig()
+        if not isinstance(self.config, LidarConfig):
+            raise ValueError(f"config must be a LidarConfig, got {type(self.config).__name__}")
+        self.ground = make_ground(self.config)
+        self.last_stats: dict[str, float] = {}
+        self._warned_nonfinite = False
+
+    # ------------------------------------------------------------------ helpers
+    def _finite(self, points: object) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """(xyz float64 (M, 3), intensity (M,) or None, kept row indices or None if all)."""
+        arr = as_point_array(points)
+        if arr.dtype.kind != "f":
+            arr = arr.astype(np.float64)
+        xyz, kept = _finite_rows(np.ascontiguousarray(arr))
+        n_bad = int(arr.shape[0] - kept.shape[0])
+        self.last_stats["n_input"] = int(arr.shape[0])
+        self.last_stats["n_nonfinite"] = n_bad
+        rows = None
+        if n_bad:
+            msg = "dropped %d of %d points with NaN/inf coordinates"
+            if not self._warned_nonfinite:
+                log.warning(msg + " (further drops are logged at DEBUG)", n_bad, arr.shape[0])
+                self._warned_nonfinite = True
+            else:
+                log.debug(msg, n_bad, arr.shape[0])
+            rows = kept
+        intensity = None
+        if arr.shape[1] == 4:
+            intensity = (arr[:, 3] if rows is None else arr[rows, 3]).astype(np.float64)
+        return xyz, intensity, rows
+
+    def _segment(self, xyz: np.ndarray, intensity: np.ndarray | None) -> GroundResult:
+        if xyz.shape[0] == 0:
+            return GroundResult(np.zeros(0, dtype=bool), np.zeros(0))
+        if isinstance(self.ground, PatchworkGround):
+            return self.ground(xyz, intensity)
+        return self.ground(xyz)
+
+    # ------------------------------------------------------------------ public API
+    def ground_mask(self, points: object) -> np.ndarray:
+        """Boolean ground mask of an (N, 3)/(N, 4) cloud; rows with NaN/inf are False.
+
+        Raises
+        ------
+        ValueError
+            If ``points`` is not (N, 3) or (N, 4).
+        """
+        xyz, intensity, rows = self._finite(points)
+        result = self._segment(xyz, intensity)
+        if rows is None:
+            return result.mask
+        mask = np.zeros(self.last_stats["n_input"], dtype=bool)
+        mask[rows] = result.mask
+        return mask
+
+    def process(self, points: object) -> list[Cluster]:
+        """Cluster one scan.
+
+        Parameters
+        ----------
+        points : array_like, shape (N, 3) or (N, 4)
+            ``x, y, z`` [m] in the ego frame, optionally a 4th column (intensity), which
+            only the Patchwork++ backend uses.
+
+        Returns
+        -------
+        list of Cluster
+            Sorted by horizontal range of ``(x, y)``, nearest first. Empty for an empty
+            cloud.
+
+        Raises
+        ------
+        ValueError
+            If ``points`` is not an (N, 3) or (N, 4) real array.
+        """
+        c = self.config
+        t0 = time.perf_counter()
+        self.last_stats = {}
+        xyz, intensity, rows = self._finite(points)
+        stats = self.last_stats
+        ground = self._segment(xyz, intensity)
+        t1 = time.perf_counter()
+
+        cand_idx, sub = _candidates(
+            xyz,
+            ground.mask,
+            ground.height,
+            c.max_height_above_ground,
+            c.min_range**2,
+            c.max_range**2,
+        )
+        if c.cluster_method == "euclidean":
+            labels, k, cells, cell_labels = euclidean_clusters(sub, c.cluster_tolerance)
+        else:
+            labels, k = dbscan_clusters(
+                sub, c.cluster_tolerance, c.dbscan_min_points, c.dbscan_voxel_size
+            )
+            cells, cell_labels = None, None
+        t2 = time.perf_counter()
+
+        st = cluster_statistics(sub, labels, k, cells, cell_labels, ground.height[cand_idx])
+        bb = st["bbox"]
+        extent = np.hypot(bb[:, 1] - bb[:, 0], bb[:, 3] - bb[:, 2])
+        good = (
+            (st["count"] >= c.min_cluster_points)
+            & (st["count"] <= c.max_cluster_points)
+            & (st["z_max"] - st["z_min"] >= c.min_cluster_height)
+            & (st["aux_max"] <= c.max_cluster_height)
+            & (extent <= c.max_cluster_extent)
+        )
+        keep = np.flatnonzero(good)
+        clusters: list[Cluster] = []
+        if keep.size:
+            # Group the candidate points by cluster with one O(M) counting sort; each
+            # cluster's points and row indices are then read-only views (slices).
+            lab = np.where(labels >= 0, labels, k).astype(np.int64)
+            order, start = _counting_sort(lab, k + 1)
+            grouped = sub[order]
+            grouped.setflags(write=False)
+            row_of = cand_idx if rows is None else rows[cand_idx]
+            grouped_rows = row_of[order]
+            grouped_rows.setflags(write=False)
+            pos = st["cell_mean"] if c.position == "voxel_centroid" else st["mean"][:, :2]
+            a0 = start[keep].tolist()
+            a1 = start[keep + 1].tolist()
+            xs = pos[keep, 0].tolist()
+            ys = pos[keep, 1].tolist()
+            counts = st["count"][keep].tolist()
+            zlo = st["z_min"][keep].tolist()
+            zhi = st["z_max"][keep].tolist()
+            top = st["aux_max"][keep].tolist()
+            means = st["mean"][keep]
+            for j in range(keep.size):
+                clusters.append(
+                    Cluster(
+                        x=xs[j],
+                        y=ys[j],
+                        n_points=counts[j],
+                        z_min=zlo[j],
+                        z_max=zhi[j],
+                        centroid=means[j],
+                        height_above_ground=top[j],
+                        points=grouped[a0[j] : a1[j]],
+                        indices=grouped_rows[a0[j] : a1[j]],
+                        box_fit_step_deg=c.box_fit_step_deg,
+                    )
+                )
+            if c.position == "box":
+                for cl in clusters:
+                    box = cl.box
+                    object.__setattr__(cl, "x", box.x)
+                    object.__setattr__(cl, "y", box.y)
+            clusters.sort(key=lambda q: q.x * q.x + q.y * q.y)
+        t3 = time.perf_counter()
+        stats.update(
+            n_ground=int(np.count_nonzero(ground.mask)),
+            n_candidates=int(cand_idx.size),
+            n_raw_clusters=int(k),
+            n_clusters=len(clusters),
+            t_ground_ms=(t1 - t0) * 1e3,
+            t_cluster_ms=(t2 - t1) * 1e3,
+            t_filter_ms=(t3 - t2) * 1e3,
+            t_total_ms=(t3 - t0) * 1e3,
+        )
+        return clusters
