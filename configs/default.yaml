@@ -21,7 +21,7 @@ tracker:
       camera_sigma_lateral: [0.05, 0.005] # camera std across line of sight: a + b*range [m]
       camera_sigma_psi: 0.1         # camera heading std [rad]
       lidar_gate_prob: 0.999        # LiDAR-track chi-square (2 dof) gate probability
-      camera_gate: 13.8             # camera-track gate on squared Mahalanobis distance
+      camera_gate: 20.0             # camera-track gate on squared Mahalanobis distance
       camera_lidar_gate: 4.0        # camera-LiDAR gate on squared Euclidean distance [m^2]
       init_sigma_psi: 1.5707963267948966  # initial heading std without a camera [rad]
       init_sigma_v: 6.0             # initial speed std [m/s] (speed starts at 0)
@@ -29,8 +29,9 @@ tracker:
       confirm_hits: 2               # M_c (birth counts as a hit)
       confirm_window: 3             # N_c
       delete_hits: 2                # M_e
-      delete_window: 6              # N_e
+      delete_window: 10             # N_e
       birth_min_score: 0.3          # weaker detections never start a track
+      birth_exclusion_radius: 2.5   # no birth this close [m] to an existing track
       heading_flip: true            # correct front/back flips of the camera heading
       heading_flip_threshold: 1.5707963267948966  # flip when |wrapped innovation| > this [rad]
     pedestrian:
@@ -41,7 +42,7 @@ tracker:
       camera_sigma_lateral: [0.05, 0.006]
       camera_sigma_psi: 0.3
       lidar_gate_prob: 0.999
-      camera_gate: 13.8
+      camera_gate: 20.0
       camera_lidar_gate: 2.0
       init_sigma_psi: 1.5707963267948966
       init_sigma_v: 1.5
@@ -49,8 +50,9 @@ tracker:
       confirm_hits: 2
       confirm_window: 3
       delete_hits: 2
-      delete_window: 6
+      delete_window: 8
       birth_min_score: 0.3
+      birth_exclusion_radius: 0.4
       heading_flip: true
       heading_flip_threshold: 1.5707963267948966
     cyclist:
@@ -61,7 +63,7 @@ tracker:
       camera_sigma_lateral: [0.05, 0.006]
       camera_sigma_psi: 0.2
       lidar_gate_prob: 0.999
-      camera_gate: 13.8
+      camera_gate: 20.0
       camera_lidar_gate: 3.0
       init_sigma_psi: 1.5707963267948966
       init_sigma_v: 4.0
@@ -69,7 +71,8 @@ tracker:
       confirm_hits: 2
       confirm_window: 3
       delete_hits: 2
-      delete_window: 6
+      delete_window: 10
       birth_min_score: 0.3
+      birth_exclusion_radius: 1.2
       heading_flip: true
       heading_flip_threshold: 1.5707963267948966

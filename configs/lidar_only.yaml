@@ -1,7 +1,11 @@
 # Single-modality run with the LiDAR alone (Table III, "LiDAR" column).
-# Tracks are born from LiDAR clusters outside every track's gate; camera input is ignored,
-# so every track gets `default_class` and its heading is learned from its motion only.
+# Tracks are born from LiDAR clusters away from every existing track; camera input is ignored,
+# so every track gets `default_class` (its per_class settings apply) and its heading is learned
+# from its motion only. Without the camera's class to vouch for a birth, clutter starts more
+# tracks, so confirmation is stricter (3 hits in the first 4 frames instead of 2 in 3).
 # per_class entries not given here keep the built-in defaults (configs/default.yaml).
 tracker:
   mode: lidar
   default_class: car
+  per_class:
+    car: {confirm_hits: 3, confirm_window: 4}

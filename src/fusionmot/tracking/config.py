@@ -87,8 +87,10 @@ class ClassParams:
         LiDAR-track gate: a pair is allowed when its squared Mahalanobis distance is below the
         chi-square (2 dof) quantile of this probability, in (0, 1).
     camera_gate : float
-        Camera-track gate on the squared Mahalanobis distance of ``(x, y)`` (chi-square
-        2 dof: 9.21 is the 99 % quantile), chosen by the camera detection's class.
+        Camera-track gate on the squared Mahalanobis distance of ``(x, y)``, chosen by the
+        camera detection's class. For Gaussian errors it is chi-square with 2 dof (9.21 is the
+        99 % quantile); the default 20 (99.995 %) allows for the heavier tails of monocular
+        depth errors, which otherwise cut close pedestrians loose from their tracks.
     camera_lidar_gate : float
         Camera-LiDAR gate on the squared Euclidean distance [m^2], chosen by the camera
         detection's class.
@@ -106,6 +108,10 @@ class ClassParams:
         its last ``N_e`` frames.
     birth_min_score : float
         Camera detections below this score never start a track (they may still update one).
+    birth_exclusion_radius : float
+        No track is started within this distance [m] of an existing track's predicted
+        position (of any class): a second cluster of an over-segmented object, or a duplicate
+        detection, must not become a second track. 0 disables.
     heading_flip : bool
         Treat camera headings as ambiguous by pi (front/back flips of the detector): when the
         wrapped heading innovation exceeds ``heading_flip_threshold`` in magnitude, the
@@ -122,7 +128,7 @@ class ClassParams:
     camera_sigma_lateral: tuple[float, float] = (0.05, 0.005)
     camera_sigma_psi: float = 0.1
     lidar_gate_prob: float = 0.999
-    camera_gate: float = 13.8
+    camera_gate: float = 20.0
     camera_lidar_gate: float = 4.0
     init_sigma_psi: float = math.pi / 2
     init_sigma_v: float = 6.0
@@ -130,8 +136,9 @@ class ClassParams:
     confirm_hits: int = 2
     confirm_window: int = 3
     delete_hits: int = 2
-    delete_window: int = 6
+    delete_window: int = 10
     birth_min_score: float = 0.3
+    birth_exclusion_radius: float = 2.5
     heading_flip: bool = True
     heading_flip_threshold: float = math.pi / 2
 
@@ -159,6 +166,11 @@ class ClassParams:
         if not 0.0 <= s <= 1.0:
             raise ValueError(f"{w}.birth_min_score must be in [0, 1], got {s!r}")
         object.__setattr__(self, "birth_min_score", s)
+        object.__setattr__(
+            self,
+            "birth_exclusion_radius",
+            _nonneg(f"{w}.birth_exclusion_radius", self.birth_exclusion_radius),
+        )
         for name in ("confirm_hits", "confirm_window", "delete_hits", "delete_window"):
             _int_at_least(f"{w}.{name}", getattr(self, name), 1)
         if self.confirm_hits > self.confirm_window:
@@ -192,6 +204,8 @@ DEFAULT_PER_CLASS: dict[str, ClassParams] = {
         camera_lidar_gate=2.0,
         init_sigma_v=1.5,
         init_sigma_omega=1.0,
+        delete_window=8,
+        birth_exclusion_radius=0.4,
     ),
     "cyclist": ClassParams(
         sigma_accel=1.5,
@@ -203,6 +217,7 @@ DEFAULT_PER_CLASS: dict[str, ClassParams] = {
         camera_lidar_gate=3.0,
         init_sigma_v=4.0,
         init_sigma_omega=0.8,
+        birth_exclusion_radius=1.2,
     ),
 }
 

@@ -169,6 +169,7 @@ class Tracker:
             [arr("init_sigma_psi"), arr("init_sigma_v"), arr("init_sigma_omega")], axis=1
         )
         self._birth_min_score = arr("birth_min_score")
+        self._birth_exclusion = arr("birth_exclusion_radius")
         self._flip_enabled = np.array([p.heading_flip for p in params], dtype=bool)
         self._flip_threshold = arr("heading_flip_threshold")
         self._mn = [
@@ -481,7 +482,14 @@ class Tracker:
                 survivors.append(trk)
 
         births: list[int] = []
+        taken = X[:, :2]  # positions of the tracks alive at the start of the frame
         for state, cov, cls, i, w in self._birth_candidates(lid, cam, assoc):
+            k = self._class_index[cls]
+            radius = self._birth_exclusion[k]
+            if radius > 0.0 and len(taken):
+                if np.min(np.hypot(*(taken - state[:2]).T)) < radius:
+                    continue
+            taken = np.vstack([taken, state[:2]])
             trk = Track(
                 id=self._next_id,
                 cls=cls,
