@@ -25,9 +25,7 @@ def test_kitti_bin_raw_layout(tmp_path: Path) -> None:
     # Independent of write_kitti_bin: bytes laid out by hand as little-endian float32.
     path = tmp_path / "raw.bin"
     path.write_bytes(np.array([1.0, 2.0, 3.0, 0.5, -1.0, -2.0, -3.0, 0.25], "<f4").tobytes())
-    np.testing.assert_array_equal(
-        read_kitti_bin(path), [[1, 2, 3, 0.5], [-1, -2, -3, 0.25]]
-    )
+    np.testing.assert_array_equal(read_kitti_bin(path), [[1, 2, 3, 0.5], [-1, -2, -3, 0.25]])
 
 
 def test_kitti_bin_xyz_gets_zero_reflectance(tmp_path: Path) -> None:

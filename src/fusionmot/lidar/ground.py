@@ -14,7 +14,8 @@ reference [13] describes) but is written from scratch, numba-compiled and single
    with ``z < z_lpr + seed_height`` seed a least-squares plane (PCA: the normal ``n`` is the
    eigenvector of the smallest eigenvalue of the seeds' 3x3 covariance, oriented ``n_z > 0``,
    offset ``d = -n . mean``). The plane is refit ``plane_iterations`` times on the points with
-   ``|n . p + d| < ground_threshold``.
+   ``|n . p + d| < ground_threshold / 2`` (tighter than the classification threshold, so the
+   bottom rows of an object standing in the bin do not lift the plane).
 3. **Consistency walk.** Rings are visited from the inside out. A bin keeps its own plane
    only if it is upright (``n_z >= cos(max_tilt)``) and its height at the bin centre ``c``
    is within ``[-2 tol, +tol]`` of the inner neighbour's final plane extrapolated to ``c``,
@@ -308,6 +309,8 @@ def _grid_ground(
         zs[j] = pts[p, 2]
     use = np.zeros(n, dtype=np.bool_)
     low = np.empty(max(lpr_points, 3))
+    refit = 0.5 * threshold  # tighter than the classification threshold: object bottoms
+    # inside a bin would otherwise lift the plane
 
     # Pass 1: independent local plane per bin.
     fit = np.zeros((n_bins, 4))
@@ -349,7 +352,7 @@ def _grid_ground(
         for _ in range(iterations):
             for j in range(a0, a1):
                 dist = nx * xs[j] + ny * ys[j] + nz * zs[j] + d
-                use[j] = abs(dist) < threshold
+                use[j] = abs(dist) < refit
             nx2, ny2, nz2, d2, ok2 = _fit_plane(xs, ys, zs, a0, a1, use, ridge)
             if not ok2:
                 break

@@ -1,0 +1,120 @@
+"""Ground removal on synthetic labelled scenes: flat, offset, sloped, kerb, 180-degree FOV."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from lidar_scenes import OBJECTS, scene
+
+from fusionmot.lidar import LidarConfig, LidarProcessor
+
+
+def _scores(mask: np.ndarray, labels: np.ndarray, points: np.ndarray, base: np.ndarray):
+    """Ground recall, and the fraction of object points > 0.4 m above their base wrongly
+    called ground (an object's lowest ~0.3 m is within the 0.2 m threshold of a local plane
+    that its own bottom rows may lift by a few cm)."""
+    ground = labels == 0
+    recall = mask[ground].mean()
+    high = (~ground) & (points[:, 2] - base > 0.4)
+    false_ground = mask[high].mean()
+    return recall, false_ground
+
+
+def _base(points: np.ndarray, height) -> np.ndarray:
+    return np.zeros(len(points)) if height is None else height(points[:, 0], points[:, 1])
+
+
+@pytest.mark.parametrize("z_offset", [-1.73, -0.93, 0.0, 2.0])
+def test_flat_ground_at_any_height(z_offset: float) -> None:
+    points, labels = scene(OBJECTS, z_offset=z_offset)
+    mask = LidarProcessor().ground_mask(points)
+    recall, false_ground = _scores(mask, labels, points, _base(points, None) + z_offset)
+    assert recall > 0.99
+    assert false_ground == 0.0
+
+
+def _slope(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    # 8 % grade along x that steepens to 14 % beyond 15 m, plus a 3 % cross slope
+    return 0.08 * x + 0.06 * np.clip(x - 15.0, 0.0, None) + 0.03 * y
+
+
+def test_slope_grid_follows_ransac_fails() -> None:
+    points, labels = scene(OBJECTS, height=_slope)
+    base = _base(points, _slope)
+    recall, false_ground = _scores(LidarProcessor().ground_mask(points), labels, points, base)
+    assert recall > 0.97
+    assert false_ground < 0.01
+    # A single global plane cannot follow the change of grade: lots of ground is missed.
+    pytest.importorskip("open3d")
+    ransac = LidarProcessor(LidarConfig(ground_method="ransac")).ground_mask(points)
+    r_recall, r_false = _scores(ransac, labels, points, base)
+    assert r_recall < 0.85 or r_false > 0.05
+
+
+def _kerb(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    return np.where(np.abs(y) > 6.0, 0.15, 0.0)  # 15 cm pavements either side of the road
+
+
+def test_kerb_is_ground() -> None:
+    points, labels = scene(OBJECTS, height=_kerb)
+    recall, false_ground = _scores(
+        LidarProcessor().ground_mask(points), labels, points, _base(points, _kerb)
+    )
+    assert recall > 0.99
+    assert false_ground == 0.0
+
+
+def test_half_field_of_view_solid_state() -> None:
+    """Only x > 0 (a 180-degree pair of solid-state units): rear sectors are simply empty."""
+    front = [o for o in OBJECTS if o[0] > 2]
+    points, labels = scene(front, height=_slope, x_min=0.5)
+    recall, false_ground = _scores(
+        LidarProcessor().ground_mask(points), labels, points, _base(points, _slope)
+    )
+    assert recall > 0.97
+    assert false_ground < 0.01
+
+
+def test_object_covering_a_whole_bin_is_not_ground() -> None:
+    """A large truck hides the ground of its bins: their lowest points are the truck.
+
+    Bins holding only truck points whose bottom is within ``max_step`` of the neighbours'
+    ground keep a plane on the truck's bottom rows, so up to bottom + threshold (0.05 + 0.3
+    here) may be ground; nothing higher is, because the consistency walk rejects planes
+    that jump more than ``max_step`` above the inner neighbour.
+    """
+    truck = [(14.0, 0.0, 10.0, 3.0, 3.0, 0.0)]
+    points, labels = scene(truck)
+    # remove the ground under and behind the truck (occluded), as a real sensor would see it
+    occluded = (
+        (labels == 0)
+        & (points[:, 0] > 8.5)
+        & (points[:, 0] < 25)
+        & (np.abs(points[:, 1]) < 2.0 * points[:, 0] / 9.0)
+    )
+    points, labels = points[~occluded], labels[~occluded]
+    mask = LidarProcessor().ground_mask(points)
+    truck = labels == 1
+    assert not mask[truck & (points[:, 2] > 0.6)].any()
+    assert mask[truck & (points[:, 2] > 0.4)].mean() < 0.05
+
+
+def test_patchwork_backend_on_flat_scene() -> None:
+    pytest.importorskip("pypatchworkpp")
+    points, labels = scene(OBJECTS, z_offset=-1.73)
+    mask = LidarProcessor(LidarConfig(ground_method="patchworkpp")).ground_mask(points)
+    recall, false_ground = _scores(mask, labels, points, np.full(len(points), -1.73))
+    assert recall > 0.9
+    assert false_ground < 0.05
+
+
+def test_ground_mask_nan_rows_are_false_and_counted() -> None:
+    points, _ = scene(OBJECTS)
+    points[[0, 5, 7], 1] = np.nan
+    points[9, 2] = np.inf
+    proc = LidarProcessor()
+    mask = proc.ground_mask(points)
+    assert mask.shape == (len(points),)
+    assert not mask[[0, 5, 7, 9]].any()
+    assert proc.last_stats["n_nonfinite"] == 4
+    assert mask.sum() > 0.9 * len(points) * 0.9
