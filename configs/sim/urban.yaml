@@ -96,9 +96,9 @@ scenario:
         - {t: 7.0, v: 1.4}
         - {t: 8.0, v: 0.0}
         - {t: 10.0, v: 0.0, omega_deg: 0.0}
-        - {t: 10.5, v: 0.6, omega_deg: -90.0}
-        - {t: 11.0, v: 1.0, omega_deg: -90.0}
-        - {t: 11.5, v: 1.3, omega_deg: 0.0}
+        - {t: 11.0, v: 0.8, omega_deg: -45.0}
+        - {t: 12.0, v: 1.1, omega_deg: -45.0}
+        - {t: 13.0, v: 1.3, omega_deg: 0.0}
     # pedestrian walking south on the cross street's west sidewalk, waiting, turning back
     - name: pedestrian_2
       kind: pedestrian
@@ -109,10 +109,10 @@ scenario:
         - {t: 9.0, v: 1.2}
         - {t: 10.0, v: 0.0, omega_deg: 0.0}
         - {t: 12.0, v: 0.0, omega_deg: 0.0}
-        - {t: 12.5, v: 0.3, omega_deg: 90.0}
-        - {t: 14.0, v: 0.6, omega_deg: 90.0}
-        - {t: 14.5, v: 1.0, omega_deg: 0.0}
-        - {t: 16.0, v: 1.3}
+        - {t: 13.0, v: 0.5, omega_deg: 45.0}
+        - {t: 16.0, v: 0.8, omega_deg: 45.0}
+        - {t: 17.0, v: 1.2, omega_deg: 0.0}
+        - {t: 18.0, v: 1.3}
     # pedestrian strolling along the left sidewalk of our street, weaving, slowing down
     - name: pedestrian_3
       kind: pedestrian

@@ -128,7 +128,8 @@ def test_culled_scan_equals_brute_force() -> None:
     # one object right next to the sensor (exercises the no-culling path)
     objs.append(SceneObject(99, "car", Box3D(1.5, 0.0, 0.75, 4.0, 1.8, 1.5, 0.2)))
     world = World(0.0, tuple(objs), Ground(breaks=(4.0,), grades=(0.0, 0.04), cross_slope=0.01))
-    sim = LidarSimulator("HDL-64E-fast")
+    fast = lidar_preset("HDL-64E-fast")
+    sim = LidarSimulator(dataclasses.replace(fast, footprint_scale={"pedestrian": 1.0}))
     t, labels, _ = sim.ranges(world)
     grid = sim._grids[0]
     t_ref, lab_ref, _ = cast_rays(objs, world.ground, grid.origin, grid.dirs, max_range=120.0)
@@ -196,3 +197,14 @@ def test_bad_configs_raise() -> None:
         lidar_preset("VLP-999")
     with pytest.raises(ValueError, match="above the ground"):
         _sim(mount=(0.0, 0.0, -1.0)).ranges(World(0.0))
+
+
+def test_pedestrian_body_is_narrower_than_its_box() -> None:
+    box = Box3D(10.0, 0.0, 0.9, 0.8, 0.6, 1.8, 0.0)
+    world = World(0.0, (SceneObject(1, "pedestrian", box),))
+    # default footprint scale 0.6: the elliptic cylinder's semi-axis along x is 0.24 m
+    assert _central_hit(_sim(), world)[0] == pytest.approx(10.0 - 0.24, abs=1e-9)
+    full = LidarSimulator(
+        LidarSensorConfig(units=(_unit(),), footprint_scale={"pedestrian": 1.0})
+    )
+    assert _central_hit(full, world)[0] == pytest.approx(9.6, abs=1e-9)

@@ -491,7 +491,10 @@ def paper_comparison_markdown(result: StateEvalResult) -> str:
             if ref is None:
                 cells.append(_fmt(ours))
                 continue
-            ok = math.isfinite(ours) and ours < ref["rmse"][q]
+            if not math.isfinite(ours):
+                cells.append(f"- / {ref['rmse'][q]:g} (no match)")
+                continue
+            ok = ours < ref["rmse"][q]
             cells.append(f"{_fmt(ours)} / {ref['rmse'][q]:g} {'ok' if ok else 'WORSE'}")
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

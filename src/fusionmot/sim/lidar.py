@@ -55,6 +55,7 @@ __all__ = [
     "lidar_preset",
     "LIDAR_PRESETS",
     "simulate_scan",
+    "label_clusters",
 ]
 
 #: Diffuse reflectivity in [0, 1] per surface, used for the intensity channel.
@@ -68,6 +69,10 @@ DEFAULT_REFLECTIVITY: dict[str, float] = {
     "vegetation": 0.25,
     "building": 0.3,
 }
+
+#: Factor on length and width of the surface the beams hit, per kind (see
+#: :class:`LidarSensorConfig`).
+DEFAULT_FOOTPRINT_SCALE: dict[str, float] = {"pedestrian": 0.6}
 
 
 @dataclass(frozen=True)
@@ -198,6 +203,11 @@ class LidarSensorConfig:
     shapes : mapping of str to str
         Shape used to intersect each object kind (see :mod:`fusionmot.sim.raycast`);
         missing kinds use :data:`~fusionmot.sim.raycast.DEFAULT_SHAPES`.
+    footprint_scale : mapping of str to float
+        Factor on a kind's box length and width for the surface the beams hit (height
+        unchanged). A pedestrian's annotation box (KITTI mean 0.84 x 0.66 m) encloses swinging
+        arms and legs; the body the beams mostly hit is narrower, so pedestrians default to
+        0.6 (a 0.5 x 0.4 m elliptic cylinder). Missing kinds use 1.
     reflectivity : mapping of str to float
         Diffuse reflectivity per kind and for ``"ground"``; missing keys use the defaults.
     intensity_noise : float
@@ -207,6 +217,7 @@ class LidarSensorConfig:
     name: str = "custom"
     units: tuple[LidarUnit, ...] = (LidarUnit(),)
     shapes: dict[str, str] = field(default_factory=dict)
+    footprint_scale: dict[str, float] = field(default_factory=dict)
     reflectivity: dict[str, float] = field(default_factory=dict)
     intensity_noise: float = 0.02
 
@@ -221,6 +232,13 @@ class LidarSensorConfig:
             if shape not in SHAPES:
                 raise ValueError(
                     f"LidarSensorConfig.shapes[{kind!r}] must be one of {SHAPES}, got {shape!r}"
+                )
+        for kind, value in self.footprint_scale.items():
+            if kind not in OBJECT_KINDS:
+                raise ValueError(f"LidarSensorConfig.footprint_scale: unknown kind {kind!r}")
+            if not 0.0 < positive_float(f"LidarSensorConfig.footprint_scale[{kind!r}]", value) <= 1:
+                raise ValueError(
+                    f"LidarSensorConfig.footprint_scale[{kind!r}] must be in (0, 1], got {value}"
                 )
         for kind, value in self.reflectivity.items():
             if kind not in (*OBJECT_KINDS, "ground"):
@@ -428,6 +446,9 @@ class LidarSimulator:
         self.config = config
         self.shapes: dict[str, str] = {**DEFAULT_SHAPES, **config.shapes}
         self.reflectivity: dict[str, float] = {**DEFAULT_REFLECTIVITY, **config.reflectivity}
+        self.footprint_scale: dict[str, float] = {
+            **DEFAULT_FOOTPRINT_SCALE, **config.footprint_scale
+        }
         self._grids = [_UnitGrid(u) for u in config.units]
 
     def ranges(
@@ -454,12 +475,16 @@ class LidarSimulator:
         labels = np.where(np.isfinite(t_best), 0, -1).astype(np.int64)
         margin = np.radians(max(unit.azimuth_res_deg, 0.05))
         for obj in world.objects:
-            idx = g.beams_for(obj.box, margin)
+            box = obj.box
+            scale = self.footprint_scale.get(obj.kind, 1.0)
+            if scale != 1.0:
+                box = dataclasses.replace(box, l=box.l * scale, w=box.w * scale)
+            idx = g.beams_for(box, margin)
             if idx is None:
                 idx = np.arange(len(g.dirs))
             if len(idx) == 0:
                 continue
-            t, n = intersect_shape(self.shapes[obj.kind], obj.box, g.origin, g.dirs[idx])
+            t, n = intersect_shape(self.shapes[obj.kind], box, g.origin, g.dirs[idx])
             closer = t < t_best[idx]
             sel = idx[closer]
             t_best[sel] = t[closer]
@@ -535,3 +560,25 @@ def simulate_scan(
 def reflectivity_table(overrides: Mapping[str, float] | None = None) -> dict[str, float]:
     """The reflectivity per kind used by default, with ``overrides`` applied."""
     return {**DEFAULT_REFLECTIVITY, **(overrides or {})}
+
+
+def label_clusters(scan: LidarScan, min_points: int = 3) -> dict[int, np.ndarray]:
+    """Perfect segmentation from the labels: object id -> its ``(M, 4)`` points.
+
+    A reference for LiDAR processing (no ground-removal or clustering errors, but the same
+    visible-surface bias of the centroid). Objects with fewer than ``min_points`` returns
+    are dropped.
+    """
+    out: dict[int, np.ndarray] = {}
+    obj = scan.labels > 0
+    if not np.any(obj):
+        return out
+    labels = scan.labels[obj]
+    pts = scan.points[obj]
+    order = np.argsort(labels, kind="stable")
+    labels, pts = labels[order], pts[order]
+    ids, start, counts = np.unique(labels, return_index=True, return_counts=True)
+    for i, s, n in zip(ids, start, counts, strict=True):
+        if n >= min_points:
+            out[int(i)] = pts[s : s + n]
+    return out

@@ -140,8 +140,9 @@ def intersect_cylinder(
     ax, ay, hz = box.l / 2.0, box.w / 2.0, box.h / 2.0
     ou, ov, du, dv = o[:, 0] / ax, o[:, 1] / ay, d[:, 0] / ax, d[:, 1] / ay
     t_side = _smallest_positive_root(du * du + dv * dv, ou * du + ov * dv, ou**2 + ov**2 - 1.0)
-    z_side = o[:, 2] + t_side * d[:, 2]
-    t_side = np.where(np.abs(z_side) <= hz, t_side, np.inf)
+    with np.errstate(invalid="ignore"):
+        z_side = o[:, 2] + t_side * d[:, 2]
+    t_side = np.where(np.isfinite(t_side) & (np.abs(z_side) <= hz), t_side, np.inf)
     # caps: z = +-h/2, inside the ellipse
     with np.errstate(divide="ignore", invalid="ignore"):
         dz = np.where(np.abs(d[:, 2]) < _EPS, _EPS, d[:, 2])

@@ -1,0 +1,375 @@
+"""``fusionmot demo``: the whole pipeline on a simulated scenario, with the paper's tables.
+
+For every frame of the scenario (``configs/sim/<name>.yaml``):
+
+1. the simulated LiDAR scan goes through :class:`fusionmot.lidar.LidarProcessor`;
+2. the camera image is rendered and run through the CNN (:class:`fusionmot.camera.MonoDetector`),
+   or, with ``--camera noise``, detections come from the detection-noise model;
+3. the *same* measurements feed three trackers: ``fused``, ``camera`` and ``lidar`` mode;
+4. each tracker's confirmed tracks are scored against the ground truth
+   (:mod:`fusionmot.eval.state`).
+
+It prints Table II (fused, per agent) next to the paper's values and Table III (per mode), and
+writes into ``--out``: ``tables.md``, ``metrics.json``, ``errors_<mode>.png``,
+``bev_<mode>.png`` and ``bev.gif``.
+
+Visibility (for coverage, fragmentation and time to confirm): an agent is *visible* in a frame
+when it is within ``demo.max_range`` of the ego and has at least ``demo.min_lidar_points``
+LiDAR returns or a camera visible fraction of at least ``demo.min_camera_visible`` (inside
+the image).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._validate import positive_float, prob_float
+from ..config import from_dict, load_yaml
+
+__all__ = ["DemoConfig", "DemoResult", "add_arguments", "run", "run_demo"]
+
+logger = logging.getLogger(__name__)
+
+MODES = ("fused", "camera", "lidar")
+
+
+@dataclass(frozen=True)
+class DemoConfig:
+    """The ``demo:`` section of a scenario file.
+
+    Attributes
+    ----------
+    lidar_sensor : str
+        LiDAR preset (:data:`fusionmot.sim.lidar.LIDAR_PRESETS`).
+    camera : str
+        Camera preset (:data:`fusionmot.sim.camera.CAMERA_PRESETS`).
+    match_gate : float
+        Track-truth matching gate [m].
+    min_lidar_points, min_camera_visible, max_range : int, float, float
+        Visibility definition (module docstring).
+    gif_stride : int
+        Every how many frames the GIF shows [frames].
+    gif_fps : float
+        GIF frame rate.
+    point_stride : int
+        Every how many LiDAR points the GIF draws.
+    """
+
+    lidar_sensor: str = "RS-M1x2"
+    camera: str = "zed2i"
+    match_gate: float = 2.0
+    min_lidar_points: int = 10
+    min_camera_visible: float = 0.3
+    max_range: float = 60.0
+    gif_stride: int = 2
+    gif_fps: float = 5.0
+    point_stride: int = 4
+
+    def __post_init__(self) -> None:
+        from ..sim.camera import CAMERA_PRESETS
+        from ..sim.lidar import LIDAR_PRESETS
+
+        if self.lidar_sensor not in LIDAR_PRESETS:
+            raise ValueError(
+                f"demo.lidar_sensor must be one of {LIDAR_PRESETS}, got {self.lidar_sensor!r}"
+            )
+        if self.camera not in CAMERA_PRESETS:
+            raise ValueError(f"demo.camera must be one of {CAMERA_PRESETS}, got {self.camera!r}")
+        positive_float("demo.match_gate", self.match_gate)
+        for name in ("min_lidar_points", "gif_stride", "point_stride"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"demo.{name} must be an int >= 1, got {v!r}")
+        prob_float("demo.min_camera_visible", self.min_camera_visible)
+        positive_float("demo.max_range", self.max_range)
+        positive_float("demo.gif_fps", self.gif_fps)
+
+
+@dataclass
+class DemoResult:
+    """What :func:`run_demo` produced."""
+
+    metrics: dict[str, Any]
+    results: dict[str, Any]
+    out: Path
+    camera_mode: str
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``fusionmot demo``."""
+    parser.add_argument("--scenario", default="urban",
+                        help="scenario name in configs/sim/ or a YAML path (default: urban)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of all sensor noise (default 0)")
+    parser.add_argument("--camera", choices=("cnn", "noise"), default="cnn",
+                        help="camera detections from the CNN on rendered images (default) or "
+                        "from the detection-noise model")
+    parser.add_argument("--out", default="runs/demo", help="report folder (default runs/demo)")
+    parser.add_argument("--frames", type=int, default=None,
+                        help="only the first N frames (quick runs)")
+    parser.add_argument("--lidar-sensor", default=None,
+                        help="override the scenario's LiDAR preset (e.g. RS-M1x2-fast)")
+    parser.add_argument("--lidar-seg", choices=("processor", "labels"), default="processor",
+                        help="LiDAR measurements from fusionmot.lidar (default) or from the "
+                        "simulator's labels (perfect segmentation, same centroid bias)")
+    parser.add_argument("--no-gif", action="store_true", help="skip the animated GIF")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _load_sections(path: Path) -> dict[str, Any]:
+    data = load_yaml(path)
+    if not isinstance(data, dict):
+        raise ValueError(f"scenario file {str(path)!r} must hold a mapping")
+    known = {"scenario", "demo", "tracker", "lidar", "camera_noise"}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise ValueError(f"{path}: unknown top-level section(s) {unknown}; known: {sorted(known)}")
+    return data
+
+
+def _make_camera_detector(kind: str) -> tuple[Any, str]:
+    """The CNN detector, or ``None`` and ``"noise"`` with a logged reason when unavailable."""
+    if kind == "noise":
+        return None, "noise"
+    try:
+        from ..camera import MonoDetector
+
+        return MonoDetector.pretrained(), "cnn"
+    except (ImportError, FileNotFoundError, ValueError, RuntimeError, OSError) as exc:
+        logger.warning(
+            "camera CNN unavailable (%s); falling back to the detection-noise model "
+            "(--camera noise)", exc
+        )
+        return None, "noise"
+
+
+def run_demo(
+    scenario: str | Path = "urban",
+    seed: int = 0,
+    camera: str = "cnn",
+    out: str | Path = "runs/demo",
+    frames: int | None = None,
+    lidar_sensor: str | None = None,
+    lidar_seg: str = "processor",
+    gif: bool = True,
+    progress: bool = True,
+) -> DemoResult:
+    """Run the demo (see the module docstring) and write its report; returns the metrics."""
+    from .. import Tracker, TrackerConfig
+    from ..eval.state import (
+        StateEvaluator,
+        beats_paper,
+        paper_comparison_markdown,
+        table2_markdown,
+        table3_markdown,
+        tracking_markdown,
+        write_json,
+    )
+    from ..sim.camera import CameraNoiseConfig, CameraNoiseModel, camera_preset
+    from ..sim.lidar import LidarSimulator, label_clusters
+    from ..sim.scenario import Scenario, scenario_path
+    from ..types import LidarMeasurement
+    from ..viz import BevFrame, animate_bev, plot_bev_tracks, plot_errors
+
+    if camera not in ("cnn", "noise"):
+        raise ValueError(f"camera must be 'cnn' or 'noise', got {camera!r}")
+    if lidar_seg not in ("processor", "labels"):
+        raise ValueError(f"lidar_seg must be 'processor' or 'labels', got {lidar_seg!r}")
+    if frames is not None and frames < 2:
+        raise ValueError(f"frames must be >= 2, got {frames}")
+    path = scenario_path(scenario)
+    data = _load_sections(path)
+    scen = Scenario.from_mapping(data, seed=seed)
+    demo_cfg = from_dict(DemoConfig, data.get("demo") or {}, "demo")
+    if lidar_sensor is not None:
+        demo_cfg = dataclasses.replace(demo_cfg, lidar_sensor=lidar_sensor)
+    noise_cfg = from_dict(CameraNoiseConfig, data.get("camera_noise") or {}, "camera_noise")
+    tracker_cfg = TrackerConfig.from_mapping({"tracker": data.get("tracker") or {}})
+    calib = camera_preset(demo_cfg.camera)
+    lidar_sim = LidarSimulator(demo_cfg.lidar_sensor)
+
+    processor = None
+    if lidar_seg == "processor":
+        from ..lidar import LidarConfig, LidarProcessor
+
+        lcfg = from_dict(LidarConfig, data.get("lidar") or {}, "lidar")
+        processor = LidarProcessor(lcfg)
+    detector, camera_mode = _make_camera_detector(camera)
+    render = None
+    if camera_mode == "cnn":
+        from ..sim.render import render_image
+
+        render = render_image
+    # the noise model is also the visibility oracle in CNN mode (its own rng)
+    noise_model = CameraNoiseModel(calib, noise_cfg, rng=np.random.default_rng([seed, 2]))
+    lidar_rng = np.random.default_rng([seed, 1])
+    render_rng = np.random.default_rng([seed, 3])
+
+    trackers = {m: Tracker(tracker_cfg.replace(mode=m)) for m in MODES}
+    evals = {m: StateEvaluator(gate=demo_cfg.match_gate) for m in MODES}
+    n = len(scen) if frames is None else min(frames, len(scen))
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    track_map: dict[str, dict[int, list[tuple[int, float, float]]]] = {m: {} for m in MODES}
+    bev: list[BevFrame] = []
+    timings = {"lidar_sim": 0.0, "lidar_proc": 0.0, "camera": 0.0, "tracking": 0.0}
+    iterator: Any = range(n)
+    if progress:
+        from tqdm import tqdm
+
+        iterator = tqdm(iterator, desc=f"demo {scen.config.name} ({camera_mode} camera)",
+                        unit="frame")
+    for k in iterator:
+        f = scen.frame(k)
+        t0 = time.perf_counter()
+        scan = lidar_sim.scan(f.world, rng=lidar_rng)
+        t1 = time.perf_counter()
+        if processor is not None:
+            clusters = processor.process(scan.points)
+            lidar = [c.to_measurement() for c in clusters]
+        else:
+            lidar = [
+                LidarMeasurement(float(p[:, 0].mean()), float(p[:, 1].mean()), n_points=len(p))
+                for p in label_clusters(scan, 3).values()
+            ]
+        t2 = time.perf_counter()
+        if camera_mode == "cnn":
+            image = render(f.world, calib, rng=render_rng)
+            cam = list(detector.detect(image, calib))
+            vis_cam = noise_model.visibility(f.world)
+        else:
+            cam = noise_model.detect_world(f.world)
+            vis_cam = noise_model.last_visibility
+        t3 = time.perf_counter()
+        counts = scan.counts()
+        visible = {
+            a.name
+            for a in f.truth
+            if np.hypot(a.x, a.y) <= demo_cfg.max_range
+            and (
+                counts.get(a.id, 0) >= demo_cfg.min_lidar_points
+                or vis_cam.get(a.id, 0.0) >= demo_cfg.min_camera_visible
+            )
+        }
+        ex, ey, epsi = f.ego_pose
+        c, s = np.cos(epsi), np.sin(epsi)
+        fused_tracks = []
+        for m in MODES:
+            tracks = trackers[m].step(f.t, f.ego, lidar=lidar, camera=cam)
+            evals[m].add_frame(f.t, f.truth, tracks, visible)
+            for trk in tracks:
+                x, y = float(trk.state[0]), float(trk.state[1])
+                xm, ym = ex + c * x - s * y, ey + s * x + c * y
+                track_map[m].setdefault(trk.id, []).append((k, xm, ym))
+            if m == "fused":
+                fused_tracks = [
+                    (trk.id, *map(float, trk.state[:4]),
+                     *(trk.dims[:2] if trk.dims else (1.0, 1.0)), trk.cls)
+                    for trk in tracks
+                ]
+        t4 = time.perf_counter()
+        timings["lidar_sim"] += t1 - t0
+        timings["lidar_proc"] += t2 - t1
+        timings["camera"] += t3 - t2
+        timings["tracking"] += t4 - t3
+        if gif and k % demo_cfg.gif_stride == 0:
+            pts = scan.points[scan.labels != 0][:: demo_cfg.point_stride, :3]
+            gnd = scan.points[scan.labels == 0][:: demo_cfg.point_stride * 8, :3]
+            bev.append(
+                BevFrame(
+                    t=f.t,
+                    points=np.vstack([gnd, pts]),
+                    clusters=np.array([[z.x, z.y] for z in lidar]).reshape(-1, 2),
+                    camera=[(z.x, z.y, z.psi, z.cls) for z in cam],
+                    tracks=fused_tracks,
+                    truth=[(a.name, a.x, a.y, a.psi, a.dims[0], a.dims[1]) for a in f.truth],
+                )
+            )
+
+    results = {m: evals[m].result() for m in MODES}
+    metrics = {
+        "scenario": scen.config.name,
+        "seed": int(seed),
+        "camera": camera_mode,
+        "lidar_sensor": demo_cfg.lidar_sensor,
+        "lidar_segmentation": lidar_seg,
+        "frames": n,
+        "modes": {m: results[m].to_dict() for m in MODES},
+        "beats_paper_table2_rmse": beats_paper(results["fused"]),
+    }
+    write_json(out / "metrics.json", metrics)
+
+    header = (
+        f"# fusionmot demo: scenario `{scen.config.name}`, seed {seed}, camera `{camera_mode}`, "
+        f"LiDAR `{demo_cfg.lidar_sensor}` ({lidar_seg}), {n} frames\n\n"
+    )
+    md = (
+        header
+        + "## Table II (fused): state-estimation errors per agent\n\n"
+        + table2_markdown(results["fused"])
+        + "\n## Fused RMSE vs the paper's Table II\n\n"
+        + paper_comparison_markdown(results["fused"])
+        + "\n## Table III: errors per mode (pooled over agents)\n\n"
+        + table3_markdown(results)
+        + "\n## Track continuity per agent (coverage / id switches / fragmentations / "
+        "time to confirm)\n\n"
+        + tracking_markdown(results)
+    )
+    (out / "tables.md").write_text(md, encoding="utf-8")
+
+    ego = scen.ego_path()[:n, :2]
+    truth_paths = {name: scen.agent_path(name)[:n, :2] for name in scen.agent_names}
+    for m in MODES:
+        plot_errors(results[m], out / f"errors_{m}.png", title=f"{scen.config.name}: {m} mode")
+        paths = {}
+        for tid, rows in track_map[m].items():
+            arr = np.full((n, 2), np.nan)
+            for k, x, y in rows:
+                arr[k] = (x, y)
+            paths[tid] = arr
+        plot_bev_tracks(truth_paths, paths, out / f"bev_{m}.png", ego_path=ego,
+                        static=scen.static_objects(),
+                        title=f"{scen.config.name}, {m} mode: tracks (thin, by id) vs truth")
+    if gif and bev:
+        animate_bev(bev, out / "bev.gif", fps=demo_cfg.gif_fps,
+                    title=f"{scen.config.name} fused")
+    logger.info("timings [s]: %s", {k: round(v, 1) for k, v in timings.items()})
+    return DemoResult(metrics=metrics, results=results, out=out, camera_mode=camera_mode,
+                      timings=timings)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Entry point of ``fusionmot demo``."""
+    from ..eval.state import paper_comparison_markdown, table2_markdown, table3_markdown
+
+    t0 = time.perf_counter()
+    res = run_demo(
+        scenario=args.scenario,
+        seed=args.seed,
+        camera=args.camera,
+        out=args.out,
+        frames=args.frames,
+        lidar_sensor=args.lidar_sensor,
+        lidar_seg=args.lidar_seg,
+        gif=not args.no_gif,
+        progress=not args.no_progress,
+    )
+    print(f"\nTable II (fused, camera = {res.camera_mode}): state-estimation errors per agent\n")
+    print(table2_markdown(res.results["fused"]))
+    print("Fused RMSE vs the paper's Table II\n")
+    print(paper_comparison_markdown(res.results["fused"]))
+    print("Table III: errors per mode (pooled over agents)\n")
+    print(table3_markdown(res.results))
+    t = {k: round(v, 1) for k, v in res.timings.items()}
+    print(f"report: {res.out}/ (tables.md, metrics.json, *.png, bev.gif); "
+          f"{time.perf_counter() - t0:.0f} s total, stages [s] {t}")
+    return 0
+

@@ -1,0 +1,158 @@
+"""One processor per sensor plus one tracker: raw points and images in, tracks out.
+
+::
+
+    from fusionmot import Tracker, TrackerConfig, EgoMotion
+    from fusionmot.lidar import LidarProcessor, LidarConfig
+    from fusionmot.camera import MonoDetector
+    from fusionmot.pipeline import Pipeline
+
+    pipe = Pipeline(LidarProcessor(LidarConfig()), MonoDetector.pretrained(), Tracker())
+    tracks = pipe.step(t, EgoMotion(v, omega), points=points, image=image, calib=calib)
+
+Either sensor may be missing in a frame (pass ``None``), and precomputed measurements can be
+injected instead of raw data (``lidar=[...]`` / ``camera=[...]``), e.g. from the simulator's
+detection-noise model or from a KITTI detection file. :meth:`Pipeline.measure` runs only the
+sensor processing, so the same measurements can be fed to several trackers (as the demo does
+for the camera-only, LiDAR-only and fused modes).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from .geometry import CameraCalib
+from .types import CameraMeasurement, EgoMotion, LidarMeasurement, Track
+
+__all__ = ["CameraDetectorLike", "LidarProcessorLike", "Measurements", "Pipeline"]
+
+
+@runtime_checkable
+class CameraDetectorLike(Protocol):
+    """Anything that turns an image into 3D detections (e.g. ``MonoDetector``)."""
+
+    def detect(self, image: np.ndarray, calib: CameraCalib) -> list[CameraMeasurement]: ...
+
+
+@runtime_checkable
+class LidarProcessorLike(Protocol):
+    """Anything that turns a point cloud into clusters with ``to_measurement()``."""
+
+    def process(self, points: np.ndarray) -> Sequence[Any]: ...
+
+
+@dataclass
+class Measurements:
+    """The sensor-processing output of one frame.
+
+    Attributes
+    ----------
+    lidar : list of LidarMeasurement
+        Cluster centroids.
+    camera : list of CameraMeasurement
+        3D detections.
+    clusters : list
+        The LiDAR processor's cluster objects (for visualisation), empty when the LiDAR
+        measurements were injected.
+    """
+
+    lidar: list[LidarMeasurement] = field(default_factory=list)
+    camera: list[CameraMeasurement] = field(default_factory=list)
+    clusters: list[Any] = field(default_factory=list)
+
+
+class Pipeline:
+    """Wire a LiDAR processor and a camera detector to a tracker.
+
+    Parameters
+    ----------
+    lidar_processor : LidarProcessorLike or None
+        ``process(points) -> clusters``; each cluster has ``to_measurement()``.
+    camera_detector : CameraDetectorLike or None
+        ``detect(image, calib) -> list[CameraMeasurement]``.
+    tracker : fusionmot.Tracker
+        Anything with ``step(t, ego, lidar=..., camera=...) -> list[Track]``.
+    """
+
+    def __init__(
+        self,
+        lidar_processor: LidarProcessorLike | None,
+        camera_detector: CameraDetectorLike | None,
+        tracker: Any,
+    ) -> None:
+        if lidar_processor is not None and not callable(getattr(lidar_processor, "process", None)):
+            raise ValueError(
+                f"lidar_processor must have process(points), got {type(lidar_processor).__name__}"
+            )
+        if camera_detector is not None and not callable(getattr(camera_detector, "detect", None)):
+            raise ValueError(
+                "camera_detector must have detect(image, calib), "
+                f"got {type(camera_detector).__name__}"
+            )
+        if not callable(getattr(tracker, "step", None)):
+            raise ValueError(f"tracker must have step(t, ego, ...), got {type(tracker).__name__}")
+        self.lidar_processor = lidar_processor
+        self.camera_detector = camera_detector
+        self.tracker = tracker
+        self.last: Measurements = Measurements()
+
+    def measure(
+        self,
+        points: np.ndarray | None = None,
+        image: np.ndarray | None = None,
+        calib: CameraCalib | None = None,
+        *,
+        lidar: Sequence[LidarMeasurement] | None = None,
+        camera: Sequence[CameraMeasurement] | None = None,
+    ) -> Measurements:
+        """Run the sensor processing only.
+
+        Raw data and injected measurements are exclusive per sensor. An image needs its
+        ``calib``.
+        """
+        out = Measurements()
+        if points is not None and lidar is not None:
+            raise ValueError("pass either points or lidar measurements, not both")
+        if image is not None and camera is not None:
+            raise ValueError("pass either an image or camera measurements, not both")
+        if points is not None:
+            if self.lidar_processor is None:
+                raise ValueError("points given but the pipeline has no lidar_processor")
+            clusters = list(self.lidar_processor.process(points))
+            out.clusters = clusters
+            out.lidar = [c.to_measurement() for c in clusters]
+        elif lidar is not None:
+            out.lidar = list(lidar)
+        if image is not None:
+            if self.camera_detector is None:
+                raise ValueError("image given but the pipeline has no camera_detector")
+            if not isinstance(calib, CameraCalib):
+                raise ValueError(f"an image needs its CameraCalib, got calib={calib!r}")
+            out.camera = list(self.camera_detector.detect(image, calib))
+        elif camera is not None:
+            out.camera = list(camera)
+        return out
+
+    def step(
+        self,
+        t: float,
+        ego: EgoMotion,
+        points: np.ndarray | None = None,
+        image: np.ndarray | None = None,
+        calib: CameraCalib | None = None,
+        *,
+        lidar: Sequence[LidarMeasurement] | None = None,
+        camera: Sequence[CameraMeasurement] | None = None,
+    ) -> list[Track]:
+        """Process one frame and return the tracker's confirmed tracks.
+
+        The measurements used are kept in :attr:`last`.
+        """
+        meas = self.measure(points, image, calib, lidar=lidar, camera=camera)
+        tracks = self.tracker.step(t, ego, lidar=meas.lidar, camera=meas.camera)
+        self.last = meas
+        return tracks

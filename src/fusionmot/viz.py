@@ -1,0 +1,223 @@
+"""Bird's-eye plots and animations of tracks, measurements and ground truth (matplotlib).
+
+* :func:`plot_errors` -- error over time per agent (pos, psi, v, omega), one run;
+* :func:`plot_bev_tracks` -- map-frame bird's-eye view of ground-truth paths and track paths;
+* :func:`animate_bev` -- animated ego-frame bird's-eye GIF: LiDAR points, cluster centroids,
+  camera detections, tracks with ids and velocity arrows, ground-truth boxes.
+
+matplotlib (and imageio for the GIF) are imported inside the functions, so importing this
+module is cheap. Figures use the non-interactive Agg backend.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .geometry import rot2d
+
+__all__ = ["BevFrame", "plot_errors", "plot_bev_tracks", "animate_bev", "box_outline"]
+
+_QUANT = (
+    ("pos", "position error [m]"),
+    ("psi_deg", "heading error [deg]"),
+    ("v", "speed error [m/s]"),
+    ("omega_deg", "yaw-rate error [deg/s]"),
+)
+
+
+def _plt() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def box_outline(x: float, y: float, psi: float, l: float, w: float) -> np.ndarray:
+    """Closed (5, 2) outline of a footprint rectangle, for plotting."""
+    half = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1], [1, 1]], dtype=float) * [l / 2, w / 2]
+    return half @ rot2d(psi).T + [x, y]
+
+
+def plot_errors(result: Any, path: str | Path, title: str = "") -> Path:
+    """Plot the per-frame errors of every agent of one :class:`StateEvalResult`.
+
+    Signed errors for psi, v and omega; the position error is a distance.
+    """
+    plt = _plt()
+    fig, axes = plt.subplots(len(_QUANT), 1, figsize=(9, 9), sharex=True)
+    for name, agent in result.agents.items():
+        t = agent.series["t"]
+        for ax, (q, _) in zip(axes, _QUANT, strict=True):
+            ax.plot(t, agent.series[q], lw=1.2, label=name)
+    for ax, (_, label) in zip(axes, _QUANT, strict=True):
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+        ax.axhline(0.0, color="k", lw=0.5)
+    axes[-1].set_xlabel("time [s]")
+    axes[0].legend(ncol=4, fontsize=8, loc="upper right")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def plot_bev_tracks(
+    truth_paths: Mapping[str, np.ndarray],
+    track_paths: Mapping[int, np.ndarray],
+    path: str | Path,
+    ego_path: np.ndarray | None = None,
+    static: Sequence[tuple[str, float, float, float, tuple[float, float, float]]] = (),
+    title: str = "",
+) -> Path:
+    """Map-frame bird's-eye view: ground-truth paths (thick) and track paths (thin, by id).
+
+    Parameters
+    ----------
+    truth_paths : mapping of name to ndarray (K, 2)
+        Map positions of each agent (NaN rows are gaps).
+    track_paths : mapping of track id to ndarray (K, 2)
+        Map positions of each confirmed track over its life.
+    ego_path : ndarray (K, 2), optional
+        The ego's path.
+    static : sequence of (kind, x, y, psi, dims)
+        Static objects to draw as footprints.
+    """
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(9, 9))
+    for kind, x, y, psi, dims in static:
+        o = box_outline(x, y, psi, dims[0], dims[1])
+        ax.fill(o[:, 0], o[:, 1], color="0.85" if kind == "building" else "0.7", lw=0)
+    if ego_path is not None:
+        ax.plot(ego_path[:, 0], ego_path[:, 1], "k--", lw=1.5, label="ego")
+    for name, p in truth_paths.items():
+        ax.plot(p[:, 0], p[:, 1], lw=5, alpha=0.35, label=f"{name} (truth)")
+    cmap = plt.get_cmap("tab20")
+    for k, (tid, p) in enumerate(sorted(track_paths.items())):
+        ax.plot(p[:, 0], p[:, 1], lw=1.2, color=cmap(k % 20))
+        good = np.flatnonzero(np.isfinite(p[:, 0]))
+        if len(good):
+            ax.annotate(str(tid), p[good[-1]], fontsize=7, color=cmap(k % 20))
+    allp = [p for p in truth_paths.values()] + ([ego_path[:, :2]] if ego_path is not None else [])
+    if allp:
+        pts = np.vstack(allp)
+        pts = pts[np.all(np.isfinite(pts), axis=1)]
+        lo, hi = pts.min(axis=0) - 10, pts.max(axis=0) + 10
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+    ax.set_aspect("equal")
+    ax.set_xlabel("map x [m]")
+    ax.set_ylabel("map y [m]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="best")
+    ax.set_title(title or "tracks (thin, labelled by id) vs ground truth (thick)")
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+@dataclass
+class BevFrame:
+    """What one animation frame shows (ego frame).
+
+    Attributes
+    ----------
+    t : float
+        Time [s].
+    points : ndarray, shape (N, 3)
+        LiDAR points to draw (already subsampled).
+    clusters : ndarray, shape (C, 2)
+        LiDAR measurements (cluster centres).
+    camera : list of tuple
+        ``(x, y, psi, cls)`` of camera detections.
+    tracks : list of tuple
+        ``(id, x, y, psi, v, l, w, cls)`` of confirmed tracks.
+    truth : list of tuple
+        ``(name, x, y, psi, l, w)`` of ground-truth agents.
+    """
+
+    t: float
+    points: np.ndarray
+    clusters: np.ndarray
+    camera: list[tuple[float, float, float, str]] = field(default_factory=list)
+    tracks: list[tuple[int, float, float, float, float, float, float, str]] = field(
+        default_factory=list
+    )
+    truth: list[tuple[str, float, float, float, float, float]] = field(default_factory=list)
+
+
+_CLS_COLOR = {"car": "tab:red", "pedestrian": "tab:blue", "cyclist": "tab:orange"}
+
+
+def animate_bev(
+    frames: Sequence[BevFrame],
+    path: str | Path,
+    fps: float = 5.0,
+    extent: tuple[float, float, float, float] = (-10.0, 60.0, -35.0, 35.0),
+    size_px: int = 560,
+    title: str = "",
+) -> Path:
+    """Write an animated GIF of ego-frame bird's-eye views.
+
+    LiDAR points are grey dots (darker = higher), cluster centres black crosses, camera
+    detections coloured triangles with a heading tick, ground truth dashed boxes, tracks
+    solid boxes with their id and a velocity arrow (length = 1 s of motion).
+    """
+    import imageio.v2 as imageio
+
+    plt = _plt()
+    if not frames:
+        raise ValueError("animate_bev needs at least one frame")
+    dpi = 80
+    fig, ax = plt.subplots(figsize=(size_px / dpi, size_px / dpi), dpi=dpi)
+    images = []
+    for f in frames:
+        ax.clear()
+        if len(f.points):
+            z = np.clip(f.points[:, 2], -0.5, 3.0)
+            ax.scatter(f.points[:, 1], f.points[:, 0], s=0.3, c=z, cmap="Greys", vmin=-1.5,
+                       vmax=3.0, linewidths=0)
+        for _name, x, y, psi, l, w in f.truth:
+            o = box_outline(x, y, psi, l, w)
+            ax.plot(o[:, 1], o[:, 0], "g--", lw=0.8)
+        if len(f.clusters):
+            ax.plot(f.clusters[:, 1], f.clusters[:, 0], "kx", ms=4, mew=0.8)
+        for x, y, psi, cls in f.camera:
+            c = _CLS_COLOR.get(cls, "tab:purple")
+            ax.plot([y], [x], marker="^", color=c, ms=5, alpha=0.8)
+            ax.plot([y, y + 1.2 * math.sin(psi)], [x, x + 1.2 * math.cos(psi)], color=c, lw=0.8)
+        for tid, x, y, psi, v, l, w, cls in f.tracks:
+            c = _CLS_COLOR.get(cls, "tab:purple")
+            o = box_outline(x, y, psi, l, w)
+            ax.plot(o[:, 1], o[:, 0], color=c, lw=1.5)
+            ax.annotate("", xy=(y + v * math.sin(psi), x + v * math.cos(psi)), xytext=(y, x),
+                        arrowprops=dict(arrowstyle="->", color=c, lw=1.2))
+            ax.text(y + 0.8, x + 0.8, str(tid), color=c, fontsize=8, weight="bold")
+        ax.plot([0], [0], marker=(3, 0, 0), color="k", ms=10)
+        x0, x1, y0, y1 = extent
+        ax.set_xlim(y1, y0)  # y to the left, as seen from above with x up
+        ax.set_ylim(x0, x1)
+        ax.set_aspect("equal")
+        ax.set_xlabel("y [m] (left)")
+        ax.set_ylabel("x [m] (forward)")
+        ax.set_title(f"{title}  t = {f.t:5.1f} s", fontsize=9)
+        ax.grid(alpha=0.2)
+        fig.canvas.draw()
+        buf = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+        images.append(buf)
+    plt.close(fig)
+    path = Path(path)
+    imageio.mimsave(path, images, duration=1.0 / fps, loop=0)
+    return path
