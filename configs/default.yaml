@@ -12,6 +12,7 @@ tracker:
   ego_sigma_omega: 0.005      # ego yaw-rate error [rad/s]
   attribute_smoothing: 0.3    # weight of a new detection in dims / z / score smoothing
   reverse_speed_threshold: 0.5  # v < -this [m/s] -> use (psi + pi, -v)
+  class_aware_association: false  # true: a camera detection only updates tracks of its class
   per_class:
     car:
       sigma_accel: 2.0              # process noise: longitudinal acceleration std [m/s^2]
@@ -34,6 +35,9 @@ tracker:
       birth_exclusion_radius: 2.5   # no birth this close [m] to an existing track
       heading_flip: true            # correct front/back flips of the camera heading
       heading_flip_threshold: 1.5707963267948966  # flip when |wrapped innovation| > this [rad]
+      default_dims: [4.5, 1.8, 1.6]   # (l, w, h) [m] until a camera detection gives dims
+      lidar_surface_offset: 1.0     # LiDAR centroid on visible faces: 1 = box faces, 0 = off
+      lidar_surface_sigma: 0.15     # shape-model error, fraction of that offset
     pedestrian:
       sigma_accel: 1.0
       sigma_yaw_accel: 2.0
@@ -55,6 +59,9 @@ tracker:
       birth_exclusion_radius: 0.4
       heading_flip: true
       heading_flip_threshold: 1.5707963267948966
+      default_dims: [0.6, 0.6, 1.75]
+      lidar_surface_offset: 0.64    # about 2/pi: round objects
+      lidar_surface_sigma: 0.15
     cyclist:
       sigma_accel: 1.5
       sigma_yaw_accel: 1.0
@@ -76,3 +83,6 @@ tracker:
       birth_exclusion_radius: 1.2
       heading_flip: true
       heading_flip_threshold: 1.5707963267948966
+      default_dims: [1.8, 0.6, 1.7]
+      lidar_surface_offset: 1.0
+      lidar_surface_sigma: 0.15

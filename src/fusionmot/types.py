@@ -198,7 +198,8 @@ class Track:
         Image box of the last associated camera detection, if any.
     last_update : str
         Which measurement updated the track this frame: ``"lidar"``, ``"camera"``,
-        ``"fused"``, ``"birth"`` or ``"none"``.
+        ``"fused"``, ``"birth"`` or ``"none"``; ``"seen"`` after
+        :meth:`fusionmot.Tracker.mark_seen` (a hit without a state update).
     camera_index : int, optional
         Index, in this frame's ``camera`` list, of the detection that updated (or started)
         the track this frame; ``None`` when no camera detection did.

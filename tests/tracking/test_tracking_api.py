@@ -14,8 +14,9 @@ def _frame(tracker: Tracker, t: float, x: float) -> list[Track]:
     return tracker.step(
         t,
         EgoMotion(v=8.0, omega=0.0),
-        lidar=[LidarMeasurement(x, -1.5)],
-        camera=[CameraMeasurement(x + 0.1, -1.4, 0.05, "car", 0.9, box2d=(1, 2, 3, 4))],
+        # dead ahead, the LiDAR centroid lies on the rear face, l/2 = 2.25 m before the centre
+        lidar=[LidarMeasurement(x - 2.25, 0.0)],
+        camera=[CameraMeasurement(x + 0.1, 0.1, 0.05, "car", 0.9, box2d=(1, 2, 3, 4))],
     )
 
 

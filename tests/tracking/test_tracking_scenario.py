@@ -2,8 +2,10 @@
 
 A turning ego, a turning car, a cyclist and a pedestrian; noisy LiDAR and camera with misses,
 an occlusion, over-clustering fragments, heading flips and false alarms. Three seeds are run
-in each mode. Errors are taken over the frames after the first second (the warm-up in which
-speed and yaw rate converge from their zero initialisation).
+in each mode. The main scene's LiDAR returns box centres plus noise (so the tracker's
+visible-surface correction is switched off there); :func:`test_visible_surface_correction`
+runs the same scene with centroids of face hits. Errors are taken over the frames after the
+first second (the warm-up in which speed and yaw rate converge from their zero initialisation).
 
 Thresholds are derived from the simulated noise, never tuned to the results: the filter must
 beat the raw sensor it relies on for position and heading, and naive estimators that difference
@@ -52,8 +54,17 @@ class RunResult:
     speed: dict[str, list[float]]
 
 
-def run(config: TrackerConfig, seed: int) -> RunResult:
-    frames = generate(seed)
+def no_surface(config: TrackerConfig) -> TrackerConfig:
+    """The config with the LiDAR visible-surface correction off for every class."""
+    return config.replace(
+        per_class={
+            c: dataclasses.replace(p, lidar_surface_offset=0.0) for c, p in config.per_class.items()
+        }
+    )
+
+
+def run(config: TrackerConfig, seed: int, lidar_surface: bool = False) -> RunResult:
+    frames = generate(seed, lidar_surface=lidar_surface)
     names = list(frames[0].truth)
     tracker = Tracker(config)
     res = RunResult({n: [] for n in names}, {n: set() for n in names}, 0, set(),
@@ -96,7 +107,7 @@ def rmse(errors: list[np.ndarray]) -> dict[str, float]:
 @pytest.fixture(scope="module")
 def results() -> dict[str, list[RunResult]]:
     return {
-        mode: [run(TrackerConfig.from_yaml(path), seed) for seed in SEEDS]
+        mode: [run(no_surface(TrackerConfig.from_yaml(path)), seed) for seed in SEEDS]
         for mode, path in CONFIGS.items()
     }
 
@@ -156,10 +167,25 @@ def test_fused_beats_single_modalities_on_position(results):
 
 def test_heading_flip_handling_matters():
     """With flips ignored, flipped camera headings drag the heading estimates off."""
-    base = TrackerConfig()
+    base = no_surface(TrackerConfig())
     no_flip = base.replace(
         per_class={c: dataclasses.replace(p, heading_flip=False) for c, p in base.per_class.items()}
     )
     with_flip = rmse([e for s in SEEDS for e in run(base, s).errors["car"]])
     without = rmse([e for s in SEEDS for e in run(no_flip, s).errors["car"]])
     assert with_flip["psi"] < 0.75 * without["psi"], (with_flip, without)
+
+
+def test_visible_surface_correction():
+    """LiDAR centroids on the visible faces: the correction removes most of the bias."""
+    on = [run(TrackerConfig(), s, lidar_surface=True) for s in SEEDS]
+    off = [run(no_surface(TrackerConfig()), s, lidar_surface=True) for s in SEEDS]
+    for name in ("car", "cyclist"):
+        raw = np.asarray(_pooled(on, "raw_lidar", name))
+        raw_pos = np.sqrt(np.mean(np.sum(raw**2, axis=1)))  # bias + noise of the raw centroids
+        got_on = rmse(_pooled(on, "errors", name))["pos"]
+        got_off = rmse(_pooled(off, "errors", name))["pos"]
+        assert got_on < 0.5 * got_off, (name, got_on, got_off)
+        assert got_on < 0.5 * raw_pos, (name, got_on, raw_pos)
+        for r in on:
+            assert len(r.ids[name]) == 1

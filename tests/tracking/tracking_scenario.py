@@ -5,7 +5,9 @@ integrated finely (20 sub-steps per frame) in a world frame with time-varying sp
 rate, so the tracker's Euler-discretised model does not match the truth exactly. Ground truth
 is then expressed in the ego frame at each frame time. Sensors:
 
-* LiDAR: centroid = true centre + N(0, sigma_lidar^2 I); detection probability ``p_lidar``;
+* LiDAR: centroid = true centre + N(0, sigma_lidar^2 I), or with ``lidar_surface=True`` the
+  mean of 40 ray hits spread uniformly in angle over the box footprint's visible outline (a
+  LiDAR sees faces, not centres) plus that noise; detection probability ``p_lidar``;
   sometimes a second fragment cluster (over-clustering) ~1 m along the object; Poisson
   clutter.
 * Camera: position noise along / across the line of sight growing with range, heading noise,
@@ -62,6 +64,33 @@ def _wrap(a):
     return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
 
 
+WIDTHS = {"car": 1.8, "cyclist": 0.6, "pedestrian": 0.6}
+
+
+def surface_centroid(centre: np.ndarray, psi: float, length: float, width: float) -> np.ndarray:
+    """Mean of ray hits (sensor at the origin, uniform in angle) on a box footprint."""
+    c, s = np.cos(psi), np.sin(psi)
+    half = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]]) * [length / 2, width / 2]
+    corners = centre + half @ np.array([[c, s], [-s, c]])
+    bearings = np.arctan2(corners[:, 1], corners[:, 0])
+    ref = np.arctan2(centre[1], centre[0])
+    rel = _wrap(bearings - ref)
+    rays = ref + np.linspace(rel.min(), rel.max(), 42)[1:-1]
+    d = np.stack([np.cos(rays), np.sin(rays)], axis=1)  # (K, 2)
+    best = np.full(len(rays), np.inf)
+    for a, b in zip(corners, np.roll(corners, -1, axis=0), strict=True):
+        e = b - a
+        # solve t d = a + u e  for t >= 0, 0 <= u <= 1
+        det = d[:, 0] * (-e[1]) - d[:, 1] * (-e[0])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (a[0] * (-e[1]) - a[1] * (-e[0])) / det
+            u = (d[:, 0] * a[1] - d[:, 1] * a[0]) / det
+        ok = (np.abs(det) > 1e-12) & (t > 0) & (u >= 0) & (u <= 1)
+        best = np.where(ok & (t < best), t, best)
+    hits = d[np.isfinite(best)] * best[np.isfinite(best), None]
+    return hits.mean(axis=0)
+
+
 def default_agents() -> list[Agent]:
     return [
         Agent(
@@ -102,6 +131,7 @@ def generate(
     clutter_camera: float = 0.3,
     occlusion: tuple[float, float] = (5.0, 5.35),
     ego_noise: tuple[float, float] = (0.05, 0.005),
+    lidar_surface: bool = False,
     config: TrackerConfig | None = None,
 ) -> list[Frame]:
     """Generate the frames (first frame at t = 0)."""
@@ -160,6 +190,8 @@ def generate(
             p = cfg.per_class[a.cls]
             if rng.random() < p_lidar:
                 e = rng.normal(0, p.lidar_sigma, 2)
+                if lidar_surface:
+                    e = e + surface_centroid(rel, psi_rel, a.length, WIDTHS[a.cls]) - rel
                 lidar.append(LidarMeasurement(*(rel + e)))
                 lerr[a.name] = e
                 if rng.random() < p_fragment:
@@ -180,7 +212,7 @@ def generate(
                         float(_wrap(psi_m)),
                         a.cls,
                         float(rng.uniform(0.6, 1.0)),
-                        dims=(a.length, 0.6 if a.cls != "car" else 1.8, 1.6),
+                        dims=(a.length, WIDTHS[a.cls], 1.6),
                         box2d=(float(k), 0.0, float(k) + 10.0, 10.0),
                     )
                 )

@@ -119,6 +119,18 @@ class ClassParams:
     heading_flip_threshold : float
         Threshold for ``heading_flip`` [rad], in (0, pi]; pi/2 means "use whichever of
         ``psi`` and ``psi + pi`` is closer to the prediction".
+    default_dims : (float, float, float)
+        Box ``(l, w, h)`` [m] assumed for a track of this class until a camera detection gives
+        its dims.
+    lidar_surface_offset : float
+        Scale in [0, 1] of the visible-surface correction of LiDAR centroids (see
+        :func:`fusionmot.tracking.measurement.visible_surface_offset`): 1 when the points lie
+        on the box faces (cars, cyclists), about 2/pi for round objects (pedestrians), 0 to
+        use centroids as box centres (e.g. a LiDAR front end that already fits boxes).
+        Applied only where the box is known from the camera (class and dims), so never in
+        ``lidar`` mode.
+    lidar_surface_sigma : float
+        Shape-model error of that correction, as a fraction of the offset (>= 0).
     """
 
     sigma_accel: float = 2.0
@@ -141,6 +153,9 @@ class ClassParams:
     birth_exclusion_radius: float = 2.5
     heading_flip: bool = True
     heading_flip_threshold: float = math.pi / 2
+    default_dims: tuple[float, float, float] = (4.5, 1.8, 1.6)
+    lidar_surface_offset: float = 1.0
+    lidar_surface_sigma: float = 0.15
 
     def __post_init__(self) -> None:
         w = "ClassParams"
@@ -189,6 +204,23 @@ class ClassParams:
         if not 0.0 < thr <= math.pi:
             raise ValueError(f"{w}.heading_flip_threshold must be in (0, pi], got {thr!r}")
         object.__setattr__(self, "heading_flip_threshold", thr)
+        dims = self.default_dims
+        if not isinstance(dims, (tuple, list)) or len(dims) != 3:
+            raise ValueError(f"{w}.default_dims must be (l, w, h) [m], got {dims!r}")
+        object.__setattr__(
+            self,
+            "default_dims",
+            tuple(_positive(f"{w}.default_dims[{i}]", d) for i, d in enumerate(dims)),
+        )
+        off = finite_float(f"{w}.lidar_surface_offset", self.lidar_surface_offset)
+        if not 0.0 <= off <= 1.0:
+            raise ValueError(f"{w}.lidar_surface_offset must be in [0, 1], got {off!r}")
+        object.__setattr__(self, "lidar_surface_offset", off)
+        object.__setattr__(
+            self,
+            "lidar_surface_sigma",
+            _nonneg(f"{w}.lidar_surface_sigma", self.lidar_surface_sigma),
+        )
 
 
 #: Built-in per-class defaults (also spelled out in configs/default.yaml).
@@ -206,6 +238,8 @@ DEFAULT_PER_CLASS: dict[str, ClassParams] = {
         init_sigma_omega=1.0,
         delete_window=8,
         birth_exclusion_radius=0.4,
+        default_dims=(0.6, 0.6, 1.75),
+        lidar_surface_offset=0.64,
     ),
     "cyclist": ClassParams(
         sigma_accel=1.5,
@@ -218,6 +252,7 @@ DEFAULT_PER_CLASS: dict[str, ClassParams] = {
         init_sigma_v=4.0,
         init_sigma_omega=0.8,
         birth_exclusion_radius=1.2,
+        default_dims=(1.8, 0.6, 1.7),
     ),
 }
 
@@ -253,6 +288,9 @@ class TrackerConfig:
         When a track's estimated speed drops below ``-reverse_speed_threshold`` [m/s], the
         equivalent state ``(psi + pi, -v)`` is used instead, so ``psi`` is the direction of
         travel (a heading born flipped heals itself).
+    class_aware_association : bool
+        When True, a camera detection may only update a track of its own class (the paper's
+        association is class-agnostic: False).
     """
 
     mode: str = "fused"
@@ -264,6 +302,7 @@ class TrackerConfig:
     ego_sigma_omega: float = 0.005
     attribute_smoothing: float = 0.3
     reverse_speed_threshold: float = 0.5
+    class_aware_association: bool = False
 
     def __post_init__(self) -> None:
         w = "TrackerConfig"
@@ -299,6 +338,10 @@ class TrackerConfig:
         if not 0.0 < a <= 1.0:
             raise ValueError(f"{w}.attribute_smoothing must be in (0, 1], got {a!r}")
         object.__setattr__(self, "attribute_smoothing", a)
+        if not isinstance(self.class_aware_association, bool):
+            raise ValueError(
+                f"{w}.class_aware_association must be a bool, got {self.class_aware_association!r}"
+            )
 
     def params(self, cls: str) -> ClassParams:
         """The :class:`ClassParams` of class ``cls`` (ValueError if unknown)."""

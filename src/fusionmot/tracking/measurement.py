@@ -31,6 +31,8 @@ __all__ = [
     "camera_noise",
     "group_noise",
     "resolve_heading_flip",
+    "visible_surface_offset",
+    "surface_offset_moments",
 ]
 
 
@@ -160,3 +162,120 @@ def resolve_heading_flip(
     flipped = np.asarray(enabled, dtype=bool) & (np.abs(nu) > np.asarray(threshold, dtype=float))
     psi = np.where(flipped, psi_meas + np.pi, psi_meas)
     return np.pi - np.mod(np.pi - psi, 2.0 * np.pi), flipped
+
+
+def visible_surface_offset(
+    position: np.ndarray, psi: np.ndarray, length: np.ndarray, width: np.ndarray
+) -> np.ndarray:
+    """Expected offset from a box's centre to the centroid of its LiDAR points.
+
+    A LiDAR sees only the faces turned towards it, so a cluster centroid is not the box centre
+    (the paper's state) but lies on the visible surface: on the rear face of a car seen from
+    behind, about ``l / 2`` from its centre. With the sensor at the ego origin and uniform
+    angular sampling, each visible face contributes points in proportion to the angle it
+    subtends, i.e. to its width projected across the line of sight. With ``alpha`` the
+    direction of the sensor seen from the centre, in the box frame
+    (``alpha = atan2(-y, -x) - psi``), ``c = cos(alpha)``, ``s = sin(alpha)``:
+
+    .. math::
+
+        o_{box} = \\frac{w|c| \\,(\\tfrac{l}{2}\\mathrm{sgn}\\,c,\\ 0)
+                   + l|s| \\,(0,\\ \\tfrac{w}{2}\\mathrm{sgn}\\,s)}{w|c| + l|s|}, \\qquad
+        o = R(\\psi)\\, o_{box}
+
+    (the centroid of each face is its midpoint). ``o`` is continuous in ``psi`` and always
+    points roughly towards the sensor.
+
+    Parameters
+    ----------
+    position : ndarray, shape (N, 2)
+        Box centres in the ego frame [m].
+    psi : ndarray, shape (N,) or (N, K)
+        Box headings [rad] (K candidate headings per box allowed).
+    length, width : ndarray, shape (N,)
+        Box footprint [m].
+
+    Returns
+    -------
+    ndarray, shape (N, 2) or (N, K, 2)
+        Offsets in the ego frame [m].
+    """
+    position = np.asarray(position, dtype=float)
+    psi = np.asarray(psi, dtype=float)
+    extra = psi.ndim - 1
+    shape = (-1,) + (1,) * extra
+    px, py = position[:, 0].reshape(shape), position[:, 1].reshape(shape)
+    L = np.asarray(length, dtype=float).reshape(shape)
+    W = np.asarray(width, dtype=float).reshape(shape)
+    alpha = np.arctan2(-py, -px) - psi
+    c, s = np.cos(alpha), np.sin(alpha)
+    wc, ls = W * np.abs(c), L * np.abs(s)
+    denom = np.maximum(wc + ls, 1e-12)
+    ox = wc * 0.5 * L * np.sign(c) / denom
+    oy = ls * 0.5 * W * np.sign(s) / denom
+    cp, sp = np.cos(psi), np.sin(psi)
+    return np.stack([cp * ox - sp * oy, sp * ox + cp * oy], axis=-1)
+
+
+#: Gauss-Hermite nodes / weights for E[g(psi)], psi ~ N(mu, sigma^2), 3 points.
+_GH_NODES = np.array([-np.sqrt(3.0), 0.0, np.sqrt(3.0)])
+_GH_WEIGHTS = np.array([1.0 / 6.0, 2.0 / 3.0, 1.0 / 6.0])
+#: Beyond this heading std [rad] the heading counts as unknown: average over the circle.
+_UNKNOWN_HEADING_STD = 0.6
+_RING = np.linspace(-np.pi, np.pi, 16, endpoint=False)
+
+
+def surface_offset_moments(
+    position: np.ndarray,
+    psi: np.ndarray,
+    var_psi: np.ndarray,
+    length: np.ndarray,
+    width: np.ndarray,
+    scale: np.ndarray,
+    model_sigma: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and covariance of the visible-surface offset under heading uncertainty.
+
+    ``o(psi)`` of :func:`visible_surface_offset`, times the per-class ``scale`` (0 disables,
+    1 = points on the box faces, about 2/pi for round objects), is averaged over
+    ``psi ~ N(psi_hat, var_psi)`` with 3-point Gauss-Hermite quadrature, or uniformly over the
+    circle when the heading std exceeds 0.6 rad (heading essentially unknown). Its covariance
+    is the spread over those headings plus a shape-model error ``(model_sigma * |o|)^2 I``
+    (clusters are partial, occluded, not uniformly sampled).
+
+    The tracker subtracts the mean from a LiDAR centroid and adds the covariance to its ``R``;
+    that keeps ``H`` a row selector (the heading is not updated from the box shape, which
+    would trust this approximate model too much).
+
+    Returns
+    -------
+    mean : ndarray, shape (N, 2)
+    cov : ndarray, shape (N, 2, 2)
+    """
+    position = np.asarray(position, dtype=float).reshape(-1, 2)
+    n = position.shape[0]
+    psi = np.asarray(psi, dtype=float).reshape(n)
+    sigma = np.sqrt(np.maximum(np.asarray(var_psi, dtype=float).reshape(n), 0.0))
+    unknown = sigma > _UNKNOWN_HEADING_STD
+    k_gh, k_ring = len(_GH_NODES), len(_RING)
+    heads = np.where(
+        unknown[:, None],
+        np.resize(_RING, (n, k_ring)),
+        np.pad(
+            psi[:, None] + sigma[:, None] * _GH_NODES, ((0, 0), (0, k_ring - k_gh)), mode="edge"
+        ),
+    )
+    weights = np.where(
+        unknown[:, None],
+        np.full((n, k_ring), 1.0 / k_ring),
+        np.pad(np.broadcast_to(_GH_WEIGHTS, (n, k_gh)), ((0, 0), (0, k_ring - k_gh))),
+    )
+    off = visible_surface_offset(position, heads, length, width)
+    off = off * np.asarray(scale, dtype=float).reshape(n, 1, 1)
+    mean = np.einsum("nk,nkd->nd", weights, off)
+    dev = off - mean[:, None, :]
+    cov = np.einsum("nk,nki,nkj->nij", weights, dev, dev)
+    model = (np.asarray(model_sigma, dtype=float).reshape(n) * np.hypot(*mean.T)) ** 2
+    cov[:, 0, 0] += model
+    cov[:, 1, 1] += model
+    return mean, cov

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,6 +58,7 @@ from .measurement import (
     group_noise,
     lidar_noise,
     resolve_heading_flip,
+    surface_offset_moments,
 )
 from .motion import (
     IPSI,
@@ -95,6 +96,7 @@ class _CameraFrame:
     cls: np.ndarray  # (W,) int class index
     score: np.ndarray  # (W,)
     R: np.ndarray  # (W, 3, 3)
+    dims: np.ndarray  # (W, 3): detection dims, else the class default
 
 
 @dataclass
@@ -175,6 +177,11 @@ class Tracker:
         self._mn = [
             (p.confirm_hits, p.confirm_window, p.delete_hits, p.delete_window) for p in params
         ]
+        self._default_dims = np.array([p.default_dims for p in params], dtype=float)
+        self._surface_scale = arr("lidar_surface_offset")
+        self._surface_sigma = arr("lidar_surface_sigma")
+        # the correction needs the object's box, which only the camera's class gives
+        self._use_surface = config.mode != "lidar" and bool(np.any(self._surface_scale > 0))
         self.reset()
 
     # ------------------------------------------------------------------ public API
@@ -184,6 +191,8 @@ class Tracker:
         self._next_id = 1
         self._t: float | None = None
         self.last_report: FrameReport | None = None
+        # tracks alive before the last step, with their status then (for mark_seen)
+        self._before: dict[int, tuple[Track, TrackStatus]] = {}
 
     @property
     def tracks(self) -> list[Track]:
@@ -252,15 +261,19 @@ class Tracker:
         if n and dt > 0.0:
             X, P = self._predict(X, P, tcls, dt, ego)
 
-        R_lt = self._lidar_track_noise(lid, tcls)  # (M, N, 2, 2)
-        assoc = self._associate(X, P, tcls, lid, cam, R_lt)
-        X, P, flipped = self._update(X, P, tcls, lid, cam, R_lt, assoc)
+        # visible-surface offsets of the tracks' LiDAR centroids, folded into R
+        off_t, R_off_t = self._track_offsets(X, P, tcls)
+        R_lt = self._lidar_track_noise(lid, tcls) + R_off_t[None]  # (M, N, 2, 2)
+        off_c, R_off_c = self._camera_offsets(cam)
+        assoc = self._associate(X, P, tcls, lid, cam, R_lt, off_t, off_c)
+        X, P, flipped = self._update(X, P, tcls, lid, cam, R_lt, off_t, assoc)
         if not (np.all(np.isfinite(X)) and np.all(np.isfinite(P))):
             # Cannot happen with validated inputs; refuse to corrupt the state if it does.
             raise FloatingPointError("non-finite track state after the update; frame rejected")
 
         # ---- commit: from here on the tracker state changes
-        births, deleted = self._manage(X, P, lid, cam, assoc)
+        self._before = {trk.id: (trk, trk.status) for trk in self._tracks}
+        births, deleted = self._manage(X, P, lid, cam, assoc, off_c, R_off_c)
         self._t = t
         self.last_report = FrameReport(t, dt, assoc, births, deleted, flipped)
         if births or deleted:
@@ -270,6 +283,59 @@ class Tracker:
             for trk in self._tracks
             if trk.status is TrackStatus.CONFIRMED or include_tentative
         ]
+
+    def mark_seen(self, ids: Iterable[int]) -> list[Track]:
+        """Count this frame as a hit for tracks seen by a sensor the tracker does not fuse.
+
+        Call right after :meth:`step`, e.g. when a 2D image detector confirmed tracks that got
+        no 3D measurement. For each such track this frame's miss becomes a hit (``history[-1]``
+        and ``hits``) and its status is re-evaluated by the M/N rules from the status it had
+        before this frame, so a track that :meth:`step` has just deleted for the miss comes
+        back. Its state and covariance are untouched; ``last_update`` becomes ``"seen"``.
+        Tracks that already had a hit this frame are left as they are.
+
+        Parameters
+        ----------
+        ids : iterable of int
+            Ids of tracks alive before this frame (or born in it).
+
+        Returns
+        -------
+        list of Track
+            The tracks whose miss was turned into a hit.
+
+        Raises
+        ------
+        ValueError
+            For an id that is not such a track (nothing is changed then).
+        """
+        wanted = list(ids)
+        alive_now = {trk.id: trk for trk in self._tracks}
+        for tid in wanted:
+            if isinstance(tid, bool) or not isinstance(tid, (int, np.integer)):
+                raise ValueError(f"mark_seen ids must be ints, got {tid!r}")
+            if int(tid) not in self._before and int(tid) not in alive_now:
+                raise ValueError(f"mark_seen: no track with id {tid!r} in the last frame")
+        changed: list[Track] = []
+        for tid in dict.fromkeys(int(t) for t in wanted):
+            if tid not in self._before:
+                continue  # born this frame: already a hit
+            trk, status_before = self._before[tid]
+            if trk.history[-1]:
+                continue
+            trk.history[-1] = True
+            trk.hits += 1
+            trk.last_update = "seen"
+            m_c, n_c, m_e, n_e = self._mn[self._class_index[trk.cls]]
+            trk.status = next_status(status_before, trk.history, m_c, n_c, m_e, n_e)
+            if trk.status is not TrackStatus.DELETED and tid not in alive_now:
+                self._tracks.append(trk)
+                alive_now[tid] = trk
+                if self.last_report is not None and tid in self.last_report.deleted:
+                    self.last_report.deleted.remove(tid)
+            changed.append(trk)
+        self._tracks.sort(key=lambda trk: trk.id)
+        return changed
 
     # ------------------------------------------------------------------ validation
     def _check_time(self, t: object) -> tuple[float, float]:
@@ -324,10 +390,16 @@ class Tracker:
         R = camera_noise(
             pos, self._cam_depth[cls], self._cam_lateral[cls], self._cam_sigma_psi[cls]
         )
+        dims = self._default_dims[cls].copy()
         for i, z in enumerate(items):
             if z.covariance is not None:
                 R[i] = _check_cov(f"{name}[{i}].covariance", z.covariance, 3)
-        return _CameraFrame(items, pos, _wrap(vals[:, 2]), cls, vals[:, 3], R)
+            if z.dims is not None:
+                d = np.asarray(z.dims, dtype=float)
+                if d.shape != (3,) or not np.all(np.isfinite(d)) or np.any(d <= 0):
+                    raise ValueError(f"{name}[{i}].dims must be 3 positive numbers, got {z.dims!r}")
+                dims[i] = d
+        return _CameraFrame(items, pos, _wrap(vals[:, 2]), cls, vals[:, 3], R, dims)
 
     # ------------------------------------------------------------------ filter steps
     def _predict(
@@ -346,6 +418,33 @@ class Tracker:
         X[:, IPSI] = _wrap(X[:, IPSI])
         return X, P
 
+    def _track_offsets(
+        self, X: np.ndarray, P: np.ndarray, tcls: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Expected LiDAR-centroid offset (N, 2) of each track and its covariance (N, 2, 2)."""
+        n = X.shape[0]
+        if not self._use_surface or n == 0:
+            return np.zeros((n, 2)), np.zeros((n, 2, 2))
+        dims = np.array(
+            [trk.dims if trk.dims is not None else self._default_dims[k]
+             for trk, k in zip(self._tracks, tcls, strict=True)],
+            dtype=float,
+        )
+        return surface_offset_moments(
+            X[:, :2], X[:, IPSI], P[:, IPSI, IPSI], dims[:, 0], dims[:, 1],
+            self._surface_scale[tcls], self._surface_sigma[tcls],
+        )
+
+    def _camera_offsets(self, cam: _CameraFrame) -> tuple[np.ndarray, np.ndarray]:
+        """Expected LiDAR-centroid offset (W, 2) of each camera detection's box, and its cov."""
+        w = cam.pos.shape[0]
+        if not self._use_surface or w == 0:
+            return np.zeros((w, 2)), np.zeros((w, 2, 2))
+        return surface_offset_moments(
+            cam.pos, cam.psi, cam.R[:, 2, 2], cam.dims[:, 0], cam.dims[:, 1],
+            self._surface_scale[cam.cls], self._surface_sigma[cam.cls],
+        )
+
     def _lidar_track_noise(self, lid: _LidarFrame, tcls: np.ndarray) -> np.ndarray:
         """R of each (cluster, track) pair: the cluster's covariance, else the track class's."""
         m, n = lid.pos.shape[0], tcls.shape[0]
@@ -362,11 +461,15 @@ class Tracker:
         lid: _LidarFrame,
         cam: _CameraFrame,
         R_lt: np.ndarray,
+        off_t: np.ndarray,
+        off_c: np.ndarray,
     ) -> AssociationResult:
         pos, Ppos = X[:, :2], P[:, :2, :2]
-        d_lt = mahalanobis_sq(lid.pos, pos, Ppos[None] + R_lt)
+        d_lt = mahalanobis_sq(lid.pos, pos + off_t, Ppos[None] + R_lt)
         d_ct = mahalanobis_sq(cam.pos, pos, Ppos[None] + cam.R[:, None, :2, :2])
-        d_lc = squared_euclidean(lid.pos, cam.pos)
+        if self.config.class_aware_association:
+            d_ct = np.where(cam.cls[:, None] == tcls[None, :], d_ct, np.inf)
+        d_lc = squared_euclidean(lid.pos, cam.pos + off_c)
         result = three_stage_association(
             d_lt,
             self._lidar_gate[tcls][None, :],
@@ -385,13 +488,15 @@ class Tracker:
         lid: _LidarFrame,
         cam: _CameraFrame,
         R_lt: np.ndarray,
+        off_t: np.ndarray,
         assoc: AssociationResult,
     ) -> tuple[np.ndarray, np.ndarray, int]:
         X, P = X.copy(), P.copy()
         flipped_total = 0
         if assoc.lidar_track:
             li, tj = np.array(assoc.lidar_track, dtype=int).T
-            X[tj], P[tj], _, _ = ekf.update(X[tj], P[tj], lid.pos[li], R_lt[li, tj], H_LIDAR)
+            z = lid.pos[li] - off_t[tj]
+            X[tj], P[tj], _, _ = ekf.update(X[tj], P[tj], z, R_lt[li, tj], H_LIDAR)
         if assoc.camera_track:
             cw, tj = np.array(assoc.camera_track, dtype=int).T
             psi, flipped = self._flip(cam.psi[cw], X[tj, IPSI], tcls[tj])
@@ -404,7 +509,7 @@ class Tracker:
             li, cw, tj = np.array(assoc.groups, dtype=int).T
             psi, flipped = self._flip(cam.psi[cw], X[tj, IPSI], tcls[tj])
             flipped_total += int(flipped.sum())
-            z = np.column_stack([lid.pos[li], psi])
+            z = np.column_stack([lid.pos[li] - off_t[tj], psi])
             R = group_noise(R_lt[li, tj], cam.R[cw])
             X[tj], P[tj], _, _ = ekf.update(X[tj], P[tj], z, R, H_GROUP, residual=_RESIDUAL_PSI)
         if len(X):
@@ -441,6 +546,8 @@ class Tracker:
         lid: _LidarFrame,
         cam: _CameraFrame,
         assoc: AssociationResult,
+        off_c: np.ndarray,
+        R_off_c: np.ndarray,
     ) -> tuple[list[int], list[int]]:
         lidar_of: dict[int, int] = {}
         cam_of: dict[int, int] = {}
@@ -483,7 +590,7 @@ class Tracker:
 
         births: list[int] = []
         taken = X[:, :2]  # positions of the tracks alive at the start of the frame
-        for state, cov, cls, i, w in self._birth_candidates(lid, cam, assoc):
+        for state, cov, cls, i, w in self._birth_candidates(lid, cam, assoc, off_c, R_off_c):
             k = self._class_index[cls]
             radius = self._birth_exclusion[k]
             if radius > 0.0 and len(taken):
@@ -510,7 +617,12 @@ class Tracker:
         return births, deleted
 
     def _birth_candidates(
-        self, lid: _LidarFrame, cam: _CameraFrame, assoc: AssociationResult
+        self,
+        lid: _LidarFrame,
+        cam: _CameraFrame,
+        assoc: AssociationResult,
+        off_c: np.ndarray,
+        R_off_c: np.ndarray,
     ) -> list[tuple[np.ndarray, np.ndarray, str, int | None, int | None]]:
         cfg = self.config
         out: list[tuple[np.ndarray, np.ndarray, str, int | None, int | None]] = []
@@ -521,8 +633,9 @@ class Tracker:
                 if cam.score[w] < self._birth_min_score[k]:
                     continue
                 R_pos = lid.cov[i] if lid.has_cov[i] else lidar_noise(self._lidar_sigma[[k]])[0]
-                state = np.array([lid.pos[i, 0], lid.pos[i, 1], cam.psi[w], 0.0, 0.0])
-                cov = self._birth_cov(R_pos, cam.R[w, 2, 2], k)
+                centre = lid.pos[i] - off_c[w]
+                state = np.array([centre[0], centre[1], cam.psi[w], 0.0, 0.0])
+                cov = self._birth_cov(R_pos + R_off_c[w], cam.R[w, 2, 2], k)
                 out.append((state, cov, classes[k], i, w))
         elif cfg.mode == "camera":
             for w in assoc.unmatched_camera:

@@ -1,0 +1,165 @@
+"""Visible-surface LiDAR correction, mark_seen, class-aware association, modes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fusionmot import CameraMeasurement, EgoMotion, LidarMeasurement, Tracker, TrackerConfig
+from fusionmot.tracking.measurement import surface_offset_moments, visible_surface_offset
+from fusionmot.types import TrackStatus
+
+EGO0 = EgoMotion(0.0, 0.0)
+
+
+@pytest.mark.parametrize(
+    ("pos", "psi", "expected"),
+    [
+        ((20.0, 0.0), 0.0, (-2.25, 0.0)),  # seen from behind: rear face centre
+        ((20.0, 0.0), np.pi, (-2.25, 0.0)),  # seen from the front: front face, also nearer
+        ((20.0, 0.0), np.pi / 2, (-0.9, 0.0)),  # broadside: the side face
+        ((0.0, -10.0), 0.0, (0.0, 0.9)),  # to the right, parallel: its left side
+    ],
+)
+def test_visible_surface_offset_by_hand(pos, psi, expected):
+    off = visible_surface_offset(np.array([pos]), np.array([psi]), np.array([4.5]), np.array([1.8]))
+    np.testing.assert_allclose(off[0], expected, atol=1e-12)
+
+
+def test_visible_surface_offset_diagonal_by_hand():
+    # sensor at 45 deg behind-right in the box frame: alpha = atan2(-20,-20) = -135 deg
+    off = visible_surface_offset(np.array([[20.0, 20.0]]), np.array([0.0]), np.array([4.0]),
+                                 np.array([2.0]))
+    c = s = np.sqrt(0.5)
+    wc, ls = 2.0 * c, 4.0 * s
+    expected = np.array([wc * -2.0, ls * -1.0]) / (wc + ls)
+    np.testing.assert_allclose(off[0], expected, atol=1e-12)
+
+
+def test_surface_moments_small_and_unknown_heading():
+    pos, L, W = np.array([[20.0, 5.0]]), np.array([4.5]), np.array([1.8])
+    mean, cov = surface_offset_moments(pos, np.array([0.3]), np.array([1e-12]), L, W,
+                                       np.array([1.0]), np.array([0.0]))
+    np.testing.assert_allclose(mean[0], visible_surface_offset(pos, np.array([0.3]), L, W)[0])
+    np.testing.assert_allclose(cov[0], 0.0, atol=1e-10)
+    # unknown heading: the mean still points towards the sensor, with a real spread
+    mean, cov = surface_offset_moments(pos, np.array([0.0]), np.array([4.0]), L, W,
+                                       np.array([1.0]), np.array([0.1]))
+    assert mean[0] @ pos[0] < 0
+    assert np.all(np.linalg.eigvalsh(cov[0]) > 0)
+    # scale 0 switches the correction off
+    mean, cov = surface_offset_moments(pos, np.array([0.0]), np.array([0.01]), L, W,
+                                       np.array([0.0]), np.array([0.1]))
+    np.testing.assert_allclose(mean, 0.0)
+    np.testing.assert_allclose(cov, 0.0)
+
+
+def test_fused_birth_puts_the_track_at_the_box_centre():
+    tracker = Tracker()
+    # a car 20 m ahead, heading away: its LiDAR centroid sits on the rear face
+    tracker.step(0.0, EGO0, lidar=[LidarMeasurement(17.75, 0.0)],
+                 camera=[CameraMeasurement(20.3, 0.0, 0.0, "car", 0.9, dims=(4.5, 1.8, 1.5))])
+    trk = tracker.tracks[0]
+    assert trk.state[0] == pytest.approx(20.0, abs=0.3)
+    # lidar-only mode has no box to correct with: the centroid is taken as it is
+    tracker = Tracker(TrackerConfig(mode="lidar"))
+    tracker.step(0.0, EGO0, lidar=[LidarMeasurement(17.75, 0.0)])
+    assert tracker.tracks[0].state[0] == pytest.approx(17.75)
+
+
+def _static_frames(tracker, n, seen_from=0):
+    for k in range(seen_from, seen_from + n):
+        tracker.step(0.1 * k, EGO0, lidar=[LidarMeasurement(10.0, 2.0)],
+                     camera=[CameraMeasurement(10.0, 2.0, 0.0, "pedestrian", 0.9)])
+
+
+def test_mark_seen_turns_a_miss_into_a_hit_and_revives():
+    tracker = Tracker()
+    _static_frames(tracker, 3)
+    trk = tracker.tracks[0]
+    assert trk.is_confirmed
+    k = 3
+    # pedestrians: M_e=2, N_e=8 -> the 7th consecutive miss deletes the track
+    for _ in range(6):
+        tracker.step(0.1 * k, EGO0)
+        k += 1
+    assert tracker.tracks == [trk]
+    tracker.step(0.1 * k, EGO0)
+    assert tracker.tracks == [] and trk.id in tracker.last_report.deleted
+    state = trk.state.copy()
+    hits = trk.hits
+    changed = tracker.mark_seen([trk.id])
+    assert changed == [trk] and tracker.tracks == [trk]
+    assert trk.status is TrackStatus.CONFIRMED and trk.last_update == "seen"
+    assert trk.hits == hits + 1 and trk.history[-1] is True
+    np.testing.assert_array_equal(trk.state, state)
+    assert trk.id not in tracker.last_report.deleted
+    assert tracker.mark_seen([trk.id]) == []  # idempotent within a frame
+
+
+def test_mark_seen_confirms_a_tentative_track():
+    tracker = Tracker()
+    _static_frames(tracker, 1)
+    tracker.step(0.1, EGO0)
+    trk = tracker.tracks[0]
+    assert trk.status is TrackStatus.TENTATIVE
+    tracker.mark_seen([trk.id])
+    assert trk.status is TrackStatus.CONFIRMED
+
+
+def test_mark_seen_bad_ids():
+    tracker = Tracker()
+    _static_frames(tracker, 2)
+    with pytest.raises(ValueError, match="no track with id 99"):
+        tracker.mark_seen([99])
+    with pytest.raises(ValueError, match="must be ints"):
+        tracker.mark_seen(["1"])
+    assert tracker.mark_seen([]) == []
+
+
+@pytest.mark.parametrize(("aware", "expected_tracks"), [(False, 1), (True, 2)])
+def test_class_aware_association(aware, expected_tracks):
+    tracker = Tracker(TrackerConfig(class_aware_association=aware))
+    _static_frames(tracker, 3)
+    # a car detection at the pedestrian's place, with no LiDAR
+    tracker.step(0.3, EGO0, camera=[CameraMeasurement(10.0, 2.0, 0.0, "car", 0.9)])
+    assert tracker.tracks[0].last_update == ("none" if aware else "camera")
+
+
+@pytest.mark.parametrize("mode", ["camera", "lidar"])
+def test_single_modality_births(mode):
+    tracker = Tracker(TrackerConfig(mode=mode, default_class="cyclist"))
+    for k in range(4):
+        x = 10.0 + 0.5 * k
+        out = tracker.step(0.1 * k, EGO0, lidar=[LidarMeasurement(x, 1.0)],
+                           camera=[CameraMeasurement(x, 1.0, 0.0, "pedestrian", 0.9)])
+    assert len(out) == 1
+    trk = out[0]
+    assert trk.last_update == mode
+    assert trk.cls == ("pedestrian" if mode == "camera" else "cyclist")
+    assert (trk.camera_index is None) == (mode == "lidar")
+    assert (trk.lidar_index is None) == (mode == "camera")
+
+
+def test_fused_mode_needs_both_sensors_to_start_a_track():
+    tracker = Tracker()
+    tracker.step(0.0, EGO0, lidar=[LidarMeasurement(10.0, 1.0)])
+    tracker.step(0.1, EGO0, camera=[CameraMeasurement(10.0, 1.0, 0.0, "car", 0.9)])
+    assert tracker.tracks == []
+    # a weak detection never starts a track
+    tracker.step(0.2, EGO0, lidar=[LidarMeasurement(10.0, 1.0)],
+                 camera=[CameraMeasurement(10.0, 1.0, 0.0, "car", 0.1)])
+    assert tracker.tracks == []
+
+
+def test_reverse_speed_is_folded_into_heading():
+    # camera heading says +x but the object moves towards -x: v turns negative, then flips
+    tracker = Tracker()
+    for k in range(15):
+        x = 20.0 - 1.0 * k * 0.1 * 10
+        # the LiDAR sees the face towards the sensor, l/2 = 2.25 m before the centre
+        tracker.step(0.1 * k, EGO0, lidar=[LidarMeasurement(x - 2.25, 0.0)],
+                     camera=[CameraMeasurement(x, 0.0, 0.0, "car", 0.9)])
+    trk = tracker.tracks[0]
+    assert trk.state[3] > 0
+    assert abs(abs(trk.state[2]) - np.pi) < 0.3
