@@ -79,6 +79,10 @@ def test_config_loads_and_validates(tmp_path: Path) -> None:
         from_dict(app.KittiRunConfig, {"detectors": {"pointrcnn": {"min_score": {"car": 1}}}})
     with pytest.raises(ValueError, match="unknown detector"):
         from_dict(app.KittiRunConfig, {"detectors": {"yolo": {"min_score": {}}}})
+    with pytest.raises(ValueError, match="blend_weight"):
+        from_dict(app.KittiRunConfig, {"blend_weight": 1.5})
+    with pytest.raises(ValueError, match="box2d_width_scale.car"):
+        from_dict(app.DetectorSettings, {"box2d_width_scale": {"car": 0.0}})
     with pytest.raises(ValueError, match="min_iou"):
         from_dict(app.KittiRunConfig, {"rrc2d": {"min_iou": 0.0}})
     bad = tmp_path / "bad.yaml"
@@ -108,7 +112,7 @@ def _track(track_id: int, x: float, updated: bool, box2d=None) -> Track:
 def test_tracks_to_rows(kitti: Path) -> None:
     calib = read_calib(kitti / "tracking" / "training" / "calib" / "0000.txt")
     seq = app.SequenceInput("0000", 3, calib, calib.camera_calib(), [], [], None)
-    cfg = from_dict(app.KittiRunConfig, {})
+    cfg = from_dict(app.KittiRunConfig, {"box2d": "detection"})
     tracks = [_track(1, 15.0, True, box2d=(1.0, 2.0, 3.0, 40.0)), _track(2, 25.0, False),
               _track(3, -10.0, True)]  # the third is behind the camera
     rows = app.tracks_to_rows(0, tracks, seq, cfg)
@@ -120,6 +124,15 @@ def test_tracks_to_rows(kitti: Path) -> None:
     assert [r.track_id for r in rows] == [1, 2]
     projected = calib.camera_calib().box_to_image(app.track_box(tracks[0], aged))
     np.testing.assert_allclose(rows[0].bbox, projected)
+    blend = from_dict(app.KittiRunConfig, {"box2d": "blend", "blend_weight": 0.25})
+    rows = app.tracks_to_rows(0, tracks, seq, blend)
+    np.testing.assert_allclose(rows[0].bbox, 0.25 * np.array([1.0, 2.0, 3.0, 40.0])
+                               + 0.75 * projected)
+    # A per-detector width scale narrows the written box about its centre.
+    narrow = app.SequenceInput("0000", 3, calib, calib.camera_calib(), [], [], None,
+                               {"car": 0.5})
+    rows = app.tracks_to_rows(0, tracks, narrow, cfg)
+    assert rows[0].bbox == (1.5, 2.0, 2.5, 40.0)
     # RRC fusion: a coasting track confirmed by an overlapping 2D box is written with that box.
     box = calib.camera_calib().box_to_image(app.track_box(tracks[1], cfg))
     det = app.Detection2D(frame=0, cls="car", bbox=tuple(box + [2, 1, 2, 1]), score=0.9)

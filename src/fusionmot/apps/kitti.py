@@ -19,11 +19,13 @@ PointRCNN scores are logits (about -1 ... 16) and are mapped to [0, 1] with a si
 scores already are probabilities. The per-class ``min_score`` filters of ``configs/kitti.yaml``
 are in the detector's *raw* units.
 
-The official KITTI evaluation is in the image plane, so each output row needs a 2D box. With
-``box2d: detection`` a track updated this frame reports the 2D box of its associated detection
-and a coasting track reports its 3D box projected through ``P2`` and clipped to the image; with
-``box2d: projection`` every row is the projection. (Which scores better is measured in the
-project note.)
+The official KITTI evaluation is in the image plane, so each output row needs a 2D box. A
+track that was updated this frame has two estimates of it: the 2D box of its associated
+detection (``box2d: detection``) and its filtered 3D box (EKF state, smoothed dims and height)
+projected through ``P2`` and clipped to the image (``box2d: projection``). ``box2d: blend``
+writes ``w * detection + (1 - w) * projection``; on the train split the blend (w = 0.5) scores
+best, because the two errors are only partly correlated (numbers in the project note). A
+coasting track always reports its projection.
 
 Optional RRC 2D fusion (``--use-2d``; beyond the paper, in the spirit of EagerMOT): after the
 tracker step, confirmed tracks that were *not* updated by a 3D detection this frame are matched
@@ -83,7 +85,7 @@ log = logging.getLogger(__name__)
 
 DEFAULT_CONFIG = CONFIG_DIR / "kitti.yaml"
 _SPLITS = ("train", "val", "all")
-_BOX2D_MODES = ("detection", "projection")
+_BOX2D_MODES = ("detection", "projection", "blend")
 _KITTI_TYPE = {"car": "Car", "pedestrian": "Pedestrian", "cyclist": "Cyclist"}
 
 
@@ -111,9 +113,23 @@ class DetectorSettings:
     ----------
     min_score : dict
         Class -> minimum raw detector score kept (logit for PointRCNN, probability for PV-RCNN).
+    box2d_width_scale : dict
+        Class -> factor applied about the centre to the width of the 2D boxes written for this
+        detector's tracks (missing classes: 1). KITTI's 2D pedestrian labels are much narrower
+        than the published boxes: on the train split the median ratio of labelled to detected
+        width of matched (IoU >= 0.5) boxes is 0.66 for PointRCNN pedestrians, 0.75 for PV-RCNN
+        pedestrians and 1.00 for cars of both (0.81 against the projection of the labelled 3D
+        cuboid itself: people are narrower than their boxes).
     """
 
     min_score: dict[str, float] = field(default_factory=dict)
+    box2d_width_scale: dict[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for c, v in self.box2d_width_scale.items():
+            if c not in _KITTI_TYPE or isinstance(v, bool) or not isinstance(v, (int, float)) \
+                    or not 0.0 < v <= 2.0:
+                raise ValueError(f"box2d_width_scale.{c} must be in (0, 2], got {v!r}")
 
 
 @dataclass(frozen=True)
@@ -126,16 +142,24 @@ class Rrc2dSettings:
         Class -> minimum RRC score kept (RRC scores are in [0, 1]).
     min_iou : float
         Minimum IoU between a track's projected box and an RRC box to associate them.
+    refine_classes : tuple of str
+        Classes whose written 2D box is replaced by the associated RRC box even when the track
+        was updated by a 3D detection (image detectors localise in the image better than a
+        projected 3D box for non-box-shaped objects).
     """
 
     min_score: dict[str, float] = field(
         default_factory=lambda: {"car": 0.5, "pedestrian": 0.5}
     )
     min_iou: float = 0.5
+    refine_classes: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if not 0.0 < self.min_iou <= 1.0:
             raise ValueError(f"rrc2d.min_iou must be in (0, 1], got {self.min_iou!r}")
+        for c in self.refine_classes:
+            if c not in _KITTI_TYPE:
+                raise ValueError(f"rrc2d.refine_classes: unknown class {c!r}")
 
 
 @dataclass(frozen=True)
@@ -150,7 +174,9 @@ class KittiRunConfig:
     detectors : dict
         Detector name -> :class:`DetectorSettings`.
     box2d : str
-        ``"detection"`` or ``"projection"`` (see the module docstring).
+        ``"detection"``, ``"projection"`` or ``"blend"`` (see the module docstring).
+    blend_weight : float
+        Weight of the detection's box in ``"blend"`` mode, in [0, 1].
     output_max_age : int
         Also write confirmed tracks that were not updated for up to this many frames (their
         predicted box, projected); 0 writes only tracks updated this frame.
@@ -162,7 +188,8 @@ class KittiRunConfig:
 
     classes: tuple[str, ...] = ("car", "pedestrian")
     detectors: dict[str, DetectorSettings] = field(default_factory=dict)
-    box2d: str = "detection"
+    box2d: str = "blend"
+    blend_weight: float = 0.5
     output_max_age: int = 0
     default_dims: dict[str, tuple[float, float, float]] = field(
         default_factory=lambda: {"car": (3.9, 1.6, 1.5), "pedestrian": (0.8, 0.6, 1.75),
@@ -185,6 +212,8 @@ class KittiRunConfig:
             _check_class_map(f"kitti.detectors.{name}.min_score", settings.min_score, self.classes)
         if self.box2d not in _BOX2D_MODES:
             raise ValueError(f"kitti.box2d must be one of {_BOX2D_MODES}, got {self.box2d!r}")
+        if not 0.0 <= self.blend_weight <= 1.0:
+            raise ValueError(f"kitti.blend_weight must be in [0, 1], got {self.blend_weight!r}")
         if isinstance(self.output_max_age, bool) or not isinstance(self.output_max_age, int) \
                 or self.output_max_age < 0:
             raise ValueError(
@@ -240,6 +269,7 @@ class SequenceInput:
     ego: list[EgoMotion]
     measurements: list[list[CameraMeasurement]]
     detections2d: list[list[Detection2D]] | None = None
+    width_scale: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass
@@ -326,7 +356,8 @@ def load_sequence(
             thr = run_cfg.rrc2d.min_score[cls]
             boxes += [d for d in read_rrc2d(path, cls) if d.score >= thr]
         det2d = group_by_frame(boxes, n_frames)
-    return SequenceInput(seq, n_frames, calib, calib.camera_calib(), ego, measurements, det2d)
+    return SequenceInput(seq, n_frames, calib, calib.camera_calib(), ego, measurements, det2d,
+                         dict(run_cfg.detectors[detector].box2d_width_scale))
 
 
 # --------------------------------------------------------------------------------------------
@@ -386,39 +417,58 @@ def tracks_to_rows(
 ) -> list[KittiResult]:
     """Turn the tracker's confirmed tracks of one frame into KITTI result rows.
 
-    Rows are written for tracks updated this frame, for coasting tracks up to
-    ``output_max_age`` frames, and (with RRC 2D detections loaded) for coasting tracks that an
-    RRC box confirms in the image. Tracks whose box does not project into the image are not
-    written (KITTI evaluates in the image only).
+    Rows are written for tracks updated this frame and for coasting tracks up to
+    ``output_max_age`` frames. With RRC 2D detections loaded, every candidate track of a class
+    is matched to that class's RRC boxes by image IoU (Hungarian); a matched coasting track is
+    written with the RRC box (the image still sees it), and a matched track of a class in
+    ``rrc2d.refine_classes`` has its 2D box replaced by the RRC box. Tracks whose box does not
+    project into the image are not written (KITTI evaluates in the image only).
     """
     rows: list[KittiResult] = []
-    coasting: list[tuple[Track, Box3D, np.ndarray]] = []
+    cands: list[tuple[Track, Box3D, np.ndarray, bool]] = []  # (track, box, box2d, write)
     for track in tracks:
         if not track.is_confirmed or track.cls not in run_cfg.classes:
             continue
         box = track_box(track, run_cfg)
         updated = track.last_update != "none"
-        if updated and run_cfg.box2d == "detection" and track.box2d is not None:
+        projected = seq.camera.box_to_image(box) if run_cfg.box2d != "detection" else None
+        if updated and run_cfg.box2d != "projection" and track.box2d is not None:
             box2d = np.asarray(track.box2d, dtype=float)
+            if projected is not None:  # "blend"
+                w = run_cfg.blend_weight
+                box2d = w * box2d + (1.0 - w) * projected
         else:
-            box2d = seq.camera.box_to_image(box)
+            box2d = projected if projected is not None else seq.camera.box_to_image(box)
             if box2d is None:
                 continue
-        if not updated and _misses(track) > run_cfg.output_max_age:
-            coasting.append((track, box, box2d))
-            continue
-        rows.append(_row(frame, track, box, box2d, seq.calib))
-    if seq.detections2d is not None and coasting:
+        box2d = _scale_width(box2d, seq.width_scale.get(track.cls, 1.0))
+        write = updated or _misses(track) <= run_cfg.output_max_age
+        cands.append((track, box, box2d, write))
+    if seq.detections2d is not None and cands:
         for cls in run_cfg.classes:
-            cand = [c for c in coasting if c[0].cls == cls]
+            idx = [k for k, c in enumerate(cands) if c[0].cls == cls]
             dets = [d for d in seq.detections2d[frame] if d.cls == cls]
-            pairs = match_2d(np.array([c[2] for c in cand]).reshape(-1, 4),
+            pairs = match_2d(np.array([cands[k][2] for k in idx]).reshape(-1, 4),
                              np.array([d.bbox for d in dets]).reshape(-1, 4),
                              run_cfg.rrc2d.min_iou)
+            refine = cls in run_cfg.rrc2d.refine_classes
             for i, j in pairs:
-                track, box, _ = cand[i]
-                rows.append(_row(frame, track, box, np.asarray(dets[j].bbox), seq.calib))
+                track, box, box2d, write = cands[idx[i]]
+                if not write or refine:
+                    box2d = np.asarray(dets[j].bbox, dtype=float)
+                cands[idx[i]] = (track, box, box2d, True)
+    for track, box, box2d, write in cands:
+        if write:
+            rows.append(_row(frame, track, box, box2d, seq.calib))
     return rows
+
+
+def _scale_width(box2d: np.ndarray, scale: float) -> np.ndarray:
+    """Scale an image box's width about its centre (``scale`` 1 returns it unchanged)."""
+    if scale == 1.0:
+        return box2d
+    cx, half = 0.5 * (box2d[0] + box2d[2]), 0.5 * scale * (box2d[2] - box2d[0])
+    return np.array([cx - half, box2d[1], cx + half, box2d[3]])
 
 
 def _row(frame: int, track: Track, box: Box3D, box2d: np.ndarray, calib: KittiCalib) -> KittiResult:
@@ -508,7 +558,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--use-2d", action="store_true",
                         help="also associate the RRC 2D detections in the image plane")
     parser.add_argument("--box2d", choices=_BOX2D_MODES, default=None,
-                        help="override kitti.box2d: the detection's 2D box or the projection")
+                        help="override kitti.box2d: the detection's 2D box, the projection of "
+                             "the track's 3D box, or their blend")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
