@@ -53,9 +53,11 @@ kitti:
     pointrcnn:              # raw scores are logits; low ones may update, not start, a track
       min_score: {car: 0.0, pedestrian: 1.0}
       box2d_width_scale: {pedestrian: 0.66}   # labelled / detected width, train median
+      birth_min_score: {car: 0.95, pedestrian: 0.95}  # sigmoid(2.94): confident boxes only
     pvrcnn:                 # raw scores are probabilities
-      min_score: {car: 0.5, pedestrian: 0.5}
+      min_score: {car: 0.3, pedestrian: 0.3}
       box2d_width_scale: {pedestrian: 0.75}
+      birth_min_score: {car: 0.7, pedestrian: 0.7}
   rrc2d:                    # only with --use-2d
     min_score: {car: 0.5, pedestrian: 0.5}
     min_iou: 0.5

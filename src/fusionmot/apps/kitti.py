@@ -38,6 +38,7 @@ depth, so it does not correct the filter state.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import time
 from dataclasses import dataclass, field
@@ -120,12 +121,20 @@ class DetectorSettings:
         width of matched (IoU >= 0.5) boxes is 0.66 for PointRCNN pedestrians, 0.75 for PV-RCNN
         pedestrians and 1.00 for cars of both (0.81 against the projection of the labelled 3D
         cuboid itself: people are narrower than their boxes).
+    birth_min_score : dict
+        Class -> the tracker's ``birth_min_score`` for this detector (scores mapped to [0, 1]:
+        sigmoid of the PointRCNN logit, PV-RCNN as is); missing classes keep the tracker's.
     """
 
     min_score: dict[str, float] = field(default_factory=dict)
     box2d_width_scale: dict[str, float] = field(default_factory=dict)
+    birth_min_score: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        for c, v in self.birth_min_score.items():
+            if c not in _KITTI_TYPE or isinstance(v, bool) or not isinstance(v, (int, float)) \
+                    or not 0.0 <= v <= 1.0:
+                raise ValueError(f"birth_min_score.{c} must be in [0, 1], got {v!r}")
         for c, v in self.box2d_width_scale.items():
             if c not in _KITTI_TYPE or isinstance(v, bool) or not isinstance(v, (int, float)) \
                     or not 0.0 < v <= 2.0:
@@ -270,6 +279,7 @@ class SequenceInput:
     measurements: list[list[CameraMeasurement]]
     detections2d: list[list[Detection2D]] | None = None
     width_scale: dict[str, float] = field(default_factory=dict)
+    birth_min_score: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass
@@ -357,7 +367,8 @@ def load_sequence(
             boxes += [d for d in read_rrc2d(path, cls) if d.score >= thr]
         det2d = group_by_frame(boxes, n_frames)
     return SequenceInput(seq, n_frames, calib, calib.camera_calib(), ego, measurements, det2d,
-                         dict(run_cfg.detectors[detector].box2d_width_scale))
+                         dict(run_cfg.detectors[detector].box2d_width_scale),
+                         dict(run_cfg.detectors[detector].birth_min_score))
 
 
 # --------------------------------------------------------------------------------------------
@@ -488,7 +499,7 @@ def track_sequence(
     Only ``Tracker.step`` is timed (``time.perf_counter``), so ``n_frames / step_seconds`` is the
     tracker's own throughput, excluding file I/O, conversion and output.
     """
-    trackers = per_class_trackers(tracker_cfg, run_cfg.classes)
+    trackers = per_class_trackers(tracker_cfg, run_cfg.classes, seq.birth_min_score)
     # Split each frame's detections by class once, outside the timed loop.
     split = [{c: [m for m in frame if m.cls == c] for c in run_cfg.classes}
              for frame in seq.measurements]
@@ -511,8 +522,13 @@ def track_sequence(
 ID_STRIDE = 1_000_000
 
 
-def per_class_trackers(tracker_cfg: Any, classes: tuple[str, ...]) -> dict[str, Any]:
+def per_class_trackers(
+    tracker_cfg: Any, classes: tuple[str, ...], birth_min_score: dict[str, float] | None = None
+) -> dict[str, Any]:
     """One :class:`fusionmot.Tracker` per class, each configured with that class alone.
+
+    ``birth_min_score`` (class -> score in [0, 1]) overrides the tracker's per-class birth
+    threshold, so that one tracker config serves detectors whose scores mean different things.
 
     The tracker's camera-track association is class-agnostic (a pedestrian detection may update
     a car track when it falls inside the gate); on KITTI, as in AB3DMOT, classes are tracked
@@ -522,8 +538,10 @@ def per_class_trackers(tracker_cfg: Any, classes: tuple[str, ...]) -> dict[str, 
 
     out = {}
     for cls in classes:
-        cfg = tracker_cfg.replace(classes=(cls,), default_class=cls,
-                                  per_class={cls: tracker_cfg.params(cls)})
+        params = tracker_cfg.params(cls)
+        if birth_min_score and cls in birth_min_score:
+            params = dataclasses.replace(params, birth_min_score=birth_min_score[cls])
+        cfg = tracker_cfg.replace(classes=(cls,), default_class=cls, per_class={cls: params})
         out[cls] = Tracker(cfg)
     return out
 
@@ -565,8 +583,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the tracker on every sequence of the split, write results, evaluate and report."""
-    import dataclasses
-
     from tqdm import tqdm
 
     from ..eval.kitti import KITTI_CLASSES, evaluate_kitti, format_table, write_metrics
