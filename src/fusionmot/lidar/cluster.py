@@ -59,9 +59,9 @@ def _link(parent, v, w, vstart, px, py, pz, tol2, cell, bx0, by0, bz0):
     if ra == rb:
         return
     for i in range(vstart[v], vstart[v + 1]):
-        ex = max(bx0 - px[i], 0.0, px[i] - bx0 - cell)
-        ey = max(by0 - py[i], 0.0, py[i] - by0 - cell)
-        ez = max(bz0 - pz[i], 0.0, pz[i] - bz0 - cell)
+        ex = max(max(bx0 - px[i], 0.0), px[i] - bx0 - cell)
+        ey = max(max(by0 - py[i], 0.0), py[i] - by0 - cell)
+        ez = max(max(bz0 - pz[i], 0.0), pz[i] - bz0 - cell)
         if ex * ex + ey * ey + ez * ez > tol2:
             continue
         for j in range(vstart[w], vstart[w + 1]):

@@ -95,8 +95,9 @@ class LidarConfig:
     max_grade_change : float
         Allowed change of road grade between neighbouring bins (rise over run).
     reference_radius : float
-        The innermost ring is checked against the median height of the upright local planes
-        of the bins within this horizontal range [m] (robust to a few bins on objects).
+        The innermost ring is checked against a trimmed least-squares plane through the
+        heights of the upright local planes of the bins within this horizontal range [m]
+        (robust to bins on objects; follows the grade under the vehicle).
     plane_ridge : float
         Ridge weight of the local plane fit [m^2]: the fit minimises
         ``sum (z - z_plane)^2 + plane_ridge * m * (a^2 + b^2)`` over slopes ``a, b``, so a bin
@@ -130,9 +131,9 @@ class LidarConfig:
     ransac_iterations : int
         Iterations of open3d RANSAC.
     patchwork_sensor_height : float or None
-        Height of the sensor above the ground for Patchwork++, which assumes a flat ground
-        at ``z = -sensor_height`` near the origin [m]. ``None`` estimates it per scan as
-        minus the median of the lowest points within 3-15 m.
+        Height of the ego-frame origin above the ground, for Patchwork++, which assumes a
+        flat ground at ``z = -1.723`` m near the origin; points are shifted accordingly [m].
+        ``None`` estimates it per scan as minus the median of the lowest points at 3-15 m.
     seed : int
         Seed of the random choices of the baselines (open3d RANSAC).
     """

@@ -21,7 +21,10 @@ reference [13] describes) but is written from scratch, numba-compiled and single
    is within ``[-2 tol, +tol]`` of the inner neighbour's final plane extrapolated to ``c``,
    with ``tol = max_step + max_grade_change * |c - c_inner|``; otherwise (a bin whose lowest
    points are a car roof, a wall, or too few points) it inherits the inner neighbour's plane.
-   The innermost ring is compared with the median height of its upright bins. Extrapolating
+   The innermost ring is compared with a trimmed least-squares plane through the centre
+   heights of the upright bins within ``reference_radius`` (so a vehicle on a grade starts
+   on the grade; most bins near the vehicle are road, and bins on objects are trimmed as
+   high outliers). Extrapolating
    the neighbour's plane carries the road grade outwards, so slopes and crowned roads are
    followed while objects are not mistaken for ground. Nothing assumes the ground is at
    ``z = 0`` or at a known sensor height.
@@ -269,6 +272,72 @@ def _fit_plane(xs, ys, zs, a0, a1, use, ridge):
 
 
 @nb.njit(cache=True, nogil=True, fastmath=True)
+def _reference_plane(x, y, h, max_step, ridge):
+    """Trimmed least-squares plane ``h = a x + b y + c`` through bin-centre heights.
+
+    Pass 1 uses every bin; passes 2 and 3 keep the bins within ``4 max_step`` and then
+    ``max_step`` of the previous plane (objects are outliers above the road). A ridge
+    ``ridge * m`` on ``a, b`` keeps it level when the bins barely span an area. Returns
+    ``(a, b, c)``; ``(0, 0, median h)`` for fewer than 3 bins.
+    """
+    m = h.shape[0]
+    if m < 3:
+        return 0.0, 0.0, (np.median(h) if m > 0 else 0.0)
+    keep = np.ones(m, dtype=np.bool_)
+    a = 0.0
+    b = 0.0
+    c = np.median(h)
+    for it in range(3):
+        if it > 0:
+            lim = 4.0 * max_step if it == 1 else max_step
+            nk = 0
+            for j in range(m):
+                keep[j] = abs(h[j] - (a * x[j] + b * y[j] + c)) <= lim
+                nk += keep[j]
+            if nk < 3:
+                break
+        k = 0
+        sx = 0.0
+        sy = 0.0
+        sh = 0.0
+        for j in range(m):
+            if keep[j]:
+                sx += x[j]
+                sy += y[j]
+                sh += h[j]
+                k += 1
+        mx = sx / k
+        my = sy / k
+        mh = sh / k
+        cxx = 0.0
+        cxy = 0.0
+        cyy = 0.0
+        cxh = 0.0
+        cyh = 0.0
+        for j in range(m):
+            if keep[j]:
+                dx = x[j] - mx
+                dy = y[j] - my
+                dh = h[j] - mh
+                cxx += dx * dx
+                cxy += dx * dy
+                cyy += dy * dy
+                cxh += dx * dh
+                cyh += dy * dh
+        a11 = cxx + ridge * k
+        a22 = cyy + ridge * k
+        det = a11 * a22 - cxy * cxy
+        if det > 0.0:
+            a = (a22 * cxh - cxy * cyh) / det
+            b = (a11 * cyh - cxy * cxh) / det
+        else:
+            a = 0.0
+            b = 0.0
+        c = mh - a * mx - b * my
+    return a, b, c
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True)
 def _grid_ground(
     pts,
     zone_radii,
@@ -377,25 +446,32 @@ def _grid_ground(
             cy[ring_offset[g] + s] = rc * math.sin(a)
             cr[ring_offset[g] + s] = rc
 
-    # Reference height for the innermost ring: median fitted height of the upright bins
-    # within reference_radius (most of them are road near the vehicle).
+    # Reference plane for the innermost ring: a robust least-squares plane through the
+    # centre heights of the upright bins within reference_radius (most of them are road near
+    # the vehicle; bins on objects are high outliers, trimmed in three passes). A plane, not a
+    # level height, so that a vehicle on a grade starts the walk on the grade.
     hs = np.empty(n_bins)
+    hx = np.empty(n_bins)
+    hy = np.empty(n_bins)
     nh = 0
     for b in range(n_bins):
         if fitted[b] and fit[b, 2] >= cos_tilt and cr[b] <= reference_radius:
             hs[nh] = -(fit[b, 0] * cx[b] + fit[b, 1] * cy[b] + fit[b, 3]) / fit[b, 2]
+            hx[nh] = cx[b]
+            hy[nh] = cy[b]
             nh += 1
     if nh == 0:
         for b in range(n_bins):
             if fitted[b] and fit[b, 2] >= cos_tilt:
                 hs[nh] = -(fit[b, 0] * cx[b] + fit[b, 1] * cy[b] + fit[b, 3]) / fit[b, 2]
+                hx[nh] = cx[b]
+                hy[nh] = cy[b]
                 nh += 1
-    if nh > 0:
-        ref_h = np.median(hs[:nh])
-    elif n > 0:
-        ref_h = np.min(pts[:, 2])
-    else:
-        ref_h = 0.0
+    ga, gb, gc = _reference_plane(hx[:nh], hy[:nh], hs[:nh], max_step, ridge)
+    if nh == 0:
+        gc = np.min(pts[:, 2]) if n > 0 else 0.0
+    inv = 1.0 / math.sqrt(1.0 + ga * ga + gb * gb)
+    ref_plane = (-ga * inv, -gb * inv, inv, -gc * inv)
 
     # Pass 2: consistency walk, inside out.
     planes = np.zeros((n_bins, 4))
@@ -405,8 +481,8 @@ def _grid_ground(
         for s in range(ns):
             b = ring_offset[g] + s
             if g == 0:
-                rnx, rny, rnz, rd = 0.0, 0.0, 1.0, -ref_h
-                dist_c = cr[b]
+                rnx, rny, rnz, rd = ref_plane
+                dist_c = ring_r1[0] - ring_r0[0]
             else:
                 a = (s + 0.5) * 2.0 * math.pi / ns
                 si = int(a * ring_nsec[g - 1] / (2.0 * math.pi))
@@ -524,11 +600,17 @@ def estimate_sensor_height(xyz: np.ndarray) -> float:
 class PatchworkGround:
     """Patchwork++ (``pypatchworkpp``) as a ground segmenter (baseline / optional backend).
 
-    Patchwork++ works in the sensor frame with ground at ``z = -sensor_height``; points are
-    shifted so that this holds with ``config.patchwork_sensor_height`` or, when ``None``,
-    :func:`estimate_sensor_height`. Its ``min_range``/``max_range`` follow the config. Heights
-    are reported above that flat plane (Patchwork++ does not expose its per-bin planes).
+    Patchwork++ works in the sensor frame with a flat ground near ``z = -sensor_height`` and is
+    tuned for ``sensor_height = 1.723`` m (KITTI). The points are shifted vertically so that
+    the ground under the origin sits at ``z = -1.723``: with ``h`` the height of the ego-frame
+    origin above the ground (``config.patchwork_sensor_height``, or per scan
+    :func:`estimate_sensor_height` when ``None``), ``z' = z + h - 1.723``. Its
+    ``min_range``/``max_range`` follow the config. Heights are reported above the flat plane
+    ``z = -h`` (Patchwork++ does not expose its per-bin planes).
     """
+
+    #: Patchwork++'s default sensor height [m], for which its thresholds are tuned.
+    NOMINAL_HEIGHT = 1.723
 
     def __init__(self, config: LidarConfig) -> None:
         try:
@@ -539,20 +621,12 @@ class PatchworkGround:
                 "'fusionmot[patchwork]'"
             ) from exc
         self.config = config
-        self._pw_mod = pypatchworkpp
-        self._pw = None
-        self._height_used: float | None = None
-
-    def _estimator(self, sensor_height: float):
-        if self._pw is None or self._height_used != sensor_height:
-            params = self._pw_mod.Parameters()
-            params.verbose = False
-            params.sensor_height = sensor_height
-            params.min_range = max(self.config.min_range, 0.5)
-            params.max_range = self.config.max_range
-            self._pw = self._pw_mod.patchworkpp(params)
-            self._height_used = sensor_height
-        return self._pw
+        params = pypatchworkpp.Parameters()
+        params.verbose = False
+        params.sensor_height = self.NOMINAL_HEIGHT
+        params.min_range = max(config.min_range, 0.5)
+        params.max_range = config.max_range
+        self._pw = pypatchworkpp.patchworkpp(params)
 
     def __call__(self, xyz: np.ndarray, intensity: np.ndarray | None = None) -> GroundResult:
         n = xyz.shape[0]
@@ -560,14 +634,14 @@ class PatchworkGround:
             return GroundResult(np.zeros(0, dtype=bool), np.zeros(0))
         h = self.config.patchwork_sensor_height
         if h is None:
-            h = round(estimate_sensor_height(xyz), 2)
-        pw = self._estimator(h)
+            h = estimate_sensor_height(xyz)
         cloud = np.empty((n, 4))
         cloud[:, :3] = xyz
+        cloud[:, 2] += h - self.NOMINAL_HEIGHT
         cloud[:, 3] = 0.0 if intensity is None else intensity
-        pw.estimateGround(cloud)
+        self._pw.estimateGround(cloud)
         mask = np.zeros(n, dtype=bool)
-        mask[np.asarray(pw.getGroundIndices(), dtype=np.int64)] = True
+        mask[np.asarray(self._pw.getGroundIndices(), dtype=np.int64)] = True
         return GroundResult(mask=mask, height=xyz[:, 2] + h)
 
 

@@ -215,8 +215,17 @@ class LidarProcessor:
         arr = as_point_array(points)
         if arr.dtype.kind != "f":
             arr = arr.astype(np.float64)
-        xyz, kept = _finite_rows(np.ascontiguousarray(arr))
-        n_bad = int(arr.shape[0] - kept.shape[0])
+        with np.errstate(invalid="ignore", over="ignore"):
+            total = arr.sum(dtype=np.float64)
+        if np.isfinite(total):
+            # fast path: a finite total means no NaN/inf anywhere (float32 values cannot
+            # overflow a float64 sum; a float64 overflow only sends us to the row check)
+            xyz = np.array(arr[:, :3], dtype=np.float64, order="C")
+            kept = None
+            n_bad = 0
+        else:
+            xyz, kept = _finite_rows(np.ascontiguousarray(arr))
+            n_bad = int(arr.shape[0] - kept.shape[0])
         self.last_stats["n_input"] = int(arr.shape[0])
         self.last_stats["n_nonfinite"] = n_bad
         rows = None
