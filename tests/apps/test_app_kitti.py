@@ -154,3 +154,20 @@ def test_load_sequence_filters_and_converts(kitti: Path) -> None:
         app.load_sequence(kitti, "0000", 10, "pointrcnn", cfg)
     with pytest.raises(ValueError, match="detector must be one of"):
         app.load_sequence(kitti, "0000", n, "yolo", cfg)
+
+
+@pytest.mark.shared_data
+def test_rrc2d_stream_adds_confirmed_rows(kitti: Path) -> None:
+    """With the RRC stream, coasting tracks confirmed in the image are written (and, with
+    keep_alive, reported to the tracker), so there are at least as many rows."""
+    import dataclasses
+
+    tracker_cfg, cfg = app.load_config()
+    cfg = dataclasses.replace(cfg, rrc2d=dataclasses.replace(cfg.rrc2d, keep_alive=True))
+    plain = app.track_sequence(app.load_sequence(kitti, "0000", 154, "pointrcnn", cfg),
+                               tracker_cfg, cfg)
+    seq2d = app.load_sequence(kitti, "0000", 154, "pointrcnn", cfg, use_2d=True)
+    assert seq2d.detections2d is not None and sum(map(len, seq2d.detections2d)) > 100
+    fused = app.track_sequence(seq2d, tracker_cfg, cfg)
+    assert len(fused.rows) > len(plain.rows)
+    assert plain.step_seconds > 0 and fused.n_frames == 154

@@ -31,8 +31,11 @@ Optional RRC 2D fusion (``--use-2d``; beyond the paper, in the spirit of EagerMO
 tracker step, confirmed tracks that were *not* updated by a 3D detection this frame are matched
 to the RRC 2D detections of their class by image-plane IoU between the track's projected box and
 the 2D box (Hungarian, IoU >= ``rrc2d.min_iou``). A matched track is reported this frame with the
-RRC box (the camera still sees the object the LiDAR detector missed). The 2D box carries no
-depth, so it does not correct the filter state.
+RRC box (the camera still sees the object the LiDAR detector missed) and, with
+``rrc2d.keep_alive``, reported to the tracker with ``Tracker.mark_seen`` so that the frame counts as
+a hit for deletion. The 2D box carries no depth, so it does not correct the filter state.
+Matched tracks of the ``rrc2d.refine_classes`` are written with the RRC box even when a 3D
+detection updated them.
 """
 
 from __future__ import annotations
@@ -155,6 +158,10 @@ class Rrc2dSettings:
         Classes whose written 2D box is replaced by the associated RRC box even when the track
         was updated by a 3D detection (image detectors localise in the image better than a
         projected 3D box for non-box-shaped objects).
+    keep_alive : bool
+        Report coasting tracks confirmed by an RRC box to the tracker as seen
+        (:meth:`fusionmot.Tracker.mark_seen`), so the M/N deletion rule counts the frame as a
+        hit; the filter state is not updated (a 2D box has no depth).
     """
 
     min_score: dict[str, float] = field(
@@ -162,6 +169,7 @@ class Rrc2dSettings:
     )
     min_iou: float = 0.5
     refine_classes: tuple[str, ...] = ()
+    keep_alive: bool = True
 
     def __post_init__(self) -> None:
         if not 0.0 < self.min_iou <= 1.0:
@@ -425,6 +433,7 @@ def tracks_to_rows(
     tracks: list[Track],
     seq: SequenceInput,
     run_cfg: KittiRunConfig,
+    seen: list[Track] | None = None,
 ) -> list[KittiResult]:
     """Turn the tracker's confirmed tracks of one frame into KITTI result rows.
 
@@ -434,6 +443,9 @@ def tracks_to_rows(
     written with the RRC box (the image still sees it), and a matched track of a class in
     ``rrc2d.refine_classes`` has its 2D box replaced by the RRC box. Tracks whose box does not
     project into the image are not written (KITTI evaluates in the image only).
+
+    Coasting tracks confirmed by an RRC box are appended to ``seen`` when it is given (the caller
+    reports them to the tracker with :meth:`fusionmot.Tracker.mark_seen`).
     """
     rows: list[KittiResult] = []
     cands: list[tuple[Track, Box3D, np.ndarray, bool]] = []  # (track, box, box2d, write)
@@ -467,6 +479,8 @@ def tracks_to_rows(
                 track, box, box2d, write = cands[idx[i]]
                 if not write or refine:
                     box2d = np.asarray(dets[j].bbox, dtype=float)
+                if track.last_update == "none" and seen is not None:
+                    seen.append(track)
                 cands[idx[i]] = (track, box, box2d, True)
     for track, box, box2d, write in cands:
         if write:
@@ -512,7 +526,15 @@ def track_sequence(
         for cls, tracker in trackers.items():
             tracks += tracker.step(t, ego=seq.ego[frame], lidar=[], camera=split[frame][cls])
         step_seconds += time.perf_counter() - t0
-        rows += tracks_to_rows(frame, tracks, seq, run_cfg)
+        seen: list[Track] = []
+        rows += tracks_to_rows(frame, tracks, seq, run_cfg, seen)
+        if seen and run_cfg.rrc2d.keep_alive:
+            t0 = time.perf_counter()
+            for cls, tracker in trackers.items():
+                ids = [trk.id for trk in seen if trk.cls == cls]
+                if ids:
+                    tracker.mark_seen(ids)
+            step_seconds += time.perf_counter() - t0
         if progress is not None:
             progress.update(1)
     return SequenceOutput(seq.name, rows, step_seconds, seq.n_frames)
