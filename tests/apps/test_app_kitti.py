@@ -171,3 +171,10 @@ def test_rrc2d_stream_adds_confirmed_rows(kitti: Path) -> None:
     fused = app.track_sequence(seq2d, tracker_cfg, cfg)
     assert len(fused.rows) > len(plain.rows)
     assert plain.step_seconds > 0 and fused.n_frames == 154
+
+
+def test_cli_bad_input_is_a_clean_error(tmp_path: Path, capsys) -> None:
+    assert main(["kitti", "--data", str(tmp_path), "--split", "train", "--out",
+                 str(tmp_path / "o"), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("fusionmot kitti: error:") and "train.seqmap" in err

@@ -43,6 +43,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import logging
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -604,7 +605,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the tracker on every sequence of the split, write results, evaluate and report."""
+    """Run the tracker on every sequence of the split, write results, evaluate and report.
+
+    Returns 0 on success and 2 (after printing the reason) on bad input: a missing or malformed
+    file, an invalid config or split.
+    """
+    try:
+        return _run(args)
+    except ValueError as exc:
+        print(f"fusionmot kitti: error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from ..eval.kitti import KITTI_CLASSES, evaluate_kitti, format_table, write_metrics
