@@ -69,36 +69,34 @@ def gated_assignment(
     if cost.size == 0:
         return _empty_pairs()
     with np.errstate(invalid="ignore"):
-        valid = np.isfinite(cost) & (cost <= np.asarray(gate, dtype=float))
+        valid = cost <= gate  # False for nan; inf only passes an inf gate, caught below
+    valid &= np.isfinite(cost)
     row_ok = valid.any(axis=1)
     col_ok = valid.any(axis=0)
     if not row_ok.any():
         return _empty_pairs()
     row_idx = np.flatnonzero(row_ok)
     col_idx = np.flatnonzero(col_ok)
-    sub_valid = valid[np.ix_(row_idx, col_idx)]
-    sub = cost[np.ix_(row_idx, col_idx)]
-    admissible = sub[sub_valid]
-    big = (np.abs(admissible).sum() + 1.0) * 2.0
-    sub = np.where(sub_valid, sub, big)
-    r, c = linear_sum_assignment(sub)
-    keep = sub_valid[r, c]
+    if row_idx.size < cost.shape[0] or col_idx.size < cost.shape[1]:
+        valid = valid[np.ix_(row_idx, col_idx)]
+        cost = cost[np.ix_(row_idx, col_idx)]
+    # BIG exceeds the total of any min(n, m) admissible costs (all >= 0 after the shift)
+    low = float(np.where(valid, cost, np.inf).min())
+    if low < 0.0:
+        cost = cost - low
+    adm = np.where(valid, cost, 0.0)
+    big = 2.0 * min(valid.shape) * float(adm.max()) + 1.0
+    adm[~valid] = big
+    r, c = linear_sum_assignment(adm)
+    keep = valid[r, c]
     return row_idx[r[keep]], col_idx[c[keep]]
-
-
-def _inv2x2(S: np.ndarray) -> np.ndarray:
-    a, b, c, d = S[..., 0, 0], S[..., 0, 1], S[..., 1, 0], S[..., 1, 1]
-    det = a * d - b * c
-    inv = np.empty_like(S)
-    inv[..., 0, 0] = d / det
-    inv[..., 0, 1] = -b / det
-    inv[..., 1, 0] = -c / det
-    inv[..., 1, 1] = a / det
-    return inv
 
 
 def mahalanobis_sq(z: np.ndarray, mean: np.ndarray, S: np.ndarray) -> np.ndarray:
     """Pairwise squared Mahalanobis distances ``(z_i - m_j)^T S_ij^{-1} (z_i - m_j)`` in 2-D.
+
+    Uses the closed-form inverse of a symmetric 2x2 matrix ``[[a, b], [b, d]]``:
+    ``d^2 = (d nu_x^2 - 2 b nu_x nu_y + a nu_y^2) / (a d - b^2)``.
 
     Parameters
     ----------
@@ -107,7 +105,7 @@ def mahalanobis_sq(z: np.ndarray, mean: np.ndarray, S: np.ndarray) -> np.ndarray
     mean : ndarray, shape (N, 2)
         Predicted positions ``H x_j``.
     S : ndarray, shape (M, N, 2, 2) or (N, 2, 2)
-        Innovation covariances (per pair, or per track).
+        Innovation covariances (per pair, or per track), symmetric positive definite.
 
     Returns
     -------
@@ -115,17 +113,21 @@ def mahalanobis_sq(z: np.ndarray, mean: np.ndarray, S: np.ndarray) -> np.ndarray
     """
     z = np.asarray(z, dtype=float).reshape(-1, 2)
     mean = np.asarray(mean, dtype=float).reshape(-1, 2)
-    nu = z[:, None, :] - mean[None, :, :]
-    Sinv = _inv2x2(np.asarray(S, dtype=float))
-    return np.einsum("...i,...ij,...j->...", nu, Sinv, nu)
+    S = np.asarray(S, dtype=float)
+    nx = z[:, None, 0] - mean[None, :, 0]
+    ny = z[:, None, 1] - mean[None, :, 1]
+    a, d = S[..., 0, 0], S[..., 1, 1]
+    b = 0.5 * (S[..., 0, 1] + S[..., 1, 0])
+    return (d * nx * nx - 2.0 * b * nx * ny + a * ny * ny) / (a * d - b * b)
 
 
 def squared_euclidean(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Pairwise ``|a_i - b_j|^2``; shapes (M, 2), (W, 2) -> (M, W)."""
     a = np.asarray(a, dtype=float).reshape(-1, 2)
     b = np.asarray(b, dtype=float).reshape(-1, 2)
-    d = a[:, None, :] - b[None, :, :]
-    return np.einsum("...i,...i->...", d, d)
+    dx = a[:, None, 0] - b[None, :, 0]
+    dy = a[:, None, 1] - b[None, :, 1]
+    return dx * dx + dy * dy
 
 
 def _pairs(rows: np.ndarray, cols: np.ndarray) -> list[tuple[int, int]]:
@@ -206,35 +208,40 @@ def three_stage_association(
         )
     li, lj = gated_assignment(d_lt, gate_lidar_track)
     cw, cj = gated_assignment(d_ct, gate_camera_track)
-    lidar_of_track = dict(zip(lj.tolist(), li.tolist(), strict=True))
-    cam_of_track = dict(zip(cj.tolist(), cw.tolist(), strict=True))
+    lidar_of = np.full(n_tracks, -1)
+    lidar_of[lj] = li
+    cam_of = np.full(n_tracks, -1)
+    cam_of[cj] = cw
+    has_l, has_c = lidar_of >= 0, cam_of >= 0
 
     out = AssociationResult()
-    for j in range(n_tracks):
-        i, w = lidar_of_track.get(j), cam_of_track.get(j)
-        if i is not None and w is not None:
-            out.groups.append((i, w, j))
-        elif i is not None:
-            out.lidar_track.append((i, j))
-        elif w is not None:
-            out.camera_track.append((w, j))
-        else:
-            out.unmatched_tracks.append(j)
+    both = np.flatnonzero(has_l & has_c)
+    only_l = np.flatnonzero(has_l & ~has_c)
+    only_c = np.flatnonzero(~has_l & has_c)
+    out.groups = list(
+        zip(lidar_of[both].tolist(), cam_of[both].tolist(), both.tolist(), strict=True)
+    )
+    out.lidar_track = _pairs(lidar_of[only_l], only_l)
+    out.camera_track = _pairs(cam_of[only_c], only_c)
+    out.unmatched_tracks = np.flatnonzero(~has_l & ~has_c).tolist()
 
-    free_lidar = np.setdiff1d(np.arange(n_lidar), li)
-    free_cam = np.setdiff1d(np.arange(n_cam), cw)
-    gate_lc = np.broadcast_to(np.asarray(gate_lidar_camera, dtype=float), d_lc.shape)
+    used_l = np.zeros(n_lidar, dtype=bool)
+    used_l[li] = True
+    used_c = np.zeros(n_cam, dtype=bool)
+    used_c[cw] = True
+    free_lidar = np.flatnonzero(~used_l)
+    free_cam = np.flatnonzero(~used_c)
     if free_lidar.size and free_cam.size:
+        gate_lc = np.broadcast_to(np.asarray(gate_lidar_camera, dtype=float), d_lc.shape)
         sub = d_lc[np.ix_(free_lidar, free_cam)]
         r, c = gated_assignment(sub, gate_lc[np.ix_(free_lidar, free_cam)])
         out.lidar_camera = _pairs(free_lidar[r], free_cam[c])
-    used_l = {i for i, _ in out.lidar_camera}
-    used_c = {w for _, w in out.lidar_camera}
-    out.unmatched_lidar = [int(i) for i in free_lidar if i not in used_l]
-    out.unmatched_camera = [int(w) for w in free_cam if w not in used_c]
+        used_l[free_lidar[r]] = True
+        used_c[free_cam[c]] = True
+    out.unmatched_lidar = np.flatnonzero(~used_l).tolist()
+    out.unmatched_camera = np.flatnonzero(~used_c).tolist()
     if out.unmatched_lidar and n_tracks:
-        gate_lt = np.broadcast_to(np.asarray(gate_lidar_track, dtype=float), d_lt.shape)
         with np.errstate(invalid="ignore"):
-            in_gate = (d_lt <= gate_lt).any(axis=1)
+            in_gate = (d_lt <= gate_lidar_track).any(axis=1)
         out.extra_lidar = [i for i in out.unmatched_lidar if in_gate[i]]
     return out

@@ -53,6 +53,16 @@ def angle_residual(angle_rows: Sequence[int]) -> Residual:
     return residual
 
 
+def _selected_rows(H: np.ndarray) -> np.ndarray | None:
+    """The state indices ``H`` selects, if it is a row selector (one 1 per row), else None."""
+    if H.ndim != 2:
+        return None
+    rows = np.argmax(H, axis=1)
+    if np.array_equal(H, np.eye(H.shape[1])[rows]):
+        return rows
+    return None
+
+
 def predict(
     fx: np.ndarray, P: np.ndarray, F: np.ndarray, Q: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -134,9 +144,15 @@ def update(
     x = np.asarray(x, dtype=float)
     P = np.asarray(P, dtype=float)
     H = np.asarray(H, dtype=float)
-    nu = residual(np.asarray(z, dtype=float), x @ H.T)
-    PHt = P @ H.T
-    S = symmetrize(H @ PHt + R)
+    rows = _selected_rows(H)
+    if rows is not None:  # H picks state rows: index instead of multiplying by zeros
+        nu = residual(np.asarray(z, dtype=float), x[..., rows])
+        PHt = P[..., rows]
+        S = symmetrize(PHt[..., rows, :] + R)
+    else:
+        nu = residual(np.asarray(z, dtype=float), x @ H.T)
+        PHt = P @ H.T
+        S = symmetrize(H @ PHt + R)
     # K^T = S^{-1} (H P)  (S and P symmetric)
     Kt = np.linalg.solve(S, np.swapaxes(PHt, -1, -2))
     K = np.swapaxes(Kt, -1, -2)

@@ -26,13 +26,12 @@ __all__ = ["should_confirm", "confirmation_failed", "should_delete", "next_statu
 
 def should_confirm(history: Sequence[bool], m_c: int, n_c: int) -> bool:
     """True when at least ``m_c`` of the first ``n_c`` frames of ``history`` are hits."""
-    return sum(bool(h) for h in history[:n_c]) >= m_c
+    return list(history[:n_c]).count(True) >= m_c
 
 
 def confirmation_failed(history: Sequence[bool], m_c: int, n_c: int) -> bool:
     """True when ``m_c`` hits within the first ``n_c`` frames can no longer be reached."""
-    window = history[:n_c]
-    misses = sum(1 for h in window if not h)
+    misses = list(history[:n_c]).count(False)
     return misses > n_c - m_c
 
 
@@ -41,8 +40,8 @@ def should_delete(history: Sequence[bool], m_e: int, n_e: int) -> bool:
 
     Frames before the birth (``len(history) < n_e``) count as hits.
     """
-    window = history[-n_e:]
-    hits = sum(bool(h) for h in window) + (n_e - len(window))
+    window = list(history[-n_e:])
+    hits = window.count(True) + (n_e - len(window))
     return hits < m_e
 
 

@@ -202,18 +202,18 @@ def visible_surface_offset(
     """
     position = np.asarray(position, dtype=float)
     psi = np.asarray(psi, dtype=float)
-    extra = psi.ndim - 1
-    shape = (-1,) + (1,) * extra
-    px, py = position[:, 0].reshape(shape), position[:, 1].reshape(shape)
+    shape = (-1,) + (1,) * (psi.ndim - 1)
+    px, py = position[:, 0], position[:, 1]
+    r = np.maximum(np.hypot(px, py), 1e-9)
+    cb, sb = (-px / r).reshape(shape), (-py / r).reshape(shape)  # direction to the sensor
     L = np.asarray(length, dtype=float).reshape(shape)
     W = np.asarray(width, dtype=float).reshape(shape)
-    alpha = np.arctan2(-py, -px) - psi
-    c, s = np.cos(alpha), np.sin(alpha)
-    wc, ls = W * np.abs(c), L * np.abs(s)
-    denom = np.maximum(wc + ls, 1e-12)
-    ox = wc * 0.5 * L * np.sign(c) / denom
-    oy = ls * 0.5 * W * np.sign(s) / denom
     cp, sp = np.cos(psi), np.sin(psi)
+    c = cb * cp + sb * sp  # cos(alpha), alpha = bearing - psi
+    s = sb * cp - cb * sp  # sin(alpha)
+    # w|c| (l/2) sgn c = (l w / 2) c, and likewise for the side face
+    k = 0.5 * L * W / np.maximum(W * np.abs(c) + L * np.abs(s), 1e-12)
+    ox, oy = k * c, k * s
     return np.stack([cp * ox - sp * oy, sp * ox + cp * oy], axis=-1)
 
 
@@ -256,26 +256,29 @@ def surface_offset_moments(
     n = position.shape[0]
     psi = np.asarray(psi, dtype=float).reshape(n)
     sigma = np.sqrt(np.maximum(np.asarray(var_psi, dtype=float).reshape(n), 0.0))
+    length = np.asarray(length, dtype=float).reshape(n)
+    width = np.asarray(width, dtype=float).reshape(n)
+    scale = np.asarray(scale, dtype=float).reshape(n)
+    mean = np.zeros((n, 2))
+    cov = np.zeros((n, 2, 2))
     unknown = sigma > _UNKNOWN_HEADING_STD
-    k_gh, k_ring = len(_GH_NODES), len(_RING)
-    heads = np.where(
-        unknown[:, None],
-        np.resize(_RING, (n, k_ring)),
-        np.pad(
-            psi[:, None] + sigma[:, None] * _GH_NODES, ((0, 0), (0, k_ring - k_gh)), mode="edge"
-        ),
-    )
-    weights = np.where(
-        unknown[:, None],
-        np.full((n, k_ring), 1.0 / k_ring),
-        np.pad(np.broadcast_to(_GH_WEIGHTS, (n, k_gh)), ((0, 0), (0, k_ring - k_gh))),
-    )
-    off = visible_surface_offset(position, heads, length, width)
-    off = off * np.asarray(scale, dtype=float).reshape(n, 1, 1)
-    mean = np.einsum("nk,nkd->nd", weights, off)
-    dev = off - mean[:, None, :]
-    cov = np.einsum("nk,nki,nkj->nij", weights, dev, dev)
-    model = (np.asarray(model_sigma, dtype=float).reshape(n) * np.hypot(*mean.T)) ** 2
-    cov[:, 0, 0] += model
-    cov[:, 1, 1] += model
+    for rows, heads, weights in (
+        (~unknown, psi[:, None] + sigma[:, None] * _GH_NODES, _GH_WEIGHTS),
+        (unknown, np.broadcast_to(_RING, (n, _RING.size)), np.full(_RING.size, 1.0 / _RING.size)),
+    ):
+        if rows.all():  # the common case: no indexing copies
+            off = visible_surface_offset(position, heads, length, width)
+            off *= scale[:, None, None]
+        elif rows.any():
+            off = visible_surface_offset(position[rows], heads[rows], length[rows], width[rows])
+            off *= scale[rows, None, None]
+        else:
+            continue
+        m_ = weights @ off  # (n_rows, 2)
+        dev = off - m_[:, None, :]
+        mean[rows] = m_
+        cov[rows] = (dev * weights[:, None]).swapaxes(1, 2) @ dev
+    model = (np.asarray(model_sigma, dtype=float).reshape(n) * np.hypot(mean[:, 0], mean[:, 1]))
+    cov[:, 0, 0] += model**2
+    cov[:, 1, 1] += model**2
     return mean, cov

@@ -99,6 +99,37 @@ class _CameraFrame:
     dims: np.ndarray  # (W, 3): detection dims, else the class default
 
 
+class _LidarTrackNoise:
+    """``R`` of LiDAR cluster ``i`` against track ``j``, without building an (M, N) stack.
+
+    ``R_ij`` is the cluster's own covariance when it has one, else the track class's, plus the
+    track's visible-surface offset covariance.
+    """
+
+    def __init__(self, lid: _LidarFrame, R_class: np.ndarray, R_offset: np.ndarray) -> None:
+        self.lid = lid
+        self.R_track = R_class + R_offset  # (N, 2, 2)
+        self.R_offset = R_offset
+
+    def innovation_cov(self, P_pos: np.ndarray) -> np.ndarray:
+        """``S_ij = P_j + R_ij``: shape (N, 2, 2) if no cluster has its own covariance."""
+        S = P_pos + self.R_track
+        has = self.lid.has_cov
+        if not has.any():
+            return S
+        S = np.broadcast_to(S, (has.shape[0],) + S.shape).copy()
+        S[has] = (P_pos + self.R_offset)[None] + self.lid.cov[has][:, None]
+        return S
+
+    def pairs(self, li: np.ndarray, tj: np.ndarray) -> np.ndarray:
+        """``R`` for the pairs ``(li[k], tj[k])``, shape (K, 2, 2)."""
+        R = self.R_track[tj]
+        has = self.lid.has_cov[li]
+        if has.any():
+            R[has] = self.lid.cov[li[has]] + self.R_offset[tj[has]]
+        return R
+
+
 @dataclass
 class FrameReport:
     """What happened in the last :meth:`Tracker.step` (for logging and debugging).
@@ -263,7 +294,7 @@ class Tracker:
 
         # visible-surface offsets of the tracks' LiDAR centroids, folded into R
         off_t, R_off_t = self._track_offsets(X, P, tcls)
-        R_lt = self._lidar_track_noise(lid, tcls) + R_off_t[None]  # (M, N, 2, 2)
+        R_lt = _LidarTrackNoise(lid, lidar_noise(self._lidar_sigma[tcls]), R_off_t)
         off_c, R_off_c = self._camera_offsets(cam)
         assoc = self._associate(X, P, tcls, lid, cam, R_lt, off_t, off_c)
         X, P, flipped = self._update(X, P, tcls, lid, cam, R_lt, off_t, assoc)
@@ -390,15 +421,23 @@ class Tracker:
         R = camera_noise(
             pos, self._cam_depth[cls], self._cam_lateral[cls], self._cam_sigma_psi[cls]
         )
-        dims = self._default_dims[cls].copy()
+        dims = self._default_dims[cls]
+        given = [i for i, z in enumerate(items) if z.dims is not None]
+        if given:
+            try:
+                d = np.array([items[i].dims for i in given], dtype=float)
+            except (TypeError, ValueError):
+                d = np.full((len(given), 0), np.nan)
+            ok = (d.shape == (len(given), 3)) and np.isfinite(d).all(axis=1) & (d > 0).all(axis=1)
+            if not np.all(ok):
+                i = given[int(np.flatnonzero(~np.broadcast_to(ok, len(given)))[0])]
+                raise ValueError(
+                    f"{name}[{i}].dims must be 3 positive numbers, got {items[i].dims!r}"
+                )
+            dims[given] = d
         for i, z in enumerate(items):
             if z.covariance is not None:
                 R[i] = _check_cov(f"{name}[{i}].covariance", z.covariance, 3)
-            if z.dims is not None:
-                d = np.asarray(z.dims, dtype=float)
-                if d.shape != (3,) or not np.all(np.isfinite(d)) or np.any(d <= 0):
-                    raise ValueError(f"{name}[{i}].dims must be 3 positive numbers, got {z.dims!r}")
-                dims[i] = d
         return _CameraFrame(items, pos, _wrap(vals[:, 2]), cls, vals[:, 3], R, dims)
 
     # ------------------------------------------------------------------ filter steps
@@ -445,14 +484,6 @@ class Tracker:
             self._surface_scale[cam.cls], self._surface_sigma[cam.cls],
         )
 
-    def _lidar_track_noise(self, lid: _LidarFrame, tcls: np.ndarray) -> np.ndarray:
-        """R of each (cluster, track) pair: the cluster's covariance, else the track class's."""
-        m, n = lid.pos.shape[0], tcls.shape[0]
-        R = np.broadcast_to(lidar_noise(self._lidar_sigma[tcls])[None], (m, n, 2, 2)).copy()
-        if lid.has_cov.any():
-            R[lid.has_cov] = lid.cov[lid.has_cov][:, None]
-        return R
-
     def _associate(
         self,
         X: np.ndarray,
@@ -460,15 +491,20 @@ class Tracker:
         tcls: np.ndarray,
         lid: _LidarFrame,
         cam: _CameraFrame,
-        R_lt: np.ndarray,
+        R_lt: _LidarTrackNoise,
         off_t: np.ndarray,
         off_c: np.ndarray,
     ) -> AssociationResult:
         pos, Ppos = X[:, :2], P[:, :2, :2]
-        d_lt = mahalanobis_sq(lid.pos, pos + off_t, Ppos[None] + R_lt)
-        d_ct = mahalanobis_sq(cam.pos, pos, Ppos[None] + cam.R[:, None, :2, :2])
-        if self.config.class_aware_association:
-            d_ct = np.where(cam.cls[:, None] == tcls[None, :], d_ct, np.inf)
+        m, w, n = lid.pos.shape[0], cam.pos.shape[0], X.shape[0]
+        d_lt = np.zeros((m, n))
+        d_ct = np.zeros((w, n))
+        if n and m:
+            d_lt = mahalanobis_sq(lid.pos, pos + off_t, R_lt.innovation_cov(Ppos))
+        if n and w:
+            d_ct = mahalanobis_sq(cam.pos, pos, Ppos[None] + cam.R[:, None, :2, :2])
+            if self.config.class_aware_association:
+                d_ct = np.where(cam.cls[:, None] == tcls[None, :], d_ct, np.inf)
         d_lc = squared_euclidean(lid.pos, cam.pos + off_c)
         result = three_stage_association(
             d_lt,
@@ -487,7 +523,7 @@ class Tracker:
         tcls: np.ndarray,
         lid: _LidarFrame,
         cam: _CameraFrame,
-        R_lt: np.ndarray,
+        R_lt: _LidarTrackNoise,
         off_t: np.ndarray,
         assoc: AssociationResult,
     ) -> tuple[np.ndarray, np.ndarray, int]:
@@ -496,7 +532,7 @@ class Tracker:
         if assoc.lidar_track:
             li, tj = np.array(assoc.lidar_track, dtype=int).T
             z = lid.pos[li] - off_t[tj]
-            X[tj], P[tj], _, _ = ekf.update(X[tj], P[tj], z, R_lt[li, tj], H_LIDAR)
+            X[tj], P[tj], _, _ = ekf.update(X[tj], P[tj], z, R_lt.pairs(li, tj), H_LIDAR)
         if assoc.camera_track:
             cw, tj = np.array(assoc.camera_track, dtype=int).T
             psi, flipped = self._flip(cam.psi[cw], X[tj, IPSI], tcls[tj])
@@ -510,7 +546,7 @@ class Tracker:
             psi, flipped = self._flip(cam.psi[cw], X[tj, IPSI], tcls[tj])
             flipped_total += int(flipped.sum())
             z = np.column_stack([lid.pos[li] - off_t[tj], psi])
-            R = group_noise(R_lt[li, tj], cam.R[cw])
+            R = group_noise(R_lt.pairs(li, tj), cam.R[cw])
             X[tj], P[tj], _, _ = ekf.update(X[tj], P[tj], z, R, H_GROUP, residual=_RESIDUAL_PSI)
         if len(X):
             X[:, IPSI] = _wrap(X[:, IPSI])
@@ -562,8 +598,8 @@ class Tracker:
         survivors: list[Track] = []
         deleted: list[int] = []
         for j, trk in enumerate(self._tracks):
-            trk.state = X[j].copy()
-            trk.covariance = P[j].copy()
+            trk.state = X[j]  # rows of this frame's fresh arrays: no track shares memory
+            trk.covariance = P[j]
             i, w = lidar_of.get(j), cam_of.get(j)
             hit = i is not None or w is not None
             trk.age += 1
@@ -581,8 +617,9 @@ class Tracker:
                 trk.last_update = "none"
             if w is not None:
                 self._absorb_camera(trk, cam.meas[w], first=False)
-            m_c, n_c, m_e, n_e = self._mn[self._class_index[trk.cls]]
-            trk.status = next_status(trk.status, trk.history, m_c, n_c, m_e, n_e)
+            if not (hit and trk.status is TrackStatus.CONFIRMED):  # a hit never deletes
+                m_c, n_c, m_e, n_e = self._mn[self._class_index[trk.cls]]
+                trk.status = next_status(trk.status, trk.history, m_c, n_c, m_e, n_e)
             if trk.status is TrackStatus.DELETED:
                 deleted.append(trk.id)
             else:

@@ -1,0 +1,203 @@
+"""Time ``Tracker.step`` for 10, 50 and 200 simultaneous objects, against a per-track loop.
+
+Run::
+
+    .venv/bin/python benchmarks/bench_tracker.py            # default: 200 timed frames
+    .venv/bin/python benchmarks/bench_tracker.py --frames 50 --repeats 3
+
+Scene: ``n`` objects on a grid in front of a turning ego, each seen every frame by one LiDAR
+cluster and one camera detection (plus 5 % clutter), so each step runs prediction, the three
+association stages and ``n`` fused updates. The tracks are confirmed during a warm-up, then
+``--frames`` steps are timed; the best of ``--repeats`` runs is reported (the machine is
+shared, so the minimum is the least noisy estimate).
+
+Baseline, measured in the same run on the same frames: the same algorithm written the obvious
+way, one track at a time -- a ``filterpy.kalman.ExtendedKalmanFilter`` per track for predict and
+update, Python double loops for the gated Mahalanobis cost matrices, and the same
+``linear_sum_assignment`` calls. It skips track management and validation, so the ratio
+understates the speed-up.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+from scipy.optimize import linear_sum_assignment
+
+from fusionmot import CameraMeasurement, EgoMotion, LidarMeasurement, Tracker, TrackerConfig
+from fusionmot.tracking import ekf
+from fusionmot.tracking.measurement import visible_surface_offset
+from fusionmot.tracking.motion import ctrv_ego_f, ctrv_ego_jacobian, process_noise
+
+DT = 0.1
+
+
+def make_frames(n: int, n_frames: int, seed: int = 0) -> list[tuple]:
+    """Frames of (t, ego, lidar, camera) for n objects moving on a grid."""
+    rng = np.random.default_rng(seed)
+    side = int(np.ceil(np.sqrt(n)))
+    gx, gy = np.meshgrid(np.arange(side) * 8.0 + 10.0, (np.arange(side) - side / 2) * 6.0)
+    pos = np.column_stack([gx.ravel(), gy.ravel()])[:n].astype(float)
+    heading = rng.uniform(-0.3, 0.3, n)
+    speed = rng.uniform(0.0, 3.0, n)
+    frames = []
+    for k in range(n_frames):
+        t = k * DT
+        pos = pos + DT * speed[:, None] * np.column_stack([np.cos(heading), np.sin(heading)])
+        # LiDAR centroids on the visible faces of 4.5 x 1.8 m boxes, as the tracker expects
+        surface = pos + visible_surface_offset(pos, heading, np.full(n, 4.5), np.full(n, 1.8))
+        lidar = [LidarMeasurement(*(p + rng.normal(0, 0.1, 2))) for p in surface]
+        camera = [
+            CameraMeasurement(*(p + rng.normal(0, 0.3, 2)), float(h + rng.normal(0, 0.05)), "car",
+                              0.9)
+            for p, h in zip(pos, heading, strict=True)
+        ]
+        lidar += [LidarMeasurement(*rng.uniform([0, -30], [60, 30])) for _ in range(n // 20)]
+        frames.append((t, EgoMotion(v=0.0, omega=0.0), lidar, camera))
+    return frames
+
+
+class PerTrackLoop:
+    """Baseline: the same predict / three-stage association / update, one track at a time."""
+
+    def __init__(self, config: TrackerConfig) -> None:
+        self.p = config.per_class["car"]
+        self.filters: list[ExtendedKalmanFilter] = []
+        self.t: float | None = None
+        self.residual = ekf.angle_residual([2])
+        from scipy.stats import chi2
+
+        self.lidar_gate = chi2.ppf(self.p.lidar_gate_prob, 2)
+
+    def step(self, t, ego, lidar, camera) -> None:
+        dt = 0.0 if self.t is None else t - self.t
+        self.t = t
+        p = self.p
+        R_l = np.eye(2) * p.lidar_sigma**2
+        for f in self.filters:
+            if dt > 0:
+                u = (dt, ego.v, ego.vy, ego.omega)
+                f.F = ctrv_ego_jacobian(f.x, *u)
+                f.Q = process_noise(f.x, dt, p.sigma_accel, p.sigma_yaw_accel, ego.omega)
+                f.x_new = ctrv_ego_f(f.x, *u)
+                f.P = f.F @ f.P @ f.F.T + f.Q
+                f.x = f.x_new
+        zl = [np.array([z.x, z.y]) for z in lidar]
+        zc = [np.array([z.x, z.y, z.psi]) for z in camera]
+        R_c = [self._cam_R(z) for z in zc]
+
+        def cost(zs, Rs, gate):
+            c = np.full((len(zs), len(self.filters)), 1e9)
+            for i, z in enumerate(zs):
+                for j, f in enumerate(self.filters):
+                    S = f.P[:2, :2] + Rs[i][:2, :2]
+                    nu = z[:2] - f.x[:2]
+                    d = nu @ np.linalg.inv(S) @ nu
+                    if d <= gate:
+                        c[i, j] = d
+            r, k = linear_sum_assignment(c) if c.size else ([], [])
+            return {j: i for i, j in zip(r, k, strict=True) if c[i, j] < 1e9}
+
+        lid_of = cost(zl, [R_l] * len(zl), self.lidar_gate)
+        cam_of = cost(zc, R_c, p.camera_gate)
+        for j, f in enumerate(self.filters):
+            i, w = lid_of.get(j), cam_of.get(j)
+            if i is not None and w is not None:
+                z = np.r_[zl[i], zc[w][2]]
+                R = np.diag([p.lidar_sigma**2, p.lidar_sigma**2, R_c[w][2, 2]])
+            elif i is not None:
+                z, R = zl[i], R_l
+            elif w is not None:
+                z, R = zc[w], R_c[w]
+            else:
+                continue
+            m = len(z)
+            H = np.eye(5)[:m]
+            f.dim_z = m
+            res = self.residual if m == 3 else np.subtract
+            f.update(z, lambda x, H=H: H, lambda x, H=H: H @ x, R=R, residual=res)
+        used_l, used_c = set(lid_of.values()), set(cam_of.values())
+        free_l = [i for i in range(len(zl)) if i not in used_l]
+        free_c = [w for w in range(len(zc)) if w not in used_c]
+        if free_l and free_c:
+            c = np.full((len(free_l), len(free_c)), 1e9)
+            for a, i in enumerate(free_l):
+                for b, w in enumerate(free_c):
+                    d = float(np.sum((zl[i] - zc[w][:2]) ** 2))
+                    if d <= p.camera_lidar_gate:
+                        c[a, b] = d
+            for a, b in zip(*linear_sum_assignment(c), strict=True):
+                if c[a, b] < 1e9:
+                    f = ExtendedKalmanFilter(dim_x=5, dim_z=3)
+                    f.x = np.r_[zl[free_l[a]], zc[free_c[b]][2], 0.0, 0.0]
+                    f.P = np.diag([0.02, 0.02, 0.01, 36.0, 0.25])
+                    self.filters.append(f)
+
+    def _cam_R(self, z: np.ndarray) -> np.ndarray:
+        p = self.p
+        r = float(np.hypot(z[0], z[1]))
+        b = np.arctan2(z[1], z[0])
+        sd = p.camera_sigma_depth[0] + p.camera_sigma_depth[1] * r
+        sl = p.camera_sigma_lateral[0] + p.camera_sigma_lateral[1] * r
+        B = np.array([[np.cos(b), -np.sin(b)], [np.sin(b), np.cos(b)]])
+        R = np.zeros((3, 3))
+        R[:2, :2] = B @ np.diag([sd**2, sl**2]) @ B.T
+        R[2, 2] = p.camera_sigma_psi**2
+        return R
+
+
+def time_runner(make, frames, warmup: int, repeats: int) -> tuple[float, float]:
+    """Best-of-repeats mean seconds per step after the warm-up: (wall clock, process CPU).
+
+    On a shared machine the wall clock includes time the process waited for a core; the CPU
+    time of the process does not, so it estimates the cost "on one core".
+    """
+    best_wall, best_cpu = np.inf, np.inf
+    for _ in range(repeats):
+        runner = make()
+        for fr in frames[:warmup]:
+            runner.step(*fr)
+        start, start_cpu = time.perf_counter(), time.process_time()
+        for fr in frames[warmup:]:
+            runner.step(*fr)
+        n = len(frames) - warmup
+        best_wall = min(best_wall, (time.perf_counter() - start) / n)
+        best_cpu = min(best_cpu, (time.process_time() - start_cpu) / n)
+    return best_wall, best_cpu
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=200, help="timed frames per run")
+    parser.add_argument("--repeats", type=int, default=3, help="runs; the best is reported")
+    parser.add_argument("--sizes", type=int, nargs="+", default=[10, 50, 200])
+    args = parser.parse_args()
+    warmup = 5
+    config = TrackerConfig()
+    print(f"fusionmot Tracker.step benchmark  ({platform.processor() or platform.machine()}, "
+          f"python {platform.python_version()}, numpy {np.__version__})")
+    print(f"timed frames {args.frames}, best of {args.repeats}; baseline = per-track filterpy "
+          "EKF + Python-loop costs")
+    print("mean ms per step, best of repeats; wall clock (process CPU time in brackets)")
+    print(f"{'objects':>8} {'tracks':>7} {'Tracker':>18} {'baseline':>20} {'speed-up':>9}")
+    for n in args.sizes:
+        frames = make_frames(n, warmup + args.frames)
+        probe = Tracker(config)
+        for fr in frames[:warmup]:
+            probe.step(*fr)
+        n_conf = sum(trk.is_confirmed for trk in probe.tracks)
+        ours, ours_cpu = time_runner(lambda: Tracker(config), frames, warmup, args.repeats)
+        base, base_cpu = time_runner(lambda: PerTrackLoop(config), frames, warmup, args.repeats)
+        print(
+            f"{n:>8} {n_conf:>7} {ours * 1e3:>8.3f} ({ours_cpu * 1e3:>7.3f}) "
+            f"{base * 1e3:>9.3f} ({base_cpu * 1e3:>8.3f}) {base / ours:>8.1f}x"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
