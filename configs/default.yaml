@@ -13,6 +13,7 @@ tracker:
   attribute_smoothing: 0.3    # weight of a new detection in dims / z / score smoothing
   reverse_speed_threshold: 0.5  # v < -this [m/s] -> use (psi + pi, -v)
   class_aware_association: false  # true: a camera detection only updates tracks of its class
+  lidar_origin: [0.0, 0.0]    # LiDAR position (x, y) in the ego frame [m] (surface correction)
   per_class:
     car:
       sigma_accel: 2.0              # process noise: longitudinal acceleration std [m/s^2]

@@ -163,3 +163,47 @@ def test_reverse_speed_is_folded_into_heading():
     trk = tracker.tracks[0]
     assert trk.state[3] > 0
     assert abs(abs(trk.state[2]) - np.pi) < 0.3
+
+
+def test_surface_offset_uses_the_estimated_heading_not_the_quadrature_mean():
+    # straight behind with 0.06 rad heading std: the offset stays l/2, the spread goes into R
+    pos, L, W = np.array([[20.0, 0.0]]), np.array([4.4]), np.array([1.8])
+    mean, cov = surface_offset_moments(pos, np.array([0.0]), np.array([0.06**2]), L, W,
+                                       np.array([1.0]), np.array([0.0]))
+    np.testing.assert_allclose(mean[0], [-2.2, 0.0], atol=1e-12)
+    assert cov[0, 0, 0] > 0.01  # side faces appear quickly when the car turns
+
+
+def test_lidar_origin_moves_the_viewpoint():
+    # a car beside the ego's origin but 4 m behind a LiDAR mounted 4 m ahead
+    cfg = TrackerConfig(lidar_origin=(4.0, 0.0))
+    tracker = Tracker(cfg)
+    # the car is at x = 0, y = 10, heading +x: from (4, 0) the sensor sees its front-right
+    cam = CameraMeasurement(0.0, 10.0, 0.0, "car", 0.9, dims=(4.5, 1.8, 1.5))
+    expected = visible_surface_offset(np.array([[-4.0, 10.0]]), np.array([0.0]),
+                                      np.array([4.5]), np.array([1.8]))[0]
+    tracker.step(0.0, EGO0, lidar=[LidarMeasurement(*(np.array([0.0, 10.0]) + expected))],
+                 camera=[cam])
+    np.testing.assert_allclose(tracker.tracks[0].state[:2], [0.0, 10.0], atol=0.05)
+    with pytest.raises(ValueError, match="lidar_origin"):
+        TrackerConfig(lidar_origin=(1.0,))
+
+
+def test_per_measurement_covariance_replaces_configured_R():
+    def one_update(cov):
+        cfg = TrackerConfig(mode="lidar")
+        tracker = Tracker(cfg)
+        tracker.step(0.0, EGO0, lidar=[LidarMeasurement(10.0, 0.0)])
+        tracker.step(0.1, EGO0, lidar=[LidarMeasurement(10.5, 0.0, covariance=cov)])
+        return tracker.tracks[0]
+
+    sharp = one_update(np.eye(2) * 1e-4)
+    vague = one_update(np.eye(2) * 1.0)
+    assert sharp.state[0] > 10.45  # trusted: the track jumps to the measurement
+    assert vague.state[0] < sharp.state[0] - 0.05
+    assert sharp.covariance[0, 0] < vague.covariance[0, 0]
+    # camera covariance likewise
+    tracker = Tracker(TrackerConfig(mode="camera"))
+    tracker.step(0.0, EGO0, camera=[CameraMeasurement(10.0, 0.0, 0.0, "car",
+                                                      covariance=np.diag([1e-4, 1e-4, 1e-4]))])
+    assert tracker.tracks[0].covariance[0, 0] == pytest.approx(1e-4)

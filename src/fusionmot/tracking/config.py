@@ -291,6 +291,9 @@ class TrackerConfig:
     class_aware_association : bool
         When True, a camera detection may only update a track of its own class (the paper's
         association is class-agnostic: False).
+    lidar_origin : (float, float)
+        Where the LiDAR sits in the ego frame ``(x, y)`` [m]; sets the viewing direction of the
+        visible-surface correction (measurements themselves are in the ego frame already).
     """
 
     mode: str = "fused"
@@ -303,6 +306,7 @@ class TrackerConfig:
     attribute_smoothing: float = 0.3
     reverse_speed_threshold: float = 0.5
     class_aware_association: bool = False
+    lidar_origin: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self) -> None:
         w = "TrackerConfig"
@@ -338,6 +342,14 @@ class TrackerConfig:
         if not 0.0 < a <= 1.0:
             raise ValueError(f"{w}.attribute_smoothing must be in (0, 1], got {a!r}")
         object.__setattr__(self, "attribute_smoothing", a)
+        origin = self.lidar_origin
+        if not isinstance(origin, (tuple, list)) or len(origin) != 2:
+            raise ValueError(f"{w}.lidar_origin must be (x, y) [m], got {origin!r}")
+        object.__setattr__(
+            self,
+            "lidar_origin",
+            tuple(finite_float(f"{w}.lidar_origin[{i}]", v) for i, v in enumerate(origin)),
+        )
         if not isinstance(self.class_aware_association, bool):
             raise ValueError(
                 f"{w}.class_aware_association must be a bool, got {self.class_aware_association!r}"

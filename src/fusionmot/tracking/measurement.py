@@ -234,14 +234,18 @@ def surface_offset_moments(
     scale: np.ndarray,
     model_sigma: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Mean and covariance of the visible-surface offset under heading uncertainty.
+    """Offset to subtract from a LiDAR centroid, and its covariance, under heading uncertainty.
 
     ``o(psi)`` of :func:`visible_surface_offset`, times the per-class ``scale`` (0 disables,
-    1 = points on the box faces, about 2/pi for round objects), is averaged over
-    ``psi ~ N(psi_hat, var_psi)`` with 3-point Gauss-Hermite quadrature, or uniformly over the
-    circle when the heading std exceeds 0.6 rad (heading essentially unknown). Its covariance
-    is the spread over those headings plus a shape-model error ``(model_sigma * |o|)^2 I``
-    (clusters are partial, occluded, not uniformly sampled).
+    1 = points on the box faces, about 2/pi for round objects). The offset used is
+    ``o(psi_hat)`` at the estimated heading; its covariance is the spread of ``o`` about that
+    value over ``psi ~ N(psi_hat, var_psi)`` (3-point Gauss-Hermite quadrature), plus a
+    shape-model error ``(model_sigma * |o|)^2 I`` (clusters are partial, occluded, not
+    uniformly sampled). Using the quadrature *mean* instead would be biased: ``o`` has a kink
+    where a face turns edge-on (seen straight from behind, a 10-degree turn already shows
+    the long side), so averaging shrinks the rear-face offset by ~10 % for a typical heading
+    std, and objects are seen straight from behind all the time. When the heading std exceeds
+    0.6 rad (heading essentially unknown) the mean and spread over the whole circle are used.
 
     The tracker subtracts the mean from a LiDAR centroid and adds the covariance to its ``R``;
     that keeps ``H`` a row selector (the heading is not updated from the box shape, which
@@ -262,10 +266,12 @@ def surface_offset_moments(
     mean = np.zeros((n, 2))
     cov = np.zeros((n, 2, 2))
     unknown = sigma > _UNKNOWN_HEADING_STD
+    ring = np.broadcast_to(_RING, (n, _RING.size))
     for rows, heads, weights in (
         (~unknown, psi[:, None] + sigma[:, None] * _GH_NODES, _GH_WEIGHTS),
-        (unknown, np.broadcast_to(_RING, (n, _RING.size)), np.full(_RING.size, 1.0 / _RING.size)),
+        (unknown, ring, np.full(_RING.size, 1.0 / _RING.size)),
     ):
+        is_ring = heads is ring
         if rows.all():  # the common case: no indexing copies
             off = visible_surface_offset(position, heads, length, width)
             off *= scale[:, None, None]
@@ -274,7 +280,10 @@ def surface_offset_moments(
             off *= scale[rows, None, None]
         else:
             continue
-        m_ = weights @ off  # (n_rows, 2)
+        if is_ring:
+            m_ = weights @ off  # heading unknown: the mean over the circle
+        else:
+            m_ = off[:, 1, :]  # the middle node is psi_hat itself
         dev = off - m_[:, None, :]
         mean[rows] = m_
         cov[rows] = (dev * weights[:, None]).swapaxes(1, 2) @ dev

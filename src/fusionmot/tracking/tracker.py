@@ -213,6 +213,7 @@ class Tracker:
         self._surface_sigma = arr("lidar_surface_sigma")
         # the correction needs the object's box, which only the camera's class gives
         self._use_surface = config.mode != "lidar" and bool(np.any(self._surface_scale > 0))
+        self._lidar_origin = np.array(config.lidar_origin, dtype=float)
         self.reset()
 
     # ------------------------------------------------------------------ public API
@@ -470,7 +471,7 @@ class Tracker:
             dtype=float,
         )
         return surface_offset_moments(
-            X[:, :2], X[:, IPSI], P[:, IPSI, IPSI], dims[:, 0], dims[:, 1],
+            X[:, :2] - self._lidar_origin, X[:, IPSI], P[:, IPSI, IPSI], dims[:, 0], dims[:, 1],
             self._surface_scale[tcls], self._surface_sigma[tcls],
         )
 
@@ -480,7 +481,7 @@ class Tracker:
         if not self._use_surface or w == 0:
             return np.zeros((w, 2)), np.zeros((w, 2, 2))
         return surface_offset_moments(
-            cam.pos, cam.psi, cam.R[:, 2, 2], cam.dims[:, 0], cam.dims[:, 1],
+            cam.pos - self._lidar_origin, cam.psi, cam.R[:, 2, 2], cam.dims[:, 0], cam.dims[:, 1],
             self._surface_scale[cam.cls], self._surface_sigma[cam.cls],
         )
 
