@@ -118,6 +118,8 @@ BAD_STEPS = [
     ("camera score", dict(camera=[_bad_cam(score=1.5)]), r"camera\[0\]\.score must be in"),
     ("camera cls int", dict(camera=[_bad_cam(cls=3)]), r"camera\[0\]\.cls"),
     ("camera cov shape", dict(camera=[_bad_cam(covariance=np.eye(2))]), r"covariance.*\(3, 3\)"),
+    ("camera dims", dict(camera=[_bad_cam(dims=(1.0, -1.0, 1.0))]), r"camera\[0\]\.dims"),
+    ("camera dims len", dict(camera=[_bad_cam(dims=(1.0, 1.0))]), r"camera\[0\]\.dims"),
     (
         "camera cov not PD",
         dict(camera=[_bad_cam(covariance=-np.eye(3))]),

@@ -207,3 +207,22 @@ def test_per_measurement_covariance_replaces_configured_R():
     tracker.step(0.0, EGO0, camera=[CameraMeasurement(10.0, 0.0, 0.0, "car",
                                                       covariance=np.diag([1e-4, 1e-4, 1e-4]))])
     assert tracker.tracks[0].covariance[0, 0] == pytest.approx(1e-4)
+
+
+def test_tracker_long_run_keeps_every_covariance_spd():
+    """2000 frames, a crossing object and a coasting one: every P stays symmetric PD."""
+    rng = np.random.default_rng(11)
+    tracker = Tracker()
+    for k in range(2000):
+        t = 0.1 * k
+        y = -10.0 + (t % 20.0)
+        lidar = [LidarMeasurement(12.0 + rng.normal(0, 0.1), y + rng.normal(0, 0.1))]
+        camera = [CameraMeasurement(12.0, y, np.pi / 2 + rng.normal(0, 0.3), "pedestrian", 0.9)]
+        if k % 50 > 40:  # gaps: prediction only
+            lidar, camera = [], []
+        tracker.step(t, EgoMotion(0.5, 0.02 * np.sin(0.01 * k)), lidar=lidar, camera=camera)
+        for trk in tracker.tracks:
+            P = trk.covariance
+            np.testing.assert_array_equal(P, P.T)
+            assert np.linalg.eigvalsh(P).min() > 0
+            assert np.all(np.isfinite(trk.state))

@@ -286,7 +286,8 @@ def surface_offset_moments(
             m_ = off[:, 1, :]  # the middle node is psi_hat itself
         dev = off - m_[:, None, :]
         mean[rows] = m_
-        cov[rows] = (dev * weights[:, None]).swapaxes(1, 2) @ dev
+        spread = (dev * weights[:, None]).swapaxes(1, 2) @ dev
+        cov[rows] = 0.5 * (spread + spread.swapaxes(1, 2))
     model = (np.asarray(model_sigma, dtype=float).reshape(n) * np.hypot(mean[:, 0], mean[:, 1]))
     cov[:, 0, 0] += model**2
     cov[:, 1, 1] += model**2

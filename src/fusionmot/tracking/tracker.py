@@ -703,7 +703,7 @@ class Tracker:
         cov[2, 2] = var_psi
         cov[3, 3] = self._init_sigma[k, 1] ** 2
         cov[4, 4] = self._init_sigma[k, 2] ** 2
-        return cov
+        return ekf.symmetrize(cov)
 
     def _absorb_camera(self, trk: Track, z: CameraMeasurement, first: bool) -> None:
         """Keep the detection's class vote, smoothed dims / z / score and its 2D box."""
