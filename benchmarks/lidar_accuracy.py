@@ -49,7 +49,7 @@ def inside_box(xy: np.ndarray, box, margin: float = 0.0) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------ KITTI
-def kitti_frame0(data: Path) -> dict:
+def kitti_frame0(data: Path, overrides: dict) -> dict:
     from fusionmot.datasets.kitti import read_calib, read_tracking_labels, read_velodyne
 
     root = data / "kitti" / "tracking" / "training"
@@ -75,7 +75,7 @@ def kitti_frame0(data: Path) -> dict:
         return 0.0 <= u < 1242.0
 
     for position in POSITIONS:
-        proc = LidarProcessor(LidarConfig(position=position))
+        proc = LidarProcessor(LidarConfig(**{**overrides, "position": position}))
         clusters = proc.process(pts)
         pos = np.array([[c.x, c.y] for c in clusters])
         res: dict = {"n_clusters": len(clusters)}
@@ -174,12 +174,12 @@ def cluster_scores(clusters, labels: np.ndarray, cand_labels: np.ndarray, world)
     }
 
 
-def sim_eval(frames: int, sensors: list[str]) -> dict:
+def sim_eval(frames: int, sensors: list[str], overrides: dict) -> dict:
     from fusionmot.sim.lidar import LidarSimulator
     from fusionmot.sim.scenario import Scenario
 
     out: dict = {}
-    cfg = LidarConfig()
+    cfg = LidarConfig(**overrides)
     proc = LidarProcessor(cfg)
     pw = PatchworkGround(LidarConfig(patchwork_sensor_height=None))
     for scen_name in ("urban", "slope"):
@@ -239,11 +239,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sensors", nargs="+", default=["HDL-64E", "RS-M1x2"])
     ap.add_argument("--no-sim", action="store_true")
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument(
+        "--set",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="LidarConfig overrides (YAML values), e.g. --set max_step=0.25",
+    )
     args = ap.parse_args(argv)
+    import yaml
+
+    overrides = {k: yaml.safe_load(v) for k, v in (kv.split("=", 1) for kv in args.set)}
 
     results: dict = {}
     if (args.data / "kitti").is_dir():
-        k = kitti_frame0(args.data)
+        k = kitti_frame0(args.data, overrides)
         results["kitti_0000_000000"] = k
         lab = k["labels"]
         print("## KITTI tracking 0000 frame 0 (real HDL-64E scan, ego = IMU frame)")
@@ -272,7 +282,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         print(f"(no KITTI data under {args.data}; part 1 skipped)")
     if not args.no_sim:
-        s = sim_eval(args.frames, args.sensors)
+        s = sim_eval(args.frames, args.sensors, overrides)
         results["sim"] = s
         print()
         print(f"## Simulated scans ({args.frames} frames per scenario, fusionmot.sim)")

@@ -13,14 +13,15 @@ lidar:
   zone_sectors: [16, 36, 72, 72]
   lpr_points: 10
   seed_height: 0.25
-  ground_threshold: 0.2
+  ground_threshold: 0.15
   plane_iterations: 3
   min_bin_points: 8
   max_tilt_deg: 20.0
   max_step: 0.3
-  max_grade_change: 0.15
+  max_grade_change: 0.1
   reference_radius: 20.0
-  plane_ridge: 0.25
+  plane_ridge: 0.05
+  min_plane_support: 0.03
   max_height_above_ground: 3.0
   # Euclidean clustering and cluster filters
   cluster_tolerance: 0.5

@@ -118,3 +118,34 @@ def test_ground_mask_nan_rows_are_false_and_counted() -> None:
     assert not mask[[0, 5, 7, 9]].any()
     assert proc.last_stats["n_nonfinite"] == 4
     assert mask.sum() > 0.9 * len(points) * 0.9
+
+
+def test_multipath_points_below_the_road_are_ignored() -> None:
+    """A few stray returns 0.6 m below the road under a cyclist (seen on KITTI 0000/0) must
+    not pull the local plane down (then the road around would stand 0.6 m 'above ground')."""
+    cyclist = [(7.0, -2.0, 1.8, 0.6, 1.7, 0.0)]
+    points, labels = scene(cyclist, z_offset=-0.93)
+    rng = np.random.default_rng(1)
+    mirror = np.column_stack(
+        [rng.uniform(6.4, 7.6, 20), rng.uniform(-2.2, -1.8, 20), np.full(20, -1.53)]
+    )
+    points = np.vstack([points, mirror])
+    labels = np.concatenate([labels, np.full(20, -1)])
+    mask = LidarProcessor().ground_mask(points)
+    assert mask[labels == 0].mean() > 0.99
+    assert not mask[(labels == 1) & (points[:, 2] > -0.93 + 0.4)].any()
+
+
+def test_simulated_sloped_road() -> None:
+    """The simulator's sloped scenario (6 % then 10 % grade, 2 % camber), ray-cast HDL-64E."""
+    sim_lidar = pytest.importorskip("fusionmot.sim.lidar")
+    scenario = pytest.importorskip("fusionmot.sim.scenario")
+    scen = scenario.Scenario.load("slope", seed=0)
+    sim = sim_lidar.LidarSimulator("HDL-64E-fast")
+    for k in (0, len(scen) - 1):
+        scan = sim.scan(scen.frame(k).world, rng=k)
+        mask = LidarProcessor().ground_mask(scan.points)
+        truth = scan.labels == 0
+        precision = (mask & truth).sum() / mask.sum()
+        recall = (mask & truth).sum() / truth.sum()
+        assert precision > 0.95 and recall > 0.97, (k, precision, recall)

@@ -95,13 +95,17 @@ class LidarConfig:
     max_grade_change : float
         Allowed change of road grade between neighbouring bins (rise over run).
     reference_radius : float
-        The innermost ring is checked against a trimmed least-squares plane through the
-        heights of the upright local planes of the bins within this horizontal range [m]
-        (robust to bins on objects; follows the grade under the vehicle).
+        The innermost ring is checked against the consensus plane of the upright local
+        planes of the bins within this horizontal range [m] (robust to bins on objects;
+        follows the grade under the vehicle).
     plane_ridge : float
         Ridge weight of the local plane fit [m^2]: the fit minimises
         ``sum (z - z_plane)^2 + plane_ridge * m * (a^2 + b^2)`` over slopes ``a, b``, so a bin
         spanned by a single scan line gets a nearly horizontal plane instead of a random tilt.
+    min_plane_support : float
+        A local plane must have at least this fraction of its bin's points within
+        ``ground_threshold``; otherwise its seeds were stray returns below the road
+        (multipath), which are excluded before a refit.
     max_height_above_ground : float
         Non-ground points higher than this above their local ground plane (tree canopies,
         bridges, sign gantries) are dropped before clustering [m].
@@ -148,14 +152,15 @@ class LidarConfig:
     zone_sectors: tuple[int, ...] = (16, 36, 72, 72)
     lpr_points: int = 10
     seed_height: float = 0.25
-    ground_threshold: float = 0.2
+    ground_threshold: float = 0.15
     plane_iterations: int = 3
     min_bin_points: int = 8
     max_tilt_deg: float = 20.0
     max_step: float = 0.3
-    max_grade_change: float = 0.15
+    max_grade_change: float = 0.1
     reference_radius: float = 20.0
-    plane_ridge: float = 0.25
+    plane_ridge: float = 0.05
+    min_plane_support: float = 0.03
     max_height_above_ground: float = 3.0
     cluster_tolerance: float = 0.5
     min_cluster_points: int = 5
@@ -201,6 +206,10 @@ class LidarConfig:
             )
         for name in floats_nonneg:
             object.__setattr__(self, name, nonneg_float(f"LidarConfig.{name}", getattr(self, name)))
+        support = finite_float("LidarConfig.min_plane_support", self.min_plane_support)
+        if not 0.0 <= support < 1.0:
+            raise ValueError(f"LidarConfig.min_plane_support must be in [0, 1), got {support!r}")
+        object.__setattr__(self, "min_plane_support", support)
         tilt = finite_float("LidarConfig.max_tilt_deg", self.max_tilt_deg)
         if not 0.0 < tilt < 90.0:
             raise ValueError(f"LidarConfig.max_tilt_deg must be in (0, 90), got {tilt!r}")

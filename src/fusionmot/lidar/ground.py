@@ -15,16 +15,20 @@ reference [13] describes) but is written from scratch, numba-compiled and single
    eigenvector of the smallest eigenvalue of the seeds' 3x3 covariance, oriented ``n_z > 0``,
    offset ``d = -n . mean``). The plane is refit ``plane_iterations`` times on the points with
    ``|n . p + d| < ground_threshold / 2`` (tighter than the classification threshold, so the
-   bottom rows of an object standing in the bin do not lift the plane).
+   bottom rows of an object standing in the bin do not lift the plane). A plane supported by
+   fewer than ``min_plane_support`` of the bin's points is a fit to stray returns below the
+   road (multipath mirror points under a cyclist or car, seen on KITTI): they are excluded
+   and the plane refit.
 3. **Consistency walk.** Rings are visited from the inside out. A bin keeps its own plane
    only if it is upright (``n_z >= cos(max_tilt)``) and its height at the bin centre ``c``
    is within ``[-2 tol, +tol]`` of the inner neighbour's final plane extrapolated to ``c``,
    with ``tol = max_step + max_grade_change * |c - c_inner|``; otherwise (a bin whose lowest
    points are a car roof, a wall, or too few points) it inherits the inner neighbour's plane.
-   The innermost ring is compared with a trimmed least-squares plane through the centre
-   heights of the upright bins within ``reference_radius`` (so a vehicle on a grade starts
-   on the grade; most bins near the vehicle are road, and bins on objects are trimmed as
-   high outliers). Extrapolating
+   The innermost ring is compared with a consensus plane of the upright bins within
+   ``reference_radius``: each bin proposes its own plane and a level plane at its height, the
+   proposal that most bins agree with (within ``max_step``) is refit by least squares on
+   them. So a vehicle on a grade starts on the grade, and a car parked right beside the
+   sensor (whose bins are the nearest and may hold no ground at all) cannot tilt it. Extrapolating
    the neighbour's plane carries the road grade outwards, so slopes and crowned roads are
    followed while objects are not mistaken for ground. Nothing assumes the ground is at
    ``z = 0`` or at a known sensor height.
@@ -272,69 +276,174 @@ def _fit_plane(xs, ys, zs, a0, a1, use, ridge):
 
 
 @nb.njit(cache=True, nogil=True, fastmath=True)
-def _reference_plane(x, y, h, max_step, ridge):
-    """Trimmed least-squares plane ``h = a x + b y + c`` through bin-centre heights.
+def _ls_plane(x, y, h, keep, ridge):
+    """Ridge least-squares ``h = a x + b y + c`` over the kept entries; (a, b, c, count)."""
+    k = 0
+    sx = 0.0
+    sy = 0.0
+    sh = 0.0
+    for j in range(h.shape[0]):
+        if keep[j]:
+            sx += x[j]
+            sy += y[j]
+            sh += h[j]
+            k += 1
+    if k == 0:
+        return 0.0, 0.0, 0.0, 0
+    mx = sx / k
+    my = sy / k
+    mh = sh / k
+    cxx = 0.0
+    cxy = 0.0
+    cyy = 0.0
+    cxh = 0.0
+    cyh = 0.0
+    for j in range(h.shape[0]):
+        if keep[j]:
+            dx = x[j] - mx
+            dy = y[j] - my
+            dh = h[j] - mh
+            cxx += dx * dx
+            cxy += dx * dy
+            cyy += dy * dy
+            cxh += dx * dh
+            cyh += dy * dh
+    a11 = cxx + ridge * k
+    a22 = cyy + ridge * k
+    det = a11 * a22 - cxy * cxy
+    a = 0.0
+    b = 0.0
+    if det > 0.0:
+        a = (a22 * cxh - cxy * cyh) / det
+        b = (a11 * cyh - cxy * cxh) / det
+    return a, b, mh - a * mx - b * my, k
 
-    Pass 1 uses every bin; passes 2 and 3 keep the bins within ``4 max_step`` and then
-    ``max_step`` of the previous plane (objects are outliers above the road). A ridge
-    ``ridge * m`` on ``a, b`` keeps it level when the bins barely span an area. Returns
-    ``(a, b, c)``; ``(0, 0, median h)`` for fewer than 3 bins.
+
+@nb.njit(cache=True, nogil=True, fastmath=True)
+def _reference_plane(x, y, h, sa, sb, max_step, ridge):
+    """Consensus plane ``h = a x + b y + c`` through the centre heights of bins.
+
+    ``(x, y, h)`` are bin centres and their local planes' heights there, ``(sa, sb)`` the
+    local planes' slopes. Every bin proposes two candidates, its own plane and a level plane
+    at its height; the candidate with the most bins within ``max_step`` wins (ties: the
+    lower one, since objects stand above the road), then a least-squares refit on its
+    inliers, trimmed once more at ``max_step``. Deterministic, and robust both to bins on
+    objects and to their leverage (a car beside the vehicle, whose bins are the nearest).
+    Returns ``(a, b, c)``; ``(0, 0, median h)`` for fewer than 3 bins.
     """
     m = h.shape[0]
     if m < 3:
         return 0.0, 0.0, (np.median(h) if m > 0 else 0.0)
-    keep = np.ones(m, dtype=np.bool_)
-    a = 0.0
-    b = 0.0
-    c = np.median(h)
-    for it in range(3):
-        if it > 0:
-            lim = 4.0 * max_step if it == 1 else max_step
-            nk = 0
-            for j in range(m):
-                keep[j] = abs(h[j] - (a * x[j] + b * y[j] + c)) <= lim
-                nk += keep[j]
-            if nk < 3:
+    best_n = -1
+    best_c0 = np.inf
+    ba = 0.0
+    bb = 0.0
+    bc = 0.0
+    for i in range(2 * m):
+        j = i // 2
+        ca = sa[j] if i % 2 == 0 else 0.0
+        cb = sb[j] if i % 2 == 0 else 0.0
+        cc = h[j] - ca * x[j] - cb * y[j]
+        n_in = 0
+        for q in range(m):
+            if abs(h[q] - (ca * x[q] + cb * y[q] + cc)) <= max_step:
+                n_in += 1
+        if n_in > best_n or (n_in == best_n and cc < best_c0):
+            best_n = n_in
+            best_c0 = cc
+            ba = ca
+            bb = cb
+            bc = cc
+    keep = np.empty(m, dtype=np.bool_)
+    for _ in range(2):
+        for q in range(m):
+            keep[q] = abs(h[q] - (ba * x[q] + bb * y[q] + bc)) <= max_step
+        a, b, c, k = _ls_plane(x, y, h, keep, ridge)
+        if k < 3:
+            break
+        ba, bb, bc = a, b, c
+    return ba, bb, bc
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True)
+def _bin_plane(
+    xs,
+    ys,
+    zs,
+    a0,
+    a1,
+    use,
+    excl,
+    low,
+    lpr_points,
+    seed_height,
+    refit,
+    threshold,
+    iterations,
+    ridge,
+    min_support,
+):
+    """Local plane of the points ``a0:a1`` (see the module docstring, step 2).
+
+    A plane that fewer than ``min_support`` of the bin's points support (within
+    ``threshold``) lies on a few stray returns below the road (multipath "mirror" points
+    under a vehicle or cyclist): those points and everything under the plane are excluded
+    and the fit is redone, at most twice. Returns ``(nx, ny, nz, d, ok)``.
+    """
+    m = a1 - a0
+    for j in range(a0, a1):
+        excl[j] = False
+    nx, ny, nz, d, ok = 0.0, 0.0, 1.0, 0.0, False
+    for _attempt in range(3):
+        # lowest point representative: mean of the k lowest heights (insertion selection)
+        k = lpr_points
+        nlow = 0
+        for j in range(a0, a1):
+            if excl[j]:
+                continue
+            z = zs[j]
+            if nlow < k:
+                q = nlow
+                nlow += 1
+            elif z < low[k - 1]:
+                q = k - 1
+            else:
+                continue
+            while q > 0 and low[q - 1] > z:
+                low[q] = low[q - 1]
+                q -= 1
+            low[q] = z
+        if nlow < 3:
+            return nx, ny, nz, d, ok
+        lpr = 0.0
+        for j in range(nlow):
+            lpr += low[j]
+        lpr /= nlow
+        zseed = max(lpr + seed_height, low[2])
+        for j in range(a0, a1):
+            use[j] = (not excl[j]) and zs[j] <= zseed
+        nx, ny, nz, d, ok = _fit_plane(xs, ys, zs, a0, a1, use, ridge)
+        if not ok:
+            return nx, ny, nz, d, ok
+        for _ in range(iterations):
+            for j in range(a0, a1):
+                dist = nx * xs[j] + ny * ys[j] + nz * zs[j] + d
+                use[j] = (not excl[j]) and abs(dist) < refit
+            nx2, ny2, nz2, d2, ok2 = _fit_plane(xs, ys, zs, a0, a1, use, ridge)
+            if not ok2:
                 break
-        k = 0
-        sx = 0.0
-        sy = 0.0
-        sh = 0.0
-        for j in range(m):
-            if keep[j]:
-                sx += x[j]
-                sy += y[j]
-                sh += h[j]
-                k += 1
-        mx = sx / k
-        my = sy / k
-        mh = sh / k
-        cxx = 0.0
-        cxy = 0.0
-        cyy = 0.0
-        cxh = 0.0
-        cyh = 0.0
-        for j in range(m):
-            if keep[j]:
-                dx = x[j] - mx
-                dy = y[j] - my
-                dh = h[j] - mh
-                cxx += dx * dx
-                cxy += dx * dy
-                cyy += dy * dy
-                cxh += dx * dh
-                cyh += dy * dh
-        a11 = cxx + ridge * k
-        a22 = cyy + ridge * k
-        det = a11 * a22 - cxy * cxy
-        if det > 0.0:
-            a = (a22 * cxh - cxy * cyh) / det
-            b = (a11 * cyh - cxy * cxh) / det
-        else:
-            a = 0.0
-            b = 0.0
-        c = mh - a * mx - b * my
-    return a, b, c
+            nx, ny, nz, d = nx2, ny2, nz2, d2
+        support = 0
+        for j in range(a0, a1):
+            dist = nx * xs[j] + ny * ys[j] + nz * zs[j] + d
+            if abs(dist) < threshold:
+                support += 1
+        if support >= min_support * m:
+            return nx, ny, nz, d, True
+        for j in range(a0, a1):
+            if nx * xs[j] + ny * ys[j] + nz * zs[j] + d < threshold:
+                excl[j] = True
+    return nx, ny, nz, d, ok
 
 
 @nb.njit(cache=True, nogil=True, fastmath=True)
@@ -358,6 +467,7 @@ def _grid_ground(
     grade,
     reference_radius,
     ridge,
+    min_support,
 ):
     """Signed height of every point above its bin's final local plane; see module docs.
 
@@ -384,53 +494,35 @@ def _grid_ground(
     # Pass 1: independent local plane per bin.
     fit = np.zeros((n_bins, 4))
     fitted = np.zeros(n_bins, dtype=np.bool_)
+    excl = np.zeros(n, dtype=np.bool_)
     for b in range(n_bins):
         a0 = start[b]
         a1 = start[b + 1]
-        m = a1 - a0
-        if m < min_bin_points:
+        if a1 - a0 < min_bin_points:
             continue
-        # lowest point representative: mean of the k lowest heights (insertion selection)
-        k = min(lpr_points, m)
-        nlow = 0
-        for j in range(a0, a1):
-            z = zs[j]
-            if nlow < k:
-                q = nlow
-                nlow += 1
-            elif z < low[k - 1]:
-                q = k - 1
-            else:
-                continue
-            while q > 0 and low[q - 1] > z:
-                low[q] = low[q - 1]
-                q -= 1
-            low[q] = z
-        lpr = 0.0
-        for j in range(k):
-            lpr += low[j]
-        lpr /= k
-        zseed = lpr + seed_height
-        if zseed < low[min(2, k - 1)]:
-            zseed = low[min(2, k - 1)]
-        for j in range(a0, a1):
-            use[j] = zs[j] <= zseed
-        nx, ny, nz, d, ok = _fit_plane(xs, ys, zs, a0, a1, use, ridge)
-        if not ok:
-            continue
-        for _ in range(iterations):
-            for j in range(a0, a1):
-                dist = nx * xs[j] + ny * ys[j] + nz * zs[j] + d
-                use[j] = abs(dist) < refit
-            nx2, ny2, nz2, d2, ok2 = _fit_plane(xs, ys, zs, a0, a1, use, ridge)
-            if not ok2:
-                break
-            nx, ny, nz, d = nx2, ny2, nz2, d2
-        fit[b, 0] = nx
-        fit[b, 1] = ny
-        fit[b, 2] = nz
-        fit[b, 3] = d
-        fitted[b] = True
+        nx, ny, nz, d, ok = _bin_plane(
+            xs,
+            ys,
+            zs,
+            a0,
+            a1,
+            use,
+            excl,
+            low,
+            lpr_points,
+            seed_height,
+            refit,
+            threshold,
+            iterations,
+            ridge,
+            min_support,
+        )
+        if ok:
+            fit[b, 0] = nx
+            fit[b, 1] = ny
+            fit[b, 2] = nz
+            fit[b, 3] = d
+            fitted[b] = True
 
     # Bin centres.
     n_rings = ring_nsec.shape[0]
@@ -446,28 +538,27 @@ def _grid_ground(
             cy[ring_offset[g] + s] = rc * math.sin(a)
             cr[ring_offset[g] + s] = rc
 
-    # Reference plane for the innermost ring: a robust least-squares plane through the
-    # centre heights of the upright bins within reference_radius (most of them are road near
-    # the vehicle; bins on objects are high outliers, trimmed in three passes). A plane, not a
-    # level height, so that a vehicle on a grade starts the walk on the grade.
+    # Reference plane for the innermost ring: the consensus plane of the upright bins within
+    # reference_radius (most of them are road near the vehicle). A plane, not a level height,
+    # so that a vehicle on a grade starts the walk on the grade.
     hs = np.empty(n_bins)
     hx = np.empty(n_bins)
     hy = np.empty(n_bins)
+    ha = np.empty(n_bins)
+    hb = np.empty(n_bins)
     nh = 0
-    for b in range(n_bins):
-        if fitted[b] and fit[b, 2] >= cos_tilt and cr[b] <= reference_radius:
-            hs[nh] = -(fit[b, 0] * cx[b] + fit[b, 1] * cy[b] + fit[b, 3]) / fit[b, 2]
-            hx[nh] = cx[b]
-            hy[nh] = cy[b]
-            nh += 1
-    if nh == 0:
+    for pass_ in range(2):  # near bins first; all bins if none is near
+        if nh > 0:
+            break
         for b in range(n_bins):
-            if fitted[b] and fit[b, 2] >= cos_tilt:
+            if fitted[b] and fit[b, 2] >= cos_tilt and (pass_ == 1 or cr[b] <= reference_radius):
                 hs[nh] = -(fit[b, 0] * cx[b] + fit[b, 1] * cy[b] + fit[b, 3]) / fit[b, 2]
                 hx[nh] = cx[b]
                 hy[nh] = cy[b]
+                ha[nh] = -fit[b, 0] / fit[b, 2]
+                hb[nh] = -fit[b, 1] / fit[b, 2]
                 nh += 1
-    ga, gb, gc = _reference_plane(hx[:nh], hy[:nh], hs[:nh], max_step, ridge)
+    ga, gb, gc = _reference_plane(hx[:nh], hy[:nh], hs[:nh], ha[:nh], hb[:nh], max_step, ridge)
     if nh == 0:
         gc = np.min(pts[:, 2]) if n > 0 else 0.0
     inv = 1.0 / math.sqrt(1.0 + ga * ga + gb * gb)
@@ -570,6 +661,7 @@ class GridGround:
             c.max_grade_change,
             c.reference_radius,
             c.plane_ridge,
+            c.min_plane_support,
         )
         self.last_planes = planes
         self.last_own = own
