@@ -230,3 +230,21 @@ def test_property_three_stage_partitions(n_l, n_c, n_t, seed):
         assert d_lt[i, j] <= 9.21 and d_ct[w, j] <= g_ct[w, 0]
     for i, w in res.lidar_camera:
         assert d_lc[i, w] <= g_lc[0, w]
+
+
+def test_lidar_camera_distances_may_be_computed_lazily():
+    rng = np.random.default_rng(4)
+    d_lt, d_ct = rng.uniform(0, 20, (5, 3)), rng.uniform(0, 20, (4, 3))
+    d_lc = rng.uniform(0, 3, (5, 4))
+    asked = []
+
+    def lazy(rows, cols):
+        asked.append((rows.tolist(), cols.tolist()))
+        return d_lc[np.ix_(rows, cols)]
+
+    eager = three_stage_association(d_lt, 9.21, d_ct, 9.21, d_lc, 1.5)
+    lazy_res = three_stage_association(d_lt, 9.21, d_ct, 9.21, lazy, 1.5)
+    assert eager == lazy_res
+    assert len(asked) == 1  # once, for the leftovers only
+    used_l = {i for i, _ in eager.lidar_track} | {i for i, _, _ in eager.groups}
+    assert not set(asked[0][0]) & used_l

@@ -28,6 +28,7 @@ all-gated or empty matrix simply returns no pairs.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -170,7 +171,7 @@ def three_stage_association(
     gate_lidar_track: float | np.ndarray,
     d_camera_track: np.ndarray,
     gate_camera_track: float | np.ndarray,
-    d_lidar_camera: np.ndarray,
+    d_lidar_camera: np.ndarray | Callable[[np.ndarray, np.ndarray], np.ndarray],
     gate_lidar_camera: float | np.ndarray,
 ) -> AssociationResult:
     """The paper's three association stages on precomputed distance matrices.
@@ -189,6 +190,9 @@ def three_stage_association(
     ----------
     d_lidar_track, d_camera_track, d_lidar_camera : ndarray
         Distance matrices with shapes (M, N), (W, N), (M, W); any of M, W, N may be 0.
+        ``d_lidar_camera`` may instead be a function ``(lidar_idx, camera_idx) -> (m, w)``
+        matrix, called only for the measurements left after stages 1 and 2 (saves computing
+        distances nobody needs).
     gate_lidar_track, gate_camera_track, gate_lidar_camera : float or ndarray
         Gates broadcastable to the matching matrix.
 
@@ -198,9 +202,17 @@ def three_stage_association(
     """
     d_lt = np.asarray(d_lidar_track, dtype=float)
     d_ct = np.asarray(d_camera_track, dtype=float)
-    d_lc = np.asarray(d_lidar_camera, dtype=float)
     n_lidar, n_tracks = d_lt.shape
     n_cam = d_ct.shape[0]
+    if callable(d_lidar_camera):
+        lc_fun = d_lidar_camera
+        d_lc = np.zeros((n_lidar, n_cam))  # shape stand-in, never read
+    else:
+        d_lc = np.asarray(d_lidar_camera, dtype=float)
+
+        def lc_fun(rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+            return d_lc[np.ix_(rows, cols)]
+
     if d_ct.shape[1] != n_tracks or d_lc.shape != (n_lidar, n_cam):
         raise ValueError(
             "inconsistent distance matrices: "
@@ -233,7 +245,7 @@ def three_stage_association(
     free_cam = np.flatnonzero(~used_c)
     if free_lidar.size and free_cam.size:
         gate_lc = np.broadcast_to(np.asarray(gate_lidar_camera, dtype=float), d_lc.shape)
-        sub = d_lc[np.ix_(free_lidar, free_cam)]
+        sub = np.asarray(lc_fun(free_lidar, free_cam), dtype=float)
         r, c = gated_assignment(sub, gate_lc[np.ix_(free_lidar, free_cam)])
         out.lidar_camera = _pairs(free_lidar[r], free_cam[c])
         used_l[free_lidar[r]] = True

@@ -296,8 +296,9 @@ class Tracker:
         # visible-surface offsets of the tracks' LiDAR centroids, folded into R
         off_t, R_off_t = self._track_offsets(X, P, tcls)
         R_lt = _LidarTrackNoise(lid, lidar_noise(self._lidar_sigma[tcls]), R_off_t)
-        off_c, R_off_c = self._camera_offsets(cam)
-        assoc = self._associate(X, P, tcls, lid, cam, R_lt, off_t, off_c)
+        # camera boxes' expected LiDAR offsets: computed only for detections left for stage 3
+        off_c, R_off_c = np.zeros((len(cam.psi), 2)), np.zeros((len(cam.psi), 2, 2))
+        assoc = self._associate(X, P, tcls, lid, cam, R_lt, off_t, (off_c, R_off_c))
         X, P, flipped = self._update(X, P, tcls, lid, cam, R_lt, off_t, assoc)
         if not (np.all(np.isfinite(X)) and np.all(np.isfinite(P))):
             # Cannot happen with validated inputs; refuse to corrupt the state if it does.
@@ -475,14 +476,17 @@ class Tracker:
             self._surface_scale[tcls], self._surface_sigma[tcls],
         )
 
-    def _camera_offsets(self, cam: _CameraFrame) -> tuple[np.ndarray, np.ndarray]:
-        """Expected LiDAR-centroid offset (W, 2) of each camera detection's box, and its cov."""
-        w = cam.pos.shape[0]
-        if not self._use_surface or w == 0:
-            return np.zeros((w, 2)), np.zeros((w, 2, 2))
+    def _camera_offsets(
+        self, cam: _CameraFrame, idx: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Expected LiDAR-centroid offset (K, 2) of camera boxes ``idx``, and its covariance."""
+        k = idx.shape[0]
+        if not self._use_surface or k == 0:
+            return np.zeros((k, 2)), np.zeros((k, 2, 2))
+        cls = cam.cls[idx]
         return surface_offset_moments(
-            cam.pos - self._lidar_origin, cam.psi, cam.R[:, 2, 2], cam.dims[:, 0], cam.dims[:, 1],
-            self._surface_scale[cam.cls], self._surface_sigma[cam.cls],
+            cam.pos[idx] - self._lidar_origin, cam.psi[idx], cam.R[idx, 2, 2],
+            cam.dims[idx, 0], cam.dims[idx, 1], self._surface_scale[cls], self._surface_sigma[cls],
         )
 
     def _associate(
@@ -494,7 +498,7 @@ class Tracker:
         cam: _CameraFrame,
         R_lt: _LidarTrackNoise,
         off_t: np.ndarray,
-        off_c: np.ndarray,
+        cam_offsets: tuple[np.ndarray, np.ndarray],
     ) -> AssociationResult:
         pos, Ppos = X[:, :2], P[:, :2, :2]
         m, w, n = lid.pos.shape[0], cam.pos.shape[0], X.shape[0]
@@ -506,7 +510,12 @@ class Tracker:
             d_ct = mahalanobis_sq(cam.pos, pos, Ppos[None] + cam.R[:, None, :2, :2])
             if self.config.class_aware_association:
                 d_ct = np.where(cam.cls[:, None] == tcls[None, :], d_ct, np.inf)
-        d_lc = squared_euclidean(lid.pos, cam.pos + off_c)
+        off_c, R_off_c = cam_offsets
+
+        def d_lc(rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+            off_c[cols], R_off_c[cols] = self._camera_offsets(cam, cols)
+            return squared_euclidean(lid.pos[rows], cam.pos[cols] + off_c[cols])
+
         result = three_stage_association(
             d_lt,
             self._lidar_gate[tcls][None, :],
