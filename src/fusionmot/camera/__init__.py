@@ -1,0 +1,23 @@
+"""Camera processing (section II-A of the paper): a monocular 3D detector.
+
+The paper runs each frame through a CNN 3D detector and hands the tracker
+``z_cam = (x, y, psi, class)`` in the vehicle frame. This package provides:
+
+* :class:`MonoDetector`: a small single-stage CenterNet/SMOKE-style network (torch) with
+  shipped weights trained on the simulator's renders (:meth:`MonoDetector.pretrained`);
+* :class:`CameraDetector`: the protocol any detector implements
+  (``detect(image, calib) -> list[CameraMeasurement]``), so other networks or KITTI
+  detection files plug into the same pipeline;
+* ``fusionmot train-detector`` (:mod:`fusionmot.camera.train`) and
+  ``fusionmot eval-detector`` (:mod:`fusionmot.camera.evaluate`).
+
+Example::
+
+    from fusionmot.camera import MonoDetector
+    detector = MonoDetector.pretrained()
+    measurements = detector.detect(image, calib)   # (H, W, 3) uint8 RGB, CameraCalib
+"""
+
+from .detector import CameraDetector, DetectorConfig, MonoDetector
+
+__all__ = ["CameraDetector", "DetectorConfig", "MonoDetector"]

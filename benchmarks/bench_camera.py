@@ -1,0 +1,105 @@
+"""Speed of the monocular detector on one core, at the deployed input size and two baselines.
+
+One fixed rendered KITTI-geometry frame (1242 x 375, ``P2``) is detected end to end with
+:meth:`fusionmot.camera.MonoDetector.detect` (resize + normalise, network, decode, ego
+conversion). Rows (same weights, same process, same core):
+
+(a) ``deployed``: the shipped network focal length ``f_net`` (KITTI / 3: a 416 x 128 input);
+(b) ``1/2 res``: the same network fed a 640 x 192 input (``f_net`` = 721.5 / 2);
+(c) ``full res``: the same network on the full-resolution 1248 x 384 input (``f_net`` = 721.5).
+
+(b) and (c) only time the network at larger inputs (their detections are meaningless: the
+weights were trained at ``f_net``). ``torch.set_num_threads(1)``, every BLAS/OpenMP pool is
+limited to one thread before torch is imported, and the process is pinned to one CPU.
+Timings are ``time.perf_counter`` wall-clock: the table shows the minimum and the median
+over ``--repeats`` runs (the machine is shared; min-of-N filters the other users), plus
+``time.thread_time`` (CPU time of this thread). Run::
+
+    .venv/bin/python benchmarks/bench_camera.py
+    .venv/bin/python benchmarks/bench_camera.py --repeats 50 --weights runs/mono/best.pt
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from fusionmot.camera import MonoDetector  # noqa: E402
+from fusionmot.camera.data import kitti_p2_calib, render_sample  # noqa: E402
+from fusionmot.camera.detector import prepare_image  # noqa: E402
+
+
+def _time(fn, repeats: int) -> tuple[float, float, float]:
+    fn()  # warm-up
+    fn()
+    walls, cpus = [], []
+    for _ in range(repeats):
+        t0, c0 = time.perf_counter(), time.thread_time()
+        fn()
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.thread_time() - c0)
+    return 1e3 * min(walls), 1e3 * float(np.median(walls)), 1e3 * float(np.median(cpus))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=30)
+    parser.add_argument("--weights", help="checkpoint (default: the shipped weights)")
+    parser.add_argument("--json", help="write the table as JSON here")
+    args = parser.parse_args()
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+    torch.set_num_threads(1)
+
+    if args.weights:
+        det = MonoDetector.from_checkpoint(args.weights)
+    else:
+        det = MonoDetector.pretrained()
+    calib = kitti_p2_calib()
+    image, _, _ = render_sample(calib, np.random.default_rng([1000, 0]))
+    rows = []
+    f_deployed = det.f_net
+    for name, f in (
+        ("deployed", f_deployed),
+        ("1/2 res", calib.K[0, 0] / 2),
+        ("full res", calib.K[0, 0]),
+    ):
+        det.f_net = f
+        chw, _ = prepare_image(image, calib.P, f)
+        best, med, cpu = _time(lambda: det.detect(image, calib), args.repeats)
+        rows.append(
+            {"input": name, "size": f"{chw.shape[2]}x{chw.shape[1]}", "min_ms": best,
+             "median_ms": med, "cpu_ms": cpu}
+        )  # fmt: skip
+    det.f_net = f_deployed
+    n = len(det.detect(image, calib))
+    base = rows[0]["min_ms"]
+    print(
+        f"torch {torch.__version__}, torch.get_num_threads() = {torch.get_num_threads()}, "
+        f"pinned to 1 CPU; {args.repeats} runs each; frame 1242x375 ({n} detections)"
+    )
+    print(
+        f"{'input':<10}{'net size':>10}{'min ms':>10}{'median ms':>11}{'CPU ms':>9}"
+        f"{'x deployed':>12}"
+    )
+    for r in rows:
+        print(
+            f"{r['input']:<10}{r['size']:>10}{r['min_ms']:>10.1f}{r['median_ms']:>11.1f}"
+            f"{r['cpu_ms']:>9.1f}{r['min_ms'] / base:>12.2f}"
+        )
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"threads": torch.get_num_threads(), "rows": rows}, fh, indent=2)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,364 @@
+"""`MonoDetector`: image + calibration in, ego-frame :class:`CameraMeasurement` out.
+
+Pipeline of :meth:`MonoDetector.detect`:
+
+1. **Focal normalisation.** The image is resized by ``s = f_net / f_x`` so the network always
+   sees the focal length it was trained at (``f_net``, stored with the weights): depth learned
+   from apparent size and image row then transfers to other cameras. ``P`` is scaled with it
+   and the image is zero-padded (bottom/right) to a multiple of 32.
+2. **Network** (:class:`~fusionmot.camera.model.MonoNet`) and **decoding**
+   (:func:`~fusionmot.camera.targets.decode`) give camera-frame centres, sizes, ``ry`` and a
+   depth standard deviation ``sigma_z``.
+3. **Ego frame.** Centres go through ``T_ego_cam``; the heading vector ``(cos ry, 0, -sin ry)``
+   is rotated into the ego frame and ``psi = atan2(h_y, h_x)``.
+4. **Covariance** of ``(x, y, psi)``: along the viewing ray ``sigma_z`` (scaled by the ray
+   length), across it ``sigma_lat = z sigma_px / f_net``, so in the ego ground plane
+   ``Sigma_xy = sigma_r^2 r r^T + sigma_lat^2 n n^T`` (``r`` the unit bearing, ``n`` its normal),
+   and ``sigma_psi`` from a per-class mapping (the network has no heading-uncertainty head).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol, runtime_checkable
+
+import cv2
+import numpy as np
+import torch
+
+from .._validate import positive_float, prob_float
+from ..geometry import Box3D, CameraCalib
+from ..types import CameraMeasurement
+from .model import ModelConfig, MonoNet
+from .targets import Decoded, decode, ray_channels
+
+__all__ = [
+    "CameraDetector",
+    "DetectorConfig",
+    "MonoDetector",
+    "WEIGHTS_PATH",
+    "IMAGE_MEAN",
+    "IMAGE_STD",
+    "prepare_image",
+]
+
+logger = logging.getLogger(__name__)
+
+#: The weights shipped with the package (see ``camera/weights/README.md`` for how they were made).
+WEIGHTS_PATH = Path(__file__).resolve().parent / "weights" / "mono_sim.pt"
+#: Per-channel RGB normalisation of the network input.
+IMAGE_MEAN = np.array([0.485, 0.456, 0.406], dtype=np.float32) * 255.0
+IMAGE_STD = np.array([0.229, 0.224, 0.225], dtype=np.float32) * 255.0
+WEIGHTS_FORMAT = "fusionmot-mono-v1"
+
+_HOW_TO_TRAIN = (
+    "train one with `fusionmot train-detector --out runs/mono` (rendered scenes; add "
+    "`--kitti /path/to/kitti/object/training` for real images), then load "
+    "`runs/mono/best.pt` with MonoDetector.from_checkpoint()"
+)
+
+
+@runtime_checkable
+class CameraDetector(Protocol):
+    """Anything that turns a camera frame into ego-frame camera measurements.
+
+    :class:`MonoDetector` is one; a wrapper around KITTI detection files or another network
+    is another. ``image`` is (H, W, 3) uint8 RGB matching ``calib``'s size.
+    """
+
+    def detect(self, image: np.ndarray, calib: CameraCalib) -> list[CameraMeasurement]:
+        """Detect road users; positions, heading and covariance in the ego frame."""
+        ...
+
+
+def _default_psi_std() -> dict[str, float]:
+    return {"car": 0.08, "pedestrian": 0.6, "cyclist": 0.25}
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    """Decoding and output options of :class:`MonoDetector`.
+
+    Attributes
+    ----------
+    threshold : float
+        Minimum heatmap score of a detection, in [0, 1].
+    top_k : int
+        Maximum number of heatmap peaks decoded per image.
+    max_range : float
+        Detections farther than this (ego-plane distance) are dropped [m].
+    pixel_std : float
+        Standard deviation of the centre's image position in network-input pixels, for the
+        lateral part of the covariance.
+    min_depth_std : float
+        Floor on the depth standard deviation [m].
+    psi_std : mapping of str to float
+        Heading standard deviation per class [rad].
+    """
+
+    threshold: float = 0.3
+    top_k: int = 50
+    max_range: float = 80.0
+    pixel_std: float = 1.0
+    min_depth_std: float = 0.1
+    psi_std: dict[str, float] = field(default_factory=_default_psi_std)
+
+    def __post_init__(self) -> None:
+        prob_float("DetectorConfig.threshold", self.threshold)
+        if isinstance(self.top_k, bool) or not isinstance(self.top_k, int) or self.top_k < 1:
+            raise ValueError(f"DetectorConfig.top_k must be a positive int, got {self.top_k!r}")
+        positive_float("DetectorConfig.max_range", self.max_range)
+        positive_float("DetectorConfig.pixel_std", self.pixel_std)
+        positive_float("DetectorConfig.min_depth_std", self.min_depth_std)
+        for name, value in self.psi_std.items():
+            positive_float(f"DetectorConfig.psi_std[{name!r}]", value)
+
+
+def prepare_image(
+    image: np.ndarray, P: np.ndarray, f_net: float, multiple: int = 32
+) -> tuple[np.ndarray, np.ndarray]:
+    """Resize to the network focal length, normalise and pad.
+
+    Returns
+    -------
+    chw : ndarray, shape (3, H', W'), float32
+        Normalised image, zero (= mean) padded to multiples of ``multiple``.
+    P_net : ndarray, shape (3, 4)
+        Projection of the network input (``P`` with rows 0 and 1 scaled by ``s = f_net / f_x``).
+    """
+    scale = f_net / float(P[0, 0])
+    H, W = image.shape[:2]
+    if abs(scale - 1.0) > 1e-3:
+        size = (max(1, round(W * scale)), max(1, round(H * scale)))
+        interp = cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR
+        image = cv2.resize(image, size, interpolation=interp)
+        P_net = np.asarray(P, dtype=float).copy()
+        P_net[0] *= size[0] / W
+        P_net[1] *= size[1] / H
+    else:
+        P_net = np.asarray(P, dtype=float).copy()
+    h, w = image.shape[:2]
+    Hp, Wp = -(-h // multiple) * multiple, -(-w // multiple) * multiple
+    out = np.zeros((3, Hp, Wp), dtype=np.float32)
+    out[:, :h, :w] = ((image.astype(np.float32) - IMAGE_MEAN) / IMAGE_STD).transpose(2, 0, 1)
+    return out, P_net
+
+
+def save_weights(path: str | Path, model: MonoNet, meta: Mapping[str, Any]) -> Path:
+    """Write a small, self-describing weights file (model config, classes, f_net, state)."""
+    from dataclasses import asdict
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload = {
+        "format": WEIGHTS_FORMAT,
+        "model_config": asdict(model.config),
+        "state_dict": {k: v.detach().clone() for k, v in model.state_dict().items()},
+        **dict(meta),
+    }
+    torch.save(payload, path)
+    return path
+
+
+class MonoDetector:
+    """The monocular 3D detector.
+
+    Parameters
+    ----------
+    model : MonoNet
+        The network (put in eval mode here).
+    classes : sequence of str
+        Class names in heatmap-channel order.
+    dim_means : mapping of str to (l, w, h)
+        Class mean sizes the network's size residuals refer to [m].
+    f_net : float
+        Focal length the network was trained at [px].
+    config : DetectorConfig, optional
+
+    Examples
+    --------
+    >>> detector = MonoDetector.pretrained()                     # doctest: +SKIP
+    >>> measurements = detector.detect(image, calib)             # doctest: +SKIP
+    """
+
+    def __init__(
+        self,
+        model: MonoNet,
+        classes: tuple[str, ...] | list[str],
+        dim_means: Mapping[str, tuple[float, float, float]],
+        f_net: float,
+        config: DetectorConfig | None = None,
+        info: Mapping[str, Any] | None = None,
+    ) -> None:
+        self.model = model.eval()
+        self.classes = tuple(classes)
+        if len(self.classes) != model.layout.num_classes:
+            raise ValueError(
+                f"classes {self.classes} do not match the model's {model.layout.num_classes} "
+                "heatmap channels"
+            )
+        missing = [c for c in self.classes if c not in dim_means]
+        if missing:
+            raise ValueError(f"dim_means is missing classes {missing}")
+        self.dim_means = {c: tuple(float(v) for v in dim_means[c]) for c in self.classes}
+        self._dim_array = np.array([self.dim_means[c] for c in self.classes])
+        self.f_net = positive_float("f_net", f_net)
+        self.config = DetectorConfig() if config is None else config
+        self.info = dict(info or {})
+
+    # ---------------------------------------------------------------- loading
+
+    @classmethod
+    def from_checkpoint(
+        cls, path: str | Path, config: DetectorConfig | None = None
+    ) -> MonoDetector:
+        """Load a weights file written by ``fusionmot train-detector`` (``best.pt``/``last.pt``).
+
+        Raises
+        ------
+        FileNotFoundError
+            If ``path`` does not exist; the message says how to train a model.
+        ValueError
+            If the file is not a fusionmot detector checkpoint.
+        """
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"detector checkpoint not found: {path}; {_HOW_TO_TRAIN}")
+        try:
+            payload = torch.load(path, map_location="cpu", weights_only=True)
+        except Exception as err:  # torch raises several types for corrupt files
+            raise ValueError(f"{path} is not a readable torch checkpoint: {err}") from err
+        if isinstance(payload, dict) and "weights" in payload and "format" not in payload:
+            payload = payload["weights"]  # a training checkpoint (last.pt) embeds the weights
+        if not isinstance(payload, dict) or payload.get("format") != WEIGHTS_FORMAT:
+            raise ValueError(f"{path} is not a fusionmot detector checkpoint ({WEIGHTS_FORMAT})")
+        mc = payload["model_config"]
+        model = MonoNet(
+            ModelConfig(
+                channels=tuple(mc["channels"]),
+                neck=int(mc["neck"]),
+                head=int(mc["head"]),
+                num_classes=int(mc["num_classes"]),
+            )
+        )
+        model.load_state_dict(payload["state_dict"])
+        info = {k: v for k, v in payload.items() if k not in ("state_dict", "model_config")}
+        return cls(
+            model,
+            classes=tuple(payload["classes"]),
+            dim_means={k: tuple(v) for k, v in payload["dim_means"].items()},
+            f_net=float(payload["f_net"]),
+            config=config,
+            info=info,
+        )
+
+    @classmethod
+    def pretrained(cls, config: DetectorConfig | None = None) -> MonoDetector:
+        """The weights shipped with the package (trained on rendered scenes only)."""
+        if not WEIGHTS_PATH.is_file():
+            raise FileNotFoundError(
+                f"the shipped detector weights are missing ({WEIGHTS_PATH}); reinstall "
+                f"fusionmot or {_HOW_TO_TRAIN}"
+            )
+        return cls.from_checkpoint(WEIGHTS_PATH, config)
+
+    # ---------------------------------------------------------------- inference
+
+    @staticmethod
+    def _check(image: np.ndarray, calib: CameraCalib) -> None:
+        if not isinstance(calib, CameraCalib):
+            raise ValueError(f"calib must be a CameraCalib, got {type(calib).__name__}")
+        if not isinstance(image, np.ndarray):
+            raise ValueError(f"image must be a numpy array, got {type(image).__name__}")
+        if image.ndim != 3 or image.shape[2] != 3:
+            raise ValueError(f"image must have shape (H, W, 3) (RGB), got {image.shape}")
+        if image.dtype != np.uint8:
+            raise ValueError(f"image must have dtype uint8, got {image.dtype}")
+        if image.shape[:2] != (calib.height, calib.width):
+            raise ValueError(
+                f"image shape {image.shape[:2]} does not match calib (height, width) = "
+                f"({calib.height}, {calib.width})"
+            )
+
+    def forward(self, image: np.ndarray, P: np.ndarray) -> tuple[torch.Tensor, np.ndarray]:
+        """Raw network output ``(total, H/4, W/4)`` for an RGB image and the network-input ``P``."""
+        chw, P_net = prepare_image(image, P, self.f_net)
+        rays = ray_channels(P_net, chw.shape[1] // 4, chw.shape[2] // 4)
+        with torch.inference_mode():
+            out = self.model(torch.from_numpy(chw)[None], torch.from_numpy(rays)[None])[0]
+        return out, P_net
+
+    def detect_camera(self, image: np.ndarray, calib: CameraCalib) -> Decoded:
+        """Detections in the camera frame (see :class:`~fusionmot.camera.targets.Decoded`)."""
+        self._check(image, calib)
+        out, P_net = self.forward(image, calib.P)
+        cfg = self.config
+        return decode(out, P_net, self.model.layout, self._dim_array, cfg.threshold, cfg.top_k)
+
+    def detect(self, image: np.ndarray, calib: CameraCalib) -> list[CameraMeasurement]:
+        """Detect cars, pedestrians and cyclists in an (H, W, 3) uint8 RGB image.
+
+        Returns
+        -------
+        list of CameraMeasurement
+            Ego-frame ``x, y, psi``, lower-case class, score, ``dims = (l, w, h)``, centre
+            height ``z``, image ``box2d`` and a 3x3 ``(x, y, psi)`` covariance.
+
+        Raises
+        ------
+        ValueError
+            If ``image`` is not (H, W, 3) uint8 of ``calib``'s size.
+        """
+        dec = self.detect_camera(image, calib)
+        return self.to_measurements(dec, calib)
+
+    def to_measurements(self, dec: Decoded, calib: CameraCalib) -> list[CameraMeasurement]:
+        """Convert camera-frame detections to ego-frame measurements (steps 3 and 4)."""
+        cfg = self.config
+        out: list[CameraMeasurement] = []
+        if len(dec) == 0:
+            return out
+        R = calib.T_ego_cam[:3, :3]
+        centres = calib.cam_to_ego(dec.centre)
+        cam_origin = calib.T_ego_cam[:3, 3]
+        for k in range(len(dec)):
+            x, y, z = centres[k]
+            rng_xy = math.hypot(x - cam_origin[0], y - cam_origin[1])
+            if rng_xy > cfg.max_range or not np.all(np.isfinite(centres[k])):
+                continue
+            ry = dec.ry[k]
+            h_ego = R @ np.array([math.cos(ry), 0.0, -math.sin(ry)])
+            psi = math.atan2(h_ego[1], h_ego[0])
+            name = self.classes[int(dec.cls[k])]
+            l, w, h = (float(d) for d in dec.dims[k])
+            # covariance: along the ray (depth) and across it (pixel noise)
+            zc = float(dec.centre[k, 2])
+            ray_len = float(np.linalg.norm(dec.centre[k])) / max(zc, 1e-6)
+            sigma_r = max(float(dec.depth_sigma[k]), cfg.min_depth_std) * ray_len
+            sigma_l = zc * cfg.pixel_std / self.f_net
+            bearing = math.atan2(y - cam_origin[1], x - cam_origin[0])
+            r = np.array([math.cos(bearing), math.sin(bearing)])
+            n = np.array([-r[1], r[0]])
+            cov = np.zeros((3, 3))
+            cov[:2, :2] = sigma_r**2 * np.outer(r, r) + sigma_l**2 * np.outer(n, n)
+            cov[2, 2] = cfg.psi_std.get(name, 0.5) ** 2
+            box = Box3D(float(x), float(y), float(z), l, w, h, psi)
+            b2 = calib.box_to_image(box)
+            out.append(
+                CameraMeasurement(
+                    x=float(x),
+                    y=float(y),
+                    psi=psi,
+                    cls=name,
+                    score=float(np.clip(dec.score[k], 0.0, 1.0)),
+                    dims=(l, w, h),
+                    z=float(z),
+                    covariance=cov,
+                    box2d=None if b2 is None else tuple(float(b) for b in b2),
+                )
+            )
+        return out

@@ -1,0 +1,392 @@
+"""``fusionmot eval-detector``: score a camera detector on held-out rendered frames.
+
+Protocol (:func:`evaluate`)
+---------------------------
+* Frames: :func:`~fusionmot.camera.data.render_sample` at KITTI ``P2`` geometry (level camera
+  1.65 m above the ground), frame ``i`` seeded by ``(seed, i)``; the default seed (1000) is
+  disjoint from the training renders (``sim_seed`` = 1).
+* Ground truth: road users with occlusion level <= 1 (at least 30 % of their projected hull
+  visible) and truncation <= 0.3. Others are *ignore* objects: a detection matched to one is
+  neither a true nor a false positive.
+* Matching in the ego ground plane (BEV), class-agnostic, greedy by detection score: each
+  detection takes the nearest unmatched object within ``match_dist`` (default 2 m, one of the
+  nuScenes centre-distance thresholds).
+* Reported: recall per class and range bin (a true positive needs the right class),
+  precision per class, position error against range (absolute and relative to range),
+  heading error with front/back flips (error > 90 deg) counted separately, and the class
+  confusion matrix (rows ground truth, columns detected class or ``missed``).
+* ``--real DIR`` runs the detector on real images (e.g. KITTI ``image_02/<seq>/``) and lists
+  what it finds, to show the sim-to-real gap honestly.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..geometry import CameraCalib, wrap_angle
+from ..types import CameraMeasurement
+from .data import CLASSES, ObjectLabel, box_from_label, kitti_p2_calib, render_sample
+from .detector import CameraDetector, DetectorConfig, MonoDetector
+
+__all__ = ["greedy_match", "EvalConfig", "evaluate", "format_report", "add_arguments", "run"]
+
+
+def greedy_match(
+    det: np.ndarray, gt: np.ndarray, gate: np.ndarray | float
+) -> tuple[list[tuple[int, int]], list[int]]:
+    """Greedy nearest-neighbour matching of detections (in priority order) to ground truth.
+
+    Parameters
+    ----------
+    det : ndarray, shape (N, 2)
+        Detection positions, highest priority (score) first.
+    gt : ndarray, shape (M, 2)
+        Ground-truth positions.
+    gate : float or ndarray of shape (M,)
+        Maximum distance to each ground truth.
+
+    Returns
+    -------
+    pairs : list of (det index, gt index)
+    unmatched : list of int
+        Detections without a match.
+    """
+    det = np.asarray(det, dtype=float).reshape(-1, 2)
+    gt = np.asarray(gt, dtype=float).reshape(-1, 2)
+    gate = np.broadcast_to(np.asarray(gate, dtype=float), (len(gt),))
+    taken = np.zeros(len(gt), dtype=bool)
+    pairs, unmatched = [], []
+    for d in range(len(det)):
+        if len(gt) == 0:
+            unmatched.append(d)
+            continue
+        dist = np.hypot(*(gt - det[d]).T)
+        dist[taken | (dist > gate)] = np.inf
+        g = int(np.argmin(dist))
+        if np.isfinite(dist[g]):
+            taken[g] = True
+            pairs.append((d, g))
+        else:
+            unmatched.append(d)
+    return pairs, unmatched
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """Evaluation protocol (see the module docstring).
+
+    Attributes
+    ----------
+    frames, seed : int
+        Number of rendered frames and their seed.
+    match_dist : float
+        BEV centre-distance threshold [m].
+    max_occlusion : int
+        Highest occlusion level scored.
+    max_truncation : float
+        Highest truncation scored.
+    range_bins : tuple of float
+        Edges of the range bins [m].
+    class_ranges : mapping of str to float
+        The headline recall per class is taken within this range [m].
+    """
+
+    frames: int = 300
+    seed: int = 1000
+    match_dist: float = 2.0
+    max_occlusion: int = 1
+    max_truncation: float = 0.3
+    range_bins: tuple[float, ...] = (0.0, 10.0, 20.0, 30.0, 40.0, 60.0)
+    class_ranges: dict[str, float] = field(
+        default_factory=lambda: {"car": 40.0, "pedestrian": 25.0, "cyclist": 30.0}
+    )
+
+    def __post_init__(self) -> None:
+        if self.frames < 1:
+            raise ValueError(f"EvalConfig.frames must be >= 1, got {self.frames}")
+        if self.match_dist <= 0:
+            raise ValueError(f"EvalConfig.match_dist must be > 0, got {self.match_dist}")
+        if list(self.range_bins) != sorted(self.range_bins) or len(self.range_bins) < 2:
+            raise ValueError(f"EvalConfig.range_bins must be increasing, got {self.range_bins}")
+
+
+def _is_scored(lab: ObjectLabel, cfg: EvalConfig) -> bool:
+    return (
+        lab.cls in CLASSES
+        and lab.occluded <= cfg.max_occlusion
+        and lab.truncated <= cfg.max_truncation
+    )
+
+
+def evaluate(
+    detector: CameraDetector,
+    frames: Iterable[tuple[np.ndarray, CameraCalib, Sequence[ObjectLabel]]],
+    config: EvalConfig | None = None,
+) -> dict[str, Any]:
+    """Score ``detector`` on frames of ``(image, calib, camera-frame labels)``.
+
+    Returns
+    -------
+    dict
+        ``recall`` / ``precision`` per class, ``recall_by_range``, ``position`` (per range bin:
+        n, median absolute and relative error), ``heading`` (cars and cyclists: median error
+        without flips, flip rate), ``confusion``, ``ms_per_frame``, and the counts.
+    """
+    cfg = EvalConfig() if config is None else config
+    bins = np.asarray(cfg.range_bins)
+    names = list(CLASSES)
+    confusion = {g: {d: 0 for d in [*names, "missed"]} for g in names}
+    fp = dict.fromkeys(names, 0)
+    matched: list[dict[str, Any]] = []
+    gts_all: list[tuple[str, float, bool]] = []  # (cls, range, detected with right class)
+    times = []
+    n_frames = 0
+    for image, calib, labels in frames:
+        n_frames += 1
+        t0 = time.perf_counter()
+        dets: list[CameraMeasurement] = detector.detect(image, calib)
+        times.append(time.perf_counter() - t0)
+        dets = sorted(dets, key=lambda m: -m.score)
+        boxes = [box_from_label(lab, calib) for lab in labels]
+        scored = [i for i, lab in enumerate(labels) if _is_scored(lab, cfg)]
+        ignored = [i for i in range(len(labels)) if i not in scored]
+        origin = calib.T_ego_cam[:2, 3]
+        gt_xy = np.array([[boxes[i].x, boxes[i].y] for i in scored]).reshape(-1, 2)
+        det_xy = np.array([[m.x, m.y] for m in dets]).reshape(-1, 2)
+        pairs, unmatched = greedy_match(det_xy, gt_xy, cfg.match_dist)
+        # unmatched detections near an ignored object are not false positives
+        ign_xy = np.array([[boxes[i].x, boxes[i].y] for i in ignored]).reshape(-1, 2)
+        _, still = greedy_match(det_xy[unmatched], ign_xy, cfg.match_dist)
+        for k in still:
+            m = dets[unmatched[k]]
+            if m.cls in fp:
+                fp[m.cls] += 1
+        hit = {g: d for d, g in pairs}
+        for g_local, i in enumerate(scored):
+            lab, box = labels[i], boxes[i]
+            rng_gt = float(np.hypot(box.x - origin[0], box.y - origin[1]))
+            if g_local in hit:
+                m = dets[hit[g_local]]
+                confusion[lab.cls][m.cls if m.cls in names else "missed"] += 1
+                err = float(np.hypot(m.x - box.x, m.y - box.y))
+                head = abs(float(wrap_angle(m.psi - box.psi)))
+                matched.append(
+                    {"cls": lab.cls, "det_cls": m.cls, "range": rng_gt, "err": err,
+                     "heading": head}
+                )  # fmt: skip
+                gts_all.append((lab.cls, rng_gt, m.cls == lab.cls))
+            else:
+                confusion[lab.cls]["missed"] += 1
+                gts_all.append((lab.cls, rng_gt, False))
+
+    def recall(cls: str, lo: float, hi: float) -> tuple[float, int]:
+        sel = [ok for c, r, ok in gts_all if c == cls and lo <= r < hi]
+        return (float(np.mean(sel)) if sel else float("nan")), len(sel)
+
+    report: dict[str, Any] = {"frames": n_frames, "match_dist_m": cfg.match_dist}
+    report["recall"] = {}
+    for c in names:
+        r, n = recall(c, 0.0, cfg.class_ranges.get(c, bins[-1]))
+        report["recall"][c] = {"within_m": cfg.class_ranges.get(c, bins[-1]), "recall": r, "n": n}
+    report["recall_by_range"] = {
+        c: {f"{lo:g}-{hi:g}": recall(c, lo, hi) for lo, hi in zip(bins[:-1], bins[1:], strict=True)}
+        for c in names
+    }
+    report["precision"] = {}
+    for c in names:
+        tp = sum(1 for m in matched if m["det_cls"] == c and m["cls"] == c)
+        n_det = sum(1 for m in matched if m["det_cls"] == c) + fp[c]
+        report["precision"][c] = {
+            "precision": tp / n_det if n_det else float("nan"),
+            "detections": n_det,
+            "false_positives": fp[c],
+        }
+    pos = {}
+    for lo, hi in zip(bins[:-1], bins[1:], strict=True):
+        sel = [m for m in matched if lo <= m["range"] < hi]
+        pos[f"{lo:g}-{hi:g}"] = {
+            "n": len(sel),
+            "median_err_m": float(np.median([m["err"] for m in sel])) if sel else float("nan"),
+            "median_rel_err": (
+                float(np.median([m["err"] / m["range"] for m in sel])) if sel else float("nan")
+            ),
+        }
+    allm = [m for m in matched if m["range"] < bins[-1]]
+    pos["all"] = {
+        "n": len(allm),
+        "median_err_m": float(np.median([m["err"] for m in allm])) if allm else float("nan"),
+        "median_rel_err": (
+            float(np.median([m["err"] / m["range"] for m in allm])) if allm else float("nan")
+        ),
+    }
+    report["position"] = pos
+    heading = {}
+    for c in names:
+        errs = np.array([m["heading"] for m in matched if m["cls"] == c])
+        if len(errs) == 0:
+            heading[c] = {"n": 0}
+            continue
+        flips = errs > math.pi / 2
+        rest = errs[~flips]
+        heading[c] = {
+            "n": int(len(errs)),
+            "flip_rate": float(flips.mean()),
+            "median_err_deg_no_flips": (
+                float(np.degrees(np.median(rest))) if len(rest) else float("nan")
+            ),
+            "p90_err_deg_no_flips": (
+                float(np.degrees(np.percentile(rest, 90))) if len(rest) else float("nan")
+            ),
+        }
+    report["heading"] = heading
+    report["confusion"] = confusion
+    report["false_positives"] = fp
+    report["ms_per_frame"] = {
+        "median": float(np.median(times)) * 1e3 if times else float("nan"),
+        "min": float(np.min(times)) * 1e3 if times else float("nan"),
+    }
+    return report
+
+
+def sim_frames(
+    n: int, seed: int, calib: CameraCalib | None = None
+) -> Iterable[tuple[np.ndarray, CameraCalib, list[ObjectLabel]]]:
+    """Held-out rendered frames ``(image, calib, labels)`` (frame ``i`` seeded by ``(seed, i)``)."""
+    calib = kitti_p2_calib() if calib is None else calib
+    for i in range(n):
+        image, labels, _ = render_sample(calib, np.random.default_rng([seed, i]))
+        yield image, calib, labels
+
+
+def format_report(rep: dict[str, Any]) -> str:
+    """A plain-text summary of :func:`evaluate`'s report."""
+    lines = [f"frames: {rep['frames']}, BEV match distance {rep['match_dist_m']} m"]
+    lines.append("recall (right class, scored objects):")
+    for c, r in rep["recall"].items():
+        lines.append(f"  {c:<10} within {r['within_m']:>4g} m: {r['recall']:.3f}  (n={r['n']})")
+    lines.append("recall by range:")
+    for c, bins in rep["recall_by_range"].items():
+        cells = "  ".join(f"{k}: {v[0]:.2f} ({v[1]})" for k, v in bins.items())
+        lines.append(f"  {c:<10} {cells}")
+    lines.append("precision:")
+    for c, p in rep["precision"].items():
+        lines.append(
+            f"  {c:<10} {p['precision']:.3f}  ({p['detections']} detections, "
+            f"{p['false_positives']} false positives)"
+        )
+    lines.append("position error vs range (median abs [m], median rel to range):")
+    for k, v in rep["position"].items():
+        lines.append(
+            f"  {k:>6}: n={v['n']:<5} {v['median_err_m']:.2f} m  {100 * v['median_rel_err']:.2f} %"
+        )
+    lines.append("heading (flip = error > 90 deg):")
+    for c, h in rep["heading"].items():
+        if h["n"]:
+            lines.append(
+                f"  {c:<10} n={h['n']:<5} median {h['median_err_deg_no_flips']:.2f} deg "
+                f"(p90 {h['p90_err_deg_no_flips']:.1f}) without flips; flip rate "
+                f"{100 * h['flip_rate']:.1f} %"
+            )
+    lines.append("confusion (rows ground truth, columns detected):")
+    cols = [*CLASSES, "missed"]
+    lines.append("  " + " " * 11 + "".join(f"{c:>11}" for c in cols))
+    for g, row in rep["confusion"].items():
+        lines.append(f"  {g:<11}" + "".join(f"{row[c]:>11}" for c in cols))
+    ms = rep["ms_per_frame"]
+    lines.append(f"detector time: median {ms['median']:.1f} ms/frame (min {ms['min']:.1f})")
+    return "\n".join(lines)
+
+
+def describe_real(
+    detector: MonoDetector, image_dir: str | Path, calib_file: str | Path | None = None
+) -> list[dict[str, Any]]:
+    """Run on real images (``*.png`` under ``image_dir``) and list the detections per image."""
+    import cv2
+
+    from .data import read_kitti_p2
+
+    image_dir = Path(image_dir)
+    paths = sorted(image_dir.rglob("*.png"))
+    if not paths:
+        raise ValueError(f"no .png images under {image_dir}")
+    out = []
+    for p in paths:
+        bgr = cv2.imread(str(p), cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise ValueError(f"cannot read image {p}")
+        img = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+        cfile = Path(calib_file) if calib_file else None
+        if cfile is None:
+            # KITTI tracking layout: image_02/<seq>/<frame>.png -> calib/<seq>.txt
+            guess = p.parents[2] / "calib" / f"{p.parent.name}.txt"
+            cfile = guess if guess.is_file() else None
+        P = read_kitti_p2(cfile) if cfile else kitti_p2_calib().P
+        calib = CameraCalib(P, CameraCalib.level_extrinsics(1.65), img.shape[1], img.shape[0])
+        dets = detector.detect(img, calib)
+        out.append(
+            {
+                "image": str(p),
+                "n": len(dets),
+                "detections": [
+                    {"cls": m.cls, "score": round(m.score, 3), "x": round(m.x, 1),
+                     "y": round(m.y, 1)}
+                    for m in dets
+                ],
+            }
+        )  # fmt: skip
+    return out
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``fusionmot eval-detector``."""
+    d = EvalConfig()
+    parser.add_argument("--weights", help="checkpoint (default: the shipped weights)")
+    parser.add_argument("--frames", type=int, default=d.frames, help="held-out rendered frames")
+    parser.add_argument("--seed", type=int, default=d.seed, help="seed of the held-out frames")
+    parser.add_argument("--match-dist", type=float, default=d.match_dist, help="BEV gate [m]")
+    parser.add_argument("--threshold", type=float, default=0.3, help="detection score threshold")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    parser.add_argument("--json", help="write the report as JSON here")
+    parser.add_argument("--real", help="also run on real images under this folder and list them")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Entry point of ``fusionmot eval-detector``."""
+    import torch
+
+    torch.set_num_threads(args.threads)
+    dcfg = DetectorConfig(threshold=args.threshold)
+    det = (
+        MonoDetector.from_checkpoint(args.weights, dcfg)
+        if args.weights
+        else MonoDetector.pretrained(dcfg)
+    )
+    cfg = EvalConfig(frames=args.frames, seed=args.seed, match_dist=args.match_dist)
+    frames = sim_frames(cfg.frames, cfg.seed)
+    try:
+        from tqdm import tqdm
+
+        frames = tqdm(frames, total=cfg.frames, desc="eval", unit="frame")
+    except ImportError:  # pragma: no cover
+        pass
+    rep = evaluate(det, frames, cfg)
+    print(format_report(rep))
+    if args.real:
+        real = describe_real(det, args.real)
+        rep["real_images"] = real
+        print(f"real images under {args.real}:")
+        for r in real:
+            cls = ", ".join(f"{m['cls']}({m['score']:.2f})" for m in r["detections"]) or "-"
+            print(f"  {r['image']}: {r['n']} detections {cls}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(rep, indent=2))
+    return 0

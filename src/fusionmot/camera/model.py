@@ -1,0 +1,177 @@
+"""The network: a small single-stage monocular 3D detector (CenterNet / SMOKE family) in torch.
+
+Architecture (input ``(B, 3, H, W)`` with ``H, W`` multiples of 32, output stride 4)::
+
+    stem    conv3x3/2                         -> C1 @ 1/2
+    stage2  conv3x3/2, residual block         -> C2 @ 1/4
+    stage3  conv3x3/2, residual block         -> C3 @ 1/8
+    stage4  conv3x3/2, residual block         -> C4 @ 1/16
+    stage5  conv3x3/2, residual block (dil.)  -> C4 @ 1/32
+    neck    top-down: upsample x2 + 1x1 lateral + conv3x3, down to 1/4 (FPN-style)
+    head    concat 2 ray channels ((u - c_x) / f_x, (v - c_y) / f_y) -> conv3x3 -> 1x1 outputs
+            (the stride-4 level and the head are kept narrow: they dominate the cost)
+
+The two *ray channels* give every output cell its viewing direction, so depth can be learned
+from where an object stands in the image (its ground contact row) as well as from its apparent
+size; with them the network is not translation invariant and can be trained on horizontal crops.
+
+Output channels (see :class:`HeadLayout`): class heatmap logits, sub-pixel offset of the
+projected 3D centre, log-depth, log Laplacian scale of the log-depth (aleatoric depth
+uncertainty), log size ratio to the class mean ``(l, w, h)``, and ``(sin, cos)`` of the
+observation angle alpha.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+__all__ = ["ModelConfig", "HeadLayout", "MonoNet"]
+
+#: Network output stride [px of the network input per output cell].
+STRIDE = 4
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Width of the network.
+
+    Attributes
+    ----------
+    channels : tuple of int
+        ``(C1, C2, C3, C4)`` channels at strides 2, 4, 8, 16 (stride 32 reuses C4).
+    neck : int
+        Channels of the top-down path at strides 8 and 16.
+    head : int
+        Channels at stride 4 (last top-down level and the head), where most of the compute is.
+    num_classes : int
+        Heatmap channels.
+    """
+
+    channels: tuple[int, int, int, int] = (16, 32, 64, 96)
+    neck: int = 48
+    head: int = 32
+    num_classes: int = 3
+
+    def __post_init__(self) -> None:
+        if len(self.channels) != 4 or any(int(c) < 4 for c in self.channels):
+            raise ValueError(f"ModelConfig.channels must be 4 ints >= 4, got {self.channels}")
+        for name in ("neck", "head"):
+            if int(getattr(self, name)) < 4:
+                raise ValueError(f"ModelConfig.{name} must be >= 4, got {getattr(self, name)}")
+        if int(self.num_classes) < 1:
+            raise ValueError(f"ModelConfig.num_classes must be >= 1, got {self.num_classes}")
+
+
+@dataclass(frozen=True)
+class HeadLayout:
+    """Slices of the output channels."""
+
+    num_classes: int
+
+    @property
+    def heatmap(self) -> slice:
+        return slice(0, self.num_classes)
+
+    @property
+    def offset(self) -> slice:
+        return slice(self.num_classes, self.num_classes + 2)
+
+    @property
+    def log_depth(self) -> slice:
+        return slice(self.num_classes + 2, self.num_classes + 3)
+
+    @property
+    def log_scale(self) -> slice:
+        return slice(self.num_classes + 3, self.num_classes + 4)
+
+    @property
+    def dims(self) -> slice:
+        return slice(self.num_classes + 4, self.num_classes + 7)
+
+    @property
+    def rot(self) -> slice:
+        return slice(self.num_classes + 7, self.num_classes + 9)
+
+    @property
+    def total(self) -> int:
+        return self.num_classes + 9
+
+
+def _conv_bn(cin: int, cout: int, stride: int = 1, dilation: int = 1) -> nn.Sequential:
+    return nn.Sequential(
+        nn.Conv2d(cin, cout, 3, stride, padding=dilation, dilation=dilation, bias=False),
+        nn.BatchNorm2d(cout),
+        nn.ReLU(inplace=True),
+    )
+
+
+class _Residual(nn.Module):
+    """``relu(x + bn(conv(relu(bn(conv(x))))))``."""
+
+    def __init__(self, c: int, dilation: int = 1) -> None:
+        super().__init__()
+        self.conv1 = _conv_bn(c, c, dilation=dilation)
+        self.conv2 = nn.Conv2d(c, c, 3, padding=dilation, dilation=dilation, bias=False)
+        self.bn2 = nn.BatchNorm2d(c)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return F.relu(x + self.bn2(self.conv2(self.conv1(x))))
+
+
+class MonoNet(nn.Module):
+    """The detector network (see the module docstring for the layout).
+
+    ``forward(image, rays)`` takes a normalised image ``(B, 3, H, W)`` and the ray channels
+    ``(B, 2, H / 4, W / 4)`` and returns raw outputs ``(B, HeadLayout.total, H / 4, W / 4)``.
+    """
+
+    def __init__(self, config: ModelConfig | None = None) -> None:
+        super().__init__()
+        self.config = cfg = ModelConfig() if config is None else config
+        c1, c2, c3, c4 = (int(c) for c in cfg.channels)
+        n, nh = int(cfg.neck), int(cfg.head)
+        self.layout = HeadLayout(int(cfg.num_classes))
+        self.stem = _conv_bn(3, c1, stride=2)
+        self.stage2 = nn.Sequential(_conv_bn(c1, c2, stride=2), _Residual(c2))
+        self.stage3 = nn.Sequential(_conv_bn(c2, c3, stride=2), _Residual(c3))
+        self.stage4 = nn.Sequential(_conv_bn(c3, c4, stride=2), _Residual(c4))
+        self.stage5 = nn.Sequential(_conv_bn(c4, c4, stride=2), _Residual(c4, dilation=2))
+        self.lat5 = nn.Conv2d(c4, n, 1)
+        self.lat4 = nn.Conv2d(c4, n, 1)
+        self.lat3 = nn.Conv2d(c3, n, 1)
+        self.lat2 = nn.Conv2d(c2, nh, 1)
+        self.reduce3 = nn.Conv2d(n, nh, 1)
+        self.smooth4 = _conv_bn(n, n)
+        self.smooth3 = _conv_bn(n, n)
+        self.smooth2 = _conv_bn(nh, nh)
+        self.head = nn.Conv2d(nh + 2, nh, 3, padding=1)
+        self.out = nn.Conv2d(nh, self.layout.total, 1)
+        self._init_outputs()
+
+    def _init_outputs(self) -> None:
+        lay = self.layout
+        with torch.no_grad():
+            self.out.weight.mul_(0.1)
+            self.out.bias.zero_()
+            self.out.bias[lay.heatmap] = -math.log((1 - 0.01) / 0.01)  # prior 0.01 (focal loss)
+            self.out.bias[lay.offset] = 0.5
+            self.out.bias[lay.log_depth] = math.log(20.0)
+            self.out.bias[lay.rot.stop - 1] = 1.0  # cos alpha
+
+    def forward(self, image: torch.Tensor, rays: torch.Tensor) -> torch.Tensor:
+        x2 = self.stage2(self.stem(image))
+        x3 = self.stage3(x2)
+        x4 = self.stage4(x3)
+        x5 = self.stage5(x4)
+        p = self.lat5(x5)
+        p = self.smooth4(self.lat4(x4) + F.interpolate(p, scale_factor=2.0, mode="nearest"))
+        p = self.smooth3(self.lat3(x3) + F.interpolate(p, scale_factor=2.0, mode="nearest"))
+        p = F.interpolate(self.reduce3(p), scale_factor=2.0, mode="nearest")
+        p = self.smooth2(self.lat2(x2) + p)
+        h = F.relu(self.head(torch.cat([p, rays], dim=1)))
+        return self.out(h)

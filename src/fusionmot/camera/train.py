@@ -1,0 +1,639 @@
+"""``fusionmot train-detector``: train the monocular detector on renders and/or KITTI object data.
+
+Data
+----
+* ``--sim-frames N`` renders ``N`` random scenes (:mod:`fusionmot.camera.data`) at KITTI ``P2``
+  geometry into ``--cache`` (KITTI object layout, resized to the network focal length), once;
+  a later run with the same seed reuses them.
+* ``--kitti DIR`` (repeatable) adds any folder in the KITTI object layout
+  (``image_2/``, ``label_2/``, ``calib/``), e.g. ``KITTI/object/training``. ``Car``,
+  ``Pedestrian`` and ``Cyclist`` are trained; ``DontCare``, ``Van``, ... become ignore regions.
+
+Every frame is resized so the focal length equals ``f_net``; training uses seeded
+augmentation: horizontal flip (with the mirrored labels and ``P``, see
+:func:`~fusionmot.camera.targets.affine_projection`), a random horizontal crop (the ray
+channels keep the absolute geometry, so crops are free), brightness / contrast / colour /
+gamma jitter, blur and sensor noise.
+
+Loss (``L = L_heat + w_off L_off + w_z L_z + w_dim L_dim + w_rot L_rot``)
+-------------------------------------------------------------------------
+* ``L_heat``: CenterNet's penalty-reduced focal loss (``alpha = 2``, ``beta = 4``), normalised
+  by the number of objects, zero weight in ignore regions;
+* ``L_off``, ``L_dim``, ``L_rot``: L1 at the object cells;
+* ``L_z = 5 |log z - mu| + sqrt(2) |log z - mu|' e^(-s) + s``: an L1 on log-depth for the depth
+  output ``mu`` plus the Laplacian negative log-likelihood for the predicted log scale ``s``,
+  where ``'`` marks a stopped gradient (the NLL trains the uncertainty only; its ``e^(-s)``
+  factor would otherwise swamp every other gradient once ``s`` is small).
+
+Checkpoints: ``OUT/last.pt`` every epoch (model, optimiser, scheduler, epoch; ``--resume``
+continues from it), ``OUT/best.pt`` (weights only, the small file to ship) at the best
+validation score, and ``OUT/report.json`` / the log with the validation report.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import shlex
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from .._validate import positive_float, prob_float
+from ..config import from_dict, load_yaml
+from .data import CLASSES, KittiObjectFolder, ObjectLabel, write_sim_dataset
+from .detector import (
+    IMAGE_MEAN,
+    IMAGE_STD,
+    DetectorConfig,
+    MonoDetector,
+    save_weights,
+)
+from .model import STRIDE, ModelConfig, MonoNet
+from .targets import Targets, affine_projection, encode, flip_label, ray_channels
+
+__all__ = [
+    "TrainConfig",
+    "DetectionDataset",
+    "detection_loss",
+    "train",
+    "add_arguments",
+    "run",
+]
+
+logger = logging.getLogger(__name__)
+
+
+def _default_dim_means() -> dict[str, tuple[float, float, float]]:
+    return {"car": (4.2, 1.8, 1.55), "pedestrian": (0.75, 0.6, 1.72), "cyclist": (1.75, 0.6, 1.72)}
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything that defines a training run (loadable from YAML with ``--config``).
+
+    Attributes
+    ----------
+    sim_frames : int
+        Rendered frames (0 for none).
+    sim_seed : int
+        Seed of the rendered set (frame ``i`` uses ``(sim_seed, i)``).
+    cache : str
+        Folder for the rendered frames.
+    cache_scale : float
+        Renders are made at KITTI resolution and stored resized by this factor (>= the network
+        scale ``f_net / 721.5``; the loader resizes them to ``f_net``).
+    kitti : tuple of str
+        Extra KITTI-object-layout folders.
+    val_fraction : float
+        Fraction of the frames held out for validation (the last ones of each source).
+    f_net : float
+        Network focal length [px]; KITTI's 721.5 px / 3 (a 414 x 125 input for KITTI).
+    crop_width : int
+        Training crop width [network px] (multiple of 32); 0 trains on whole images.
+    canvas_height : int
+        Height the network input is padded (or cropped) to during training (multiple of 32).
+    epochs, batch_size : int
+    lr, weight_decay : float
+        AdamW with a cosine schedule and a 1-epoch linear warm-up.
+    flip : float
+        Horizontal-flip probability.
+    photometric : float
+        Strength of the colour / noise augmentation in [0, 1].
+    loss_weights : mapping of str to float
+        ``offset``, ``depth``, ``dims``, ``rot``.
+    dim_means : mapping of str to (l, w, h)
+        Class mean sizes [m].
+    model : ModelConfig
+    seed : int
+    threads : int
+        ``torch.set_num_threads`` for the run. 1 by default: on a shared or oversubscribed
+        machine, two OpenMP threads measured 5-10x slower per step than one (busy-waiting
+        barriers), on an idle one they gain little at these small tensor sizes.
+    """
+
+    sim_frames: int = 2400
+    sim_seed: int = 1
+    cache: str = "runs/sim_cache"
+    cache_scale: float = 0.5
+    kitti: tuple[str, ...] = ()
+    val_fraction: float = 0.05
+    f_net: float = 721.5377 / 3
+    crop_width: int = 224
+    canvas_height: int = 128
+    epochs: int = 12
+    batch_size: int = 8
+    lr: float = 2e-3
+    weight_decay: float = 1e-4
+    flip: float = 0.5
+    photometric: float = 0.5
+    loss_weights: dict[str, float] = field(
+        default_factory=lambda: {"offset": 1.0, "depth": 1.0, "dims": 1.0, "rot": 1.0}
+    )
+    dim_means: dict[str, tuple[float, float, float]] = field(default_factory=_default_dim_means)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    seed: int = 0
+    threads: int = 1
+
+    def __post_init__(self) -> None:
+        ints = ("sim_frames", "epochs", "batch_size", "threads", "crop_width", "canvas_height")
+        for name in ints:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ValueError(f"TrainConfig.{name} must be a non-negative int, got {value!r}")
+        for name in ("epochs", "batch_size", "threads", "canvas_height"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"TrainConfig.{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("crop_width", "canvas_height"):
+            if getattr(self, name) % 32:
+                raise ValueError(f"TrainConfig.{name} must be a multiple of 32")
+        if self.sim_frames == 0 and not self.kitti:
+            raise ValueError("TrainConfig: no data (sim_frames = 0 and no kitti folders)")
+        if not 0.0 <= self.val_fraction < 1.0:
+            raise ValueError(f"TrainConfig.val_fraction must be in [0, 1), got {self.val_fraction}")
+        positive_float("TrainConfig.f_net", self.f_net)
+        positive_float("TrainConfig.cache_scale", self.cache_scale)
+        positive_float("TrainConfig.lr", self.lr)
+        prob_float("TrainConfig.flip", self.flip)
+        prob_float("TrainConfig.photometric", self.photometric)
+        unknown = set(self.loss_weights) - {"offset", "depth", "dims", "rot"}
+        if unknown:
+            raise ValueError(f"TrainConfig.loss_weights: unknown terms {sorted(unknown)}")
+        missing = [c for c in CLASSES if c not in self.dim_means]
+        if missing:
+            raise ValueError(f"TrainConfig.dim_means is missing {missing}")
+
+
+# --------------------------------------------------------------------------------------------
+# Dataset
+# --------------------------------------------------------------------------------------------
+
+
+def _photometric(img: np.ndarray, rng: np.random.Generator, strength: float) -> np.ndarray:
+    """Seeded colour jitter, gamma, blur and noise on an RGB float32 image in [0, 255]."""
+    if strength <= 0:
+        return img
+    s = strength
+    img = img * rng.uniform(1 - 0.4 * s, 1 + 0.4 * s)  # brightness
+    mean = img.mean()
+    img = (img - mean) * rng.uniform(1 - 0.4 * s, 1 + 0.4 * s) + mean  # contrast
+    grey = img.mean(axis=2, keepdims=True)
+    img = (img - grey) * rng.uniform(1 - 0.5 * s, 1 + 0.5 * s) + grey  # saturation
+    img = img * rng.uniform(1 - 0.1 * s, 1 + 0.1 * s, 3).astype(np.float32)  # white balance
+    img = np.clip(img, 0, 255)
+    gamma = rng.uniform(1 - 0.3 * s, 1 + 0.3 * s)
+    img = 255.0 * (img / 255.0) ** gamma
+    if rng.random() < 0.3 * s:
+        img = cv2.GaussianBlur(img, (0, 0), float(rng.uniform(0.3, 1.0)))
+    img = img + rng.normal(0.0, rng.uniform(0, 6 * s), img.shape).astype(np.float32)
+    return np.clip(img, 0, 255).astype(np.float32)
+
+
+@dataclass
+class Sample:
+    """One prepared training sample."""
+
+    image: np.ndarray  # (3, H, W) float32, normalised
+    rays: np.ndarray  # (2, H/4, W/4) float32
+    targets: Targets
+    P: np.ndarray
+    labels: list[ObjectLabel]
+
+
+class DetectionDataset(torch.utils.data.Dataset):
+    """Frames of KITTI-layout folders as network inputs and targets.
+
+    Parameters
+    ----------
+    folders : list of (KittiObjectFolder, list of int)
+        Frame indices to use from each folder.
+    config : TrainConfig
+    train : bool
+        Augment (seeded by ``(seed, epoch, index)``) and crop; otherwise whole frames.
+    """
+
+    def __init__(
+        self,
+        folders: list[tuple[KittiObjectFolder, list[int]]],
+        config: TrainConfig,
+        train: bool,
+    ) -> None:
+        self.items = [(f, i) for f, idx in folders for i in idx]
+        self.cfg = config
+        self.train = train
+        self.epoch = 0
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def __getitem__(self, index: int) -> Sample:
+        folder, i = self.items[index]
+        frame = folder[i]
+        cfg = self.cfg
+        rng = np.random.default_rng([cfg.seed, self.epoch, index])
+        P = frame.P2
+        img = frame.image
+        scale = cfg.f_net / float(P[0, 0])
+        H, W = img.shape[:2]
+        labels = frame.labels
+        if abs(scale - 1.0) > 1e-3:
+            size = (max(1, round(W * scale)), max(1, round(H * scale)))
+            img = cv2.resize(img, size, interpolation=cv2.INTER_AREA)
+            sx = size[0] / W
+            labels = [
+                ObjectLabel(
+                    lab.cls, lab.centre, lab.dims, lab.ry,
+                    tuple(b * sx for b in lab.box2d),  # type: ignore[arg-type]
+                    lab.truncated, lab.occluded,
+                )
+                for lab in labels
+            ]  # fmt: skip
+            P = affine_projection(P, scale=sx)
+        H, W = img.shape[:2]
+        img = img.astype(np.float32)
+        if self.train:
+            if rng.random() < cfg.flip:
+                img = img[:, ::-1]
+                P = affine_projection(P, flip_width=W)
+                labels = [flip_label(lab, W) for lab in labels]
+            x0 = 0
+            if cfg.crop_width and W > cfg.crop_width:
+                x0 = int(rng.integers(0, W - cfg.crop_width + 1))
+                img = img[:, x0 : x0 + cfg.crop_width]
+                P = affine_projection(P, crop_x=x0)
+                labels = [
+                    ObjectLabel(
+                        lab.cls, lab.centre, lab.dims, lab.ry,
+                        (lab.box2d[0] - x0, lab.box2d[1], lab.box2d[2] - x0, lab.box2d[3]),
+                        lab.truncated, lab.occluded,
+                    )
+                    for lab in labels
+                ]  # fmt: skip
+            img = _photometric(np.ascontiguousarray(img), rng, cfg.photometric)
+        h, w = img.shape[:2]
+        Hc = cfg.canvas_height
+        Wc = -(-w // 32) * 32
+        canvas = np.zeros((3, Hc, Wc), dtype=np.float32)
+        hh = min(h, Hc)
+        canvas[:, :hh, :w] = ((img[:hh] - IMAGE_MEAN) / IMAGE_STD).transpose(2, 0, 1)
+        out_shape = (Hc // STRIDE, Wc // STRIDE)
+        targets = encode(labels, P, out_shape, CLASSES, cfg.dim_means)
+        rays = ray_channels(P, *out_shape)
+        return Sample(canvas, rays, targets, P, labels)
+
+
+def collate(samples: list[Sample]) -> dict[str, torch.Tensor]:
+    """Stack samples (all of one canvas size) into a batch of tensors."""
+    out = {
+        "image": torch.from_numpy(np.stack([s.image for s in samples])),
+        "rays": torch.from_numpy(np.stack([s.rays for s in samples])),
+    }
+    for name in ("heatmap", "weight", "index", "mask", "cls", "offset", "log_depth", "log_dims",
+                 "rot"):  # fmt: skip
+        out[name] = torch.from_numpy(np.stack([getattr(s.targets, name) for s in samples]))
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# Loss
+# --------------------------------------------------------------------------------------------
+
+
+def focal_loss(logits: torch.Tensor, gt: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
+    """CenterNet focal loss: ``-sum[(1-p)^2 log p | y=1] - sum[(1-y)^4 p^2 log(1-p) | y<1] / N``."""
+    log_p = F.logsigmoid(logits)
+    log_1p = F.logsigmoid(-logits)
+    p = torch.sigmoid(logits)
+    pos = (gt >= 1.0).float()
+    neg_w = (1.0 - gt).pow(4) * (1.0 - pos) * weight[:, None]
+    pos_loss = (pos * (1 - p).pow(2) * log_p).sum()
+    neg_loss = (neg_w * p.pow(2) * log_1p).sum()
+    return -(pos_loss + neg_loss) / pos.sum().clamp(min=1.0)
+
+
+def detection_loss(
+    out: torch.Tensor, batch: dict[str, torch.Tensor], layout, weights: dict[str, float]
+) -> tuple[torch.Tensor, dict[str, float]]:
+    """Total loss and its parts (see the module docstring)."""
+    B, T = out.shape[:2]
+    heat = focal_loss(out[:, layout.heatmap], batch["heatmap"], batch["weight"])
+    feat = out.flatten(2).gather(2, batch["index"][:, None, :].expand(B, T, -1))  # (B, T, M)
+    feat = feat.transpose(1, 2)  # (B, M, T)
+    m = batch["mask"][..., None]
+    n = m.sum().clamp(min=1.0)
+    off = (F.l1_loss(feat[..., layout.offset], batch["offset"], reduction="none") * m).sum() / n
+    mu = feat[..., layout.log_depth][..., 0]
+    s = feat[..., layout.log_scale][..., 0].clamp(-6.0, 3.0)
+    err = (mu - batch["log_depth"]).abs()
+    # the scale head sees the NLL, the depth head a plain L1: letting the NLL's e^(-s) factor
+    # reach mu made its gradient ~e^6 times the others, starving the heatmap (measured)
+    nll = math.sqrt(2.0) * err.detach() * torch.exp(-s) + s
+    depth = ((5.0 * err + nll) * m[..., 0]).sum() / n
+    dims = (F.l1_loss(feat[..., layout.dims], batch["log_dims"], reduction="none") * m).sum() / n
+    rot = (F.l1_loss(feat[..., layout.rot], batch["rot"], reduction="none") * m).sum() / n
+    total = (
+        heat
+        + weights.get("offset", 1.0) * off
+        + weights.get("depth", 1.0) * depth
+        + weights.get("dims", 1.0) * dims
+        + weights.get("rot", 1.0) * rot
+    )
+    parts = {
+        name: float(value.detach())
+        for name, value in (
+            ("heat", heat), ("off", off), ("depth", depth), ("dims", dims), ("rot", rot)
+        )
+    }  # fmt: skip
+    return total, parts
+
+
+# --------------------------------------------------------------------------------------------
+# Validation
+# --------------------------------------------------------------------------------------------
+
+
+def validate(
+    detector: MonoDetector, folders: list[tuple[KittiObjectFolder, list[int]]]
+) -> dict[str, Any]:
+    """Camera-frame validation: per-class recall / precision and depth error.
+
+    Ground truth: labels of a known class, occlusion <= 1, truncation <= 0.3, centre depth in
+    [1, 60] m. A detection matches the nearest unmatched ground truth of the same class within
+    ``max(1 m, 0.05 z)`` in the camera x-z plane (greedy by score); detections near other labels
+    are ignored rather than counted as false positives.
+    """
+    from .evaluate import greedy_match
+
+    stats = {c: {"tp": 0, "fn": 0, "fp": 0, "rel_depth": []} for c in CLASSES}
+    for folder, idx in folders:
+        for i in idx:
+            frame = folder[i]
+            H, W = frame.image.shape[:2]
+            from ..geometry import CameraCalib
+
+            calib = CameraCalib(frame.P2, np.eye(4), W, H)
+            dec = detector.detect_camera(frame.image, calib)
+            for c_i, c in enumerate(CLASSES):
+                gts = [
+                    lab for lab in frame.labels
+                    if lab.cls == c and lab.occluded <= 1 and lab.truncated <= 0.3
+                    and 1.0 <= lab.centre[2] <= 60.0
+                ]  # fmt: skip
+                others = [lab for lab in frame.labels if lab not in gts]
+                sel = dec.cls == c_i
+                det_xz = dec.centre[sel][:, [0, 2]]
+                order = np.argsort(-dec.score[sel])
+                gt_xz = np.array([[g.centre[0], g.centre[2]] for g in gts]).reshape(-1, 2)
+                gate = np.maximum(1.0, 0.05 * gt_xz[:, 1]) if len(gts) else np.zeros(0)
+                pairs, unmatched = greedy_match(det_xz[order], gt_xz, gate)
+                for d, g in pairs:
+                    z_gt = gt_xz[g, 1]
+                    stats[c]["rel_depth"].append(abs(det_xz[order][d, 1] - z_gt) / z_gt)
+                stats[c]["tp"] += len(pairs)
+                stats[c]["fn"] += len(gts) - len(pairs)
+                oth = np.array([[o.centre[0], o.centre[2]] for o in others]).reshape(-1, 2)
+                for d in unmatched:
+                    p = det_xz[order][d]
+                    near_other = len(oth) and np.min(np.hypot(*(oth - p).T)) < 2.0
+                    stats[c]["fp"] += 0 if near_other else 1
+    report: dict[str, Any] = {}
+    for c, st in stats.items():
+        n_gt = st["tp"] + st["fn"]
+        n_det = st["tp"] + st["fp"]
+        report[c] = {
+            "gt": n_gt,
+            "recall": st["tp"] / n_gt if n_gt else float("nan"),
+            "precision": st["tp"] / n_det if n_det else float("nan"),
+            "median_rel_depth_err": float(np.median(st["rel_depth"])) if st["rel_depth"] else None,
+        }
+    car = report["car"]
+    rec = 0.0 if math.isnan(car["recall"]) else car["recall"]
+    prec = 0.0 if math.isnan(car["precision"]) else car["precision"]
+    report["score"] = 2 * rec * prec / max(rec + prec, 1e-9)
+    return report
+
+
+# --------------------------------------------------------------------------------------------
+# Training loop
+# --------------------------------------------------------------------------------------------
+
+
+def _split(n: int, val_fraction: float) -> tuple[list[int], list[int]]:
+    n_val = int(round(n * val_fraction))
+    if n > 1 and val_fraction > 0:
+        n_val = max(n_val, 1)
+    return list(range(n - n_val)), list(range(n - n_val, n))
+
+
+def _detector(model: MonoNet, cfg: TrainConfig) -> MonoDetector:
+    return MonoDetector(model, CLASSES, cfg.dim_means, cfg.f_net, DetectorConfig(threshold=0.3))
+
+
+def _meta(cfg: TrainConfig, command: str, report: dict[str, Any] | None) -> dict[str, Any]:
+    return {
+        "classes": list(CLASSES),
+        "dim_means": {k: list(v) for k, v in cfg.dim_means.items()},
+        "f_net": float(cfg.f_net),
+        "train_command": command,
+        "train_config": json.dumps(asdict(cfg)),
+        "validation": json.dumps(report) if report is not None else "",
+    }
+
+
+def train(
+    cfg: TrainConfig,
+    out_dir: str | Path,
+    resume: bool = False,
+    progress: bool = True,
+    command: str = "",
+    max_steps: int | None = None,
+) -> dict[str, Any]:
+    """Train a detector; returns the final validation report.
+
+    Parameters
+    ----------
+    cfg : TrainConfig
+    out_dir : path
+        Receives ``last.pt``, ``best.pt`` and ``report.json``.
+    resume : bool
+        Continue from ``out_dir/last.pt`` (same config expected).
+    progress : bool
+        Show a tqdm bar with the running loss.
+    command : str
+        The command line, recorded in the weights.
+    max_steps : int, optional
+        Stop after this many optimiser steps in total (for tests / smoke runs).
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(cfg.threads)
+    torch.manual_seed(cfg.seed)
+
+    folders: list[tuple[KittiObjectFolder, list[int], list[int]]] = []
+    if cfg.sim_frames:
+        root = Path(cfg.cache) / f"seed{cfg.sim_seed}_s{cfg.cache_scale:g}"
+        scale = cfg.cache_scale
+        logger.info("rendering / reusing %d frames in %s", cfg.sim_frames, root)
+        write_sim_dataset(root, cfg.sim_frames, cfg.sim_seed, scale=scale, progress=progress)
+        f = KittiObjectFolder(root, [f"{i:06d}" for i in range(cfg.sim_frames)])
+        folders.append((f, *_split(len(f), cfg.val_fraction)))
+    for path in cfg.kitti:
+        f = KittiObjectFolder(path)
+        folders.append((f, *_split(len(f), cfg.val_fraction)))
+    train_set = DetectionDataset([(f, tr) for f, tr, _ in folders], cfg, train=True)
+    val_folders = [(f, va) for f, _, va in folders if va]
+    if len(train_set) == 0:
+        raise ValueError("no training frames after the validation split")
+
+    model = MonoNet(cfg.model)
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    steps_per_epoch = max(1, len(train_set) // cfg.batch_size)
+    total_steps = steps_per_epoch * cfg.epochs
+
+    def lr_at(step: int) -> float:
+        warm = steps_per_epoch
+        if step < warm:
+            return (step + 1) / warm
+        return 0.5 * (1 + math.cos(math.pi * (step - warm) / max(1, total_steps - warm)))
+
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lr_at)
+    start_epoch, best, step = 0, -1.0, 0
+    last = out_dir / "last.pt"
+    if resume:
+        if not last.is_file():
+            raise FileNotFoundError(f"--resume: no checkpoint at {last}")
+        ck = torch.load(last, map_location="cpu", weights_only=True)
+        model.load_state_dict(ck["weights"]["state_dict"])
+        opt.load_state_dict(ck["optimizer"])
+        sched.load_state_dict(ck["scheduler"])
+        start_epoch, best, step = int(ck["epoch"]) + 1, float(ck["best"]), int(ck["step"])
+        logger.info("resumed from %s at epoch %d", last, start_epoch)
+
+    report: dict[str, Any] = {}
+    for epoch in range(start_epoch, cfg.epochs):
+        model.train()
+        train_set.epoch = epoch
+        gen = torch.Generator().manual_seed(cfg.seed * 1000 + epoch)
+        loader = torch.utils.data.DataLoader(
+            train_set, batch_size=cfg.batch_size, shuffle=True, drop_last=True,
+            collate_fn=collate, generator=gen, num_workers=0,
+        )  # fmt: skip
+        it = loader
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(loader, desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="batch")
+            it = bar
+        running: dict[str, float] = {}
+        t0 = time.perf_counter()
+        for batch in it:
+            out = model(batch["image"], batch["rays"])
+            loss, parts = detection_loss(out, batch, model.layout, cfg.loss_weights)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
+            opt.step()
+            sched.step()
+            step += 1
+            parts["loss"] = float(loss.detach())
+            for k, v in parts.items():
+                running[k] = 0.9 * running.get(k, v) + 0.1 * v
+            if bar is not None:
+                bar.set_postfix({k: f"{v:.3f}" for k, v in running.items()})
+            if max_steps is not None and step >= max_steps:
+                break
+        logger.info(
+            "epoch %d: %s (%.0f s)", epoch + 1,
+            ", ".join(f"{k} {v:.3f}" for k, v in running.items()), time.perf_counter() - t0,
+        )  # fmt: skip
+        model.eval()
+        report = validate(_detector(model, cfg), val_folders) if val_folders else {"score": 0.0}
+        report["epoch"] = epoch + 1
+        report["train_loss"] = running
+        logger.info("validation: %s", json.dumps(report))
+        weights = {
+            "format": "fusionmot-mono-v1",
+            "model_config": asdict(cfg.model),
+            "state_dict": model.state_dict(),
+            **_meta(cfg, command, report),
+        }
+        if report["score"] >= best:
+            best = report["score"]
+            save_weights(out_dir / "best.pt", model, _meta(cfg, command, report))
+        torch.save(
+            {
+                "weights": weights,
+                "optimizer": opt.state_dict(),
+                "scheduler": sched.state_dict(),
+                "epoch": epoch,
+                "best": best,
+                "step": step,
+            },
+            last,
+        )
+        (out_dir / "report.json").write_text(json.dumps(report, indent=2))
+        if max_steps is not None and step >= max_steps:
+            break
+    return report
+
+
+# --------------------------------------------------------------------------------------------
+# CLI
+# --------------------------------------------------------------------------------------------
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``fusionmot train-detector``."""
+    d = TrainConfig()
+    parser.add_argument("--out", required=True, help="output folder (checkpoints, report)")
+    parser.add_argument("--config", help="YAML file with TrainConfig fields")
+    parser.add_argument("--sim-frames", type=int, help=f"rendered frames (default {d.sim_frames})")
+    parser.add_argument("--sim-seed", type=int, help=f"seed of the renders (default {d.sim_seed})")
+    parser.add_argument("--cache", help=f"render cache folder (default {d.cache})")
+    parser.add_argument(
+        "--kitti", action="append", help="KITTI object-layout folder (image_2/, label_2/, calib/)"
+    )
+    parser.add_argument("--epochs", type=int, help=f"default {d.epochs}")
+    parser.add_argument("--batch-size", type=int, help=f"default {d.batch_size}")
+    parser.add_argument("--lr", type=float, help=f"default {d.lr}")
+    parser.add_argument("--threads", type=int, help=f"torch threads (default {d.threads})")
+    parser.add_argument("--seed", type=int, help=f"default {d.seed}")
+    parser.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
+    parser.add_argument("--max-steps", type=int, help="stop after this many steps (smoke runs)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def config_from_args(args: argparse.Namespace) -> TrainConfig:
+    """Merge ``--config`` YAML and the command-line overrides into a :class:`TrainConfig`."""
+    data: dict[str, Any] = load_yaml(args.config) if args.config else {}
+    for key in ("sim_frames", "sim_seed", "cache", "epochs", "batch_size", "lr", "threads",
+                "seed"):  # fmt: skip
+        value = getattr(args, key)
+        if value is not None:
+            data[key] = value
+    if args.kitti:
+        data["kitti"] = tuple(args.kitti)
+    return from_dict(TrainConfig, data)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Entry point of ``fusionmot train-detector``."""
+    cfg = config_from_args(args)
+    command = "fusionmot train-detector " + " ".join(shlex.quote(a) for a in sys.argv[2:])
+    report = train(
+        cfg, args.out, resume=args.resume, progress=not args.no_progress, command=command,
+        max_steps=args.max_steps,
+    )  # fmt: skip
+    print(json.dumps(report, indent=2))
+    print(f"weights: {Path(args.out) / 'best.pt'}")
+    return 0

@@ -1,0 +1,132 @@
+"""MonoDetector: shipped weights, bad input, checkpoint errors, and a tiny overfit run."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from fusionmot.camera import CameraDetector, DetectorConfig, MonoDetector
+from fusionmot.camera.data import KittiObjectFolder, box_from_label, kitti_p2_calib, render_sample
+from fusionmot.camera.detector import WEIGHTS_PATH
+from fusionmot.camera.model import ModelConfig, MonoNet
+from fusionmot.camera.train import TrainConfig, train
+from fusionmot.geometry import Box3D, CameraCalib
+from fusionmot.sim.render import render_image
+from fusionmot.sim.world import SceneObject, World
+from fusionmot.types import CameraMeasurement
+
+
+def _tiny_detector() -> MonoDetector:
+    torch.manual_seed(0)
+    model = MonoNet(ModelConfig((8, 8, 8, 8), 8, 8))
+    means = {"car": (4.2, 1.8, 1.55), "pedestrian": (0.75, 0.6, 1.72), "cyclist": (1.7, 0.6, 1.7)}
+    return MonoDetector(model, ("car", "pedestrian", "cyclist"), means, f_net=360.0)
+
+
+def test_bad_images_raise_clear_value_errors() -> None:
+    det = _tiny_detector()
+    calib = kitti_p2_calib()
+    good = np.zeros((375, 1242, 3), dtype=np.uint8)
+    with pytest.raises(ValueError, match=r"shape \(H, W, 3\)"):
+        det.detect(good[..., 0], calib)
+    with pytest.raises(ValueError, match="dtype uint8"):
+        det.detect(good.astype(np.float32), calib)
+    with pytest.raises(ValueError, match="does not match calib"):
+        det.detect(good[:300], calib)
+    with pytest.raises(ValueError, match="numpy array"):
+        det.detect([[1, 2, 3]], calib)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="CameraCalib"):
+        det.detect(good, "P2")  # type: ignore[arg-type]
+    assert isinstance(det, CameraDetector)
+    assert isinstance(det.detect(good, calib), list)
+
+
+def test_missing_or_foreign_checkpoint_says_how_to_train(tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError, match="fusionmot train-detector"):
+        MonoDetector.from_checkpoint(tmp_path / "nope.pt")
+    foreign = tmp_path / "foreign.pt"
+    torch.save({"hello": torch.zeros(1)}, foreign)
+    with pytest.raises(ValueError, match="not a fusionmot detector checkpoint"):
+        MonoDetector.from_checkpoint(foreign)
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"not a zip")
+    with pytest.raises(ValueError, match="not a readable torch checkpoint"):
+        MonoDetector.from_checkpoint(junk)
+    with pytest.raises(ValueError, match="threshold"):
+        DetectorConfig(threshold=1.5)
+
+
+@pytest.mark.skipif(not WEIGHTS_PATH.is_file(), reason="shipped weights not built yet")
+def test_shipped_weights_detect_the_cars_in_a_fixed_frame() -> None:
+    calib = kitti_p2_calib()
+    cars = [
+        SceneObject(1, "car", Box3D(12.0, 3.2, 0.78, 4.3, 1.8, 1.56, 0.05), (0.7, 0.1, 0.1), True),
+        SceneObject(
+            2, "car", Box3D(24.0, -3.5, 0.75, 4.0, 1.75, 1.5, math.pi), (0.1, 0.2, 0.6), True
+        ),
+        SceneObject(
+            3, "car", Box3D(35.0, 1.0, 0.76, 4.5, 1.85, 1.52, 0.3), (0.85, 0.85, 0.85), True
+        ),
+    ]
+    image = render_image(World(0.0, tuple(cars)), calib, rng=0)
+    det = MonoDetector.pretrained()
+    meas = det.detect(image, calib)
+    assert all(isinstance(m, CameraMeasurement) for m in meas)
+    found = [m for m in meas if m.cls == "car"]
+    for car in cars:
+        b = car.box
+        d = [math.hypot(m.x - b.x, m.y - b.y) for m in found]
+        k = int(np.argmin(d))
+        assert d[k] < 0.05 * b.x + 0.5, f"car at x={b.x}: nearest detection {d[k]:.2f} m away"
+        err = abs(math.remainder(found[k].psi - b.psi, 2 * math.pi))
+        assert err < math.radians(15)
+        np.testing.assert_allclose(found[k].dims, (b.l, b.w, b.h), rtol=0.2)
+        assert np.all(np.linalg.eigvalsh(found[k].covariance) > 0)
+    assert len(found) == 3, f"expected exactly the 3 cars, got {[(m.x, m.y) for m in found]}"
+
+
+@pytest.mark.slow
+def test_tiny_overfit_on_rendered_frames_then_resume(tmp_path: Path) -> None:
+    """Training end to end (render cache, dataset, loss, checkpoint, detector) on 2 frames."""
+    cfg = TrainConfig(
+        sim_frames=2, sim_seed=7, cache=str(tmp_path / "cache"), val_fraction=0.0,
+        f_net=721.5377 / 4, cache_scale=0.25, crop_width=0, canvas_height=96, epochs=200,
+        batch_size=2, lr=5e-3, flip=0.0, photometric=0.0, threads=1,
+        model=ModelConfig((8, 16, 24, 24), 24, 16),
+    )  # fmt: skip
+    train(cfg, tmp_path / "run", progress=False)
+    det = MonoDetector.from_checkpoint(tmp_path / "run" / "best.pt", DetectorConfig(threshold=0.2))
+    folder = KittiObjectFolder(next((tmp_path / "cache").iterdir()))
+    found = total = 0
+    for k in range(len(folder)):
+        fr = folder[k]
+        calib = CameraCalib(fr.P2, kitti_p2_calib().T_cam_ego, fr.image.shape[1], fr.image.shape[0])
+        meas = det.detect(fr.image, calib)
+        for lab in fr.labels:
+            if lab.cls != "car" or lab.occluded > 1 or lab.truncated > 0.3:
+                continue
+            total += 1
+            box = box_from_label(lab, calib)
+            if any(m.cls == "car" and math.hypot(m.x - box.x, m.y - box.y) < 1.5 for m in meas):
+                found += 1
+    assert total >= 3
+    assert found / total >= 0.8, f"overfit found {found}/{total} cars"
+    # resume continues from last.pt for one more epoch
+    cfg2 = TrainConfig(**{**cfg.__dict__, "epochs": 201})
+    rep = train(cfg2, tmp_path / "run", resume=True, progress=False)
+    assert rep["epoch"] == 201
+
+
+def test_render_sample_labels_are_consistent() -> None:
+    calib = kitti_p2_calib()
+    image, labels, world = render_sample(calib, 3)
+    assert image.shape == (375, 1242, 3)
+    users = [o for o in world.objects if o.is_road_user]
+    assert 0 < len(labels) <= len(users)
+    for lab in labels:
+        box = box_from_label(lab, calib)
+        assert any(abs(box.x - o.box.x) < 1e-9 and abs(box.y - o.box.y) < 1e-9 for o in users)

@@ -1,0 +1,152 @@
+"""Encode -> decode round trips, angle conversions and the projection bookkeeping."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from fusionmot.camera.data import (
+    CLASSES,
+    ObjectLabel,
+    box_from_label,
+    kitti_p2_calib,
+    label_from_box,
+)
+from fusionmot.camera.model import HeadLayout
+from fusionmot.camera.targets import (
+    STRIDE,
+    affine_projection,
+    alpha_to_ry,
+    backproject,
+    decode,
+    encode,
+    flip_label,
+    gaussian_radius,
+    project_centre,
+    ry_to_alpha,
+)
+from fusionmot.geometry import Box3D
+
+DIM_MEANS = {"car": (4.2, 1.8, 1.55), "pedestrian": (0.75, 0.6, 1.72), "cyclist": (1.75, 0.6, 1.72)}
+P_HALF = affine_projection(kitti_p2_calib().P, scale=0.5)
+
+
+def _label(cls: str, x: float, z: float, ry: float, dims=(4.0, 1.7, 1.5)) -> ObjectLabel:
+    centre = (x, 1.65 - dims[2] / 2, z)
+    uvs = []
+    for dx in (-1, 1):
+        for dz in (-1, 1):
+            uvs.append(project_centre(P_HALF, (x + dx * dims[1] / 2, centre[1], z + dz * 1.0)))
+    uvs = np.array(uvs)
+    box2d = (uvs[:, 0].min(), uvs[:, 1].min() - 10, uvs[:, 0].max(), uvs[:, 1].max() + 10)
+    return ObjectLabel(cls, centre, dims, ry, tuple(float(b) for b in box2d))
+
+
+def _fake_output(t, layout: HeadLayout, H: int, W: int) -> torch.Tensor:
+    """A network output that reproduces the targets exactly (logits from the heatmap)."""
+    out = torch.zeros(layout.total, H, W)
+    heat = torch.from_numpy(t.heatmap).clamp(1e-6, 1 - 1e-6)
+    out[layout.heatmap] = torch.log(heat / (1 - heat))
+    for k in np.nonzero(t.mask)[0]:
+        i, j = divmod(int(t.index[k]), W)
+        out[layout.offset, i, j] = torch.from_numpy(t.offset[k])
+        out[layout.log_depth.start, i, j] = float(t.log_depth[k])
+        out[layout.dims, i, j] = torch.from_numpy(t.log_dims[k])
+        out[layout.rot, i, j] = torch.from_numpy(t.rot[k])
+    return out
+
+
+def test_encode_decode_round_trip_returns_the_boxes() -> None:
+    labels = [
+        _label("car", -3.0, 12.0, 0.3),
+        _label("car", 4.0, 27.5, -2.0),
+        _label("pedestrian", 1.5, 8.0, 1.2, (0.8, 0.6, 1.75)),
+        _label("cyclist", -6.0, 33.0, 3.0, (1.8, 0.6, 1.7)),
+    ]
+    H, W = 48, 160
+    t = encode(labels, P_HALF, (H, W), CLASSES, DIM_MEANS)
+    assert t.mask.sum() == 4
+    layout = HeadLayout(3)
+    dim_arr = np.array([DIM_MEANS[c] for c in CLASSES])
+    dec = decode(_fake_output(t, layout, H, W), P_HALF, layout, dim_arr, threshold=0.5)
+    assert len(dec) == 4
+    for lab in labels:
+        k = int(np.argmin(np.linalg.norm(dec.centre - np.array(lab.centre), axis=1)))
+        np.testing.assert_allclose(dec.centre[k], lab.centre, atol=1e-4)
+        np.testing.assert_allclose(dec.dims[k], lab.dims, rtol=1e-5)
+        assert abs(math.remainder(dec.ry[k] - lab.ry, 2 * math.pi)) < 1e-5
+        assert CLASSES[dec.cls[k]] == lab.cls
+        assert dec.score[k] > 0.99
+
+
+def test_ignored_objects_zero_the_heatmap_weight_and_are_not_targets() -> None:
+    occluded = ObjectLabel(
+        "car", (0.0, 0.9, 20.0), (4, 1.7, 1.5), 0.0, (100, 40, 140, 70), occluded=3
+    )
+    dontcare = ObjectLabel("ignore", (0.0, 0.0, 1.0), (1, 1, 1), 0.0, (200, 40, 240, 80))
+    t = encode([occluded, dontcare], P_HALF, (48, 160), CLASSES, DIM_MEANS)
+    assert t.mask.sum() == 0 and t.heatmap.max() == 0
+    assert t.weight[12, 30] == 0 and t.weight[15, 55] == 0 and t.weight[2, 2] == 1
+
+
+def test_alpha_ry_conversion() -> None:
+    # object straight ahead: alpha == ry; object at 45 deg to the right (x = z): alpha = ry - pi/4
+    assert ry_to_alpha(0.3, 0.0, 10.0) == pytest.approx(0.3)
+    assert ry_to_alpha(0.3, 10.0, 10.0) == pytest.approx(0.3 - math.pi / 4)
+    assert alpha_to_ry(-math.pi / 2, -5.0, 5.0) == pytest.approx(-math.pi / 4 - math.pi / 2)
+    rng = np.random.default_rng(0)
+    ry, x, z = rng.uniform(-math.pi, math.pi, 50), rng.uniform(-20, 20, 50), rng.uniform(1, 60, 50)
+    back = alpha_to_ry(ry_to_alpha(ry, x, z), x, z)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (back - ry))), 0.0, atol=1e-12)
+    # wrap to (-pi, pi]
+    assert ry_to_alpha(3.0, -10.0, 1.0) <= math.pi
+
+
+def test_ego_camera_label_round_trip_and_kitti_yaw_convention() -> None:
+    calib = kitti_p2_calib()
+    # a car heading along ego +x (away from the camera) has KITTI ry = -pi/2
+    lab = label_from_box("car", Box3D(20.0, 2.0, 0.75, 4.0, 1.8, 1.5, 0.0), calib)
+    assert lab.ry == pytest.approx(-math.pi / 2)
+    # heading to the ego's right (-y) is camera +x: ry = 0
+    lab = label_from_box("car", Box3D(20.0, 2.0, 0.75, 4.0, 1.8, 1.5, -math.pi / 2), calib)
+    assert lab.ry == pytest.approx(0.0, abs=1e-12)
+    box = Box3D(14.0, -3.0, 0.8, 4.1, 1.8, 1.6, 2.5)
+    back = box_from_label(label_from_box("car", box, calib), calib)
+    np.testing.assert_allclose([back.x, back.y, back.z, back.psi], [14, -3, 0.8, 2.5], atol=1e-9)
+    assert label_from_box("car", Box3D(-5.0, 0.0, 0.75, 4, 1.8, 1.5, 0.0), calib) is None
+
+
+def test_backproject_inverts_projection_with_p2_translation() -> None:
+    P = kitti_p2_calib().P
+    pts = np.array([[2.0, 0.5, 10.0], [-7.0, 1.0, 45.0]])
+    uv = np.array([project_centre(P, p) for p in pts])
+    np.testing.assert_allclose(backproject(P, uv[:, 0], uv[:, 1], pts[:, 2]), pts, atol=1e-9)
+
+
+def test_affine_projection_crop_scale_flip() -> None:
+    P = kitti_p2_calib().P
+    X = np.array([3.0, 0.8, 17.0])
+    u, v = project_centre(P, X)
+    u2, v2 = project_centre(affine_projection(P, scale=0.5, crop_x=40.0), X)
+    assert (u2, v2) == pytest.approx((0.5 * u - 40.0, 0.5 * v))
+    # flipped image of width W sees the mirrored world at u' = W - u
+    W = 1242.0
+    lab = ObjectLabel("car", tuple(X), (4, 1.8, 1.5), 0.4, (10, 20, 30, 40))
+    fl = flip_label(lab, W)
+    u3, v3 = project_centre(affine_projection(P, flip_width=W), fl.centre)
+    assert (u3, v3) == pytest.approx((W - u, v))
+    assert fl.alpha == pytest.approx(math.remainder(math.pi - lab.alpha, 2 * math.pi))
+    assert fl.box2d == (W - 30, 20, W - 10, 40)
+
+
+def test_gaussian_radius_grows_with_box_and_offsets_in_unit_square() -> None:
+    assert 0 < gaussian_radius(5, 5) < gaussian_radius(20, 20)
+    t = encode([_label("car", 1.0, 15.0, 0.0)], P_HALF, (48, 160), CLASSES, DIM_MEANS)
+    assert np.all((t.offset[0] >= 0) & (t.offset[0] < 1))
+    i, j = divmod(int(t.index[0]), 160)
+    u, v = project_centre(P_HALF, (1.0, 1.65 - 0.75, 15.0))
+    assert (j, i) == (int(u // STRIDE), int(v // STRIDE))
+    assert t.heatmap[0, i, j] == 1.0
