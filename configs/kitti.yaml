@@ -61,5 +61,5 @@ kitti:
   rrc2d:                    # only with --use-2d
     min_score: {car: 0.5, pedestrian: 0.5}
     min_iou: 0.5
-    refine_classes: [car, pedestrian]  # write the RRC box of matched tracks, not the projection
+    refine_classes: [car]     # write the RRC box of matched car tracks (pedestrians: worse)
     keep_alive: false         # mark_seen on RRC-confirmed tracks: +0.06 Car, -0.25 Ped on train
