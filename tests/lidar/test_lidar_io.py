@@ -93,3 +93,16 @@ def test_read_point_cloud_garbage(tmp_path: Path) -> None:
     path.write_bytes(b"this is not a point cloud\n" * 10)
     with pytest.raises(ValueError, match=r"junk\.pcd.*could not be parsed"):
         read_point_cloud(path)
+
+
+def test_io_and_config_import_without_heavy_dependencies() -> None:
+    """``fusionmot.lidar.io`` / ``LidarConfig`` must not import open3d, numba or patchwork."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, fusionmot.lidar.io; from fusionmot.lidar import LidarConfig; "
+        "print(sorted(m for m in ('open3d', 'numba', 'pypatchworkpp') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"

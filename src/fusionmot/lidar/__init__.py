@@ -11,10 +11,27 @@ Modules: :mod:`~fusionmot.lidar.config` (``LidarConfig``), :mod:`~fusionmot.lida
 :mod:`~fusionmot.lidar.cluster` (exact grid-accelerated Euclidean clustering; open3d DBSCAN
 baseline; convex hull and L-shape fit), :mod:`~fusionmot.lidar.processor` (the pipeline) and
 :mod:`~fusionmot.lidar.io` (KITTI ``.bin``, ``.pcd``/``.ply``). open3d and pypatchworkpp are
-imported only when a function that needs them is called.
+imported only when a function that needs them is called; numba only when the processor is
+first used (so ``fusionmot.lidar.io`` and ``LidarConfig`` need neither).
 """
 
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
 from .config import LidarConfig
-from .processor import Cluster, LidarProcessor
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .processor import Cluster, LidarProcessor
 
 __all__ = ["LidarConfig", "LidarProcessor", "Cluster"]
+
+
+def __getattr__(name: str) -> Any:
+    # The processor needs numba (the ``lidar`` extra); importing it lazily keeps
+    # ``fusionmot.lidar.io`` and ``LidarConfig`` usable without it.
+    if name in ("LidarProcessor", "Cluster"):
+        from . import processor
+
+        return getattr(processor, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

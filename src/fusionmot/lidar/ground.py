@@ -63,6 +63,8 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 TWO_PI = 2.0 * math.pi
+#: Largest number of points a local plane refit uses (dense bins are subsampled evenly).
+FIT_POINTS = 256
 
 
 @dataclass(frozen=True)
@@ -212,21 +214,26 @@ def _counting_sort(keys, n_keys):
 
 
 @nb.njit(cache=True, nogil=True, fastmath=True)
-def _fit_plane(xs, ys, zs, a0, a1, use, ridge):
-    """Ridge least-squares plane ``z = mz + a (x - mx) + b (y - my)`` through the used points.
+def _fit_plane(xs, ys, zs, a0, a1, stride, excl, plane, band, zcap, ridge, thr):
+    """Ridge least-squares plane ``z = mz + a (x - mx) + b (y - my)`` through selected points.
 
-    Minimises ``sum (z_j - mz - a dx_j - b dy_j)^2 + ridge * m * (a^2 + b^2)`` over the ``m``
-    used points (``dx = x - mean x``). The ridge term pulls the slope towards horizontal when
-    the points barely span the bin (one scan line at long range lies almost on a curve, where a
-    plain fit, or PCA, would pick an arbitrary tilt). One pass of sums taken relative to the
-    bin's first point (so they stay well conditioned far from the origin). Returns the unit
-    normal with ``n_z > 0`` and the offset ``d`` (``n . p + d = 0`` on the plane) as
-    ``(nx, ny, nz, d, ok)``.
+    The points ``a0:a1:stride`` not excluded are selected by ``plane = (nx, ny, nz, d)``, ``band``
+    and ``zcap``: those with ``|n . p + d| < band`` and ``z <= zcap`` (seeds: ``band = inf``
+    and ``zcap`` the seed height; refits: ``zcap = inf``). The fit minimises
+    ``sum (z_j - mz - a dx_j - b dy_j)^2 + ridge * m * (a^2 + b^2)`` over the ``m`` selected
+    points (``dx = x - mean x``): the ridge term pulls the slope towards horizontal when the
+    points barely span the bin (one scan line at long range lies almost on a curve, where a
+    plain fit, or PCA, would pick an arbitrary tilt). One pass of sums, taken relative to the
+    bin's first point (well conditioned far from the origin). Also counts the points within
+    ``thr`` of the *selecting* plane (its support, among the strided points). Returns
+    ``(nx, ny, nz, d, ok, support)``.
     """
+    pnx, pny, pnz, pd = plane
     ox = xs[a0]
     oy = ys[a0]
     oz = zs[a0]
     m = 0
+    support = 0
     sx = 0.0
     sy = 0.0
     sz = 0.0
@@ -235,22 +242,28 @@ def _fit_plane(xs, ys, zs, a0, a1, use, ridge):
     syy = 0.0
     sxz = 0.0
     syz = 0.0
-    for j in range(a0, a1):
-        if use[j]:
-            dx = xs[j] - ox
-            dy = ys[j] - oy
-            dz = zs[j] - oz
-            sx += dx
-            sy += dy
-            sz += dz
-            sxx += dx * dx
-            sxy += dx * dy
-            syy += dy * dy
-            sxz += dx * dz
-            syz += dy * dz
-            m += 1
+    for j in range(a0, a1, stride):
+        if excl[j]:
+            continue
+        dist = pnx * xs[j] + pny * ys[j] + pnz * zs[j] + pd
+        if abs(dist) < thr:
+            support += 1
+        if dist >= band or dist <= -band or zs[j] > zcap:
+            continue
+        dx = xs[j] - ox
+        dy = ys[j] - oy
+        dz = zs[j] - oz
+        sx += dx
+        sy += dy
+        sz += dz
+        sxx += dx * dx
+        sxy += dx * dy
+        syy += dy * dy
+        sxz += dx * dz
+        syz += dy * dz
+        m += 1
     if m < 3:
-        return 0.0, 0.0, 1.0, 0.0, False
+        return 0.0, 0.0, 1.0, 0.0, False, support
     mx = sx / m
     my = sy / m
     mz = sz / m
@@ -264,7 +277,7 @@ def _fit_plane(xs, ys, zs, a0, a1, use, ridge):
     a22 = cyy + lam
     det = a11 * a22 - cxy * cxy
     if det <= 0.0:
-        return 0.0, 0.0, 1.0, -(mz + oz), True
+        return 0.0, 0.0, 1.0, -(mz + oz), True, support
     a = (a22 * cxz - cxy * cyz) / det
     b = (a11 * cyz - cxy * cxz) / det
     inv = 1.0 / math.sqrt(1.0 + a * a + b * b)
@@ -272,7 +285,7 @@ def _fit_plane(xs, ys, zs, a0, a1, use, ridge):
     ny = -b * inv
     nz = inv
     d = -(nx * (mx + ox) + ny * (my + oy) + nz * (mz + oz))
-    return nx, ny, nz, d, True
+    return nx, ny, nz, d, True, support
 
 
 @nb.njit(cache=True, nogil=True, fastmath=True)
@@ -372,7 +385,6 @@ def _bin_plane(
     zs,
     a0,
     a1,
-    use,
     excl,
     low,
     lpr_points,
@@ -391,6 +403,9 @@ def _bin_plane(
     and the fit is redone, at most twice. Returns ``(nx, ny, nz, d, ok)``.
     """
     m = a1 - a0
+    # Dense near-range bins are fitted on an even subsample of at most ~FIT_POINTS points
+    # (the lowest-point search and the classification always use every point).
+    stride = max(1, m // FIT_POINTS)
     for j in range(a0, a1):
         excl[j] = False
     nx, ny, nz, d, ok = 0.0, 0.0, 1.0, 0.0, False
@@ -420,25 +435,22 @@ def _bin_plane(
             lpr += low[j]
         lpr /= nlow
         zseed = max(lpr + seed_height, low[2])
-        for j in range(a0, a1):
-            use[j] = (not excl[j]) and zs[j] <= zseed
-        nx, ny, nz, d, ok = _fit_plane(xs, ys, zs, a0, a1, use, ridge)
+        nx, ny, nz, d, ok, _ = _fit_plane(
+            xs, ys, zs, a0, a1, 1, excl, (0.0, 0.0, 1.0, 0.0), np.inf, zseed, ridge, 0.0
+        )
         if not ok:
             return nx, ny, nz, d, ok
-        for _ in range(iterations):
-            for j in range(a0, a1):
-                dist = nx * xs[j] + ny * ys[j] + nz * zs[j] + d
-                use[j] = (not excl[j]) and abs(dist) < refit
-            nx2, ny2, nz2, d2, ok2 = _fit_plane(xs, ys, zs, a0, a1, use, ridge)
-            if not ok2:
+        support = 0
+        for it in range(iterations + 1):
+            # the last pass only counts the support of the final plane
+            band = refit if it < iterations else 0.0
+            nx2, ny2, nz2, d2, ok2, support = _fit_plane(
+                xs, ys, zs, a0, a1, stride, excl, (nx, ny, nz, d), band, np.inf, ridge, threshold
+            )
+            if it == iterations or not ok2:
                 break
             nx, ny, nz, d = nx2, ny2, nz2, d2
-        support = 0
-        for j in range(a0, a1):
-            dist = nx * xs[j] + ny * ys[j] + nz * zs[j] + d
-            if abs(dist) < threshold:
-                support += 1
-        if support >= min_support * m:
+        if support * stride >= min_support * m:
             return nx, ny, nz, d, True
         for j in range(a0, a1):
             if nx * xs[j] + ny * ys[j] + nz * zs[j] + d < threshold:
@@ -486,7 +498,6 @@ def _grid_ground(
         xs[j] = pts[p, 0]
         ys[j] = pts[p, 1]
         zs[j] = pts[p, 2]
-    use = np.zeros(n, dtype=np.bool_)
     low = np.empty(max(lpr_points, 3))
     refit = 0.5 * threshold  # tighter than the classification threshold: object bottoms
     # inside a bin would otherwise lift the plane
@@ -506,7 +517,6 @@ def _grid_ground(
             zs,
             a0,
             a1,
-            use,
             excl,
             low,
             lpr_points,
@@ -637,10 +647,16 @@ class GridGround:
         self.last_own: np.ndarray | None = None
 
     def __call__(self, xyz: np.ndarray) -> GroundResult:
-        """Segment (N, 3) finite float64 points; returns mask and signed heights."""
+        """Segment finite (N, >=3) points (float32 or float64; extra columns are ignored).
+
+        Returns the ground mask and the signed heights above the local planes.
+        """
         c = self.config
         g = self.grid
-        pts = np.ascontiguousarray(xyz, dtype=np.float64)
+        pts = np.asarray(xyz)
+        if pts.dtype not in (np.float32, np.float64):
+            pts = pts.astype(np.float64)
+        pts = np.ascontiguousarray(pts)
         height, planes, own = _grid_ground(
             pts,
             g.zone_radii,

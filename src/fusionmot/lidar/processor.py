@@ -41,7 +41,7 @@ from .cluster import (
     fit_lshape,
 )
 from .config import LidarConfig
-from .ground import GroundResult, PatchworkGround, _counting_sort, make_ground
+from .ground import GridGround, GroundResult, PatchworkGround, _counting_sort, make_ground
 
 __all__ = ["Cluster", "LidarProcessor", "as_point_array"]
 
@@ -211,20 +211,26 @@ class LidarProcessor:
 
     # ------------------------------------------------------------------ helpers
     def _finite(self, points: object) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
-        """(xyz float64 (M, 3), intensity (M,) or None, kept row indices or None if all)."""
+        """(cloud, intensity (M,) or None, kept row indices or None if all rows are kept).
+
+        ``cloud`` is a C-contiguous float32/float64 (M, >=3) array of finite rows; on the
+        common path (every row finite) it is the input itself, not a copy (the numba kernels
+        read float32 KITTI scans directly, saving a conversion per scan).
+        """
         arr = as_point_array(points)
-        if arr.dtype.kind != "f":
+        if arr.dtype not in (np.float32, np.float64):
             arr = arr.astype(np.float64)
+        arr = np.ascontiguousarray(arr)
         with np.errstate(invalid="ignore", over="ignore"):
             total = arr.sum(dtype=np.float64)
         if np.isfinite(total):
             # fast path: a finite total means no NaN/inf anywhere (float32 values cannot
             # overflow a float64 sum; a float64 overflow only sends us to the row check)
-            xyz = np.array(arr[:, :3], dtype=np.float64, order="C")
+            xyz = arr
             kept = None
             n_bad = 0
         else:
-            xyz, kept = _finite_rows(np.ascontiguousarray(arr))
+            xyz, kept = _finite_rows(arr)
             n_bad = int(arr.shape[0] - kept.shape[0])
         self.last_stats["n_input"] = int(arr.shape[0])
         self.last_stats["n_nonfinite"] = n_bad
@@ -245,9 +251,12 @@ class LidarProcessor:
     def _segment(self, xyz: np.ndarray, intensity: np.ndarray | None) -> GroundResult:
         if xyz.shape[0] == 0:
             return GroundResult(np.zeros(0, dtype=bool), np.zeros(0))
+        if isinstance(self.ground, GridGround):
+            return self.ground(xyz)
+        xyz64 = np.ascontiguousarray(xyz[:, :3], dtype=np.float64)
         if isinstance(self.ground, PatchworkGround):
-            return self.ground(xyz, intensity)
-        return self.ground(xyz)
+            return self.ground(xyz64, intensity)
+        return self.ground(xyz64)
 
     # ------------------------------------------------------------------ public API
     def ground_mask(self, points: object) -> np.ndarray:
