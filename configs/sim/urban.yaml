@@ -26,8 +26,8 @@ scenario:
       - {t: 15.0, v: 4.0}
       - {t: 19.0, v: 8.0}
   agents:
-    # lead car in the ego lane: speeds up, brakes for the intersection, goes straight on
-    # while the ego turns
+    # lead car in the ego lane: speeds up, crosses the intersection ahead of the cyclist,
+    # slows down and speeds up again while the ego turns away
     - name: car_1
       kind: car
       model: bicycle
@@ -37,28 +37,27 @@ scenario:
       profile:
         - {t: 0.0, v: 8.0}
         - {t: 3.0, v: 10.0}
-        - {t: 4.6, v: 10.0}
-        - {t: 7.0, v: 6.0}
-        - {t: 9.0, v: 6.0}
-        - {t: 12.0, v: 9.0}
-    # waits at a red light on the cross street, then pulls away north with a small weave;
-    # the ego follows it after its turn
+        - {t: 9.0, v: 10.0}
+        - {t: 11.0, v: 7.0}
+        - {t: 14.0, v: 11.0}
+    # waits at the stop line of the cross street (in view from the start), pulls away north
+    # with a small weave; the ego follows it after its turn
     - name: car_2
       kind: car
       model: bicycle
-      start: [81.5, 38.0]
+      start: [85.0, 12.0]
       heading_deg: 90.0
       dims: [4.7, 1.85, 1.45]
       profile:
         - {t: 0.0, v: 0.0}
-        - {t: 7.0, v: 0.0}
-        - {t: 12.0, v: 7.0}
-        - {t: 16.0, v: 8.0, steer_deg: 0.0}
-        - {t: 16.6, v: 8.0, steer_deg: -2.0}
-        - {t: 17.2, v: 8.0, steer_deg: 0.0}
-        - {t: 17.8, v: 8.0, steer_deg: 2.0}
-        - {t: 18.4, v: 8.0, steer_deg: 0.0}
-    # oncoming car that brakes, turns right into the cross street (northwards) and speeds up
+        - {t: 8.0, v: 0.0}
+        - {t: 13.0, v: 6.0}
+        - {t: 16.0, v: 7.0, steer_deg: 0.0}
+        - {t: 16.6, v: 7.0, steer_deg: -2.0}
+        - {t: 17.2, v: 7.0, steer_deg: 0.0}
+        - {t: 17.8, v: 7.0, steer_deg: 2.0}
+        - {t: 18.4, v: 7.0, steer_deg: 0.0}
+    # oncoming car that brakes, turns right into the cross street's left lane and speeds up
     - name: car_3
       kind: car
       model: bicycle
@@ -69,10 +68,10 @@ scenario:
         - {t: 0.0, v: 9.0}
         - {t: 3.0, v: 6.0}
         - {t: 4.0, v: 4.0, steer_deg: 0.0}
-        - {t: 4.62, v: 4.0, steer_deg: 0.0}
-        - {t: 5.12, v: 4.0, steer_deg: -17.0}
-        - {t: 8.09, v: 4.0, steer_deg: -17.0}
-        - {t: 8.59, v: 4.0, steer_deg: 0.0}
+        - {t: 5.5, v: 4.0, steer_deg: 0.0}
+        - {t: 6.0, v: 4.0, steer_deg: -17.0}
+        - {t: 8.97, v: 4.0, steer_deg: -17.0}
+        - {t: 9.47, v: 4.0, steer_deg: 0.0}
         - {t: 12.0, v: 7.0}
     # cyclist riding north in the cross street's bike lane, crossing in front of the ego
     - name: cyclist_1
@@ -86,20 +85,22 @@ scenario:
         - {t: 6.0, v: 5.5}
         - {t: 12.0, v: 4.0}
         - {t: 16.0, v: 5.0}
-    # pedestrian on the far corner: walks west, stops at the kerb, turns right (north)
+    # pedestrian on the far corner: walks west, stops at the kerb, then turns left (south)
+    # on a walking arc (25 deg/s, radius ~2.5 m) onto the cross street's east sidewalk
     - name: pedestrian_1
       kind: pedestrian
-      start: [102.0, -5.0]
+      start: [98.0, -5.0]
       heading_deg: 180.0
       profile:
         - {t: 0.0, v: 1.4}
-        - {t: 7.0, v: 1.4}
-        - {t: 8.0, v: 0.0}
-        - {t: 10.0, v: 0.0, omega_deg: 0.0}
-        - {t: 11.0, v: 0.8, omega_deg: -45.0}
-        - {t: 12.0, v: 1.1, omega_deg: -45.0}
-        - {t: 13.0, v: 1.3, omega_deg: 0.0}
-    # pedestrian walking south on the cross street's west sidewalk, waiting, turning back
+        - {t: 3.0, v: 1.4}
+        - {t: 4.0, v: 0.0}
+        - {t: 6.0, v: 0.0, omega_deg: 0.0}
+        - {t: 7.5, v: 1.0, omega_deg: 25.0}
+        - {t: 9.6, v: 1.2, omega_deg: 25.0}
+        - {t: 11.1, v: 1.3, omega_deg: 0.0}
+    # pedestrian walking south on the cross street's west sidewalk, waiting, then turning
+    # towards the road (20 deg/s) and stopping at the kerb
     - name: pedestrian_2
       kind: pedestrian
       start: [78.0, 58.0]
@@ -109,10 +110,9 @@ scenario:
         - {t: 9.0, v: 1.2}
         - {t: 10.0, v: 0.0, omega_deg: 0.0}
         - {t: 12.0, v: 0.0, omega_deg: 0.0}
-        - {t: 13.0, v: 0.5, omega_deg: 45.0}
-        - {t: 16.0, v: 0.8, omega_deg: 45.0}
-        - {t: 17.0, v: 1.2, omega_deg: 0.0}
-        - {t: 18.0, v: 1.3}
+        - {t: 13.5, v: 0.5, omega_deg: 20.0}
+        - {t: 16.5, v: 0.4, omega_deg: 20.0}
+        - {t: 18.0, v: 0.0, omega_deg: 0.0}
     # pedestrian strolling along the left sidewalk of our street, weaving, slowing down
     - name: pedestrian_3
       kind: pedestrian
@@ -120,8 +120,8 @@ scenario:
       heading_deg: 0.0
       profile:
         - {t: 0.0, v: 1.0, omega_deg: 0.0}
-        - {t: 2.0, v: 1.0, omega_deg: 20.0}
-        - {t: 4.0, v: 1.1, omega_deg: -20.0}
+        - {t: 2.0, v: 1.0, omega_deg: 12.0}
+        - {t: 4.0, v: 1.1, omega_deg: -12.0}
         - {t: 6.0, v: 1.1, omega_deg: 0.0}
         - {t: 8.0, v: 0.3}
         - {t: 10.0, v: 1.2}
@@ -148,3 +148,50 @@ scenario:
        fill: 0.8, dims: [2.6, 2.6, 3.0]}
     - {kind: vegetation, start: [76.0, 20.0], end: [76.0, 80.0], spacing: 12.0, jitter: 0.5,
        fill: 0.7, dims: [2.0, 2.0, 2.8]}
+
+# Sensors and scoring of `fusionmot demo` (fusionmot.apps.demo.DemoConfig).
+demo:
+  lidar_sensor: RS-M1x2      # the paper's two Robosense M1 (180 deg, 0.2 deg)
+  camera: zed2i              # the paper's 120-deg camera, for the detection-noise model
+  cnn_camera: kitti_p2       # the shipped CNN is trained at KITTI P2 geometry
+  match_gate: 2.0            # track-truth matching gate [m]
+  min_lidar_points: 10       # visible: >= 10 LiDAR returns ...
+  min_camera_visible: 0.3    # ... or >= 30 % of the object unoccluded in the image
+  max_range: 60.0            # ... and within 60 m
+
+# Tracker overrides for the simulated sensors (everything else: fusionmot.tracking defaults).
+tracker:
+  # The LiDAR units sit 1 m ahead of the ego origin: exact viewing direction for the
+  # visible-surface correction of LiDAR centroids.
+  lidar_origin: [1.0, 0.0]
+  # Agents in this scene never reverse; a negative speed estimate of a (near) stationary
+  # object comes from centroid jitter under changing occlusion, not from a flipped heading.
+  reverse_speed_threshold: 2.0
+  per_class:
+    # Camera noise: the detection-noise model's sigmas (fusionmot.sim.camera defaults) times
+    # sqrt((1 + rho) / (1 - rho)), the variance inflation that makes an AR(1)-correlated error
+    # with coefficient rho behave like white noise in the filter (rho = 0.7 cars/cyclists ->
+    # x2.38, 0.6 pedestrians -> x2.0). Simulated cars are exact boxes, so the shape-model error
+    # of the LiDAR surface correction is small (5 % instead of 15 %). Confirmation after 3 hits
+    # of 3 frames lets the speed (born at 0) converge before a track is reported.
+    car:
+      confirm_hits: 3
+      confirm_window: 3
+      lidar_surface_sigma: 0.05
+      camera_sigma_depth: [0.24, 0.06]
+      camera_sigma_lateral: [0.12, 0.0095]
+      camera_sigma_psi: 0.17
+    cyclist:
+      confirm_hits: 3
+      confirm_window: 3
+      lidar_surface_sigma: 0.05
+      camera_sigma_depth: [0.24, 0.071]
+      camera_sigma_lateral: [0.12, 0.0095]
+      camera_sigma_psi: 0.33
+    pedestrian:
+      confirm_hits: 3
+      confirm_window: 3
+      sigma_yaw_accel: 1.0     # pedestrians here turn at <= 25 deg/s on walking arcs
+      camera_sigma_depth: [0.16, 0.06]
+      camera_sigma_lateral: [0.08, 0.008]
+      camera_sigma_psi: 0.42

@@ -145,3 +145,16 @@ def test_tables_json_and_bad_input() -> None:
         StateEvaluator(gate=-1.0)
     with pytest.raises(ValueError, match="finite"):
         ev.add_frame(1.0, [GT("x", "car", np.array([np.nan, 0, 0, 0, 0]))], [])
+
+
+def test_errors_are_scored_only_where_visible_unless_asked() -> None:
+    for score_invisible, expect in ((False, 0.1), (True, math.sqrt((0.01 + 4 * 1.0) / 5))):
+        ev = StateEvaluator(score_invisible=score_invisible)
+        for k in range(5):
+            car, _ = _truth(k)
+            off = 0.1 if k == 0 else 1.0  # the coasting track drifts while unseen
+            trk = TrackSnapshot(1, "car", car.state + [off, 0, 0, 0, 0])
+            ev.add_frame(0.1 * k, [car], [trk], visible={"car_1"} if k == 0 else set())
+        a = ev.result().agents["car_1"]
+        assert a.stats["pos"].rmse == pytest.approx(expect)
+        assert a.frames_matched == 5 and a.coverage == 1.0

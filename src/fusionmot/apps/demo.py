@@ -50,7 +50,11 @@ class DemoConfig:
     lidar_sensor : str
         LiDAR preset (:data:`fusionmot.sim.lidar.LIDAR_PRESETS`).
     camera : str
-        Camera preset (:data:`fusionmot.sim.camera.CAMERA_PRESETS`).
+        Camera preset for the detection-noise model (:data:`fusionmot.sim.camera.CAMERA_PRESETS`);
+        ``zed2i`` is the paper's 120-deg camera.
+    cnn_camera : str
+        Camera preset for rendered images and the CNN. The shipped weights are trained at KITTI
+        P2 geometry (f = 721.5 px, 1.65 m), so ``kitti_p2`` by default.
     match_gate : float
         Track-truth matching gate [m].
     min_lidar_points, min_camera_visible, max_range : int, float, float
@@ -65,6 +69,7 @@ class DemoConfig:
 
     lidar_sensor: str = "RS-M1x2"
     camera: str = "zed2i"
+    cnn_camera: str = "kitti_p2"
     match_gate: float = 2.0
     min_lidar_points: int = 10
     min_camera_visible: float = 0.3
@@ -81,8 +86,11 @@ class DemoConfig:
             raise ValueError(
                 f"demo.lidar_sensor must be one of {LIDAR_PRESETS}, got {self.lidar_sensor!r}"
             )
-        if self.camera not in CAMERA_PRESETS:
-            raise ValueError(f"demo.camera must be one of {CAMERA_PRESETS}, got {self.camera!r}")
+        for name in ("camera", "cnn_camera"):
+            if getattr(self, name) not in CAMERA_PRESETS:
+                raise ValueError(
+                    f"demo.{name} must be one of {CAMERA_PRESETS}, got {getattr(self, name)!r}"
+                )
         positive_float("demo.match_gate", self.match_gate)
         for name in ("min_lidar_points", "gif_stride", "point_stride"):
             v = getattr(self, name)
@@ -193,7 +201,6 @@ def run_demo(
         demo_cfg = dataclasses.replace(demo_cfg, lidar_sensor=lidar_sensor)
     noise_cfg = from_dict(CameraNoiseConfig, data.get("camera_noise") or {}, "camera_noise")
     tracker_cfg = TrackerConfig.from_mapping({"tracker": data.get("tracker") or {}})
-    calib = camera_preset(demo_cfg.camera)
     lidar_sim = LidarSimulator(demo_cfg.lidar_sensor)
 
     processor = None
@@ -203,6 +210,7 @@ def run_demo(
         lcfg = from_dict(LidarConfig, data.get("lidar") or {}, "lidar")
         processor = LidarProcessor(lcfg)
     detector, camera_mode = _make_camera_detector(camera)
+    calib = camera_preset(demo_cfg.cnn_camera if camera_mode == "cnn" else demo_cfg.camera)
     render = None
     if camera_mode == "cnn":
         from ..sim.render import render_image
@@ -299,6 +307,7 @@ def run_demo(
         "scenario": scen.config.name,
         "seed": int(seed),
         "camera": camera_mode,
+        "camera_preset": demo_cfg.cnn_camera if camera_mode == "cnn" else demo_cfg.camera,
         "lidar_sensor": demo_cfg.lidar_sensor,
         "lidar_segmentation": lidar_seg,
         "frames": n,

@@ -9,7 +9,9 @@ the matched pairs are accumulated per agent:
 * speed ``e_v = v_track - v_truth`` [m/s] and yaw rate ``e_omega`` [deg/s].
 
 For each quantity ``RMSE = sqrt(mean(e^2))``, ``MAE = mean(|e|)``, ``MaAE = max(|e|)`` (the
-paper's columns). Position errors are against the true **box centre**; a LiDAR centroid of
+paper's columns), over the frames in which the agent is matched **and visible** (the caller
+says which agents some sensor could observe; ``score_invisible=True`` scores coasting frames
+too). Position errors are against the true **box centre**; a LiDAR centroid of
 the visible surface is biased towards the sensor and this is not corrected for.
 
 Matching (ids kept, as in CLEAR-MOT)
@@ -247,6 +249,11 @@ class StateEvaluator:
     ----------
     gate : float
         Largest centre distance [m] of a track-truth match.
+    score_invisible : bool
+        Also accumulate errors in frames where the agent is not visible (a track coasting
+        on its prediction behind an occluder or beyond the sensors' range). Off by default,
+        as benchmarks score only where the ground truth is observable (KITTI, nuScenes);
+        matching and id bookkeeping run in every frame regardless.
 
     Examples
     --------
@@ -255,8 +262,13 @@ class StateEvaluator:
     >>> # result = ev.result()
     """
 
-    def __init__(self, gate: float = 2.0) -> None:
+    def __init__(self, gate: float = 2.0, score_invisible: bool = False) -> None:
         self.gate = positive_float("StateEvaluator.gate", gate)
+        if not isinstance(score_invisible, bool):
+            raise ValueError(
+                f"StateEvaluator.score_invisible must be a bool, got {score_invisible!r}"
+            )
+        self.score_invisible = score_invisible
         self._times: list[float] = []
         self._classes: dict[str, str] = {}
         self._last_id: dict[str, int] = {}
@@ -350,7 +362,9 @@ class StateEvaluator:
         agents: dict[str, AgentResult] = {}
         pooled: dict[str, list[float]] = {q: [] for q in QUANTITIES}
         for name, rows in self._rows.items():
-            errs = np.array([r[3] for r in rows if r[3] is not None]).reshape(-1, 4)
+            errs = np.array(
+                [r[3] for r in rows if r[3] is not None and (r[2] or self.score_invisible)]
+            ).reshape(-1, 4)
             stats = {q: ErrorStats.of(errs[:, k]) for k, q in enumerate(QUANTITIES)}
             for k, q in enumerate(QUANTITIES):
                 pooled[q].extend(errs[:, k].tolist())
@@ -389,7 +403,7 @@ class StateEvaluator:
                 time_to_confirm=ttc,
                 frames_visible=len(vis_rows),
                 frames_matched_visible=int(sum(matched_vis)),
-                frames_matched=int(len(errs)),
+                frames_matched=int(sum(r[1] is not None for r in rows)),
                 track_ids=ids,
                 series=series,
             )
