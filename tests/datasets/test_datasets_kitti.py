@@ -197,6 +197,13 @@ def test_image_reader_is_rgb(training: Path) -> None:
     np.testing.assert_array_equal(img, np.asarray(Image.open(path).convert("RGB")))
 
 
+def test_image_sizes_match_the_pngs(training: Path) -> None:
+    for png in sorted((training / "image_02").glob("*/*.png")):
+        h, w = K.read_image(png).shape[:2]
+        assert K.image_size(png.parent.name) == (w, h)
+    assert K.image_size("0016") == (1224, 370) and K.image_size("0003") == (1242, 375)
+
+
 def test_seqmap_round_trip(kitti: Path, tmp_path: Path) -> None:
     seqs = K.read_seqmap(kitti / "seqmaps" / "train.seqmap")
     assert [s for s, _ in seqs] == TRAIN and dict(seqs)["0000"] == 154

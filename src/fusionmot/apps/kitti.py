@@ -61,6 +61,7 @@ from ..datasets.kitti import (
     KittiResult,
     ego_box_to_kitti,
     group_by_frame,
+    image_size,
     read_calib,
     read_detections,
     read_oxts,
@@ -375,7 +376,8 @@ def load_sequence(
             thr = run_cfg.rrc2d.min_score[cls]
             boxes += [d for d in read_rrc2d(path, cls) if d.score >= thr]
         det2d = group_by_frame(boxes, n_frames)
-    return SequenceInput(seq, n_frames, calib, calib.camera_calib(), ego, measurements, det2d,
+    camera = calib.camera_calib(*image_size(seq))
+    return SequenceInput(seq, n_frames, calib, camera, ego, measurements, det2d,
                          dict(run_cfg.detectors[detector].box2d_width_scale),
                          dict(run_cfg.detectors[detector].birth_min_score))
 

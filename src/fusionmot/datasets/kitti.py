@@ -83,13 +83,28 @@ __all__ = [
     "KITTI_DT",
     "IMAGE_WIDTH",
     "IMAGE_HEIGHT",
+    "TRACKING_IMAGE_SIZE",
+    "image_size",
 ]
 
 #: Time between KITTI frames [s] (10 Hz Velodyne).
 KITTI_DT = 0.1
-#: Size of KITTI tracking ``image_02`` frames [px] (most sequences; a few are 1224x370).
+#: Size of KITTI tracking ``image_02`` frames [px] (most sequences; see :func:`image_size`).
 IMAGE_WIDTH = 1242
 IMAGE_HEIGHT = 375
+#: ``image_02`` size (width, height) [px] of the training sequences that differ from 1242x375.
+#: Read off the clipping bounds of the label boxes and of the published PointRCNN / PV-RCNN
+#: 2D boxes (clipped to ``[0, W-1] x [0, H-1]``), and confirmed by the PNGs of 0000, 0001 and
+#: 0016 in the shared data.
+TRACKING_IMAGE_SIZE: dict[str, tuple[int, int]] = {
+    "0014": (1224, 370), "0015": (1224, 370), "0016": (1224, 370), "0017": (1224, 370),
+    "0018": (1238, 374), "0019": (1238, 374), "0020": (1241, 376),
+}
+
+
+def image_size(seq: str) -> tuple[int, int]:
+    """``(width, height)`` [px] of KITTI tracking training sequence ``seq``'s ``image_02``."""
+    return TRACKING_IMAGE_SIZE.get(seq, (IMAGE_WIDTH, IMAGE_HEIGHT))
 
 #: Detector name -> class id used in column 2 of the published CSVs.
 _DET_TYPE_ID = {"pedestrian": 1, "car": 2, "cyclist": 3}
