@@ -52,8 +52,9 @@ def make_frames(n: int, n_frames: int, seed: int = 0) -> list[tuple]:
         surface = pos + visible_surface_offset(pos, heading, np.full(n, 4.5), np.full(n, 1.8))
         lidar = [LidarMeasurement(*(p + rng.normal(0, 0.1, 2))) for p in surface]
         camera = [
-            CameraMeasurement(*(p + rng.normal(0, 0.3, 2)), float(h + rng.normal(0, 0.05)), "car",
-                              0.9)
+            CameraMeasurement(
+                *(p + rng.normal(0, 0.3, 2)), float(h + rng.normal(0, 0.05)), "car", 0.9
+            )
             for p, h in zip(pos, heading, strict=True)
         ]
         lidar += [LidarMeasurement(*rng.uniform([0, -30], [60, 30])) for _ in range(n // 20)]
@@ -178,12 +179,17 @@ def main() -> int:
     args = parser.parse_args()
     warmup = 5
     config = TrackerConfig()
-    print(f"fusionmot Tracker.step benchmark  ({platform.processor() or platform.machine()}, "
-          f"python {platform.python_version()}, numpy {np.__version__})")
-    print(f"timed frames {args.frames}, best of {args.repeats}; baseline = per-track filterpy "
-          "EKF + Python-loop costs")
+    print(
+        f"fusionmot Tracker.step benchmark  ({platform.processor() or platform.machine()}, "
+        f"python {platform.python_version()}, numpy {np.__version__})"
+    )
+    print(
+        f"timed frames {args.frames}, best of {args.repeats}; baseline = per-track filterpy "
+        "EKF + Python-loop costs"
+    )
     print("mean ms per step, best of repeats; wall clock (process CPU time in brackets)")
-    print(f"{'objects':>8} {'tracks':>7} {'Tracker':>18} {'baseline':>20} {'speed-up':>9}")
+    print(f"{'objects':>8} {'tracks':>7} {'Tracker':>18} {'baseline':>20} "
+          f"{'speed-up wall (CPU)':>20}")
     for n in args.sizes:
         frames = make_frames(n, warmup + args.frames)
         probe = Tracker(config)
@@ -194,7 +200,8 @@ def main() -> int:
         base, base_cpu = time_runner(lambda: PerTrackLoop(config), frames, warmup, args.repeats)
         print(
             f"{n:>8} {n_conf:>7} {ours * 1e3:>8.3f} ({ours_cpu * 1e3:>7.3f}) "
-            f"{base * 1e3:>9.3f} ({base_cpu * 1e3:>8.3f}) {base / ours:>8.1f}x"
+            f"{base * 1e3:>9.3f} ({base_cpu * 1e3:>8.3f}) {base / ours:>11.1f}x "
+            f"({base_cpu / ours_cpu:>5.1f}x)"
         )
     return 0
 

@@ -226,3 +226,17 @@ def test_tracker_long_run_keeps_every_covariance_spd():
             np.testing.assert_array_equal(P, P.T)
             assert np.linalg.eigvalsh(P).min() > 0
             assert np.all(np.isfinite(trk.state))
+
+
+def test_class_follows_the_score_weighted_vote():
+    tracker = Tracker()
+    tracker.step(0.0, EGO0, lidar=[LidarMeasurement(10.0, 2.0)],
+                 camera=[CameraMeasurement(10.0, 2.0, 0.0, "cyclist", 0.5, dims=(0.6, 0.6, 1.7))])
+    trk = tracker.tracks[0]
+    assert trk.cls == "cyclist"
+    for k, score in enumerate([0.3, 0.3]):  # 0.6 pedestrian votes overtake 0.5 cyclist
+        tracker.step(0.1 * (k + 1), EGO0, lidar=[LidarMeasurement(10.0, 2.0)],
+                     camera=[CameraMeasurement(10.0, 2.0, 0.0, "pedestrian", score)])
+        assert trk.cls == ("cyclist" if k == 0 else "pedestrian")
+    assert trk.class_votes == pytest.approx({"cyclist": 0.5, "pedestrian": 0.6})
+    assert trk.dims == pytest.approx((0.6, 0.6, 1.7))  # kept from the detection that had dims

@@ -93,7 +93,9 @@ def gated_assignment(
     return row_idx[r[keep]], col_idx[c[keep]]
 
 
-def mahalanobis_sq(z: np.ndarray, mean: np.ndarray, S: np.ndarray) -> np.ndarray:
+def mahalanobis_sq(
+    z: np.ndarray, mean: np.ndarray, S: np.ndarray, S_meas: np.ndarray | None = None
+) -> np.ndarray:
     """Pairwise squared Mahalanobis distances ``(z_i - m_j)^T S_ij^{-1} (z_i - m_j)`` in 2-D.
 
     Uses the closed-form inverse of a symmetric 2x2 matrix ``[[a, b], [b, d]]``:
@@ -107,6 +109,9 @@ def mahalanobis_sq(z: np.ndarray, mean: np.ndarray, S: np.ndarray) -> np.ndarray
         Predicted positions ``H x_j``.
     S : ndarray, shape (M, N, 2, 2) or (N, 2, 2)
         Innovation covariances (per pair, or per track), symmetric positive definite.
+    S_meas : ndarray, shape (M, 2, 2), optional
+        Per-measurement term added to ``S``: ``S_ij = S_j + S_meas_i`` (e.g. a track's
+        ``H P H^T`` plus each detection's own ``R``), without building the (M, N, 2, 2) stack.
 
     Returns
     -------
@@ -119,6 +124,11 @@ def mahalanobis_sq(z: np.ndarray, mean: np.ndarray, S: np.ndarray) -> np.ndarray
     ny = z[:, None, 1] - mean[None, :, 1]
     a, d = S[..., 0, 0], S[..., 1, 1]
     b = 0.5 * (S[..., 0, 1] + S[..., 1, 0])
+    if S_meas is not None:
+        S_meas = np.asarray(S_meas, dtype=float)
+        a = a + S_meas[:, None, 0, 0]
+        d = d + S_meas[:, None, 1, 1]
+        b = b + 0.5 * (S_meas[:, None, 0, 1] + S_meas[:, None, 1, 0])
     return (d * nx * nx - 2.0 * b * nx * ny + a * ny * ny) / (a * d - b * b)
 
 

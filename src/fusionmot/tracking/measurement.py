@@ -120,7 +120,7 @@ def group_noise(R_lidar: np.ndarray, R_camera: np.ndarray) -> np.ndarray:
     -------
     ndarray, shape (N, 3, 3)
     """
-    R = np.zeros((R_lidar.shape[0], 3, 3))
+    R = np.zeros_like(R_camera)
     R[:, :2, :2] = R_lidar
     R[:, 2, 2] = R_camera[:, 2, 2]
     return R

@@ -209,6 +209,7 @@ class Tracker:
             (p.confirm_hits, p.confirm_window, p.delete_hits, p.delete_window) for p in params
         ]
         self._default_dims = np.array([p.default_dims for p in params], dtype=float)
+        self._default_dims_tuples = [tuple(p.default_dims) for p in params]
         self._surface_scale = arr("lidar_surface_offset")
         self._surface_sigma = arr("lidar_surface_sigma")
         # the correction needs the object's box, which only the camera's class gives
@@ -466,9 +467,9 @@ class Tracker:
         n = X.shape[0]
         if not self._use_surface or n == 0:
             return np.zeros((n, 2)), np.zeros((n, 2, 2))
+        defaults = self._default_dims_tuples
         dims = np.array(
-            [trk.dims if trk.dims is not None else self._default_dims[k]
-             for trk, k in zip(self._tracks, tcls, strict=True)],
+            [trk.dims or defaults[k] for trk, k in zip(self._tracks, tcls.tolist(), strict=True)],
             dtype=float,
         )
         return surface_offset_moments(
@@ -507,7 +508,7 @@ class Tracker:
         if n and m:
             d_lt = mahalanobis_sq(lid.pos, pos + off_t, R_lt.innovation_cov(Ppos))
         if n and w:
-            d_ct = mahalanobis_sq(cam.pos, pos, Ppos[None] + cam.R[:, None, :2, :2])
+            d_ct = mahalanobis_sq(cam.pos, pos, Ppos, cam.R[:, :2, :2])
             if self.config.class_aware_association:
                 d_ct = np.where(cam.cls[:, None] == tcls[None, :], d_ct, np.inf)
         off_c, R_off_c = cam_offsets
@@ -717,9 +718,12 @@ class Tracker:
     def _absorb_camera(self, trk: Track, z: CameraMeasurement, first: bool) -> None:
         """Keep the detection's class vote, smoothed dims / z / score and its 2D box."""
         a = 1.0 if first else self.config.attribute_smoothing
-        trk.class_votes[z.cls] = trk.class_votes.get(z.cls, 0.0) + max(z.score, 1e-6)
-        if self.config.mode != "lidar":
-            trk.cls = max(trk.class_votes, key=trk.class_votes.__getitem__)
+        votes = trk.class_votes
+        votes[z.cls] = votes.get(z.cls, 0.0) + max(z.score, 1e-6)
+        # cls is the class with the most votes; only the class voted for can overtake it
+        if z.cls != trk.cls and self.config.mode != "lidar":
+            if votes[z.cls] > votes.get(trk.cls, 0.0):
+                trk.cls = z.cls
         trk.score = z.score if first else (1 - a) * trk.score + a * z.score
         if z.dims is not None:
             if trk.dims is None or first:
