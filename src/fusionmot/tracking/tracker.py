@@ -13,6 +13,17 @@
 5. **Manage**: start tentative tracks (fused: camera-LiDAR pairs; camera / lidar mode: that
    sensor's unmatched measurements), apply the M/N rules, drop deleted tracks.
 
+Two additions to the paper, both per-class settings that can be switched off:
+
+* *LiDAR visible-surface correction* (``lidar_surface_offset``): a cluster centroid lies on the
+  faces the LiDAR sees, up to ``l/2`` from the box centre the state describes. Where the box is
+  known (track or detection class and dims, so not in ``lidar`` mode) the expected offset
+  (:func:`.measurement.surface_offset_moments`) is subtracted from the centroid, in the gate,
+  the update and for births, and its uncertainty is added to ``R``.
+* *Birth exclusion* (``birth_exclusion_radius``): no track is started within that distance of
+  an existing one, so an over-segmented object or a duplicate detection does not become a
+  second track (the paper ignores extra clusters only when a track takes one of them).
+
 All tracks are processed as stacked arrays, so the cost per frame is a handful of vectorised
 numpy calls plus three small assignment problems.
 
