@@ -278,6 +278,15 @@ def test_malformed_oxts_and_detections(kitti: Path, training: Path, tmp_path: Pa
         K.read_rrc2d(rbad, "car")
 
 
+def test_binary_junk_and_out_of_range_frames(kitti: Path, tmp_path: Path) -> None:
+    (tmp_path / "junk.txt").write_bytes(b"\xff\xfe\x00garbage")
+    with pytest.raises(ValueError, match=r"junk\.txt.*not UTF-8"):
+        K.read_calib(tmp_path / "junk.txt")
+    dets = K.read_detections(kitti / "detections" / "pointrcnn" / "Car" / "0000.txt")
+    with pytest.raises(ValueError, match=r"^src\.txt: frame 100 outside .*\[0, 100\)"):
+        K.group_by_frame(dets, 100, "src.txt")
+
+
 def test_bad_image_and_scan(tmp_path: Path) -> None:
     (tmp_path / "x.png").write_bytes(b"not a png")
     with pytest.raises(ValueError, match="could not be decoded"):

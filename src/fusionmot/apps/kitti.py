@@ -357,16 +357,15 @@ def load_sequence(
         )
     min_score = run_cfg.detectors[detector].min_score
     logit = DETECTORS[detector]
-    dets: list[KittiDetection] = []
+    measurements: list[list[CameraMeasurement]] = [[] for _ in range(n_frames)]
     for cls in run_cfg.classes:
         path = data / "detections" / detector / cls.capitalize() / f"{seq}.txt"
-        dets += [d for d in read_detections(path) if d.score >= min_score[cls]]
-    per_frame = group_by_frame(dets, n_frames)
-    measurements = [[_detection_to_measurement(d, calib, logit) for d in frame]
-                    for frame in per_frame]
-    det2d = None
+        dets = [d for d in read_detections(path) if d.score >= min_score[cls]]
+        for frame, frame_dets in enumerate(group_by_frame(dets, n_frames, path)):
+            measurements[frame] += [_detection_to_measurement(d, calib, logit) for d in frame_dets]
+    det2d: list[list[Detection2D]] | None = None
     if use_2d:
-        boxes: list[Detection2D] = []
+        det2d = [[] for _ in range(n_frames)]
         for cls in run_cfg.classes:
             path = data / "detections" / "rrc2d" / cls.capitalize() / f"{seq}.txt"
             if cls not in run_cfg.rrc2d.min_score:
@@ -374,8 +373,9 @@ def load_sequence(
             if not path.is_file():
                 raise ValueError(f"RRC 2D detection file {str(path)!r} does not exist")
             thr = run_cfg.rrc2d.min_score[cls]
-            boxes += [d for d in read_rrc2d(path, cls) if d.score >= thr]
-        det2d = group_by_frame(boxes, n_frames)
+            boxes = [d for d in read_rrc2d(path, cls) if d.score >= thr]
+            for frame, frame_boxes in enumerate(group_by_frame(boxes, n_frames, path)):
+                det2d[frame] += frame_boxes
     camera = calib.camera_calib(*image_size(seq))
     return SequenceInput(seq, n_frames, calib, camera, ego, measurements, det2d,
                          dict(run_cfg.detectors[detector].box2d_width_scale),

@@ -152,7 +152,10 @@ def _lines(path: str | Path, what: str) -> tuple[Path, list[tuple[int, str]]]:
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"KITTI {what} file {str(path)!r} does not exist")
-    text = path.read_text(encoding="utf-8", errors="strict")
+    try:
+        text = path.read_text(encoding="utf-8", errors="strict")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"KITTI {what} file {str(path)!r} is not UTF-8 text: {exc}") from None
     out = [(i + 1, ln) for i, ln in enumerate(text.splitlines()) if ln.strip()]
     return path, out
 
@@ -644,18 +647,21 @@ def read_rrc2d(path: str | Path, cls: str) -> list[Detection2D]:
     return out
 
 
-def group_by_frame(items: Iterable, n_frames: int) -> list[list]:
+def group_by_frame(items: Iterable, n_frames: int, source: str | Path | None = None) -> list[list]:
     """Group objects with a ``frame`` attribute into ``n_frames`` per-frame lists.
 
     Raises
     ------
     ValueError
-        If an item's frame is outside ``[0, n_frames)``.
+        If an item's frame is outside ``[0, n_frames)`` (naming ``source`` when given).
     """
     out: list[list] = [[] for _ in range(n_frames)]
     for item in items:
         if not 0 <= item.frame < n_frames:
-            raise ValueError(f"frame {item.frame} outside the sequence's [0, {n_frames}) frames")
+            where = f"{source}: " if source is not None else ""
+            raise ValueError(
+                f"{where}frame {item.frame} outside the sequence's [0, {n_frames}) frames"
+            )
         out[item.frame].append(item)
     return out
 
