@@ -32,6 +32,7 @@ from .ground import _counting_sort
 
 __all__ = [
     "euclidean_clusters",
+    "group_by_label",
     "dbscan_clusters",
     "convex_hull",
     "fit_lshape",
@@ -336,6 +337,30 @@ def dbscan_clusters(
         labels = labels[inverse]
     n = int(labels.max()) + 1 if labels.size else 0
     return labels, n
+
+
+@nb.njit(cache=True, nogil=True)
+def group_by_label(labels, k):
+    """Stable O(M + K) grouping of labels in ``[-1, K)`` (-1 = unclustered, sorted last).
+
+    Returns ``(order, start)``: the points of cluster ``c`` are ``order[start[c]:start[c+1]]``.
+    (A separate function from :func:`fusionmot.lidar.ground._counting_sort` on purpose: numba
+    0.68 mis-boxes the arrays returned to Python by a cached function that other cached
+    functions also call.)
+    """
+    counts = np.zeros(k + 2, np.int64)
+    for lab in labels:
+        counts[(lab if lab >= 0 else k) + 1] += 1
+    for c in range(k + 1):
+        counts[c + 1] += counts[c]
+    start = counts[: k + 2].copy()
+    pos = counts[: k + 1].copy()
+    order = np.empty(labels.shape[0], np.int64)
+    for i in range(labels.shape[0]):
+        c = labels[i] if labels[i] >= 0 else k
+        order[pos[c]] = i
+        pos[c] += 1
+    return order, start
 
 
 @nb.njit(cache=True, nogil=True)

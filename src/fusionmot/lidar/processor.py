@@ -39,9 +39,10 @@ from .cluster import (
     dbscan_clusters,
     euclidean_clusters,
     fit_lshape,
+    group_by_label,
 )
 from .config import LidarConfig
-from .ground import GridGround, GroundResult, PatchworkGround, _counting_sort, make_ground
+from .ground import GridGround, GroundResult, PatchworkGround, make_ground
 
 __all__ = ["Cluster", "LidarProcessor", "as_point_array"]
 
@@ -335,8 +336,7 @@ class LidarProcessor:
         if keep.size:
             # Group the candidate points by cluster with one O(M) counting sort; each
             # cluster's points and row indices are then read-only views (slices).
-            lab = np.where(labels >= 0, labels, k).astype(np.int64)
-            order, start = _counting_sort(lab, k + 1)
+            order, start = group_by_label(np.asarray(labels, np.int64), k)
             grouped = sub[order]
             grouped.setflags(write=False)
             row_of = cand_idx if rows is None else rows[cand_idx]
