@@ -107,7 +107,7 @@ def _grid_euclidean(pts, tol):
     # Blocks of 8 x 8 cell columns: a counting sort by block, then a small sort by
     # (ix, iy, iz) inside each block, puts the cells of every (ix, iy) column next to each
     # other with iz increasing, without a global O(M log M) sort.
-    blk = 8
+    blk = 8  # block edge in cells (the shifts by 3 and masks with 7 below are // 8 and % 8)
     ncx = nvx // blk + 1
     ncy = nvy // blk + 1
     fkey = np.empty(m, np.int64)
@@ -117,7 +117,7 @@ def _grid_euclidean(pts, tol):
         iy = int((pts[i, 1] - ymin) / cell)
         iz = int((pts[i, 2] - zmin) / cell)
         fkey[i] = (ix * nvy + iy) * nvz + iz
-        bcol[i] = (ix // blk) * ncy + iy // blk
+        bcol[i] = (ix >> 3) * ncy + (iy >> 3)
     order, start = _counting_sort(bcol, ncx * ncy)
 
     perm = np.empty(m, np.int64)  # point indices sorted by cell
@@ -172,7 +172,7 @@ def _grid_euclidean(pts, tol):
         if v == 0 or vfc[v] != vfc[v - 1]:
             ix = vfc[v] // nvy
             iy = vfc[v] - ix * nvy
-            mini[btab[(ix // blk) * ncy + iy // blk], (ix % blk) * blk + iy % blk] = v
+            mini[btab[(ix >> 3) * ncy + (iy >> 3)], ((ix & 7) << 3) + (iy & 7)] = v
 
     # Union-find. Points of one cell are within tol of each other (cell diagonal < tol), so
     # cells are the nodes; two cells are linked when some pair of their points is within
@@ -217,10 +217,10 @@ def _grid_euclidean(pts, tol):
                 jy = iy + dy
                 if jy < 0 or jy >= nvy:
                     continue
-                cb = btab[(jx // blk) * ncy + jy // blk]
+                cb = btab[(jx >> 3) * ncy + (jy >> 3)]
                 if cb < 0:
                     continue
-                w0 = mini[cb, (jx % blk) * blk + jy % blk]
+                w0 = mini[cb, ((jx & 7) << 3) + (jy & 7)]
                 if w0 < 0:
                     continue
                 key = jx * nvy + jy
