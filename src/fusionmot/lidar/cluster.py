@@ -481,7 +481,61 @@ def convex_hull(xy: np.ndarray) -> np.ndarray:
     return hull
 
 
-def fit_lshape(xy: np.ndarray, step_deg: float = 1.0, d0: float = 0.01) -> tuple[float, ...]:
+@nb.njit(cache=True, nogil=True, fastmath=True)
+def _lshape(x, y, step, d0, max_points):
+    """Numba core of :func:`fit_lshape`: best heading in radians and the rectangle."""
+    n = x.shape[0]
+    stride = max(1, n // max_points)
+    n_angles = int(math.ceil(0.5 * math.pi / step - 1e-9))
+    best = -1.0
+    best_t = 0.0
+    for a in range(n_angles):
+        t = a * step
+        c = math.cos(t)
+        s = math.sin(t)
+        lo1 = np.inf
+        hi1 = -np.inf
+        lo2 = np.inf
+        hi2 = -np.inf
+        for i in range(0, n, stride):
+            c1 = x[i] * c + y[i] * s
+            c2 = -x[i] * s + y[i] * c
+            lo1 = min(lo1, c1)
+            hi1 = max(hi1, c1)
+            lo2 = min(lo2, c2)
+            hi2 = max(hi2, c2)
+        score = 0.0
+        for i in range(0, n, stride):
+            c1 = x[i] * c + y[i] * s
+            c2 = -x[i] * s + y[i] * c
+            d1 = min(hi1 - c1, c1 - lo1)
+            d2 = min(hi2 - c2, c2 - lo2)
+            score += 1.0 / max(min(d1, d2), d0)
+        if score > best:
+            best = score
+            best_t = t
+    # rectangle of every point at the chosen heading
+    c = math.cos(best_t)
+    s = math.sin(best_t)
+    lo1 = np.inf
+    hi1 = -np.inf
+    lo2 = np.inf
+    hi2 = -np.inf
+    for i in range(n):
+        c1 = x[i] * c + y[i] * s
+        c2 = -x[i] * s + y[i] * c
+        lo1 = min(lo1, c1)
+        hi1 = max(hi1, c1)
+        lo2 = min(lo2, c2)
+        hi2 = max(hi2, c2)
+    m1 = 0.5 * (lo1 + hi1)
+    m2 = 0.5 * (lo2 + hi2)
+    return m1 * c - m2 * s, m1 * s + m2 * c, hi1 - lo1, hi2 - lo2, best_t
+
+
+def fit_lshape(
+    xy: np.ndarray, step_deg: float = 1.0, d0: float = 0.01, max_points: int = 512
+) -> tuple[float, float, float, float, float]:
     """Search-based rectangle (L-shape) fit with the closeness criterion.
 
     After Zhang et al., "Efficient L-shape fitting for vehicle detection using laser
@@ -489,7 +543,8 @@ def fit_lshape(xy: np.ndarray, step_deg: float = 1.0, d0: float = 0.01) -> tuple
     ``step_deg``) the points are projected on ``e1 = (cos, sin)`` and ``e2 = (-sin, cos)``;
     each point's distance to the nearer of the two closest rectangle edges is
     ``d = min(d1, d2)`` with ``d_k = min(max c_k - c_k, c_k - min c_k)``, and the score is
-    ``sum 1 / max(d, d0)``. The best heading's bounding rectangle is returned.
+    ``sum 1 / max(d, d0)``. The best heading's bounding rectangle (of all the points) is
+    returned. Clusters of more than ``max_points`` points are scored on an even subsample.
 
     Parameters
     ----------
@@ -499,6 +554,8 @@ def fit_lshape(xy: np.ndarray, step_deg: float = 1.0, d0: float = 0.01) -> tuple
         Heading search step [deg].
     d0 : float
         Floor of the edge distance [m], so points exactly on an edge do not dominate.
+    max_points : int
+        Largest number of points used to score the headings.
 
     Returns
     -------
@@ -509,26 +566,16 @@ def fit_lshape(xy: np.ndarray, step_deg: float = 1.0, d0: float = 0.01) -> tuple
     pts = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
     if pts.shape[0] == 0:
         raise ValueError("fit_lshape needs at least one point, got shape (0, 2)")
-    theta = np.radians(np.arange(0.0, 90.0, step_deg))
-    c, s = np.cos(theta), np.sin(theta)
-    c1 = pts[:, 0][None, :] * c[:, None] + pts[:, 1][None, :] * s[:, None]  # (A, K)
-    c2 = -pts[:, 0][None, :] * s[:, None] + pts[:, 1][None, :] * c[:, None]
-    lo1, hi1 = c1.min(axis=1, keepdims=True), c1.max(axis=1, keepdims=True)
-    lo2, hi2 = c2.min(axis=1, keepdims=True), c2.max(axis=1, keepdims=True)
-    d1 = np.minimum(hi1 - c1, c1 - lo1)
-    d2 = np.minimum(hi2 - c2, c2 - lo2)
-    score = (1.0 / np.maximum(np.minimum(d1, d2), d0)).sum(axis=1)
-    a = int(np.argmax(score))
-    m1 = 0.5 * (lo1[a, 0] + hi1[a, 0])
-    m2 = 0.5 * (lo2[a, 0] + hi2[a, 0])
-    cx = m1 * c[a] - m2 * s[a]
-    cy = m1 * s[a] + m2 * c[a]
-    ext1 = hi1[a, 0] - lo1[a, 0]
-    ext2 = hi2[a, 0] - lo2[a, 0]
-    psi = float(theta[a])
+    cx, cy, ext1, ext2, psi = _lshape(
+        np.ascontiguousarray(pts[:, 0]),
+        np.ascontiguousarray(pts[:, 1]),
+        math.radians(step_deg),
+        d0,
+        int(max_points),
+    )
     if ext2 > ext1:
         ext1, ext2 = ext2, ext1
         psi += 0.5 * math.pi
     if psi > 0.5 * math.pi:
         psi -= math.pi
-    return float(cx), float(cy), float(ext1), float(ext2), psi
+    return float(cx), float(cy), float(ext1), float(ext2), float(psi)
