@@ -151,24 +151,30 @@ class PerTrackLoop:
         return R
 
 
-def time_runner(make, frames, warmup: int, repeats: int) -> tuple[float, float]:
-    """Best-of-repeats mean seconds per step after the warm-up: (wall clock, process CPU).
+def time_runner(
+    make, frames, warmup: int, repeats: int
+) -> tuple[float, float, float]:
+    """Seconds per step after the warm-up: best-of-repeats mean wall clock and process CPU
+    time, and the median single step (wall) over all repeats.
 
     On a shared machine the wall clock includes time the process waited for a core; the CPU
-    time of the process does not, so it estimates the cost "on one core".
+    time of the process does not, so it estimates the cost "on one core"; the median single
+    step is the least disturbed by other processes.
     """
-    best_wall, best_cpu = np.inf, np.inf
+    best_wall, best_cpu, steps = np.inf, np.inf, []
     for _ in range(repeats):
         runner = make()
         for fr in frames[:warmup]:
             runner.step(*fr)
         start, start_cpu = time.perf_counter(), time.process_time()
         for fr in frames[warmup:]:
+            t0 = time.perf_counter()
             runner.step(*fr)
+            steps.append(time.perf_counter() - t0)
         n = len(frames) - warmup
         best_wall = min(best_wall, (time.perf_counter() - start) / n)
         best_cpu = min(best_cpu, (time.process_time() - start_cpu) / n)
-    return best_wall, best_cpu
+    return best_wall, best_cpu, float(np.median(steps))
 
 
 def main() -> int:
@@ -187,8 +193,8 @@ def main() -> int:
         f"timed frames {args.frames}, best of {args.repeats}; baseline = per-track filterpy "
         "EKF + Python-loop costs"
     )
-    print("mean ms per step, best of repeats; wall clock (process CPU time in brackets)")
-    print(f"{'objects':>8} {'tracks':>7} {'Tracker':>18} {'baseline':>20} "
+    print("ms per step: mean wall clock, best of repeats [process CPU time] {median step}")
+    print(f"{'objects':>8} {'tracks':>7} {'Tracker':>27} {'baseline':>30} "
           f"{'speed-up wall (CPU)':>20}")
     for n in args.sizes:
         frames = make_frames(n, warmup + args.frames)
@@ -196,12 +202,14 @@ def main() -> int:
         for fr in frames[:warmup]:
             probe.step(*fr)
         n_conf = sum(trk.is_confirmed for trk in probe.tracks)
-        ours, ours_cpu = time_runner(lambda: Tracker(config), frames, warmup, args.repeats)
-        base, base_cpu = time_runner(lambda: PerTrackLoop(config), frames, warmup, args.repeats)
+        ours, ours_cpu, ours_med = time_runner(lambda: Tracker(config), frames, warmup,
+                                               args.repeats)
+        base, base_cpu, base_med = time_runner(lambda: PerTrackLoop(config), frames, warmup,
+                                               args.repeats)
         print(
-            f"{n:>8} {n_conf:>7} {ours * 1e3:>8.3f} ({ours_cpu * 1e3:>7.3f}) "
-            f"{base * 1e3:>9.3f} ({base_cpu * 1e3:>8.3f}) {base / ours:>11.1f}x "
-            f"({base_cpu / ours_cpu:>5.1f}x)"
+            f"{n:>8} {n_conf:>7} {ours * 1e3:>8.3f} [{ours_cpu * 1e3:>7.3f}] "
+            f"{{{ours_med * 1e3:>7.3f}}} {base * 1e3:>9.3f} [{base_cpu * 1e3:>8.3f}] "
+            f"{{{base_med * 1e3:>8.3f}}} {base / ours:>11.1f}x ({base_cpu / ours_cpu:>5.1f}x)"
         )
     return 0
 
