@@ -62,4 +62,4 @@ kitti:
     min_score: {car: 0.5, pedestrian: 0.5}
     min_iou: 0.5
     refine_classes: [car]     # write the RRC box of matched car tracks (pedestrians: worse)
-    keep_alive: false         # mark_seen on RRC-confirmed tracks: +0.06 Car, -0.25 Ped on train
+    keep_alive: false         # mark_seen on RRC-confirmed tracks: Car +0.06, Ped -0.26 on train
