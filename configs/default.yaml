@@ -39,6 +39,7 @@ tracker:
       default_dims: [4.5, 1.8, 1.6]   # (l, w, h) [m] until a camera detection gives dims
       lidar_surface_offset: 1.0     # LiDAR centroid on visible faces: 1 = box faces, 0 = off
       lidar_surface_sigma: 0.15     # shape-model error, fraction of that offset
+      max_yaw_rate: 1.0             # |omega| bound [rad/s] (slow tracks drift otherwise)
     pedestrian:
       sigma_accel: 1.0
       sigma_yaw_accel: 2.0
@@ -63,6 +64,7 @@ tracker:
       default_dims: [0.6, 0.6, 1.75]
       lidar_surface_offset: 0.64    # about 2/pi: round objects
       lidar_surface_sigma: 0.15
+      max_yaw_rate: 2.0
     cyclist:
       sigma_accel: 1.5
       sigma_yaw_accel: 1.0
@@ -87,3 +89,4 @@ tracker:
       default_dims: [1.8, 0.6, 1.7]
       lidar_surface_offset: 1.0
       lidar_surface_sigma: 0.15
+      max_yaw_rate: 1.5

@@ -240,3 +240,29 @@ def test_class_follows_the_score_weighted_vote():
         assert trk.cls == ("cyclist" if k == 0 else "pedestrian")
     assert trk.class_votes == pytest.approx({"cyclist": 0.5, "pedestrian": 0.6})
     assert trk.dims == pytest.approx((0.6, 0.6, 1.7))  # kept from the detection that had dims
+
+
+def test_yaw_rate_is_bounded_per_class():
+    import dataclasses
+
+    base = TrackerConfig()
+    capped = base.replace(
+        per_class={**base.per_class, "car": dataclasses.replace(base.per_class["car"],
+                                                                max_yaw_rate=0.1)}
+    )
+    rng = np.random.default_rng(2)
+    for cfg, bound in ((capped, 0.1), (base, 1.0)):
+        tracker = Tracker(cfg)
+        x, y, psi, v, w = 15.0, 0.0, 0.0, 5.0, 0.5  # turning at 0.5 rad/s
+        top = 0.0
+        for k in range(40):
+            x, y, psi = x + 0.1 * v * np.cos(psi), y + 0.1 * v * np.sin(psi), psi + 0.1 * w
+            face = visible_surface_offset(np.array([[x, y]]), np.array([psi]), np.array([4.5]),
+                                          np.array([1.8]))[0]
+            centroid = np.array([x, y]) + face + rng.normal(0, 0.05, 2)
+            tracker.step(0.1 * k, EGO0, lidar=[LidarMeasurement(*centroid)],
+                         camera=[CameraMeasurement(x, y, psi + rng.normal(0, 0.05), "car", 0.9)])
+            top = max(top, abs(tracker.tracks[0].state[4]))
+        assert top <= bound + 1e-12
+        if bound == 1.0:
+            assert tracker.tracks[0].state[4] == pytest.approx(0.5, abs=0.15)  # not binding

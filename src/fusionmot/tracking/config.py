@@ -131,6 +131,11 @@ class ClassParams:
         ``lidar`` mode.
     lidar_surface_sigma : float
         Shape-model error of that correction, as a fraction of the offset (>= 0).
+    max_yaw_rate : float
+        Bound on ``|omega|`` [rad/s]: after every predict and update the estimate is projected
+        back into ``[-max_yaw_rate, max_yaw_rate]``. When the heading is barely observable (a
+        slow object updated by position only) the yaw rate otherwise random-walks to values no
+        road user reaches, dragging the heading round with it.
     """
 
     sigma_accel: float = 2.0
@@ -156,6 +161,7 @@ class ClassParams:
     default_dims: tuple[float, float, float] = (4.5, 1.8, 1.6)
     lidar_surface_offset: float = 1.0
     lidar_surface_sigma: float = 0.15
+    max_yaw_rate: float = 1.0
 
     def __post_init__(self) -> None:
         w = "ClassParams"
@@ -169,6 +175,7 @@ class ClassParams:
             "init_sigma_psi",
             "init_sigma_v",
             "init_sigma_omega",
+            "max_yaw_rate",
         ):
             object.__setattr__(self, name, _positive(f"{w}.{name}", getattr(self, name)))
         for name in ("camera_sigma_depth", "camera_sigma_lateral"):
@@ -240,6 +247,7 @@ DEFAULT_PER_CLASS: dict[str, ClassParams] = {
         birth_exclusion_radius=0.4,
         default_dims=(0.6, 0.6, 1.75),
         lidar_surface_offset=0.64,
+        max_yaw_rate=2.0,
     ),
     "cyclist": ClassParams(
         sigma_accel=1.5,
@@ -253,6 +261,7 @@ DEFAULT_PER_CLASS: dict[str, ClassParams] = {
         init_sigma_omega=0.8,
         birth_exclusion_radius=1.2,
         default_dims=(1.8, 0.6, 1.7),
+        max_yaw_rate=1.5,
     ),
 }
 

@@ -72,6 +72,7 @@ from .measurement import (
     surface_offset_moments,
 )
 from .motion import (
+    IOMEGA,
     IPSI,
     IV,
     STATE_DIM,
@@ -223,6 +224,7 @@ class Tracker:
         self._default_dims_tuples = [tuple(p.default_dims) for p in params]
         self._surface_scale = arr("lidar_surface_offset")
         self._surface_sigma = arr("lidar_surface_sigma")
+        self._max_yaw_rate = arr("max_yaw_rate")
         # the correction needs the object's box, which only the camera's class gives
         self._use_surface = config.mode != "lidar" and bool(np.any(self._surface_scale > 0))
         self._lidar_origin = np.array(config.lidar_origin, dtype=float)
@@ -469,7 +471,13 @@ class Tracker:
             )
         X, P = ekf.predict(fx, P, F, Q)
         X[:, IPSI] = _wrap(X[:, IPSI])
+        self._bound_yaw_rate(X, tcls)
         return X, P
+
+    def _bound_yaw_rate(self, X: np.ndarray, tcls: np.ndarray) -> None:
+        """Project ``omega`` into ``[-max_yaw_rate, max_yaw_rate]`` of each track's class."""
+        limit = self._max_yaw_rate[tcls]
+        np.clip(X[:, IOMEGA], -limit, limit, out=X[:, IOMEGA])
 
     def _track_offsets(
         self, X: np.ndarray, P: np.ndarray, tcls: np.ndarray
@@ -573,6 +581,7 @@ class Tracker:
         if len(X):
             X[:, IPSI] = _wrap(X[:, IPSI])
             self._normalise_reverse(X, P)
+            self._bound_yaw_rate(X, tcls)
         return X, P, flipped_total
 
     def _flip(
