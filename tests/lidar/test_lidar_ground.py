@@ -149,3 +149,21 @@ def test_simulated_sloped_road() -> None:
         precision = (mask & truth).sum() / mask.sum()
         recall = (mask & truth).sum() / truth.sum()
         assert precision > 0.95 and recall > 0.97, (k, precision, recall)
+
+
+def test_car_beside_sensor_with_no_ground_in_view() -> None:
+    """A roof-mounted front sensor (180 deg) sees no ground closer than 7 m; a parked car
+    beside it fills the nearest bins with car points only, and only its upper body (hood,
+    roof, upper sides above 0.7 m) is in view. The consensus reference plane must come from
+    the road further out, so the car is not taken for ground (with a reference from the
+    nearest bins only, ``reference_radius=5.5``, it would be)."""
+    car = [(4.0, -2.8, 3.9, 1.6, 1.6, 0.0)]
+    points, labels = scene(car, x_min=0.5)
+    r = np.hypot(points[:, 0], points[:, 1])
+    keep = ((labels != 0) & (points[:, 2] > 0.7)) | ((labels == 0) & (r > 7.0))
+    points, labels = points[keep], labels[keep]
+    mask = LidarProcessor().ground_mask(points)
+    assert mask[labels == 0].mean() > 0.99
+    assert not mask[labels == 1].any()
+    near_only = LidarProcessor(LidarConfig(reference_radius=5.5)).ground_mask(points)
+    assert near_only[labels == 1].mean() > 0.05  # the failure the consensus plane prevents
