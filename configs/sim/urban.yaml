@@ -50,8 +50,8 @@ scenario:
       dims: [4.7, 1.85, 1.45]
       profile:
         - {t: 0.0, v: 0.0}
-        - {t: 8.0, v: 0.0}
-        - {t: 13.0, v: 6.0}
+        - {t: 5.0, v: 0.0}
+        - {t: 10.0, v: 6.0}
         - {t: 16.0, v: 7.0, steer_deg: 0.0}
         - {t: 16.6, v: 7.0, steer_deg: -2.0}
         - {t: 17.2, v: 7.0, steer_deg: 0.0}
@@ -61,18 +61,17 @@ scenario:
     - name: car_3
       kind: car
       model: bicycle
-      start: [125.0, 3.5]
+      start: [108.0, 3.5]
       heading_deg: 180.0
       dims: [4.2, 1.75, 1.55]
       profile:
-        - {t: 0.0, v: 9.0}
-        - {t: 3.0, v: 6.0}
-        - {t: 4.0, v: 4.0, steer_deg: 0.0}
-        - {t: 5.5, v: 4.0, steer_deg: 0.0}
-        - {t: 6.0, v: 4.0, steer_deg: -17.0}
-        - {t: 8.97, v: 4.0, steer_deg: -17.0}
-        - {t: 9.47, v: 4.0, steer_deg: 0.0}
-        - {t: 12.0, v: 7.0}
+        - {t: 0.0, v: 6.0}
+        - {t: 1.5, v: 4.0}
+        - {t: 3.75, v: 4.0, steer_deg: 0.0}
+        - {t: 4.25, v: 4.0, steer_deg: -17.0}
+        - {t: 7.22, v: 4.0, steer_deg: -17.0}
+        - {t: 7.72, v: 4.0, steer_deg: 0.0}
+        - {t: 10.25, v: 7.0}
     # cyclist riding north in the cross street's bike lane, crossing in front of the ego
     - name: cyclist_1
       kind: cyclist
@@ -157,16 +156,14 @@ demo:
   match_gate: 2.0            # track-truth matching gate [m]
   min_lidar_points: 10       # visible: >= 10 LiDAR returns ...
   min_camera_visible: 0.3    # ... or >= 30 % of the object unoccluded in the image
-  max_range: 60.0            # ... and within 60 m
+  max_range: {car: 50.0, pedestrian: 40.0, cyclist: 40.0}   # ... and within the nuScenes
+                                                           # evaluation radius of its class
 
 # Tracker overrides for the simulated sensors (everything else: fusionmot.tracking defaults).
 tracker:
   # The LiDAR units sit 1 m ahead of the ego origin: exact viewing direction for the
   # visible-surface correction of LiDAR centroids.
   lidar_origin: [1.0, 0.0]
-  # Agents in this scene never reverse; a negative speed estimate of a (near) stationary
-  # object comes from centroid jitter under changing occlusion, not from a flipped heading.
-  reverse_speed_threshold: 2.0
   per_class:
     # Camera noise: the detection-noise model's sigmas (fusionmot.sim.camera defaults) times
     # sqrt((1 + rho) / (1 - rho)), the variance inflation that makes an AR(1)-correlated error

@@ -13,10 +13,10 @@ It prints Table II (fused, per agent) next to the paper's values and Table III (
 writes into ``--out``: ``tables.md``, ``metrics.json``, ``errors_<mode>.png``,
 ``bev_<mode>.png`` and ``bev.gif``.
 
-Visibility (for coverage, fragmentation and time to confirm): an agent is *visible* in a frame
-when it is within ``demo.max_range`` of the ego and has at least ``demo.min_lidar_points``
-LiDAR returns or a camera visible fraction of at least ``demo.min_camera_visible`` (inside
-the image).
+Visibility (which frames are scored, and coverage, fragmentation, time to confirm): an agent is
+*visible* in a frame when it is within ``demo.max_range`` of the ego (per class, as in the
+nuScenes tracking benchmark) and has at least ``demo.min_lidar_points`` LiDAR returns or a
+camera visible fraction of at least ``demo.min_camera_visible`` (inside the image).
 """
 
 from __future__ import annotations
@@ -57,8 +57,11 @@ class DemoConfig:
         P2 geometry (f = 721.5 px, 1.65 m), so ``kitti_p2`` by default.
     match_gate : float
         Track-truth matching gate [m].
-    min_lidar_points, min_camera_visible, max_range : int, float, float
+    min_lidar_points, min_camera_visible : int, float
         Visibility definition (module docstring).
+    max_range : mapping of str to float
+        Evaluation radius per class [m]: the nuScenes tracking benchmark's class ranges
+        (car 50 m, pedestrian and bicycle 40 m).
     gif_stride : int
         Every how many frames the GIF shows [frames].
     gif_fps : float
@@ -73,7 +76,9 @@ class DemoConfig:
     match_gate: float = 2.0
     min_lidar_points: int = 10
     min_camera_visible: float = 0.3
-    max_range: float = 60.0
+    max_range: dict[str, float] = field(
+        default_factory=lambda: {"car": 50.0, "pedestrian": 40.0, "cyclist": 40.0}
+    )
     gif_stride: int = 2
     gif_fps: float = 5.0
     point_stride: int = 4
@@ -97,7 +102,11 @@ class DemoConfig:
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"demo.{name} must be an int >= 1, got {v!r}")
         prob_float("demo.min_camera_visible", self.min_camera_visible)
-        positive_float("demo.max_range", self.max_range)
+        for cls in ("car", "pedestrian", "cyclist"):
+            if cls not in self.max_range:
+                raise ValueError(f"demo.max_range must give a range for {cls!r}")
+        for cls, r in self.max_range.items():
+            positive_float(f"demo.max_range[{cls!r}]", r)
         positive_float("demo.gif_fps", self.gif_fps)
 
 
@@ -261,7 +270,7 @@ def run_demo(
         visible = {
             a.name
             for a in f.truth
-            if np.hypot(a.x, a.y) <= demo_cfg.max_range
+            if np.hypot(a.x, a.y) <= demo_cfg.max_range[a.cls]
             and (
                 counts.get(a.id, 0) >= demo_cfg.min_lidar_points
                 or vis_cam.get(a.id, 0.0) >= demo_cfg.min_camera_visible
