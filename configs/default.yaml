@@ -40,6 +40,7 @@ tracker:
       lidar_surface_offset: 1.0     # LiDAR centroid on visible faces: 1 = box faces, 0 = off
       lidar_surface_sigma: 0.15     # shape-model error, fraction of that offset
       max_yaw_rate: 1.0             # |omega| bound [rad/s] (slow tracks drift otherwise)
+      yaw_rate_prior_sigma: 1.0     # pseudo-measurement omega = 0 [rad/s] without camera psi
     pedestrian:
       sigma_accel: 1.0
       sigma_yaw_accel: 2.0
@@ -65,6 +66,7 @@ tracker:
       lidar_surface_offset: 0.64    # about 2/pi: round objects
       lidar_surface_sigma: 0.15
       max_yaw_rate: 2.0
+      yaw_rate_prior_sigma: 1.0
     cyclist:
       sigma_accel: 1.5
       sigma_yaw_accel: 1.0
@@ -90,3 +92,4 @@ tracker:
       lidar_surface_offset: 1.0
       lidar_surface_sigma: 0.15
       max_yaw_rate: 1.5
+      yaw_rate_prior_sigma: 1.0

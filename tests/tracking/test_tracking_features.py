@@ -266,3 +266,32 @@ def test_yaw_rate_is_bounded_per_class():
         assert top <= bound + 1e-12
         if bound == 1.0:
             assert tracker.tracks[0].state[4] == pytest.approx(0.5, abs=0.15)  # not binding
+
+
+def _slow_pedestrian_psi_rmse(config: TrackerConfig, seed: int) -> float:
+    """A pedestrian walking at 0.5 m/s, seen by the camera for 5 frames, then by LiDAR only."""
+    rng = np.random.default_rng(seed)
+    tracker = Tracker(config)
+    x, y, psi, v = 12.0, 4.0, 0.8, 0.5
+    errs = []
+    for k in range(150):
+        x, y = x + 0.1 * v * np.cos(psi), y + 0.1 * v * np.sin(psi)
+        lidar = [LidarMeasurement(x + rng.normal(0, 0.15), y + rng.normal(0, 0.15))]
+        camera = [CameraMeasurement(x, y, psi, "pedestrian", 0.9)] if k < 5 else []
+        out = tracker.step(0.1 * k, EGO0, lidar=lidar, camera=camera)
+        if k > 10:  # a lost track counts as the worst heading error
+            e = np.pi - np.mod(np.pi - (out[0].state[2] - psi), 2 * np.pi) if out else np.pi
+            errs.append(e)
+    return float(np.sqrt(np.mean(np.square(errs))))
+
+
+def test_yaw_rate_prior_stops_slow_lidar_only_tracks_from_spinning():
+    import dataclasses
+
+    base = TrackerConfig()
+    off = base.replace(per_class={c: dataclasses.replace(p, yaw_rate_prior_sigma=0.0)
+                                  for c, p in base.per_class.items()})
+    with_prior = np.mean([_slow_pedestrian_psi_rmse(base, s) for s in range(3)])
+    without = np.mean([_slow_pedestrian_psi_rmse(off, s) for s in range(3)])
+    assert with_prior < 0.6 * without, (np.degrees(with_prior), np.degrees(without))
+    assert np.degrees(with_prior) < 20.0

@@ -136,6 +136,13 @@ class ClassParams:
         back into ``[-max_yaw_rate, max_yaw_rate]``. When the heading is barely observable (a
         slow object updated by position only) the yaw rate otherwise random-walks to values no
         road user reaches, dragging the heading round with it.
+    yaw_rate_prior_sigma : float
+        In frames where a track gets no camera heading (LiDAR-only update or coasting), also
+        apply the pseudo-measurement ``omega = 0`` with this std [rad/s] (0 disables). Without a
+        heading measurement a slow object's heading and yaw rate are barely observable from
+        positions (``d(position)/d(psi) = T v``), so LiDAR noise is read as turning; the weak
+        prior makes the yaw rate decay instead of random-walking. It biases sustained turns
+        only while the camera is missing (a gain of ``P_ww / (P_ww + sigma^2)`` per frame).
     """
 
     sigma_accel: float = 2.0
@@ -162,6 +169,7 @@ class ClassParams:
     lidar_surface_offset: float = 1.0
     lidar_surface_sigma: float = 0.15
     max_yaw_rate: float = 1.0
+    yaw_rate_prior_sigma: float = 1.0
 
     def __post_init__(self) -> None:
         w = "ClassParams"
@@ -223,11 +231,8 @@ class ClassParams:
         if not 0.0 <= off <= 1.0:
             raise ValueError(f"{w}.lidar_surface_offset must be in [0, 1], got {off!r}")
         object.__setattr__(self, "lidar_surface_offset", off)
-        object.__setattr__(
-            self,
-            "lidar_surface_sigma",
-            _nonneg(f"{w}.lidar_surface_sigma", self.lidar_surface_sigma),
-        )
+        for name in ("lidar_surface_sigma", "yaw_rate_prior_sigma"):
+            object.__setattr__(self, name, _nonneg(f"{w}.{name}", getattr(self, name)))
 
 
 #: Built-in per-class defaults (also spelled out in configs/default.yaml).

@@ -87,6 +87,7 @@ __all__ = ["Tracker", "FrameReport"]
 logger = logging.getLogger(__name__)
 
 _RESIDUAL_PSI = ekf.angle_residual([2])
+H_OMEGA = np.eye(STATE_DIM)[[IOMEGA]]  # (1, 5): the yaw-rate pseudo-measurement
 
 
 def _wrap(a: np.ndarray) -> np.ndarray:
@@ -225,6 +226,7 @@ class Tracker:
         self._surface_scale = arr("lidar_surface_offset")
         self._surface_sigma = arr("lidar_surface_sigma")
         self._max_yaw_rate = arr("max_yaw_rate")
+        self._yaw_prior_sigma = arr("yaw_rate_prior_sigma")
         # the correction needs the object's box, which only the camera's class gives
         self._use_surface = config.mode != "lidar" and bool(np.any(self._surface_scale > 0))
         self._lidar_origin = np.array(config.lidar_origin, dtype=float)
@@ -578,6 +580,17 @@ class Tracker:
             z = np.column_stack([lid.pos[li] - off_t[tj], psi])
             R = group_noise(R_lt.pairs(li, tj), cam.R[cw])
             X[tj], P[tj], _, _ = ekf.update(X[tj], P[tj], z, R, H_GROUP, residual=_RESIDUAL_PSI)
+        if len(X) and np.any(self._yaw_prior_sigma > 0):
+            # tracks without a camera heading this frame: weak prior omega = 0
+            no_heading = np.ones(len(X), dtype=bool)
+            no_heading[[j for _, j in assoc.camera_track]] = False
+            no_heading[[j for _, _, j in assoc.groups]] = False
+            sig = self._yaw_prior_sigma[tcls]
+            tj = np.flatnonzero(no_heading & (sig > 0))
+            if tj.size:
+                X[tj], P[tj], _, _ = ekf.update(
+                    X[tj], P[tj], np.zeros((tj.size, 1)), (sig[tj] ** 2)[:, None, None], H_OMEGA
+                )
         if len(X):
             X[:, IPSI] = _wrap(X[:, IPSI])
             self._normalise_reverse(X, P)
