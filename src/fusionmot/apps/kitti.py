@@ -24,18 +24,22 @@ track that was updated this frame has two estimates of it: the 2D box of its ass
 detection (``box2d: detection``) and its filtered 3D box (EKF state, smoothed dims and height)
 projected through ``P2`` and clipped to the image (``box2d: projection``). ``box2d: blend``
 writes ``w * detection + (1 - w) * projection``; on the train split the blend (w = 0.5) scores
-best, because the two errors are only partly correlated (numbers in the project note). A
-coasting track always reports its projection.
+best (Car HOTA +1.0 over either alone), presumably because the errors of the two are only partly
+correlated. A coasting track always reports its projection. KITTI's 2D *pedestrian* labels are
+much narrower than the published boxes (median labelled / detected width 0.66 for PointRCNN on
+train), so written boxes are narrowed per detector and class by ``box2d_width_scale``.
+
+Classes are tracked by one :class:`fusionmot.Tracker` each (as AB3DMOT does), so a detection can
+only update a track of its own class.
 
 Optional RRC 2D fusion (``--use-2d``; beyond the paper, in the spirit of EagerMOT): after the
-tracker step, confirmed tracks that were *not* updated by a 3D detection this frame are matched
-to the RRC 2D detections of their class by image-plane IoU between the track's projected box and
-the 2D box (Hungarian, IoU >= ``rrc2d.min_iou``). A matched track is reported this frame with the
-RRC box (the camera still sees the object the LiDAR detector missed) and, with
-``rrc2d.keep_alive``, reported to the tracker with ``Tracker.mark_seen`` so that the frame counts as
-a hit for deletion. The 2D box carries no depth, so it does not correct the filter state.
-Matched tracks of the ``rrc2d.refine_classes`` are written with the RRC box even when a 3D
-detection updated them.
+tracker step, the confirmed tracks of each class are matched to that class's RRC 2D boxes by
+image IoU with the track's 2D box (Hungarian, IoU >= ``rrc2d.min_iou``). A matched track that no
+3D detection updated this frame is written with the RRC box (the camera still sees the object the
+LiDAR detector missed) and, with ``rrc2d.keep_alive``, reported to the tracker with
+``Tracker.mark_seen`` so that the frame counts as a hit for deletion. Matched tracks of the
+``rrc2d.refine_classes`` are written with the RRC box even when a 3D detection updated them. The
+2D box has no depth, so it never corrects the filter state.
 """
 
 from __future__ import annotations
@@ -643,10 +647,10 @@ def _run(args: argparse.Namespace) -> int:
             result = track_sequence(seq_in, tracker_cfg, run_cfg, progress=bar)
             n_rows += write_tracking_results(out / "data" / f"{name}.txt", result.rows)
             step_seconds += result.step_seconds
-    fps = total_frames / step_seconds if step_seconds > 0 else float("inf")
+    fps = total_frames / step_seconds if step_seconds > 0 else None
 
     labelled = [(s, n) for s, n in seqs if (label_dir / f"{s}.txt").is_file()]
-    unlabelled = [s for s, _ in seqs if (label_dir / f"{s}.txt").is_file() is False]
+    unlabelled = [s for s, _ in seqs if not (label_dir / f"{s}.txt").is_file()]
     classes = [c for c in KITTI_CLASSES if c in run_cfg.classes]
     info: dict[str, Any] = {
         "detector": args.detector, "split": split_name, "use_2d": bool(args.use_2d),
@@ -655,12 +659,19 @@ def _run(args: argparse.Namespace) -> int:
         "config": {"tracker": to_dict(tracker_cfg), "kitti": to_dict(run_cfg)},
     }
     print(f"wrote {n_rows} rows for {len(seqs)} sequences to {out / 'data'}")
-    print(f"tracker only (no I/O): {total_frames} frames in {step_seconds:.3f} s = {fps:.1f} FPS")
-    if not labelled or not classes:
-        print(f"evaluation skipped: no ground-truth labels for split {split_name!r} "
-              f"(labels of {', '.join(unlabelled)} are not available)")
+    if fps is not None:
+        print(f"tracker only (no I/O): {total_frames} frames in {step_seconds:.3f} s "
+              f"= {fps:.1f} FPS")
+    reason = None
+    if not labelled:
+        reason = (f"no ground-truth labels for split {split_name!r} "
+                  f"(labels of {', '.join(unlabelled)} are not available)")
+    elif not classes:
+        reason = f"none of the tracked classes {run_cfg.classes} is evaluated by KITTI"
+    if reason is not None:
+        print(f"evaluation skipped: {reason}")
         info["evaluated_sequences"] = []
-        write_metrics(out / "metrics.json", {}, **info, evaluation="skipped: no labels")
+        write_metrics(out / "metrics.json", {}, **info, evaluation=f"skipped: {reason}")
         return 0
     if unlabelled:
         print(f"evaluating the {len(labelled)} labelled sequences only; no labels for "
