@@ -595,7 +595,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Define the ``fusionmot kitti`` options."""
     parser.add_argument("--data", default="../shared/data/kitti",
                         help="KITTI folder with tracking/training, detections and seqmaps")
-    parser.add_argument("--detector", choices=sorted(DETECTORS), default="pointrcnn")
+    parser.add_argument("--detector", choices=sorted(DETECTORS), default="pointrcnn",
+                        help="which published 3D detections to track")
     parser.add_argument("--split", default="train",
                         help="train, val, all or the path of a seqmap file")
     parser.add_argument("--out", default="runs/kitti",
