@@ -135,23 +135,7 @@ def test_rmse_below_noise_derived_thresholds(results, mode):
     runs = results[mode]
     for name in runs[0].errors:
         got = rmse(_pooled(runs, "errors", name))
-        lidar_raw = np.asarray(_pooled(runs, "raw_lidar", name))
-        cam_raw = np.asarray(_pooled(runs, "raw_camera", name))
-        lidar_pos = np.sqrt(np.mean(np.sum(lidar_raw**2, axis=1)))
-        cam_pos = np.sqrt(np.mean(np.sum(cam_raw[:, :2] ** 2, axis=1)))
-        cam_psi = np.sqrt(np.mean(cam_raw[:, 2] ** 2))  # flips excluded from the raw error
-        pos_raw = cam_pos if mode == "camera" else lidar_pos
-        speed = np.mean(_pooled(runs, "speed", name))
-        limits = {
-            "pos": pos_raw,
-            "v": np.sqrt(2) * pos_raw / TAU_RATE,
-        }
-        if mode == "lidar":  # heading only from motion: direction of a short displacement
-            limits["psi"] = np.sqrt(2) * pos_raw / (speed * TAU_HEADING)
-            limits["omega"] = np.sqrt(2) * limits["psi"] / TAU_RATE
-        else:
-            limits["psi"] = cam_psi
-            limits["omega"] = np.sqrt(2) * cam_psi / TAU_RATE
+        limits = _limits(runs, name, mode)
         for key, limit in limits.items():
             assert got[key] < limit, f"{mode} {name} {key}: RMSE {got[key]:.4f} >= {limit:.4f}"
 
@@ -189,3 +173,42 @@ def test_visible_surface_correction():
         assert got_on < 0.5 * raw_pos, (name, got_on, raw_pos)
         for r in on:
             assert len(r.ids[name]) == 1
+
+
+def _limits(runs: list[RunResult], name: str, mode: str) -> dict[str, float]:
+    """RMSE thresholds from the simulated noise (see the module docstring)."""
+    lidar_raw = np.asarray(_pooled(runs, "raw_lidar", name))
+    cam_raw = np.asarray(_pooled(runs, "raw_camera", name))
+    pos_raw = (
+        np.sqrt(np.mean(np.sum(cam_raw[:, :2] ** 2, axis=1)))
+        if mode == "camera"
+        else np.sqrt(np.mean(np.sum(lidar_raw**2, axis=1)))
+    )
+    cam_psi = np.sqrt(np.mean(cam_raw[:, 2] ** 2))
+    speed = np.mean(_pooled(runs, "speed", name))
+    out = {"pos": pos_raw, "v": np.sqrt(2) * pos_raw / TAU_RATE}
+    if mode == "lidar":
+        out["psi"] = np.sqrt(2) * pos_raw / (speed * TAU_HEADING)
+        out["omega"] = np.sqrt(2) * out["psi"] / TAU_RATE
+    else:
+        out["psi"] = cam_psi
+        out["omega"] = np.sqrt(2) * cam_psi / TAU_RATE
+    return out
+
+
+if __name__ == "__main__":  # print the RMSE table: .venv/bin/python tests/tracking/test_...py
+    print("RMSE over seeds", SEEDS, "after", WARMUP, "s  (threshold in brackets)")
+    print(f"{'mode':7s} {'object':11s} {'pos [m]':>16s} {'psi [deg]':>16s} {'v [m/s]':>16s} "
+          f"{'omega [deg/s]':>16s}")
+    for mode, path in CONFIGS.items():
+        runs = [run(no_surface(TrackerConfig.from_yaml(path)), s) for s in SEEDS]
+        for name in runs[0].errors:
+            got, lim = rmse(_pooled(runs, "errors", name)), _limits(runs, name, mode)
+            deg = {"psi": np.degrees(1.0), "omega": np.degrees(1.0)}
+            cells = [f"{got[k] * deg.get(k, 1):7.3f} ({lim[k] * deg.get(k, 1):6.3f})"
+                     for k in ("pos", "psi", "v", "omega")]
+            print(f"{mode:7s} {name:11s} " + " ".join(f"{c:>16s}" for c in cells))
+    for label, cfg in (("on", TrackerConfig()), ("off", no_surface(TrackerConfig()))):
+        runs = [run(cfg, s, lidar_surface=True) for s in SEEDS]
+        print(f"face-hit LiDAR, surface correction {label}: " + ", ".join(
+            f"{n} pos {rmse(_pooled(runs, 'errors', n))['pos']:.3f} m" for n in runs[0].errors))
