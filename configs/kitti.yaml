@@ -15,6 +15,8 @@ tracker:
     car:
       sigma_accel: 2.0
       sigma_yaw_accel: 0.6
+      max_yaw_rate: 1.0       # |omega| bound [rad/s]
+      yaw_rate_prior_sigma: 1.0
       camera_sigma_depth: [0.15, 0.005]    # LiDAR-detector boxes: ~0.15 m + 0.5 % of range
       camera_sigma_lateral: [0.1, 0.003]
       camera_sigma_psi: 0.2
@@ -31,6 +33,8 @@ tracker:
     pedestrian:
       sigma_accel: 1.0
       sigma_yaw_accel: 2.0
+      max_yaw_rate: 2.0
+      yaw_rate_prior_sigma: 1.0
       camera_sigma_depth: [0.1, 0.005]
       camera_sigma_lateral: [0.1, 0.003]
       camera_sigma_psi: 0.5
