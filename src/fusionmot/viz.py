@@ -108,11 +108,16 @@ def plot_bev_tracks(
         good = np.flatnonzero(np.isfinite(p[:, 0]))
         if len(good):
             ax.annotate(str(tid), p[good[-1]], fontsize=7, color=cmap(k % 20))
-    allp = [p for p in truth_paths.values()] + ([ego_path[:, :2]] if ego_path is not None else [])
-    if allp:
-        pts = np.vstack(allp)
+    # frame the ego's surroundings (agents may drive far away after leaving the sensors)
+    if ego_path is not None:
+        pts = ego_path[np.all(np.isfinite(ego_path[:, :2]), axis=1), :2]
+        margin = 45.0
+    else:
+        pts = np.vstack(list(truth_paths.values()))
         pts = pts[np.all(np.isfinite(pts), axis=1)]
-        lo, hi = pts.min(axis=0) - 10, pts.max(axis=0) + 10
+        margin = 10.0
+    if len(pts):
+        lo, hi = pts.min(axis=0) - margin, pts.max(axis=0) + margin
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
     ax.set_aspect("equal")
@@ -169,54 +174,97 @@ def animate_bev(
     size_px: int = 560,
     title: str = "",
 ) -> Path:
+    title_text = title
     """Write an animated GIF of ego-frame bird's-eye views.
 
     LiDAR points are grey dots (darker = higher), cluster centres black crosses, camera
-    detections coloured triangles with a heading tick, ground truth dashed boxes, tracks
-    solid boxes with their id and a velocity arrow (length = 1 s of motion).
+    detections coloured triangles with a heading tick, ground truth green dashed boxes, tracks
+    solid boxes (colour = class) with their id and a velocity line ending in a dot (length =
+    1 s of motion).
     """
     import imageio.v2 as imageio
+    from matplotlib.collections import LineCollection
 
     plt = _plt()
     if not frames:
         raise ValueError("animate_bev needs at least one frame")
     dpi = 80
     fig, ax = plt.subplots(figsize=(size_px / dpi, size_px / dpi), dpi=dpi)
+    x0, x1, y0, y1 = extent
+    ax.set_xlim(y1, y0)  # y to the left, as seen from above with x up
+    ax.set_ylim(x0, x1)
+    ax.set_aspect("equal")
+    ax.set_xlabel("y [m] (left)")
+    ax.set_ylabel("x [m] (forward)")
+    ax.grid(alpha=0.2)
+    ax.plot([0], [0], marker=(3, 0, 0), color="k", ms=10)
+    # artists created once and updated per frame (ax.clear() per frame is ~5x slower)
+    pts = ax.scatter([], [], s=0.3, c=[], cmap="Greys", vmin=-1.5, vmax=3.0, linewidths=0)
+    truth_lc = LineCollection([], colors="g", linestyles="--", linewidths=0.8)
+    track_lc = LineCollection([], linewidths=1.5)
+    cam_lc = LineCollection([], linewidths=0.8)
+    ax.add_collection(truth_lc)
+    ax.add_collection(track_lc)
+    ax.add_collection(cam_lc)
+    (clus,) = ax.plot([], [], "kx", ms=4, mew=0.8)
+    cam_pts = ax.scatter([], [], marker="^", s=25)
+    vel_lc = LineCollection([], linewidths=1.2)  # velocity: 1 s of motion, dot at the tip
+    ax.add_collection(vel_lc)
+    tips = ax.scatter([], [], s=8)
+    title = ax.text(0.02, 0.97, "", transform=ax.transAxes, fontsize=9, va="top")
+    dynamic = [pts, truth_lc, track_lc, cam_lc, clus, cam_pts, vel_lc, tips, title]
+    for artist in dynamic:
+        artist.set_animated(True)
+    # blitting: the axes, ticks and grid are drawn once; each frame redraws only the artists
+    fig.canvas.draw()
+    background = fig.canvas.copy_from_bbox(fig.bbox)
     images = []
     for f in frames:
-        ax.clear()
+        labels = []
         if len(f.points):
-            z = np.clip(f.points[:, 2], -0.5, 3.0)
-            ax.scatter(f.points[:, 1], f.points[:, 0], s=0.3, c=z, cmap="Greys", vmin=-1.5,
-                       vmax=3.0, linewidths=0)
-        for _name, x, y, psi, l, w in f.truth:
-            o = box_outline(x, y, psi, l, w)
-            ax.plot(o[:, 1], o[:, 0], "g--", lw=0.8)
-        if len(f.clusters):
-            ax.plot(f.clusters[:, 1], f.clusters[:, 0], "kx", ms=4, mew=0.8)
-        for x, y, psi, cls in f.camera:
-            c = _CLS_COLOR.get(cls, "tab:purple")
-            ax.plot([y], [x], marker="^", color=c, ms=5, alpha=0.8)
-            ax.plot([y, y + 1.2 * math.sin(psi)], [x, x + 1.2 * math.cos(psi)], color=c, lw=0.8)
-        for tid, x, y, psi, v, l, w, cls in f.tracks:
-            c = _CLS_COLOR.get(cls, "tab:purple")
-            o = box_outline(x, y, psi, l, w)
-            ax.plot(o[:, 1], o[:, 0], color=c, lw=1.5)
-            ax.annotate("", xy=(y + v * math.sin(psi), x + v * math.cos(psi)), xytext=(y, x),
-                        arrowprops=dict(arrowstyle="->", color=c, lw=1.2))
-            ax.text(y + 0.8, x + 0.8, str(tid), color=c, fontsize=8, weight="bold")
-        ax.plot([0], [0], marker=(3, 0, 0), color="k", ms=10)
-        x0, x1, y0, y1 = extent
-        ax.set_xlim(y1, y0)  # y to the left, as seen from above with x up
-        ax.set_ylim(x0, x1)
-        ax.set_aspect("equal")
-        ax.set_xlabel("y [m] (left)")
-        ax.set_ylabel("x [m] (forward)")
-        ax.set_title(f"{title}  t = {f.t:5.1f} s", fontsize=9)
-        ax.grid(alpha=0.2)
-        fig.canvas.draw()
-        buf = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
-        images.append(buf)
+            pts.set_offsets(np.column_stack([f.points[:, 1], f.points[:, 0]]))
+            pts.set_array(np.clip(f.points[:, 2], -0.5, 3.0))
+        else:
+            pts.set_offsets(np.empty((0, 2)))
+        truth_lc.set_segments(
+            [box_outline(x, y, psi, l, w)[:, ::-1] for _n, x, y, psi, l, w in f.truth]
+        )
+        track_lc.set_segments(
+            [box_outline(x, y, psi, l, w)[:, ::-1] for _i, x, y, psi, _v, l, w, _c in f.tracks]
+        )
+        track_lc.set_color([_CLS_COLOR.get(c, "tab:purple") for *_, c in f.tracks])
+        clus.set_data(f.clusters[:, 1], f.clusters[:, 0])
+        if f.camera:
+            cam = np.array([(y, x) for x, y, _p, _c in f.camera])
+            cam_pts.set_offsets(cam)
+            cam_pts.set_color([_CLS_COLOR.get(c, "tab:purple") for *_, c in f.camera])
+            cam_lc.set_segments(
+                [[(y, x), (y + 1.2 * math.sin(p), x + 1.2 * math.cos(p))]
+                 for x, y, p, _ in f.camera]
+            )
+            cam_lc.set_color([_CLS_COLOR.get(c, "tab:purple") for *_, c in f.camera])
+        else:
+            cam_pts.set_offsets(np.empty((0, 2)))
+            cam_lc.set_segments([])
+        colors = [_CLS_COLOR.get(c, "tab:purple") for *_, c in f.tracks]
+        ends = [((y, x), (y + v * math.sin(p), x + v * math.cos(p)))
+                for _i, x, y, p, v, *_ in f.tracks]
+        vel_lc.set_segments(ends)
+        vel_lc.set_color(colors)
+        tips.set_offsets(np.array([e[1] for e in ends]).reshape(-1, 2))
+        tips.set_color(colors)
+        for tid, x, y, _p, _v, _l, _w, cls in f.tracks:
+            if y0 < y < y1 and x0 < x < x1:
+                labels.append(ax.text(y + 0.8, x + 0.8, str(tid), fontsize=8, weight="bold",
+                                      color=_CLS_COLOR.get(cls, "tab:purple"), animated=True))
+        title.set_text(f"{title_text}  t = {f.t:5.1f} s")
+        fig.canvas.restore_region(background)
+        for artist in dynamic + labels:
+            ax.draw_artist(artist)
+        fig.canvas.blit(fig.bbox)
+        images.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
+        for t in labels:
+            t.remove()
     plt.close(fig)
     path = Path(path)
     imageio.mimsave(path, images, duration=1.0 / fps, loop=0)
