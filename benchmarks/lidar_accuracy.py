@@ -79,7 +79,7 @@ def kitti_frame0(data: Path, overrides: dict) -> dict:
         clusters = proc.process(pts)
         pos = np.array([[c.x, c.y] for c in clusters])
         res: dict = {"n_clusters": len(clusters)}
-        for t in ("Car", "Van", "Pedestrian"):
+        for t in ("Car", "Van", "Pedestrian", "Cyclist"):
             errs = []
             for k, b in boxes:
                 if k != t or np.hypot(b.x, b.y) > 40.0:
@@ -260,9 +260,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"labelled within 40 m: {lab}")
         print(
             "| position | clusters | Car hit<=1m | Van hit<=1m | Pedestrian hit<=1m "
-            "| median err of hits (car / ped) | FOV<=40m clusters | on no labelled object |"
+            "| Cyclist hit<=1m | median err of hits (car / ped) | FOV<=40m clusters "
+            "| on no labelled object |"
         )
-        print("|---|---|---|---|---|---|---|---|")
+        print("|---|---|---|---|---|---|---|---|---|")
         for p, r in k["positions"].items():
             med = "/".join(
                 "-" if r[t]["median_err_hits"] is None else f"{r[t]['median_err_hits']:.2f}"
@@ -271,13 +272,15 @@ def main(argv: list[str] | None = None) -> int:
             print(
                 f"| {p} | {r['n_clusters']} | {r['Car']['hit_1m']}/{r['Car']['n']} "
                 f"| {r['Van']['hit_1m']}/{r['Van']['n']} "
-                f"| {r['Pedestrian']['hit_1m']}/{r['Pedestrian']['n']} | {med} "
+                f"| {r['Pedestrian']['hit_1m']}/{r['Pedestrian']['n']} "
+                f"| {r['Cyclist']['hit_1m']}/{r['Cyclist']['n']} | {med} "
                 f"| {r['region_clusters']} | {r['region_on_no_object']} |"
             )
         for p, r in k["positions"].items():
             print(
                 f"  {p}: nearest-cluster errors [m] car {r['Car']['errors']} "
-                f"van {r['Van']['errors']} ped {r['Pedestrian']['errors']}"
+                f"van {r['Van']['errors']} ped {r['Pedestrian']['errors']} "
+                f"cyclist {r['Cyclist']['errors']}"
             )
     else:
         print(f"(no KITTI data under {args.data}; part 1 skipped)")
