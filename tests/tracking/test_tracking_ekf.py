@@ -148,3 +148,27 @@ def test_long_run_keeps_covariance_spd():
         np.testing.assert_array_equal(P, P.T)
         assert np.linalg.eigvalsh(P).min() > 0, k
     assert np.all(np.isfinite(x))
+
+
+def test_update_with_a_general_H_matches_the_row_selector_path():
+    """A non-selector H (rotated position) goes through the matrix path; compare with filterpy."""
+    from filterpy.kalman import update as fp_update
+
+    rng = np.random.default_rng(3)
+    x = rng.normal(size=5)
+    A = rng.normal(size=(5, 5))
+    P = A @ A.T + np.eye(5)
+    c, s = np.cos(0.3), np.sin(0.3)
+    H = np.array([[c, s, 0, 0, 0], [-s, c, 0, 0, 0]])
+    R = np.diag([0.1, 0.2])
+    z = rng.normal(size=2)
+    x1, P1, _, _ = ekf.update(x, P, z, R, H)
+    x2, P2, *_ = fp_update(x, P, z, R, H)
+    np.testing.assert_allclose(x1, x2, atol=1e-10)
+    np.testing.assert_allclose(P1, P2, atol=1e-10)
+    # a selector H through both paths
+    Hs = np.eye(5)[[0, 1]]
+    x3, P3, *_ = fp_update(x, P, z, R, Hs)
+    x4, P4, _, _ = ekf.update(x, P, z, R, Hs)
+    np.testing.assert_allclose(x4, x3, atol=1e-10)
+    np.testing.assert_allclose(P4, P3, atol=1e-10)

@@ -53,14 +53,21 @@ def angle_residual(angle_rows: Sequence[int]) -> Residual:
     return residual
 
 
+_ROWS_CACHE: dict[tuple[tuple[int, ...], bytes], np.ndarray | None] = {}
+
+
 def _selected_rows(H: np.ndarray) -> np.ndarray | None:
     """The state indices ``H`` selects, if it is a row selector (one 1 per row), else None."""
     if H.ndim != 2:
         return None
-    rows = np.argmax(H, axis=1)
-    if np.array_equal(H, np.eye(H.shape[1])[rows]):
-        return rows
-    return None
+    key = (H.shape, H.tobytes())
+    if key not in _ROWS_CACHE:
+        rows = np.argmax(H, axis=1)
+        selector = np.array_equal(H, np.eye(H.shape[1])[rows])
+        if len(_ROWS_CACHE) > 64:
+            _ROWS_CACHE.clear()
+        _ROWS_CACHE[key] = rows if selector else None
+    return _ROWS_CACHE[key]
 
 
 def predict(
