@@ -22,6 +22,7 @@ right about the noise but not about the motion.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -37,8 +38,8 @@ class Agent:
     name: str
     cls: str
     pose: np.ndarray  # world (x, y, psi)
-    speed: callable  # t -> v [m/s]
-    yaw_rate: callable  # t -> omega [rad/s]
+    speed: Callable[[float], float]  # t -> v [m/s]
+    yaw_rate: Callable[[float], float]  # t -> omega [rad/s]
     length: float
 
 
