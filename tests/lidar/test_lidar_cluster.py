@@ -118,3 +118,27 @@ def test_lshape_recovers_visible_rectangle(psi: float) -> None:
 def test_lshape_needs_points() -> None:
     with pytest.raises(ValueError, match=r"\(0, 2\)"):
         fit_lshape(np.zeros((0, 2)))
+
+
+def test_far_apart_points_use_the_scipy_fallback() -> None:
+    """Points kilometres apart: same exact partition, no huge grid allocation."""
+    rng = np.random.default_rng(6)
+    near = rng.normal(0, 0.2, size=(50, 3))
+    far = rng.normal(0, 0.2, size=(50, 3)) + [5000.0, -7000.0, 0.0]
+    xyz = np.vstack([near, far])
+    labels, k, cells, _ = euclidean_clusters(xyz, 0.5)
+    assert _same_partition(labels, _reference_partition(xyz, 0.5))
+    assert len(cells) == 0  # the fallback reports no cells
+
+
+@pytest.mark.parametrize(
+    ("xyz", "tol", "match"),
+    [
+        (np.zeros((4, 2)), 0.5, r"\(M, 3\)"),
+        (np.array([[0.0, 0.0, np.nan]]), 0.5, "finite"),
+        (np.zeros((4, 3)), 0.0, "tolerance"),
+    ],
+)
+def test_euclidean_bad_input(xyz: np.ndarray, tol: float, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        euclidean_clusters(xyz, tol)

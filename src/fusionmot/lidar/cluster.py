@@ -30,6 +30,10 @@ import numpy as np
 
 from .ground import _counting_sort
 
+#: Above this many grid blocks (a cloud spread over kilometres) :func:`euclidean_clusters`
+#: falls back to scipy rather than allocate a huge block table.
+MAX_GRID_BLOCKS = 4_000_000
+
 __all__ = [
     "euclidean_clusters",
     "group_by_label",
@@ -303,8 +307,39 @@ def euclidean_clusters(
         Centroid of the points of each occupied grid cell (edge ``tolerance / sqrt(3)``).
     cell_labels : ndarray of int64, shape (V,)
         Cluster id of each cell.
+
+    Raises
+    ------
+    ValueError
+        If ``xyz`` is not a finite (M, 3) array or ``tolerance`` is not > 0.
+
+    Notes
+    -----
+    The grid's block table has one entry per 8 x 8 cell columns of the points' bounding box
+    (~5000 for an 80 m region of interest). A cloud spread over kilometres would make it
+    huge, so above ``MAX_GRID_BLOCKS`` the same partition is computed with scipy
+    (``cKDTree.query_pairs`` + ``connected_components``; slower, no cell centroids).
     """
     pts = np.ascontiguousarray(xyz, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise ValueError(f"xyz must have shape (M, 3), got {pts.shape}")
+    if not np.isfinite(pts).all():
+        raise ValueError("xyz must be finite (drop NaN/inf rows first)")
+    if not (np.isfinite(tolerance) and tolerance > 0):
+        raise ValueError(f"tolerance must be > 0, got {tolerance!r}")
+    if pts.shape[0]:
+        span = pts[:, :2].max(axis=0) - pts[:, :2].min(axis=0)
+        blocks = np.prod(np.floor(span / (8.0 * tolerance / np.sqrt(3.0))) + 2.0)
+        if blocks > MAX_GRID_BLOCKS:
+            from scipy.sparse import coo_matrix
+            from scipy.sparse.csgraph import connected_components
+            from scipy.spatial import cKDTree
+
+            pairs = cKDTree(pts).query_pairs(tolerance, output_type="ndarray")
+            n = pts.shape[0]
+            graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+            k, labels = connected_components(graph, directed=False)
+            return labels.astype(np.int64), int(k), np.zeros((0, 3)), np.zeros(0, np.int64)
     labels, k, vc, vlabel = _grid_euclidean(pts, float(tolerance))
     return labels, int(k), vc, vlabel
 
