@@ -2,7 +2,8 @@
 
 The default method (``ground_method="grid"``) is this package's own; it follows the idea of
 Patchwork / Patchwork++ (Lim et al. 2021; Lee et al. 2022, the kind of method the paper's
-reference [13] describes) but is written from scratch, numba-compiled and single-threaded:
+reference [13] describes) but is written from scratch, numba-compiled and single-threaded
+(about 5 ms of CPU for a 124k-point HDL-64E scan; Patchwork++ takes about 30 ms):
 
 1. **Binning.** Each point goes to a bin of a polar grid of concentric zones
    (``zone_radii``); zone ``k`` has ``zone_rings[k]`` rings and ``zone_sectors[k]`` azimuth
@@ -11,14 +12,18 @@ reference [13] describes) but is written from scratch, numba-compiled and single
    (empty sectors are simply empty).
 2. **Local plane fit.** In each bin with at least ``min_bin_points`` points, the mean of the
    ``lpr_points`` lowest heights is the *lowest point representative* ``z_lpr``; the points
-   with ``z < z_lpr + seed_height`` seed a least-squares plane (PCA: the normal ``n`` is the
-   eigenvector of the smallest eigenvalue of the seeds' 3x3 covariance, oriented ``n_z > 0``,
-   offset ``d = -n . mean``). The plane is refit ``plane_iterations`` times on the points with
+   with ``z < z_lpr + seed_height`` seed a plane ``z = z0 + a x + b y``, fitted by least
+   squares with a ridge ``plane_ridge * m * (a^2 + b^2)`` on the slopes (vertical residuals
+   are what matter for ground, and the ridge keeps a bin spanned by one scan line level
+   rather than arbitrarily tilted, which plain least squares or PCA would do). Its unit
+   normal ``n`` (``n_z > 0``) and offset ``d`` give the signed height ``n . p + d``. The
+   plane is refit ``plane_iterations`` times on the points with
    ``|n . p + d| < ground_threshold / 2`` (tighter than the classification threshold, so the
-   bottom rows of an object standing in the bin do not lift the plane). A plane supported by
-   fewer than ``min_plane_support`` of the bin's points is a fit to stray returns below the
-   road (multipath mirror points under a cyclist or car, seen on KITTI): they are excluded
-   and the plane refit.
+   bottom rows of an object standing in the bin do not lift the plane); dense bins are refit
+   on an even subsample of at most ``FIT_POINTS`` points. A plane supported by fewer than
+   ``min_plane_support`` of the bin's points is a fit to stray returns below the road
+   (multipath mirror points under a cyclist or car, seen on KITTI): they are excluded and
+   the plane refit.
 3. **Consistency walk.** Rings are visited from the inside out. A bin keeps its own plane
    only if it is upright (``n_z >= cos(max_tilt)``) and its height at the bin centre ``c``
    is within ``[-2 tol, +tol]`` of the inner neighbour's final plane extrapolated to ``c``,
@@ -28,9 +33,9 @@ reference [13] describes) but is written from scratch, numba-compiled and single
    ``reference_radius``: each bin proposes its own plane and a level plane at its height, the
    proposal that most bins agree with (within ``max_step``) is refit by least squares on
    them. So a vehicle on a grade starts on the grade, and a car parked right beside the
-   sensor (whose bins are the nearest and may hold no ground at all) cannot tilt it. Extrapolating
-   the neighbour's plane carries the road grade outwards, so slopes and crowned roads are
-   followed while objects are not mistaken for ground. Nothing assumes the ground is at
+   sensor (whose bins are the nearest and may hold no ground at all) cannot tilt it.
+   Extrapolating the neighbour's plane carries the road grade outwards, so slopes and crowned
+   roads are followed while objects are not mistaken for ground. Nothing assumes the ground is at
    ``z = 0`` or at a known sensor height.
 4. **Classification.** Every point gets its signed height ``h = n . p + d`` above its bin's
    final plane; ground is ``h < ground_threshold`` (points below the plane, e.g. multipath
@@ -217,9 +222,9 @@ def _counting_sort(keys, n_keys):
 def _fit_plane(xs, ys, zs, a0, a1, stride, excl, plane, band, zcap, ridge, thr):
     """Ridge least-squares plane ``z = mz + a (x - mx) + b (y - my)`` through selected points.
 
-    The points ``a0:a1:stride`` not excluded are selected by ``plane = (nx, ny, nz, d)``, ``band``
-    and ``zcap``: those with ``|n . p + d| < band`` and ``z <= zcap`` (seeds: ``band = inf``
-    and ``zcap`` the seed height; refits: ``zcap = inf``). The fit minimises
+    The points ``a0:a1:stride`` not excluded are selected by ``plane = (nx, ny, nz, d)``,
+    ``band`` and ``zcap``: those with ``|n . p + d| < band`` and ``z <= zcap`` (seeds:
+    ``band = inf`` and ``zcap`` the seed height; refits: ``zcap = inf``). The fit minimises
     ``sum (z_j - mz - a dx_j - b dy_j)^2 + ridge * m * (a^2 + b^2)`` over the ``m`` selected
     points (``dx = x - mean x``): the ridge term pulls the slope towards horizontal when the
     points barely span the bin (one scan line at long range lies almost on a curve, where a
