@@ -89,6 +89,7 @@ def test_bad_wiring_raises() -> None:
         Pipeline(object(), None, _RecordingTracker())
 
 
+@pytest.mark.slow  # numba compiles the LiDAR processor on first use
 def test_real_processor_and_tracker_on_a_simulated_car() -> None:
     lidar = pytest.importorskip("fusionmot.lidar")
     car = SceneObject(1, "car", Box3D(12.0, 2.0, 0.75, 4.0, 1.7, 1.5, 0.0), moving=True)

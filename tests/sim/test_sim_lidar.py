@@ -114,6 +114,7 @@ def test_occlusion_hides_the_far_object() -> None:
     assert t[1] == pytest.approx(9.0)
 
 
+@pytest.mark.slow
 def test_culled_scan_equals_brute_force() -> None:
     rng = np.random.default_rng(7)
     kinds = ["car", "pedestrian", "cyclist", "pole", "vegetation", "wall"]
