@@ -209,6 +209,9 @@ class Track:
     class_votes : dict of str to float
         Sum of the scores of the camera detections associated so far, per class; ``cls`` is
         the class with the largest sum.
+    flip_streak : int
+        Consecutive camera headings that needed a front/back (pi) correction (the tracker
+        flips the track itself after ``heading_flip_votes`` of them).
     """
 
     id: int
@@ -227,6 +230,7 @@ class Track:
     camera_index: int | None = None
     lidar_index: int | None = None
     class_votes: dict[str, float] = field(default_factory=dict)
+    flip_streak: int = 0
 
     @property
     def position(self) -> np.ndarray:

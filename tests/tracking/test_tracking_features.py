@@ -295,3 +295,25 @@ def test_yaw_rate_prior_stops_slow_lidar_only_tracks_from_spinning():
     without = np.mean([_slow_pedestrian_psi_rmse(off, s) for s in range(3)])
     assert with_prior < 0.6 * without, (np.degrees(with_prior), np.degrees(without))
     assert np.degrees(with_prior) < 20.0
+
+
+@pytest.mark.parametrize(("votes", "recovers"), [(3, True), (0, False)])
+def test_track_born_flipped_recovers_after_a_run_of_flips(votes, recovers):
+    import dataclasses
+
+    base = TrackerConfig()
+    ped = dataclasses.replace(base.per_class["pedestrian"], heading_flip_votes=votes)
+    tracker = Tracker(base.replace(per_class={**base.per_class, "pedestrian": ped}))
+    true_psi = 0.5
+    for k in range(8):  # standing still: the speed cannot reveal the flip
+        psi = true_psi + (np.pi if k == 0 else 0.0)  # born from a flipped detection
+        tracker.step(0.1 * k, EGO0, lidar=[LidarMeasurement(8.0, 3.0)],
+                     camera=[CameraMeasurement(8.0, 3.0, psi, "pedestrian", 0.9)])
+        trk = tracker.tracks[0]
+        if k == 1:
+            assert trk.flip_streak == 1
+    err = abs(np.pi - np.mod(np.pi - (trk.state[2] - true_psi), 2 * np.pi))
+    if recovers:
+        assert err < 0.2 and trk.flip_streak < 3
+    else:
+        assert err > np.pi - 0.2

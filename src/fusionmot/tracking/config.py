@@ -119,6 +119,12 @@ class ClassParams:
     heading_flip_threshold : float
         Threshold for ``heading_flip`` [rad], in (0, pi]; pi/2 means "use whichever of
         ``psi`` and ``psi + pi`` is closer to the prediction".
+    heading_flip_votes : int
+        When this many consecutive camera headings of a track all needed the pi turn, the
+        *track* is the one that is flipped (``psi + pi``, ``-v``) and the measurement is used as
+        it is: a detector flips rarely and independently, so a run of flips means the track
+        was born from a flipped detection (while slow, the speed cannot reveal that). 0
+        disables.
     default_dims : (float, float, float)
         Box ``(l, w, h)`` [m] assumed for a track of this class until a camera detection gives
         its dims.
@@ -165,6 +171,7 @@ class ClassParams:
     birth_exclusion_radius: float = 2.5
     heading_flip: bool = True
     heading_flip_threshold: float = math.pi / 2
+    heading_flip_votes: int = 3
     default_dims: tuple[float, float, float] = (4.5, 1.8, 1.6)
     lidar_surface_offset: float = 1.0
     lidar_surface_sigma: float = 0.15
@@ -203,6 +210,7 @@ class ClassParams:
         )
         for name in ("confirm_hits", "confirm_window", "delete_hits", "delete_window"):
             _int_at_least(f"{w}.{name}", getattr(self, name), 1)
+        _int_at_least(f"{w}.heading_flip_votes", self.heading_flip_votes, 0)
         if self.confirm_hits > self.confirm_window:
             raise ValueError(
                 f"{w}.confirm_hits (M_c={self.confirm_hits}) must be <= confirm_window "

@@ -218,6 +218,7 @@ class Tracker:
         self._birth_exclusion = arr("birth_exclusion_radius")
         self._flip_enabled = np.array([p.heading_flip for p in params], dtype=bool)
         self._flip_threshold = arr("heading_flip_threshold")
+        self._flip_votes = np.array([p.heading_flip_votes for p in params], dtype=int)
         self._mn = [
             (p.confirm_hits, p.confirm_window, p.delete_hits, p.delete_window) for p in params
         ]
@@ -305,6 +306,7 @@ class Tracker:
             X = np.zeros((0, STATE_DIM))
             P = np.zeros((0, STATE_DIM, STATE_DIM))
         tcls = np.array([self._class_index[trk.cls] for trk in self._tracks], dtype=int)
+        self._streak = np.array([trk.flip_streak for trk in self._tracks], dtype=int)
 
         if n and dt > 0.0:
             X, P = self._predict(X, P, tcls, dt, ego)
@@ -561,13 +563,14 @@ class Tracker:
     ) -> tuple[np.ndarray, np.ndarray, int]:
         X, P = X.copy(), P.copy()
         flipped_total = 0
+        streak = self._streak
         if assoc.lidar_track:
             li, tj = np.array(assoc.lidar_track, dtype=int).T
             z = lid.pos[li] - off_t[tj]
             X[tj], P[tj], _, _ = ekf.update(X[tj], P[tj], z, R_lt.pairs(li, tj), H_LIDAR)
         if assoc.camera_track:
             cw, tj = np.array(assoc.camera_track, dtype=int).T
-            psi, flipped = self._flip(cam.psi[cw], X[tj, IPSI], tcls[tj])
+            psi, flipped = self._flip(cam.psi[cw], X, P, tj, tcls[tj], streak)
             flipped_total += int(flipped.sum())
             z = np.column_stack([cam.pos[cw], psi])
             X[tj], P[tj], _, _ = ekf.update(
@@ -575,7 +578,7 @@ class Tracker:
             )
         if assoc.groups:
             li, cw, tj = np.array(assoc.groups, dtype=int).T
-            psi, flipped = self._flip(cam.psi[cw], X[tj, IPSI], tcls[tj])
+            psi, flipped = self._flip(cam.psi[cw], X, P, tj, tcls[tj], streak)
             flipped_total += int(flipped.sum())
             z = np.column_stack([lid.pos[li] - off_t[tj], psi])
             R = group_noise(R_lt.pairs(li, tj), cam.R[cw])
@@ -598,25 +601,53 @@ class Tracker:
         return X, P, flipped_total
 
     def _flip(
-        self, psi_meas: np.ndarray, psi_pred: np.ndarray, tcls: np.ndarray
+        self,
+        psi_meas: np.ndarray,
+        X: np.ndarray,
+        P: np.ndarray,
+        tj: np.ndarray,
+        cls_j: np.ndarray,
+        streak: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray]:
-        return resolve_heading_flip(
-            psi_meas, psi_pred, self._flip_enabled[tcls], self._flip_threshold[tcls]
+        """Flip-correct camera headings for tracks ``tj``; after a run of flips, flip the track.
+
+        Updates ``X``, ``P`` (tracks turned by pi) and ``streak`` in place; returns the headings
+        to use and which of them were turned.
+        """
+        psi, flipped = resolve_heading_flip(
+            psi_meas, X[tj, IPSI], self._flip_enabled[cls_j], self._flip_threshold[cls_j]
         )
+        votes = self._flip_votes[cls_j]
+        run = np.where(flipped, streak[tj] + 1, 0)
+        turn = flipped & (votes > 0) & (run >= votes)
+        if turn.any():
+            self._turn_around(X, P, tj[turn])
+            psi[turn] = _wrap(psi_meas[turn])
+            flipped[turn] = False
+            run[turn] = 0
+        streak[tj] = run
+        return psi, flipped
+
+    @staticmethod
+    def _turn_around(X: np.ndarray, P: np.ndarray, idx: np.ndarray) -> None:
+        """Replace ``(psi, v)`` by the equivalent ``(psi + pi, -v)`` for tracks ``idx``.
+
+        The map ``J = diag(1, 1, 1, -1, 1)`` (plus a constant on psi) gives ``P' = J P J``.
+        """
+        X[idx, IPSI] = _wrap(X[idx, IPSI] + np.pi)
+        X[idx, IV] = -X[idx, IV]
+        sign = np.ones(STATE_DIM)
+        sign[IV] = -1.0
+        P[idx] = P[idx] * sign[:, None] * sign[None, :]
 
     def _normalise_reverse(self, X: np.ndarray, P: np.ndarray) -> None:
         """Replace ``(psi, v)`` by the equivalent ``(psi + pi, -v)`` where v is clearly negative.
 
         The map ``J = diag(1, 1, 1, -1, 1)`` (plus a constant on psi) gives ``P' = J P J``.
         """
-        rev = X[:, IV] < -self.config.reverse_speed_threshold
-        if not rev.any():
-            return
-        X[rev, IPSI] = _wrap(X[rev, IPSI] + np.pi)
-        X[rev, IV] = -X[rev, IV]
-        sign = np.ones(STATE_DIM)
-        sign[IV] = -1.0
-        P[rev] = P[rev] * sign[:, None] * sign[None, :]
+        rev = np.flatnonzero(X[:, IV] < -self.config.reverse_speed_threshold)
+        if rev.size:
+            self._turn_around(X, P, rev)
 
     # ------------------------------------------------------------------ management
     def _manage(
@@ -651,6 +682,7 @@ class Tracker:
             trk.hits += int(hit)
             trk.lidar_index = i
             trk.camera_index = w
+            trk.flip_streak = int(self._streak[j])
             if i is not None and w is not None:
                 trk.last_update = "fused"
             elif i is not None:
