@@ -14,6 +14,7 @@ tracker:
   reverse_speed_threshold: 0.5  # v < -this [m/s] -> use (psi + pi, -v)
   class_aware_association: false  # true: a camera detection only updates tracks of its class
   lidar_origin: [0.0, 0.0]    # LiDAR position (x, y) in the ego frame [m] (surface correction)
+  lidar_mode_surface_correction: false  # lidar mode: correct with default_class's box
   per_class:
     car:
       sigma_accel: 2.0              # process noise: longitudinal acceleration std [m/s^2]

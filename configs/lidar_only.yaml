@@ -7,5 +7,9 @@
 tracker:
   mode: lidar
   default_class: car
+  # No camera, so no box for the LiDAR visible-surface correction. Set true only for scenes
+  # holding just default_class objects (e.g. the paper's single-vehicle Table III run): it then
+  # assumes every object has default_class's default_dims.
+  lidar_mode_surface_correction: false
   per_class:
     car: {confirm_hits: 3, confirm_window: 4}

@@ -317,3 +317,18 @@ def test_track_born_flipped_recovers_after_a_run_of_flips(votes, recovers):
         assert err < 0.2 and trk.flip_streak < 3
     else:
         assert err > np.pi - 0.2
+
+
+def test_lidar_mode_surface_correction_is_opt_in():
+    """Face-hit LiDAR, lidar-only mode: the car's bias goes once the correction is opted in."""
+    import dataclasses
+
+    from test_tracking_scenario import rmse, run  # same folder
+
+    base = TrackerConfig(mode="lidar")
+    on = base.replace(lidar_mode_surface_correction=True)
+    got_off = rmse([e for s in (0, 1) for e in run(base, s, lidar_surface=True).errors["car"]])
+    got_on = rmse([e for s in (0, 1) for e in run(on, s, lidar_surface=True).errors["car"]])
+    assert got_on["pos"] < 0.5 * got_off["pos"], (got_on, got_off)
+    with pytest.raises(ValueError, match="lidar_mode_surface_correction"):
+        dataclasses.replace(base, lidar_mode_surface_correction="yes")

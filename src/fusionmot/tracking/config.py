@@ -316,6 +316,11 @@ class TrackerConfig:
     lidar_origin : (float, float)
         Where the LiDAR sits in the ego frame ``(x, y)`` [m]; sets the viewing direction of the
         visible-surface correction (measurements themselves are in the ego frame already).
+    lidar_mode_surface_correction : bool
+        In ``lidar`` mode no camera gives a class or box, so the visible-surface correction is
+        off by default. True applies it with ``default_class``'s ``default_dims`` to every
+        track -- right for scenes holding only that class (e.g. the paper's single-vehicle
+        Table III), wrong by up to ``l/2`` for smaller objects.
     """
 
     mode: str = "fused"
@@ -329,6 +334,7 @@ class TrackerConfig:
     reverse_speed_threshold: float = 0.5
     class_aware_association: bool = False
     lidar_origin: tuple[float, float] = (0.0, 0.0)
+    lidar_mode_surface_correction: bool = False
 
     def __post_init__(self) -> None:
         w = "TrackerConfig"
@@ -372,6 +378,11 @@ class TrackerConfig:
             "lidar_origin",
             tuple(finite_float(f"{w}.lidar_origin[{i}]", v) for i, v in enumerate(origin)),
         )
+        if not isinstance(self.lidar_mode_surface_correction, bool):
+            raise ValueError(
+                f"{w}.lidar_mode_surface_correction must be a bool, "
+                f"got {self.lidar_mode_surface_correction!r}"
+            )
         if not isinstance(self.class_aware_association, bool):
             raise ValueError(
                 f"{w}.class_aware_association must be a bool, got {self.class_aware_association!r}"

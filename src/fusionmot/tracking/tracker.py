@@ -229,7 +229,9 @@ class Tracker:
         self._max_yaw_rate = arr("max_yaw_rate")
         self._yaw_prior_sigma = arr("yaw_rate_prior_sigma")
         # the correction needs the object's box, which only the camera's class gives
-        self._use_surface = config.mode != "lidar" and bool(np.any(self._surface_scale > 0))
+        self._use_surface = (
+            config.mode != "lidar" or config.lidar_mode_surface_correction
+        ) and bool(np.any(self._surface_scale > 0))
         self._lidar_origin = np.array(config.lidar_origin, dtype=float)
         self.reset()
 
@@ -766,8 +768,17 @@ class Tracker:
                 if i in extra:
                     continue
                 R_pos = lid.cov[i] if lid.has_cov[i] else lidar_noise(self._lidar_sigma[[k]])[0]
-                state = np.array([lid.pos[i, 0], lid.pos[i, 1], 0.0, 0.0, 0.0])
                 var_psi = self._init_sigma[k, 0] ** 2
+                centre = lid.pos[i]
+                if self._use_surface:  # heading unknown: offset averaged over all headings
+                    L, W = self._default_dims[k, 0], self._default_dims[k, 1]
+                    off, R_off = surface_offset_moments(
+                        centre - self._lidar_origin, np.zeros(1), np.full(1, var_psi),
+                        np.full(1, L), np.full(1, W), self._surface_scale[[k]],
+                        self._surface_sigma[[k]],
+                    )
+                    centre, R_pos = centre - off[0], R_pos + R_off[0]
+                state = np.array([centre[0], centre[1], 0.0, 0.0, 0.0])
                 cov = self._birth_cov(R_pos, var_psi, k)
                 out.append((state, cov, classes[k], i, None))
         return out
