@@ -332,3 +332,12 @@ def test_lidar_mode_surface_correction_is_opt_in():
     assert got_on["pos"] < 0.5 * got_off["pos"], (got_on, got_off)
     with pytest.raises(ValueError, match="lidar_mode_surface_correction"):
         dataclasses.replace(base, lidar_mode_surface_correction="yes")
+
+
+def test_frame_report_maps_association_indices_to_ids():
+    tracker = Tracker()
+    _static_frames(tracker, 3)
+    rep = tracker.last_report
+    assert rep.track_ids == [1]
+    assert rep.association.groups == [(0, 0, 0)]
+    assert rep.births == [] and rep.deleted == [] and rep.dt == pytest.approx(0.1)

@@ -154,13 +154,16 @@ class FrameReport:
     dt : float
         ``T_s`` used for the prediction [s] (0 on the first frame).
     association : AssociationResult
-        The four sets, in indices of this frame's measurement lists and of ``tracks_before``.
+        The four sets, in indices of this frame's measurement lists and of ``track_ids``.
     births : list of int
         Ids of tracks started this frame.
     deleted : list of int
         Ids of tracks deleted this frame.
     flipped : int
         Number of camera headings turned by pi (flip handling).
+    track_ids : list of int
+        Ids of the tracks alive at the start of the frame, in the order the association's
+        track indices refer to.
     """
 
     t: float
@@ -169,6 +172,7 @@ class FrameReport:
     births: list[int]
     deleted: list[int]
     flipped: int
+    track_ids: list[int]
 
 
 class Tracker:
@@ -326,9 +330,10 @@ class Tracker:
 
         # ---- commit: from here on the tracker state changes
         self._before = {trk.id: (trk, trk.status) for trk in self._tracks}
+        track_ids = [trk.id for trk in self._tracks]
         births, deleted = self._manage(X, P, lid, cam, assoc, off_c, R_off_c)
         self._t = t
-        self.last_report = FrameReport(t, dt, assoc, births, deleted, flipped)
+        self.last_report = FrameReport(t, dt, assoc, births, deleted, flipped, track_ids)
         if births or deleted:
             logger.debug("t=%.3f births %s deleted %s", t, births, deleted)
         return [
