@@ -312,6 +312,7 @@ class Tracker:
             X = np.zeros((0, STATE_DIM))
             P = np.zeros((0, STATE_DIM, STATE_DIM))
         tcls = np.array([self._class_index[trk.cls] for trk in self._tracks], dtype=int)
+        # per-track run of flipped camera headings, updated by _flip, written back by _manage
         self._streak = np.array([trk.flip_streak for trk in self._tracks], dtype=int)
 
         if n and dt > 0.0:
