@@ -284,6 +284,30 @@ def _grid_euclidean(pts, tol):
     return labels, k, vc, vlabel
 
 
+@nb.njit(cache=True, nogil=True)
+def _finite_span(pts):
+    """(all finite, x span, y span) of an (M, 3) array, in one pass."""
+    if pts.shape[0] == 0:
+        return True, 0.0, 0.0
+    xmin = np.inf
+    xmax = -np.inf
+    ymin = np.inf
+    ymax = -np.inf
+    acc = 0.0
+    for i in range(pts.shape[0]):
+        x = pts[i, 0]
+        y = pts[i, 1]
+        z = pts[i, 2]
+        acc += (x - x) + (y - y) + (z - z)  # 0 if finite, NaN otherwise (no fastmath here)
+        xmin = min(xmin, x)
+        xmax = max(xmax, x)
+        ymin = min(ymin, y)
+        ymax = max(ymax, y)
+    if acc != 0.0:
+        return False, 0.0, 0.0
+    return True, xmax - xmin, ymax - ymin
+
+
 def euclidean_clusters(
     xyz: np.ndarray, tolerance: float
 ) -> tuple[np.ndarray, int, np.ndarray, np.ndarray]:
@@ -323,23 +347,22 @@ def euclidean_clusters(
     pts = np.ascontiguousarray(xyz, dtype=np.float64)
     if pts.ndim != 2 or pts.shape[1] != 3:
         raise ValueError(f"xyz must have shape (M, 3), got {pts.shape}")
-    if not np.isfinite(pts).all():
-        raise ValueError("xyz must be finite (drop NaN/inf rows first)")
     if not (np.isfinite(tolerance) and tolerance > 0):
         raise ValueError(f"tolerance must be > 0, got {tolerance!r}")
-    if pts.shape[0]:
-        span = pts[:, :2].max(axis=0) - pts[:, :2].min(axis=0)
-        blocks = np.prod(np.floor(span / (8.0 * tolerance / np.sqrt(3.0))) + 2.0)
-        if blocks > MAX_GRID_BLOCKS:
-            from scipy.sparse import coo_matrix
-            from scipy.sparse.csgraph import connected_components
-            from scipy.spatial import cKDTree
+    finite, span_x, span_y = _finite_span(pts)
+    if not finite:
+        raise ValueError("xyz must be finite (drop NaN/inf rows first)")
+    block = 8.0 * tolerance / math.sqrt(3.0)
+    if (math.floor(span_x / block) + 2.0) * (math.floor(span_y / block) + 2.0) > MAX_GRID_BLOCKS:
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+        from scipy.spatial import cKDTree
 
-            pairs = cKDTree(pts).query_pairs(tolerance, output_type="ndarray")
-            n = pts.shape[0]
-            graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-            k, labels = connected_components(graph, directed=False)
-            return labels.astype(np.int64), int(k), np.zeros((0, 3)), np.zeros(0, np.int64)
+        pairs = cKDTree(pts).query_pairs(tolerance, output_type="ndarray")
+        n = pts.shape[0]
+        graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+        k, labels = connected_components(graph, directed=False)
+        return labels.astype(np.int64), int(k), np.zeros((0, 3)), np.zeros(0, np.int64)
     labels, k, vc, vlabel = _grid_euclidean(pts, float(tolerance))
     return labels, int(k), vc, vlabel
 

@@ -73,6 +73,19 @@ def _finite_rows(arr):
 
 
 @nb.njit(cache=True, nogil=True)
+def _all_finite(arr):
+    """True when every entry of a 2D array is finite (x - x is 0 only for finite x)."""
+    for i in range(arr.shape[0]):
+        acc = 0.0
+        for j in range(arr.shape[1]):
+            v = np.float64(arr[i, j])
+            acc += v - v
+        if acc != 0.0:
+            return False
+    return True
+
+
+@nb.njit(cache=True, nogil=True)
 def _candidates(xyz, ground, height, max_height, r_min2, r_max2):
     """Rows of the non-ground points inside the ROI and their coordinates."""
     n = xyz.shape[0]
@@ -222,11 +235,7 @@ class LidarProcessor:
         if arr.dtype not in (np.float32, np.float64):
             arr = arr.astype(np.float64)
         arr = np.ascontiguousarray(arr)
-        with np.errstate(invalid="ignore", over="ignore"):
-            total = arr.sum(dtype=np.float64)
-        if np.isfinite(total):
-            # fast path: a finite total means no NaN/inf anywhere (float32 values cannot
-            # overflow a float64 sum; a float64 overflow only sends us to the row check)
+        if _all_finite(arr):
             xyz = arr
             kept = None
             n_bad = 0
@@ -244,8 +253,8 @@ class LidarProcessor:
             else:
                 log.debug(msg, n_bad, arr.shape[0])
             rows = kept
-        intensity = None
-        if arr.shape[1] == 4:
+        intensity = None  # only Patchwork++ uses it
+        if arr.shape[1] == 4 and isinstance(self.ground, PatchworkGround):
             intensity = (arr[:, 3] if rows is None else arr[rows, 3]).astype(np.float64)
         return xyz, intensity, rows
 
