@@ -58,6 +58,7 @@ kitti:
       min_score: {car: 0.0, pedestrian: 1.0}
       box2d_width_scale: {pedestrian: 0.66}   # labelled / detected width, train median
       birth_min_score: {car: 0.95, pedestrian: 0.95}  # sigmoid(2.94): confident boxes only
+      output_min_score: {car: 0.85, pedestrian: 0.9}  # write tracks with smoothed score >= this
     pvrcnn:                 # raw scores are probabilities
       min_score: {car: 0.3, pedestrian: 0.3}
       box2d_width_scale: {pedestrian: 0.75}

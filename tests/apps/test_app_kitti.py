@@ -81,6 +81,8 @@ def test_config_loads_and_validates(tmp_path: Path) -> None:
         from_dict(app.KittiRunConfig, {"detectors": {"yolo": {"min_score": {}}}})
     with pytest.raises(ValueError, match="blend_weight"):
         from_dict(app.KittiRunConfig, {"blend_weight": 1.5})
+    with pytest.raises(ValueError, match="output_min_score.car"):
+        from_dict(app.DetectorSettings, {"output_min_score": {"car": 2.0}})
     with pytest.raises(ValueError, match="box2d_width_scale.car"):
         from_dict(app.DetectorSettings, {"box2d_width_scale": {"car": 0.0}})
     with pytest.raises(ValueError, match="min_iou"):
@@ -133,6 +135,10 @@ def test_tracks_to_rows(kitti: Path) -> None:
                                {"car": 0.5})
     rows = app.tracks_to_rows(0, tracks, narrow, cfg)
     assert rows[0].bbox == (1.5, 2.0, 2.5, 40.0)
+    # Tracks whose smoothed score is below the detector's output threshold are not written.
+    strict = app.SequenceInput("0000", 3, calib, calib.camera_calib(), [], [], None, {}, {},
+                               {"car": 0.95})
+    assert app.tracks_to_rows(0, tracks, strict, cfg) == []
     # RRC fusion: a coasting track confirmed by an overlapping 2D box is written with that box.
     box = calib.camera_calib().box_to_image(app.track_box(tracks[1], cfg))
     det = app.Detection2D(frame=0, cls="car", bbox=tuple(box + [2, 1, 2, 1]), score=0.9)

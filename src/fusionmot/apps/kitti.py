@@ -133,13 +133,21 @@ class DetectorSettings:
     birth_min_score : dict
         Class -> the tracker's ``birth_min_score`` for this detector (scores mapped to [0, 1]:
         sigmoid of the PointRCNN logit, PV-RCNN as is); missing classes keep the tracker's.
+    output_min_score : dict
+        Class -> minimum smoothed track score (same [0, 1] units) for a track to be written;
+        missing classes: 0. The track keeps running below it, it is only not reported.
     """
 
     min_score: dict[str, float] = field(default_factory=dict)
     box2d_width_scale: dict[str, float] = field(default_factory=dict)
     birth_min_score: dict[str, float] = field(default_factory=dict)
+    output_min_score: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        for c, v in self.output_min_score.items():
+            if c not in _KITTI_TYPE or isinstance(v, bool) or not isinstance(v, (int, float)) \
+                    or not 0.0 <= v <= 1.0:
+                raise ValueError(f"output_min_score.{c} must be in [0, 1], got {v!r}")
         for c, v in self.birth_min_score.items():
             if c not in _KITTI_TYPE or isinstance(v, bool) or not isinstance(v, (int, float)) \
                     or not 0.0 <= v <= 1.0:
@@ -294,6 +302,7 @@ class SequenceInput:
     detections2d: list[list[Detection2D]] | None = None
     width_scale: dict[str, float] = field(default_factory=dict)
     birth_min_score: dict[str, float] = field(default_factory=dict)
+    output_min_score: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass
@@ -383,7 +392,8 @@ def load_sequence(
     camera = calib.camera_calib(*image_size(seq))
     return SequenceInput(seq, n_frames, calib, camera, ego, measurements, det2d,
                          dict(run_cfg.detectors[detector].box2d_width_scale),
-                         dict(run_cfg.detectors[detector].birth_min_score))
+                         dict(run_cfg.detectors[detector].birth_min_score),
+                         dict(run_cfg.detectors[detector].output_min_score))
 
 
 # --------------------------------------------------------------------------------------------
@@ -458,6 +468,8 @@ def tracks_to_rows(
     cands: list[tuple[Track, Box3D, np.ndarray, bool]] = []  # (track, box, box2d, write)
     for track in tracks:
         if not track.is_confirmed or track.cls not in run_cfg.classes:
+            continue
+        if track.score < seq.output_min_score.get(track.cls, 0.0):
             continue
         box = track_box(track, run_cfg)
         updated = track.last_update != "none"
