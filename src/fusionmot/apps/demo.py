@@ -134,6 +134,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="only the first N frames (quick runs)")
     parser.add_argument("--lidar-sensor", default=None,
                         help="override the scenario's LiDAR preset (e.g. RS-M1x2-fast)")
+    parser.add_argument("--camera-preset", default=None, choices=("kitti_p2", "zed2i"),
+                        help="override the scenario's camera preset (both camera modes)")
     parser.add_argument("--lidar-seg", choices=("processor", "labels"), default="processor",
                         help="LiDAR measurements from fusionmot.lidar (default) or from the "
                         "simulator's labels (perfect segmentation, same centroid bias)")
@@ -176,6 +178,7 @@ def run_demo(
     frames: int | None = None,
     lidar_sensor: str | None = None,
     lidar_seg: str = "processor",
+    camera_preset: str | None = None,
     gif: bool = True,
     progress: bool = True,
 ) -> DemoResult:
@@ -190,7 +193,8 @@ def run_demo(
         tracking_markdown,
         write_json,
     )
-    from ..sim.camera import CameraNoiseConfig, CameraNoiseModel, camera_preset
+    from ..sim.camera import CameraNoiseConfig, CameraNoiseModel
+    from ..sim.camera import camera_preset as preset_calib
     from ..sim.lidar import LidarSimulator, label_clusters
     from ..sim.scenario import Scenario, scenario_path
     from ..types import LidarMeasurement
@@ -208,6 +212,8 @@ def run_demo(
     demo_cfg = from_dict(DemoConfig, data.get("demo") or {}, "demo")
     if lidar_sensor is not None:
         demo_cfg = dataclasses.replace(demo_cfg, lidar_sensor=lidar_sensor)
+    if camera_preset is not None:
+        demo_cfg = dataclasses.replace(demo_cfg, camera=camera_preset, cnn_camera=camera_preset)
     noise_cfg = from_dict(CameraNoiseConfig, data.get("camera_noise") or {}, "camera_noise")
     tracker_cfg = TrackerConfig.from_mapping({"tracker": data.get("tracker") or {}})
     lidar_sim = LidarSimulator(demo_cfg.lidar_sensor)
@@ -219,7 +225,7 @@ def run_demo(
         lcfg = from_dict(LidarConfig, data.get("lidar") or {}, "lidar")
         processor = LidarProcessor(lcfg)
     detector, camera_mode = _make_camera_detector(camera)
-    calib = camera_preset(demo_cfg.cnn_camera if camera_mode == "cnn" else demo_cfg.camera)
+    calib = preset_calib(demo_cfg.cnn_camera if camera_mode == "cnn" else demo_cfg.camera)
     render = None
     if camera_mode == "cnn":
         from ..sim.render import render_image
@@ -377,6 +383,7 @@ def run(args: argparse.Namespace) -> int:
         frames=args.frames,
         lidar_sensor=args.lidar_sensor,
         lidar_seg=args.lidar_seg,
+        camera_preset=args.camera_preset,
         gif=not args.no_gif,
         progress=not args.no_progress,
     )
