@@ -341,3 +341,44 @@ def test_frame_report_maps_association_indices_to_ids():
     assert rep.track_ids == [1]
     assert rep.association.groups == [(0, 0, 0)]
     assert rep.births == [] and rep.deleted == [] and rep.dt == pytest.approx(0.1)
+
+
+@pytest.mark.parametrize("mode", ["fused", "camera", "lidar"])
+def test_random_frames_never_crash_or_go_non_finite(mode):
+    """Fuzz: random counts (0..12), positions, classes, dims, covariances and time steps."""
+    rng = np.random.default_rng({"fused": 0, "camera": 1, "lidar": 2}[mode])
+    tracker = Tracker(TrackerConfig(mode=mode, class_aware_association=mode == "fused"))
+    classes = tracker.config.classes
+    t = 0.0
+    for _ in range(300):
+        t += float(rng.choice([0.05, 0.1, 0.1, 0.5, 3.0]))
+        lidar = []
+        for _ in range(rng.integers(0, 12)):
+            cov = None
+            if rng.random() < 0.2:
+                a = rng.normal(size=(2, 2))
+                cov = a @ a.T + 0.01 * np.eye(2)
+            lidar.append(LidarMeasurement(*rng.uniform([-5, -20], [60, 20]), covariance=cov))
+        camera = []
+        for _ in range(rng.integers(0, 12)):
+            cov = None
+            if rng.random() < 0.2:
+                a = rng.normal(size=(3, 3))
+                cov = a @ a.T + 0.01 * np.eye(3)
+            dims = tuple(rng.uniform(0.3, 5.0, 3)) if rng.random() < 0.7 else None
+            camera.append(CameraMeasurement(
+                *rng.uniform([-5, -20], [60, 20]), float(rng.uniform(-10, 10)),
+                str(rng.choice(classes)), float(rng.random()), dims=dims, covariance=cov))
+        # repeat some measurements next to each other so tracks do form
+        if lidar and camera and rng.random() < 0.5:
+            lidar.append(LidarMeasurement(camera[0].x + 0.1, camera[0].y))
+        ego = EgoMotion(float(rng.uniform(-2, 20)), float(rng.uniform(-0.5, 0.5)),
+                        float(rng.uniform(-0.5, 0.5)))
+        out = tracker.step(t, ego, lidar=lidar, camera=camera, include_tentative=True)
+        for trk in out:
+            assert np.all(np.isfinite(trk.state)) and np.all(np.isfinite(trk.covariance))
+            assert -np.pi < trk.state[2] <= np.pi
+            assert abs(trk.state[4]) <= tracker.config.per_class[trk.cls].max_yaw_rate + 1e-12
+            assert np.linalg.eigvalsh(trk.covariance).min() > 0
+        ids = [trk.id for trk in tracker.tracks]
+        assert ids == sorted(set(ids))

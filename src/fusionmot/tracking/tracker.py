@@ -700,7 +700,11 @@ class Tracker:
             else:
                 trk.last_update = "none"
             if w is not None:
+                cls_before = trk.cls
                 self._absorb_camera(trk, cam.meas[w], first=False)
+                if trk.cls != cls_before:  # the new class's yaw-rate bound applies from now on
+                    limit = self._max_yaw_rate[self._class_index[trk.cls]]
+                    trk.state[IOMEGA] = np.clip(trk.state[IOMEGA], -limit, limit)
             if not (hit and trk.status is TrackStatus.CONFIRMED):  # a hit never deletes
                 m_c, n_c, m_e, n_e = self._mn[self._class_index[trk.cls]]
                 trk.status = next_status(trk.status, trk.history, m_c, n_c, m_e, n_e)
