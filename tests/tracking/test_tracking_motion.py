@@ -149,3 +149,18 @@ def test_ego_input_noise_is_G_sigma_G():
     far = ego_input_noise(np.array([40.0, 0, 0, 0, 0]), dt, *u, 0, 0, 0.01)
     near = ego_input_noise(np.array([5.0, 0, 0, 0, 0]), dt, *u, 0, 0, 0.01)
     assert far[1, 1] > 10 * near[1, 1]
+
+
+@pytest.mark.parametrize("sigma_u", [(0.0, 0.0, 0.0), (0.1, 0.05, 0.01)])
+def test_predict_terms_equals_the_separate_functions(sigma_u):
+    from fusionmot.tracking.motion import predict_terms
+
+    cases = list(_random_cases(12, seed=5))
+    X = np.stack([c[0] for c in cases])
+    dt, u = 0.1, (7.0, 0.3, 0.2)
+    sa, sy = np.linspace(0.5, 3.0, len(X)), np.linspace(0.1, 2.0, len(X))
+    fx, F, Q = predict_terms(X, dt, *u, sa, sy, sigma_u)
+    np.testing.assert_allclose(fx, ctrv_ego_f(X, dt, *u), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(F, ctrv_ego_jacobian(X, dt, *u), rtol=0, atol=1e-12)
+    Q_ref = process_noise(X, dt, sa, sy, u[2]) + ego_input_noise(X, dt, *u, *sigma_u)
+    np.testing.assert_allclose(Q, Q_ref, rtol=1e-12, atol=1e-15)

@@ -25,6 +25,7 @@ __all__ = [
     "ctrv_ego_input_jacobian",
     "process_noise",
     "ego_input_noise",
+    "predict_terms",
 ]
 
 STATE_DIM = 5
@@ -252,3 +253,87 @@ def ego_input_noise(
     G = ctrv_ego_input_jacobian(x, dt, v_ego, vy_ego, omega_ego)
     sig = np.array([sigma_v_ego, sigma_vy_ego, sigma_omega_ego], dtype=float) ** 2
     return (G * sig) @ np.swapaxes(G, -1, -2)
+
+
+def predict_terms(
+    x: np.ndarray,
+    dt: float,
+    v_ego: float,
+    vy_ego: float,
+    omega_ego: float,
+    sigma_accel: np.ndarray,
+    sigma_yaw_accel: np.ndarray,
+    sigma_u: tuple[float, float, float] = (0.0, 0.0, 0.0),
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``f(x)``, ``F`` and the total ``Q`` for a batch in one pass (the tracker's hot path).
+
+    Exactly :func:`ctrv_ego_f`, :func:`ctrv_ego_jacobian` and
+    ``process_noise(...) + ego_input_noise(...)`` (tested against them), sharing the
+    trigonometry and forming ``Q = [Gamma | G] diag(sigma^2) [Gamma | G]^T`` with one product.
+
+    Parameters
+    ----------
+    x : ndarray, shape (N, 5)
+    dt, v_ego, vy_ego, omega_ego : float
+        As in :func:`ctrv_ego_f`.
+    sigma_accel, sigma_yaw_accel : ndarray, shape (N,)
+        Per-track acceleration and yaw-acceleration stds.
+    sigma_u : (float, float, float)
+        Ego-speed error stds ``(v, vy, omega)``; zeros skip that term.
+
+    Returns
+    -------
+    fx : ndarray, shape (N, 5)
+    F : ndarray, shape (N, 5, 5)
+    Q : ndarray, shape (N, 5, 5)
+    """
+    X = np.asarray(x, dtype=float)
+    n = X.shape[0]
+    psi, v = X[:, IPSI], X[:, IV]
+    cp, sp = np.cos(psi), np.sin(psi)
+    c, s = np.cos(omega_ego * dt), np.sin(omega_ego * dt)
+    f1 = X[:, IX] + dt * v * cp - dt * v_ego
+    f2 = X[:, IY] + dt * v * sp - dt * vy_ego
+    fx = np.empty_like(X)
+    fx[:, IX] = c * f1 + s * f2
+    fx[:, IY] = -s * f1 + c * f2
+    fx[:, IPSI] = psi + dt * (X[:, IOMEGA] - omega_ego)
+    fx[:, IV] = v
+    fx[:, IOMEGA] = X[:, IOMEGA]
+
+    F = np.zeros((n, STATE_DIM, STATE_DIM))
+    d1_dpsi, d2_dpsi = -dt * v * sp, dt * v * cp
+    F[:, IX, IX] = F[:, IY, IY] = c
+    F[:, IX, IY] = s
+    F[:, IY, IX] = -s
+    F[:, IX, IPSI] = c * d1_dpsi + s * d2_dpsi
+    F[:, IY, IPSI] = -s * d1_dpsi + c * d2_dpsi
+    F[:, IX, IV] = dt * (c * cp + s * sp)
+    F[:, IY, IV] = dt * (-s * cp + c * sp)
+    F[:, IPSI, IPSI] = F[:, IV, IV] = F[:, IOMEGA, IOMEGA] = 1.0
+    F[:, IPSI, IOMEGA] = dt
+
+    half = 0.5 * dt * dt
+    su = np.asarray(sigma_u, dtype=float)
+    use_u = bool(np.any(su > 0))
+    cols = 5 if use_u else 2
+    gamma = np.zeros((n, STATE_DIM, cols))
+    # (cos, sin)(psi - omega_ego dt) without more trigonometry
+    ch, sh = cp * c + sp * s, sp * c - cp * s
+    sa = np.asarray(sigma_accel, dtype=float)
+    sy = np.asarray(sigma_yaw_accel, dtype=float)
+    gamma[:, IX, 0] = half * ch * sa
+    gamma[:, IY, 0] = half * sh * sa
+    gamma[:, IV, 0] = dt * sa
+    gamma[:, IPSI, 1] = half * sy
+    gamma[:, IOMEGA, 1] = dt * sy
+    if use_u:
+        gamma[:, IX, 2] = -c * dt * su[0]
+        gamma[:, IY, 2] = s * dt * su[0]
+        gamma[:, IX, 3] = -s * dt * su[1]
+        gamma[:, IY, 3] = -c * dt * su[1]
+        gamma[:, IX, 4] = dt * (-s * f1 + c * f2) * su[2]
+        gamma[:, IY, 4] = dt * (-c * f1 - s * f2) * su[2]
+        gamma[:, IPSI, 4] = -dt * su[2]
+    Q = gamma @ np.swapaxes(gamma, 1, 2)
+    return fx, F, Q

@@ -76,10 +76,7 @@ from .motion import (
     IPSI,
     IV,
     STATE_DIM,
-    ctrv_ego_f,
-    ctrv_ego_jacobian,
-    ego_input_noise,
-    process_noise,
+    predict_terms,
 )
 
 __all__ = ["Tracker", "FrameReport"]
@@ -472,15 +469,12 @@ class Tracker:
     def _predict(
         self, X: np.ndarray, P: np.ndarray, tcls: np.ndarray, dt: float, ego: EgoMotion
     ) -> tuple[np.ndarray, np.ndarray]:
-        u = (dt, ego.v, ego.vy, ego.omega)
-        fx = ctrv_ego_f(X, *u)
-        F = ctrv_ego_jacobian(X, *u)
-        Q = process_noise(X, dt, self._sigma_accel[tcls], self._sigma_yaw_accel[tcls], ego.omega)
         cfg = self.config
-        if cfg.ego_sigma_v or cfg.ego_sigma_vy or cfg.ego_sigma_omega:
-            Q = Q + ego_input_noise(
-                X, *u, cfg.ego_sigma_v, cfg.ego_sigma_vy, cfg.ego_sigma_omega
-            )
+        fx, F, Q = predict_terms(
+            X, dt, ego.v, ego.vy, ego.omega,
+            self._sigma_accel[tcls], self._sigma_yaw_accel[tcls],
+            (cfg.ego_sigma_v, cfg.ego_sigma_vy, cfg.ego_sigma_omega),
+        )
         X, P = ekf.predict(fx, P, F, Q)
         X[:, IPSI] = _wrap(X[:, IPSI])
         self._bound_yaw_rate(X, tcls)
