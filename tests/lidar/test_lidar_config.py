@@ -17,14 +17,9 @@ def test_defaults_round_trip_through_dict() -> None:
 
 
 def test_repo_yaml_section_loads(repo_root: Path) -> None:
-    """The shipped ``lidar:`` section (configs/default.yaml once merged, else
-    configs/lidar.yaml) loads strictly and holds the documented defaults."""
-    for name in ("default.yaml", "lidar.yaml"):
-        path = repo_root / "configs" / name
-        if path.is_file() and "lidar" in (yaml.safe_load(path.read_text()) or {}):
-            break
-    else:
-        pytest.skip("no configs/*.yaml with a lidar: section")
+    """The shipped ``lidar:`` section of configs/default.yaml loads strictly and holds the
+    documented defaults."""
+    path = repo_root / "configs" / "default.yaml"
     cfg = LidarConfig.from_yaml(path)
     raw = yaml.safe_load(path.read_text())["lidar"]
     assert cfg == from_dict(LidarConfig, raw)
