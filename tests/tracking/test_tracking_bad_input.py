@@ -125,6 +125,26 @@ BAD_STEPS = [
         dict(camera=[_bad_cam(covariance=-np.eye(3))]),
         r"camera\[0\]\.covariance must be positive definite",
     ),
+    ("camera z nan", dict(camera=[_bad_cam(z=math.nan)]), r"camera\[0\]\.z must be a finite"),
+    (
+        "camera box2d nan",
+        dict(camera=[_bad_cam(box2d=(0.0, 0.0, math.nan, 5.0))]),
+        r"camera\[0\]\.box2d must be 4 finite",
+    ),
+    ("camera box2d len", dict(camera=[_bad_cam(box2d=(0.0, 1.0))]), r"camera\[0\]\.box2d"),
+    # finite but absurd: would overflow R / Q and leave a track that breaks every later frame
+    (
+        "lidar far",
+        dict(lidar=[LidarMeasurement(9.0, 1.0), LidarMeasurement(1e200, 0.0)]),
+        r"lidar\[1\] position .* farther than MAX_POSITION",
+    ),
+    (
+        "camera far",
+        dict(camera=[CameraMeasurement(0.0, -2e5, 0.0, "car", 0.9)]),
+        r"camera\[0\] position .* farther than MAX_POSITION",
+    ),
+    ("t overflow", dict(t=1e300), r"frame rejected: the track states overflow.*dt="),
+    ("ego overflow", dict(ego=EgoMotion(1e305, 0.0)), r"frame rejected.*ego="),
 ]
 
 
@@ -212,3 +232,20 @@ def test_yaml_unknown_keys_and_bad_values(tmp_path):
             TrackerConfig.from_yaml(path)
     with pytest.raises(ValueError, match="does not exist"):
         TrackerConfig.from_yaml(tmp_path / "missing.yaml")
+
+
+@pytest.mark.parametrize("mode", ["camera", "lidar", "fused"])
+def test_far_measurement_never_poisons_a_fresh_tracker(mode):
+    """A finite but absurd position used to start a track with an inf covariance (camera mode)
+    or one whose Q overflowed (lidar mode), after which every frame raised: now it is refused."""
+    trk = Tracker(TrackerConfig(mode=mode))
+    far_lidar = [LidarMeasurement(1e200, 0.0)]
+    far_cam = [CameraMeasurement(1e200, 0, 0, "car", 0.9)]
+    with pytest.raises(ValueError, match="MAX_POSITION"):
+        trk.step(0.0, EGO, lidar=far_lidar, camera=far_cam)
+    assert trk.tracks == [] and trk.time is None
+    for k in range(4):
+        trk.step(0.1 * k, EGO, *_good_frame(k))
+    assert trk.tracks, "the tracker must still start tracks from good frames"
+    for t in trk.tracks:
+        assert np.all(np.isfinite(t.state)) and np.all(np.isfinite(t.covariance))

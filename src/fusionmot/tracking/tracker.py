@@ -33,12 +33,16 @@ Each of these raises ``ValueError`` naming the field and the value, and leaves t
 exactly as it was (the frame is rejected as a whole, nothing is half-applied): ``t`` not a
 finite number or not increasing; ``ego`` not an :class:`EgoMotion` or not finite; ``lidar`` /
 ``camera`` not sequences of :class:`LidarMeasurement` / :class:`CameraMeasurement`; a
-measurement with a non-finite value or a covariance of the wrong shape, non-finite, asymmetric
-or not positive definite; a camera class not in the config. **Rule for one bad measurement in
-a frame: the whole frame is rejected** (the caller may drop it and call again with the same
-``t``), so no track state can ever become NaN. The measurement dataclasses already refuse such
-values when built; the tracker checks again because arrays can be mutated and objects can be
-built around their checks.
+measurement with a non-finite value (``z`` and ``box2d`` included) or a covariance of the wrong
+shape, non-finite, asymmetric or not positive definite; a measurement position farther than
+:data:`MAX_POSITION` (100 km) from the ego along x or y (finite, but no sensor sees it, and its
+range-dependent ``R`` or the ego-turn terms of ``Q`` would overflow to inf, leaving a track that
+breaks every later frame); a camera class not in the config; a ``t`` / ``ego`` so extreme that the
+prediction overflows (the frame is rejected after the predict, before anything is committed).
+**Rule for one bad measurement in a frame: the whole frame is rejected** (the caller may drop it
+and call again with the same ``t``), so no track state can ever become NaN. The measurement
+dataclasses already refuse non-finite values when built; the tracker checks again because
+arrays can be mutated and objects can be built around their checks.
 """
 
 from __future__ import annotations
@@ -79,9 +83,14 @@ from .motion import (
     predict_terms,
 )
 
-__all__ = ["Tracker", "FrameReport"]
+__all__ = ["Tracker", "FrameReport", "MAX_POSITION"]
 
 logger = logging.getLogger(__name__)
+
+#: Largest accepted ``|x|`` or ``|y|`` of a measurement [m]. Far beyond any sensor's range; it
+#: only keeps the range-dependent camera ``R`` and the ``Q`` terms (which grow with position)
+#: finite, so an absurd but finite value is a ValueError instead of a track that overflows.
+MAX_POSITION = 1.0e5
 
 _RESIDUAL_PSI = ekf.angle_residual([2])
 H_OMEGA = np.eye(STATE_DIM)[[IOMEGA]]  # (1, 5): the yaw-rate pseudo-measurement
@@ -323,8 +332,12 @@ class Tracker:
         assoc = self._associate(X, P, tcls, lid, cam, R_lt, off_t, (off_c, R_off_c))
         X, P, flipped = self._update(X, P, tcls, lid, cam, R_lt, off_t, assoc)
         if not (np.all(np.isfinite(X)) and np.all(np.isfinite(P))):
-            # Cannot happen with validated inputs; refuse to corrupt the state if it does.
-            raise FloatingPointError("non-finite track state after the update; frame rejected")
+            # Measurements are bounded by the checks above, so only an extreme (finite) t or ego
+            # speed can overflow the prediction; refuse to corrupt the state.
+            raise ValueError(
+                f"frame rejected: the track states overflow when predicted over dt={dt!r} s "
+                f"(t={t!r}) with ego={ego!r}; t or ego is out of any physical range"
+            )
 
         # ---- commit: from here on the tracker state changes
         self._before = {trk.id: (trk, trk.status) for trk in self._tracks}
@@ -414,6 +427,7 @@ class Tracker:
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
             raise ValueError(f"{name}[{i}] has a non-finite position {tuple(pos[i])!r}")
+        _check_position_range(name, pos)
         has_cov = np.array([z.covariance is not None for z in items], dtype=bool)
         cov = np.zeros((m, 2, 2))
         for i in np.flatnonzero(has_cov):
@@ -430,6 +444,7 @@ class Tracker:
             raise ValueError(
                 f"{name}[{i}] has a non-finite value in (x, y, psi, score) {tuple(vals[i])!r}"
             )
+        _check_position_range(name, vals[:, :2])
         out_of_range = (vals[:, 3] < 0.0) | (vals[:, 3] > 1.0)
         if out_of_range.any():
             i = int(np.flatnonzero(out_of_range)[0])
@@ -463,6 +478,10 @@ class Tracker:
         for i, z in enumerate(items):
             if z.covariance is not None:
                 R[i] = _check_cov(f"{name}[{i}].covariance", z.covariance, 3)
+            if z.z is not None and not _is_finite_number(z.z):
+                raise ValueError(f"{name}[{i}].z must be a finite number, got {z.z!r}")
+            if z.box2d is not None:
+                _check_box2d(f"{name}[{i}].box2d", z.box2d)
         return _CameraFrame(items, pos, _wrap(vals[:, 2]), cls, vals[:, 3], R, dims)
 
     # ------------------------------------------------------------------ filter steps
@@ -829,6 +848,34 @@ def _check_ego(ego: object) -> EgoMotion:
         ):
             raise ValueError(f"ego.{name} must be a finite number, got {value!r}")
     return ego
+
+
+def _is_finite_number(value: object) -> bool:
+    return (
+        isinstance(value, (int, float, np.integer, np.floating))
+        and not isinstance(value, bool)
+        and math.isfinite(value)
+    )
+
+
+def _check_position_range(name: str, pos: np.ndarray) -> None:
+    """ValueError naming the first measurement with ``|x|`` or ``|y|`` above MAX_POSITION."""
+    far = (np.abs(pos) > MAX_POSITION).any(axis=1)
+    if far.any():
+        i = int(np.flatnonzero(far)[0])
+        raise ValueError(
+            f"{name}[{i}] position {tuple(pos[i].tolist())!r} is farther than "
+            f"MAX_POSITION={MAX_POSITION:g} m from the ego"
+        )
+
+
+def _check_box2d(name: str, box: object) -> None:
+    try:
+        arr = np.asarray(box, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be 4 finite numbers (x1, y1, x2, y2), got {box!r}") from None
+    if arr.shape != (4,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be 4 finite numbers (x1, y1, x2, y2), got {box!r}")
 
 
 def _check_sequence(items: object, kind: type, name: str) -> Sequence:
