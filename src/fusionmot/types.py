@@ -187,7 +187,10 @@ class Track:
     hits : int
         Frames with at least one associated measurement, birth included.
     history : list of bool
-        Hit (True) or miss (False) per frame since birth, most recent last.
+        Hit (True) or miss (False) per frame since birth, most recent last. The tracker keeps
+        only the last :attr:`fusionmot.Tracker.history_length` frames (the longest M/N window
+        of its classes), so memory does not grow with the track's life; ``age`` and ``hits``
+        cover the whole life.
     dims : tuple of float, optional
         Smoothed ``(l, w, h)`` [m] from camera detections.
     z : float, optional

@@ -100,3 +100,24 @@ def test_state_is_a_copy_not_shared():
     before = trk.state.copy()
     _frame(tracker, 0.1, 9.7)
     assert not np.shares_memory(before, trk.state)
+
+
+def test_history_is_bounded_by_the_longest_mn_window():
+    cfg = TrackerConfig()
+    tracker = Tracker(cfg)
+    windows = [max(p.confirm_window, p.delete_window) for p in cfg.per_class.values()]
+    assert tracker.history_length == max(windows) == 10
+    for k in range(40):
+        t = 0.1 * k
+        _frame(tracker, t, 20.0 + (5.0 - 8.0) * t)
+    (trk,) = tracker.tracks
+    assert trk.age == 39 and trk.hits == 40
+    assert trk.history == [True] * tracker.history_length
+    # misses after the bound still delete by the last-N_e rule (M_e=2 of N_e=10 for cars)
+    p = cfg.params("car")
+    for k in range(40, 40 + p.delete_window - p.delete_hits):
+        tracker.step(0.1 * k, EgoMotion(v=8.0, omega=0.0))
+        assert len(trk.history) == tracker.history_length
+        assert trk.status is TrackStatus.CONFIRMED
+    tracker.step(0.1 * (40 + p.delete_window - p.delete_hits), EgoMotion(v=8.0, omega=0.0))
+    assert tracker.tracks == [] and trk.status is TrackStatus.DELETED

@@ -1,7 +1,9 @@
 """Track life cycle (section II-E): M/N confirmation and deletion as pure functions.
 
 A track's ``history`` is one bool per frame since its birth (the birth frame is ``True``: the
-birth measurement counts as its first hit), most recent last.
+birth measurement counts as its first hit), most recent last. The rules below read only its
+first ``N_c`` or last ``N_e`` entries, so the tracker may drop older ones (it keeps
+``max(N_c, N_e)`` over its classes).
 
 * **Confirmation** (tentative tracks): confirmed as soon as at least ``M_c`` of its first
   ``N_c`` frames are hits; deleted as soon as that has become impossible (the misses among the

@@ -232,6 +232,9 @@ class Tracker:
         self._mn = [
             (p.confirm_hits, p.confirm_window, p.delete_hits, p.delete_window) for p in params
         ]
+        # the M/N rules read at most the first N_c (tentative) or last N_e frames of a history,
+        # over every class a track may switch to: keep only that many
+        self._history_length = max(max(n_c, n_e) for _, n_c, _, n_e in self._mn)
         self._default_dims = np.array([p.default_dims for p in params], dtype=float)
         self._default_dims_tuples = [tuple(p.default_dims) for p in params]
         self._surface_scale = arr("lidar_surface_offset")
@@ -259,6 +262,17 @@ class Tracker:
     def tracks(self) -> list[Track]:
         """All live tracks (tentative and confirmed), in birth order."""
         return list(self._tracks)
+
+    @property
+    def history_length(self) -> int:
+        """How many frames of hit/miss a :attr:`Track.history` keeps (most recent last).
+
+        The longest M/N window of any configured class, ``max(N_c, N_e)``: a tentative track
+        is decided within its first ``N_c`` frames and a confirmed one is judged on its last
+        ``N_e``, so older entries are never read and are dropped (``age`` and ``hits`` still
+        count the whole life of the track).
+        """
+        return self._history_length
 
     @property
     def time(self) -> float | None:
@@ -700,6 +714,8 @@ class Tracker:
             hit = i is not None or w is not None
             trk.age += 1
             trk.history.append(hit)
+            if len(trk.history) > self._history_length:
+                del trk.history[: -self._history_length]
             trk.hits += int(hit)
             trk.lidar_index = i
             trk.camera_index = w
