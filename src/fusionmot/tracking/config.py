@@ -26,26 +26,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .._validate import finite_float
+from .._validate import finite_float, nonneg_float, positive_float, prob_float
 from ..config import from_dict, load_yaml, to_dict
 
 __all__ = ["ClassParams", "TrackerConfig", "MODES", "DEFAULT_PER_CLASS"]
 
 MODES = ("fused", "camera", "lidar")
-
-
-def _positive(where: str, value: Any) -> float:
-    out = finite_float(where, value)
-    if out <= 0.0:
-        raise ValueError(f"{where} must be > 0, got {out!r}")
-    return out
-
-
-def _nonneg(where: str, value: Any) -> float:
-    out = finite_float(where, value)
-    if out < 0.0:
-        raise ValueError(f"{where} must be >= 0, got {out!r}")
-    return out
 
 
 def _int_at_least(where: str, value: Any, low: int) -> int:
@@ -59,8 +45,8 @@ def _int_at_least(where: str, value: Any, low: int) -> int:
 def _linear_sigma(where: str, value: Any) -> tuple[float, float]:
     if not isinstance(value, (tuple, list)) or len(value) != 2:
         raise ValueError(f"{where} must be a pair (a [m], b [m/m]), got {value!r}")
-    a = _positive(f"{where}[0]", value[0])
-    b = _nonneg(f"{where}[1]", value[1])
+    a = positive_float(f"{where}[0]", value[0])
+    b = nonneg_float(f"{where}[1]", value[1])
     return (a, b)
 
 
@@ -192,21 +178,20 @@ class ClassParams:
             "init_sigma_omega",
             "max_yaw_rate",
         ):
-            object.__setattr__(self, name, _positive(f"{w}.{name}", getattr(self, name)))
+            object.__setattr__(self, name, positive_float(f"{w}.{name}", getattr(self, name)))
         for name in ("camera_sigma_depth", "camera_sigma_lateral"):
             object.__setattr__(self, name, _linear_sigma(f"{w}.{name}", getattr(self, name)))
         p = finite_float(f"{w}.lidar_gate_prob", self.lidar_gate_prob)
         if not 0.0 < p < 1.0:
             raise ValueError(f"{w}.lidar_gate_prob must be in (0, 1), got {p!r}")
         object.__setattr__(self, "lidar_gate_prob", p)
-        s = finite_float(f"{w}.birth_min_score", self.birth_min_score)
-        if not 0.0 <= s <= 1.0:
-            raise ValueError(f"{w}.birth_min_score must be in [0, 1], got {s!r}")
-        object.__setattr__(self, "birth_min_score", s)
+        object.__setattr__(
+            self, "birth_min_score", prob_float(f"{w}.birth_min_score", self.birth_min_score)
+        )
         object.__setattr__(
             self,
             "birth_exclusion_radius",
-            _nonneg(f"{w}.birth_exclusion_radius", self.birth_exclusion_radius),
+            nonneg_float(f"{w}.birth_exclusion_radius", self.birth_exclusion_radius),
         )
         for name in ("confirm_hits", "confirm_window", "delete_hits", "delete_window"):
             _int_at_least(f"{w}.{name}", getattr(self, name), 1)
@@ -233,14 +218,15 @@ class ClassParams:
         object.__setattr__(
             self,
             "default_dims",
-            tuple(_positive(f"{w}.default_dims[{i}]", d) for i, d in enumerate(dims)),
+            tuple(positive_float(f"{w}.default_dims[{i}]", d) for i, d in enumerate(dims)),
         )
-        off = finite_float(f"{w}.lidar_surface_offset", self.lidar_surface_offset)
-        if not 0.0 <= off <= 1.0:
-            raise ValueError(f"{w}.lidar_surface_offset must be in [0, 1], got {off!r}")
-        object.__setattr__(self, "lidar_surface_offset", off)
+        object.__setattr__(
+            self,
+            "lidar_surface_offset",
+            prob_float(f"{w}.lidar_surface_offset", self.lidar_surface_offset),
+        )
         for name in ("lidar_surface_sigma", "yaw_rate_prior_sigma"):
-            object.__setattr__(self, name, _nonneg(f"{w}.{name}", getattr(self, name)))
+            object.__setattr__(self, name, nonneg_float(f"{w}.{name}", getattr(self, name)))
 
 
 #: Built-in per-class defaults (also spelled out in configs/default.yaml).
@@ -365,7 +351,7 @@ class TrackerConfig:
             if not isinstance(params, ClassParams):
                 raise ValueError(f"{w}.per_class[{name!r}] must be ClassParams, got {params!r}")
         for name in ("ego_sigma_v", "ego_sigma_vy", "ego_sigma_omega", "reverse_speed_threshold"):
-            object.__setattr__(self, name, _nonneg(f"{w}.{name}", getattr(self, name)))
+            object.__setattr__(self, name, nonneg_float(f"{w}.{name}", getattr(self, name)))
         a = finite_float(f"{w}.attribute_smoothing", self.attribute_smoothing)
         if not 0.0 < a <= 1.0:
             raise ValueError(f"{w}.attribute_smoothing must be in (0, 1], got {a!r}")
