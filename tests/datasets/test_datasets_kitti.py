@@ -261,6 +261,13 @@ def test_malformed_oxts_and_detections(kitti: Path, training: Path, tmp_path: Pa
     bad = _copy_with(src, tmp_path / "oxts.txt", 10, " ".join(tok[:22] + ["abc"] + tok[23:]))
     with pytest.raises(ValueError, match=r"oxts\.txt: line 10, column 23 \(wu\)"):
         K.read_oxts(bad)
+    # columns the reader does not use (here lat) are parsed too: never silently accepted
+    lat = _copy_with(src, tmp_path / "lat.txt", 7, " ".join(["12.3.4"] + tok[1:]))
+    with pytest.raises(ValueError, match=r"lat\.txt: line 7, column 1 \(lat\)"):
+        K.read_oxts(lat)
+    nsat = _copy_with(src, tmp_path / "nsat.txt", 3, " ".join(tok[:26] + ["inf"] + tok[27:]))
+    with pytest.raises(ValueError, match=r"nsat\.txt: line 3, column 27 \(numsats\).*finite"):
+        K.read_oxts(nsat)
     (tmp_path / "cut.txt").write_text(" ".join(tok[:20]))
     with pytest.raises(ValueError, match=r"cut\.txt: line 1, column 21.*need 30 columns, got 20"):
         K.read_oxts(tmp_path / "cut.txt")

@@ -498,6 +498,10 @@ def read_tracking_labels(path: str | Path) -> list[KittiObject]:
 
 _OXTS_COLS = 30
 _OXTS_VF, _OXTS_VL, _OXTS_WU = 8, 9, 22  # 0-based indices of 1-based columns 9, 10, 23
+#: Column names of the OXTS format (KITTI raw-data devkit ``dataformat.txt``).
+_OXTS_NAMES = ("lat", "lon", "alt", "roll", "pitch", "yaw", "vn", "ve", "vf", "vl", "vu", "ax",
+               "ay", "az", "af", "al", "au", "wx", "wy", "wz", "wf", "wl", "wu", "pos_accuracy",
+               "vel_accuracy", "navstat", "numsats", "posmode", "velmode", "orimode")
 
 
 def read_oxts(path: str | Path) -> list[EgoMotion]:
@@ -505,22 +509,21 @@ def read_oxts(path: str | Path) -> list[EgoMotion]:
 
     ``EgoMotion(v=vf, omega=wu, vy=vl)`` (1-based columns 9, 23, 10) in the IMU = ego frame; no
     lever arm is needed (see the module docstring). The GPS position and global yaw are never
-    read.
+    read (they are still parsed, so that a malformed line is never accepted).
 
     Raises
     ------
     ValueError
-        On a missing file, a line without 30 columns or a non-numeric value (naming file, line,
-        column).
+        On a missing file, a line without 30 columns or a non-numeric or non-finite value in
+        any column (naming file, line, column).
     """
     path, lines = _lines(path, "oxts")
     out: list[EgoMotion] = []
     for line_no, text in lines:
         tok = text.split()
         _check_ncols(tok, _OXTS_COLS, path, line_no, "oxts")
-        vals = [_float(tok[i], path, line_no, i + 1, name)
-                for i, name in ((_OXTS_VF, "vf"), (_OXTS_VL, "vl"), (_OXTS_WU, "wu"))]
-        out.append(EgoMotion(v=vals[0], omega=vals[2], vy=vals[1]))
+        vals = [_float(t, path, line_no, i + 1, _OXTS_NAMES[i]) for i, t in enumerate(tok)]
+        out.append(EgoMotion(v=vals[_OXTS_VF], omega=vals[_OXTS_WU], vy=vals[_OXTS_VL]))
     return out
 
 
