@@ -160,9 +160,10 @@ def test_reverse_speed_is_folded_into_heading():
         # the LiDAR sees the face towards the sensor, l/2 = 2.25 m before the centre
         tracker.step(0.1 * k, EGO0, lidar=[LidarMeasurement(x - 2.25, 0.0)],
                      camera=[CameraMeasurement(x, 0.0, 0.0, "car", 0.9)])
-    trk = tracker.tracks[0]
-    assert trk.state[3] > 0
-    assert abs(abs(trk.state[2]) - np.pi) < 0.3
+    (trk,) = tracker.tracks
+    # 10 m/s towards -x: psi = pi with v = +10, not psi = 0 with v = -10
+    assert trk.state[3] == pytest.approx(10.0, abs=0.2)
+    assert abs(abs(trk.state[2]) - np.pi) < 0.05
 
 
 def test_surface_offset_uses_the_estimated_heading_not_the_quadrature_mean():
