@@ -113,6 +113,12 @@ def test_wrong_shape_names_the_shape(shape: tuple[int, ...]) -> None:
         LidarProcessor().ground_mask(np.zeros(shape))
 
 
+@pytest.mark.parametrize(("bad", "kind"), [(None, "NoneType"), ("abc", "str"), (3.0, "float")])
+def test_not_an_array_names_the_type(bad: object, kind: str) -> None:
+    with pytest.raises(ValueError, match=rf"points must have shape .*got \(\) from a {kind}"):
+        LidarProcessor().process(bad)
+
+
 def re_shape(shape: tuple[int, ...]) -> str:
     return "shape .*" + str(shape).replace("(", r"\(").replace(")", r"\)")
 

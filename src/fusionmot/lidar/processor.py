@@ -186,7 +186,10 @@ def as_point_array(points: object, name: str = "points") -> np.ndarray:
     if arr.ndim == 1 and arr.size == 0:
         arr = arr.reshape(0, 3)
     if arr.ndim != 2 or arr.shape[1] not in (3, 4):
-        raise ValueError(f"{name} must have shape (N, 3) or (N, 4), got {arr.shape}")
+        got = f"{arr.shape}" if isinstance(points, np.ndarray) else (
+            f"{arr.shape} from a {type(points).__name__} {points!r:.60}"
+        )
+        raise ValueError(f"{name} must have shape (N, 3) or (N, 4), got {got}")
     if arr.dtype.kind not in "fiu" or arr.dtype == np.bool_:
         raise ValueError(f"{name} must hold real numbers, got dtype {arr.dtype}")
     return arr
