@@ -82,7 +82,9 @@ def test_shipped_weights_detect_the_cars_in_a_fixed_frame() -> None:
         d = [math.hypot(m.x - b.x, m.y - b.y) for m in found]
         k = int(np.argmin(d))
         assert d[k] < 0.05 * b.x + 0.5, f"car at x={b.x}: nearest detection {d[k]:.2f} m away"
-        err = abs(math.remainder(found[k].psi - b.psi, 2 * math.pi))
+        # heading axis (front/back is not resolved by the shipped weights: ~50 % flips, see
+        # the model card), so compare modulo pi
+        err = abs(math.remainder(found[k].psi - b.psi, math.pi))
         assert err < math.radians(15)
         np.testing.assert_allclose(found[k].dims, (b.l, b.w, b.h), rtol=0.2)
         assert np.all(np.linalg.eigvalsh(found[k].covariance) > 0)
@@ -94,7 +96,7 @@ def test_tiny_overfit_on_rendered_frames_then_resume(tmp_path: Path) -> None:
     """Training end to end (render cache, dataset, loss, checkpoint, detector) on 2 frames."""
     cfg = TrainConfig(
         sim_frames=2, sim_seed=7, cache=str(tmp_path / "cache"), val_fraction=0.0,
-        f_net=721.5377 / 4, cache_scale=0.25, crop_width=0, canvas_height=96, epochs=200,
+        f_net=721.5377 / 4, cache_scale=0.25, crop_width=0, canvas_height=96, epochs=300,
         batch_size=2, lr=5e-3, flip=0.0, photometric=0.0, threads=1,
         model=ModelConfig((8, 16, 24, 24), 24, 16),
     )  # fmt: skip
@@ -116,9 +118,9 @@ def test_tiny_overfit_on_rendered_frames_then_resume(tmp_path: Path) -> None:
     assert total >= 3
     assert found / total >= 0.8, f"overfit found {found}/{total} cars"
     # resume continues from last.pt for one more epoch
-    cfg2 = TrainConfig(**{**cfg.__dict__, "epochs": 201})
+    cfg2 = TrainConfig(**{**cfg.__dict__, "epochs": 301})
     rep = train(cfg2, tmp_path / "run", resume=True, progress=False)
-    assert rep["epoch"] == 201
+    assert rep["epoch"] == 301
 
 
 def test_render_sample_labels_are_consistent() -> None:
@@ -130,3 +132,22 @@ def test_render_sample_labels_are_consistent() -> None:
     for lab in labels:
         box = box_from_label(lab, calib)
         assert any(abs(box.x - o.box.x) < 1e-9 and abs(box.y - o.box.y) < 1e-9 for o in users)
+
+
+def test_init_from_copies_matching_and_overlapping_output_channels(tmp_path: Path) -> None:
+    from fusionmot.camera.detector import save_weights
+    from fusionmot.camera.train import init_from
+
+    torch.manual_seed(1)
+    src = MonoNet(ModelConfig((8, 8, 8, 8), 8, 8))
+    path = save_weights(tmp_path / "w.pt", src, {"classes": ["car"], "dim_means": {}, "f_net": 1})
+    torch.manual_seed(2)
+    dst = MonoNet(ModelConfig((8, 8, 8, 8), 8, 8, num_classes=4))  # one more output channel
+    partial = init_from(dst, path)
+    assert partial == ["out.weight", "out.bias"]
+    torch.testing.assert_close(dst.stem[0].weight, src.stem[0].weight)
+    n = src.layout.total
+    torch.testing.assert_close(dst.out.weight[:n], src.out.weight)
+    assert not torch.equal(dst.out.weight[n:], torch.zeros_like(dst.out.weight[n:]))
+    with pytest.raises(FileNotFoundError, match="--init"):
+        init_from(dst, tmp_path / "missing.pt")

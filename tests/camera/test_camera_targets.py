@@ -56,6 +56,7 @@ def _fake_output(t, layout: HeadLayout, H: int, W: int) -> torch.Tensor:
         out[layout.log_depth.start, i, j] = float(t.log_depth[k])
         out[layout.dims, i, j] = torch.from_numpy(t.log_dims[k])
         out[layout.rot, i, j] = torch.from_numpy(t.rot[k])
+        out[layout.rot2, i, j] = torch.from_numpy(t.rot2[k])
     return out
 
 

@@ -17,8 +17,15 @@ size; with them the network is not translation invariant and can be trained on h
 
 Output channels (see :class:`HeadLayout`): class heatmap logits, sub-pixel offset of the
 projected 3D centre, log-depth, log Laplacian scale of the log-depth (aleatoric depth
-uncertainty), log size ratio to the class mean ``(l, w, h)``, and ``(sin, cos)`` of the
-observation angle alpha.
+uncertainty), log size ratio to the class mean ``(l, w, h)``, ``(sin, cos)`` of the
+observation angle alpha and ``(sin, cos)`` of ``2 alpha``.
+
+Why two orientation outputs: a regression of ``(sin alpha, cos alpha)`` alone collapses to the
+zero vector wherever front and back look alike (the L1 optimum of a two-peaked target is its
+median), which gives no heading at all (measured: the first training run's orientation loss
+stayed at the zero-vector value 4/pi). ``2 alpha`` is the same for both and is learnt
+precisely; the ``alpha`` vector then only has to pick one of the two solutions (see
+:func:`fusionmot.camera.targets.decode`).
 """
 
 from __future__ import annotations
@@ -95,11 +102,17 @@ class HeadLayout:
 
     @property
     def rot(self) -> slice:
+        """``(sin alpha, cos alpha)``: the direction (decides front from back)."""
         return slice(self.num_classes + 7, self.num_classes + 9)
 
     @property
+    def rot2(self) -> slice:
+        """``(sin 2 alpha, cos 2 alpha)``: the axis, well defined even when front/back is not."""
+        return slice(self.num_classes + 9, self.num_classes + 11)
+
+    @property
     def total(self) -> int:
-        return self.num_classes + 9
+        return self.num_classes + 11
 
 
 def _conv_bn(cin: int, cout: int, stride: int = 1, dilation: int = 1) -> nn.Sequential:
@@ -162,6 +175,7 @@ class MonoNet(nn.Module):
             self.out.bias[lay.offset] = 0.5
             self.out.bias[lay.log_depth] = math.log(20.0)
             self.out.bias[lay.rot.stop - 1] = 1.0  # cos alpha
+            self.out.bias[lay.rot2.stop - 1] = 1.0  # cos 2 alpha
 
     def forward(self, image: torch.Tensor, rays: torch.Tensor) -> torch.Tensor:
         x2 = self.stage2(self.stem(image))

@@ -12,13 +12,16 @@ Encoding one object (:func:`encode`)
 * log-depth ``log z`` of the centre (camera z);
 * size ``log((l, w, h) / mean_c)``, a residual to the class mean;
 * orientation ``(sin alpha, cos alpha)`` of the observation angle
-  ``alpha = ry - atan2(x, z)`` (see :func:`alpha_to_ry`).
+  ``alpha = ry - atan2(x, z)`` (see :func:`alpha_to_ry`), and the axis
+  ``(sin 2 alpha, cos 2 alpha)``.
 
 Decoding (:func:`decode`)
 -------------------------
 3x3 max-pool peak picking on the sigmoid heatmap, top-K, score threshold; then the inverse
 of the above, with the centre back-projected at depth ``z`` through ``P``
-(:func:`backproject`) and ``ry = alpha + atan2(x, z)``.
+(:func:`backproject`) and ``ry = alpha + atan2(x, z)``. The observation angle comes from the
+axis, ``alpha_0 = atan2(sin 2a, cos 2a) / 2``, choosing ``alpha_0`` or ``alpha_0 + pi`` by the sign
+of the dot product of ``(sin alpha_0, cos alpha_0)`` with the predicted ``alpha`` vector.
 """
 
 from __future__ import annotations
@@ -193,6 +196,8 @@ class Targets:
         ``log(dims / class mean)``.
     rot : (M, 2) float32
         ``(sin alpha, cos alpha)``.
+    rot2 : (M, 2) float32
+        ``(sin 2 alpha, cos 2 alpha)``.
     """
 
     heatmap: np.ndarray
@@ -204,6 +209,7 @@ class Targets:
     log_depth: np.ndarray
     log_dims: np.ndarray
     rot: np.ndarray
+    rot2: np.ndarray
 
 
 def encode(
@@ -243,6 +249,7 @@ def encode(
         log_depth=np.zeros(max_objects, dtype=np.float32),
         log_dims=np.zeros((max_objects, 3), dtype=np.float32),
         rot=np.zeros((max_objects, 2), dtype=np.float32),
+        rot2=np.zeros((max_objects, 2), dtype=np.float32),
     )
     k = 0
     for lab in labels:
@@ -275,6 +282,7 @@ def encode(
         t.log_dims[k] = np.log(np.asarray(lab.dims) / np.asarray(dim_means[lab.cls]))
         a = lab.alpha
         t.rot[k] = (math.sin(a), math.cos(a))
+        t.rot2[k] = (math.sin(2 * a), math.cos(2 * a))
         k += 1
     # positives stay positives even when an ignore box overlaps them
     weight[heat.max(axis=0) >= 1.0] = 1.0
@@ -364,7 +372,10 @@ def decode(
     cls_np = cls.numpy().astype(np.int64)
     dims = np.exp(np.clip(reg[:, layout.dims].numpy(), -3.0, 3.0)) * dim_means[cls_np]
     rot = reg[:, layout.rot].numpy()
-    alpha = np.arctan2(rot[:, 0], rot[:, 1])
+    rot2 = reg[:, layout.rot2].numpy()
+    alpha0 = 0.5 * np.arctan2(rot2[:, 0], rot2[:, 1])
+    front = np.sin(alpha0) * rot[:, 0] + np.cos(alpha0) * rot[:, 1] >= 0.0
+    alpha = np.asarray(wrap_angle(np.where(front, alpha0, alpha0 + np.pi)), dtype=float)
     centre = backproject(P, u, v, z)
     ry = alpha_to_ry(alpha, centre[:, 0], centre[:, 2]) if len(z) else np.zeros(0)
     return Decoded(

@@ -19,7 +19,8 @@ Loss (``L = L_heat + w_off L_off + w_z L_z + w_dim L_dim + w_rot L_rot``)
 -------------------------------------------------------------------------
 * ``L_heat``: CenterNet's penalty-reduced focal loss (``alpha = 2``, ``beta = 4``), normalised
   by the number of objects, zero weight in ignore regions;
-* ``L_off``, ``L_dim``, ``L_rot``: L1 at the object cells;
+* ``L_off``, ``L_dim``, ``L_rot``: L1 at the object cells (``L_rot`` on both
+  ``(sin, cos)(alpha)`` and ``(sin, cos)(2 alpha)``, see :mod:`fusionmot.camera.model`);
 * ``L_z = 5 |log z - mu| + sqrt(2) |log z - mu|' e^(-s) + s``: an L1 on log-depth for the depth
   output ``mu`` plus the Laplacian negative log-likelihood for the predicted log scale ``s``,
   where ``'`` marks a stopped gradient (the NLL trains the uncertainty only; its ``e^(-s)``
@@ -298,7 +299,7 @@ def collate(samples: list[Sample]) -> dict[str, torch.Tensor]:
         "rays": torch.from_numpy(np.stack([s.rays for s in samples])),
     }
     for name in ("heatmap", "weight", "index", "mask", "cls", "offset", "log_depth", "log_dims",
-                 "rot"):  # fmt: skip
+                 "rot", "rot2"):  # fmt: skip
         out[name] = torch.from_numpy(np.stack([getattr(s.targets, name) for s in samples]))
     return out
 
@@ -340,6 +341,7 @@ def detection_loss(
     depth = ((5.0 * err + nll) * m[..., 0]).sum() / n
     dims = (F.l1_loss(feat[..., layout.dims], batch["log_dims"], reduction="none") * m).sum() / n
     rot = (F.l1_loss(feat[..., layout.rot], batch["rot"], reduction="none") * m).sum() / n
+    rot = rot + (F.l1_loss(feat[..., layout.rot2], batch["rot2"], reduction="none") * m).sum() / n
     total = (
         heat
         + weights.get("offset", 1.0) * off
@@ -449,6 +451,41 @@ def _meta(cfg: TrainConfig, command: str, report: dict[str, Any] | None) -> dict
     }
 
 
+def init_from(model: MonoNet, path: str | Path) -> list[str]:
+    """Initialise ``model`` from a weights file or training checkpoint (fine-tuning).
+
+    Tensors of equal shape are copied; a tensor whose leading (output-channel) dimension
+    differs, e.g. the output layer after a head was added, gets its overlapping channels
+    copied and keeps its initial values elsewhere.
+
+    Returns
+    -------
+    list of str
+        Names of the tensors copied only partly.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"--init: no weights file at {path}")
+    payload = torch.load(path, map_location="cpu", weights_only=True)
+    if "weights" in payload and "state_dict" not in payload:
+        payload = payload["weights"]
+    src = payload["state_dict"]
+    own = model.state_dict()
+    partial = []
+    for name, tensor in own.items():
+        if name not in src:
+            continue
+        other = src[name]
+        if other.shape == tensor.shape:
+            tensor.copy_(other)
+        elif other.shape[1:] == tensor.shape[1:]:
+            k = min(other.shape[0], tensor.shape[0])
+            tensor[:k].copy_(other[:k])
+            partial.append(name)
+    model.load_state_dict(own)
+    return partial
+
+
 def train(
     cfg: TrainConfig,
     out_dir: str | Path,
@@ -456,6 +493,7 @@ def train(
     progress: bool = True,
     command: str = "",
     max_steps: int | None = None,
+    init: str | Path | None = None,
 ) -> dict[str, Any]:
     """Train a detector; returns the final validation report.
 
@@ -472,6 +510,8 @@ def train(
         The command line, recorded in the weights.
     max_steps : int, optional
         Stop after this many optimiser steps in total (for tests / smoke runs).
+    init : path, optional
+        Start from these weights (see :func:`init_from`) instead of a random initialisation.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -495,6 +535,9 @@ def train(
         raise ValueError("no training frames after the validation split")
 
     model = MonoNet(cfg.model)
+    if init is not None and not resume:
+        partial = init_from(model, init)
+        logger.info("initialised from %s (partly copied: %s)", init, partial or "none")
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     steps_per_epoch = max(1, len(train_set) // cfg.batch_size)
     total_steps = steps_per_epoch * cfg.epochs
@@ -609,6 +652,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threads", type=int, help=f"torch threads (default {d.threads})")
     parser.add_argument("--seed", type=int, help=f"default {d.seed}")
     parser.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
+    parser.add_argument("--init", help="start from these weights (fine-tuning)")
     parser.add_argument("--max-steps", type=int, help="stop after this many steps (smoke runs)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -632,7 +676,7 @@ def run(args: argparse.Namespace) -> int:
     command = "fusionmot train-detector " + " ".join(shlex.quote(a) for a in sys.argv[2:])
     report = train(
         cfg, args.out, resume=args.resume, progress=not args.no_progress, command=command,
-        max_steps=args.max_steps,
+        max_steps=args.max_steps, init=args.init,
     )  # fmt: skip
     print(json.dumps(report, indent=2))
     print(f"weights: {Path(args.out) / 'best.pt'}")
