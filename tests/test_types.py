@@ -31,6 +31,10 @@ def test_lidar_measurement_checks():
         LidarMeasurement(0.0, 0.0, covariance=np.zeros((2, 2)))
     with pytest.raises(ValueError, match="shape"):
         LidarMeasurement(0.0, 0.0, covariance=np.eye(3))
+    assert type(LidarMeasurement(0.0, 0.0, n_points=np.int64(7)).n_points) is int
+    for bad in (-1, 2.5, "12", True):
+        with pytest.raises(ValueError, match="LidarMeasurement.n_points"):
+            LidarMeasurement(0.0, 0.0, n_points=bad)
 
 
 def test_camera_measurement_checks():
@@ -45,6 +49,16 @@ def test_camera_measurement_checks():
         CameraMeasurement(1, 1, 0, "car", dims=(1, -1, 1))
     with pytest.raises(ValueError, match="psi"):
         CameraMeasurement(1, 1, math.inf, "car")
+    with pytest.raises(ValueError, match="CameraMeasurement.z"):
+        CameraMeasurement(1, 1, 0, "car", z=math.nan)
+    with pytest.raises(ValueError, match="CameraMeasurement.box2d"):
+        CameraMeasurement(1, 1, 0, "car", box2d=(0, 0, 5))
+    with pytest.raises(ValueError, match="CameraMeasurement.box2d"):
+        CameraMeasurement(1, 1, 0, "car", box2d=(0, 0, math.inf, 5))
+    with pytest.raises(ValueError, match="CameraMeasurement.covariance"):
+        CameraMeasurement(1, 1, 0, "car", covariance=np.eye(2))
+    with pytest.raises(ValueError, match="CameraMeasurement.cls"):
+        CameraMeasurement(1, 1, 0, 3)  # type: ignore[arg-type]
 
 
 def test_track_defaults():

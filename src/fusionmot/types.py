@@ -86,6 +86,11 @@ class LidarMeasurement:
         object.__setattr__(
             self, "covariance", _optional_cov("LidarMeasurement.covariance", self.covariance, 2)
         )
+        n = self.n_points
+        if n is not None:
+            if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+                raise ValueError(f"LidarMeasurement.n_points must be an int >= 0, got {n!r}")
+            object.__setattr__(self, "n_points", int(n))
 
     @property
     def position(self) -> np.ndarray:
