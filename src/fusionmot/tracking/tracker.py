@@ -676,9 +676,13 @@ class Tracker:
         P[idx] = P[idx] * sign[:, None] * sign[None, :]
 
     def _normalise_reverse(self, X: np.ndarray, P: np.ndarray) -> None:
-        """Replace ``(psi, v)`` by the equivalent ``(psi + pi, -v)`` where v is clearly negative.
+        """Turn tracks (:meth:`_turn_around`) whose speed is below ``-reverse_speed_threshold``.
 
-        The map ``J = diag(1, 1, 1, -1, 1)`` (plus a constant on psi) gives ``P' = J P J``.
+        Runs after :meth:`_flip` in every update, so a vote-turn of a track that is clearly
+        moving (its ``-v`` beyond the threshold) is undone here: the state is then the same as
+        if the flipped heading had been used without the turn (the update is equivariant under
+        ``J``); only ``FrameReport.flipped`` does not count that frame. The votes therefore
+        matter for slow tracks only, whose speed cannot tell front from back.
         """
         rev = np.flatnonzero(X[:, IV] < -self.config.reverse_speed_threshold)
         if rev.size:
