@@ -121,17 +121,20 @@ def test_box_contains_its_lidar_points(calib0: K.KittiCalib, training: Path) -> 
               if o.frame == 0 and not o.is_dontcare]
     van = next(o for o in labels if o.track_id == 0)
     box = van.to_ego(calib0)
-    local = (pts[:, :2] - [box.x, box.y]) @ np.array(
-        [[math.cos(box.psi), -math.sin(box.psi)], [math.sin(box.psi), math.cos(box.psi)]]
-    )
-    dz = pts[:, 2] - box.z
-    inside = (np.abs(local[:, 0]) < box.l / 2) & (np.abs(local[:, 1]) < box.w / 2) & (
-        np.abs(dz) < box.h / 2)
-    assert inside.sum() > 200
-    # The same box with the heading rotated by 90 degrees captures clearly fewer points.
-    turned = (np.abs(local[:, 1]) < box.l / 2) & (np.abs(local[:, 0]) < box.w / 2) & (
-        np.abs(dz) < box.h / 2)
-    assert turned.sum() < 0.9 * inside.sum()
+
+    def count(psi: float) -> int:
+        local = (pts[:, :2] - [box.x, box.y]) @ np.array(
+            [[math.cos(psi), -math.sin(psi)], [math.sin(psi), math.cos(psi)]]
+        )
+        return int(np.sum((np.abs(local[:, 0]) < box.l / 2) & (np.abs(local[:, 1]) < box.w / 2)
+                          & (np.abs(pts[:, 2] - box.z) < box.h / 2)))
+
+    inside = count(box.psi)
+    assert inside > 1000  # 1094 returns on the van
+    # The same box turned by 90 degrees, or with the heading's sign flipped (the error a wrong
+    # rotation_y -> psi relation makes; psi = 0.55 rad here), holds far fewer (170 and 207).
+    assert count(box.psi + math.pi / 2) < 0.25 * inside
+    assert count(-box.psi) < 0.25 * inside
 
 
 @pytest.mark.parametrize("psi", np.linspace(-math.pi + 1e-3, math.pi, 13))
