@@ -166,7 +166,8 @@ class FrameReport:
     deleted : list of int
         Ids of tracks deleted this frame.
     flipped : int
-        Number of camera headings turned by pi (flip handling).
+        Number of camera headings turned by pi (flip handling). A heading used as measured
+        because the track itself was turned (``heading_flip_votes``) is not counted.
     track_ids : list of int
         Ids of the tracks alive at the start of the frame, in the order the association's
         track indices refer to.
