@@ -307,12 +307,18 @@ def format_report(rep: dict[str, Any]) -> str:
 
 
 def describe_real(
-    detector: MonoDetector, image_dir: str | Path, calib_file: str | Path | None = None
+    detector: MonoDetector, image_dir: str | Path, max_range: float = 40.0
 ) -> list[dict[str, Any]]:
-    """Run on real images (``*.png`` under ``image_dir``) and list the detections per image."""
+    """Run on real images (``*.png`` under ``image_dir``) and list the detections per image.
+
+    For the KITTI tracking layout (``.../image_02/<seq>/<frame>.png`` next to ``calib/`` and,
+    where present, ``label_02/``) the real calibration is used, and each image also gets the
+    number of labelled cars / pedestrians / cyclists (occlusion <= 1, depth < ``max_range``)
+    and how many of them a detection of the right class lies within 2 m of (camera x-z plane).
+    """
     import cv2
 
-    from .data import read_kitti_p2
+    from ..datasets.kitti import read_calib, read_tracking_labels
 
     image_dir = Path(image_dir)
     paths = sorted(image_dir.rglob("*.png"))
@@ -324,25 +330,40 @@ def describe_real(
         if bgr is None:
             raise ValueError(f"cannot read image {p}")
         img = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-        cfile = Path(calib_file) if calib_file else None
-        if cfile is None:
-            # KITTI tracking layout: image_02/<seq>/<frame>.png -> calib/<seq>.txt
-            guess = p.parents[2] / "calib" / f"{p.parent.name}.txt"
-            cfile = guess if guess.is_file() else None
-        P = read_kitti_p2(cfile) if cfile else kitti_p2_calib().P
-        calib = CameraCalib(P, CameraCalib.level_extrinsics(1.65), img.shape[1], img.shape[0])
-        dets = detector.detect(img, calib)
-        out.append(
-            {
-                "image": str(p),
-                "n": len(dets),
-                "detections": [
-                    {"cls": m.cls, "score": round(m.score, 3), "x": round(m.x, 1),
-                     "y": round(m.y, 1)}
-                    for m in dets
-                ],
-            }
-        )  # fmt: skip
+        H, W = img.shape[:2]
+        root, seq = p.parents[2], p.parent.name
+        calib_file, label_file = root / "calib" / f"{seq}.txt", root / "label_02" / f"{seq}.txt"
+        if calib_file.is_file():
+            calib = read_calib(calib_file).camera_calib(W, H)
+        else:
+            calib = CameraCalib(kitti_p2_calib().P, CameraCalib.level_extrinsics(1.65), W, H)
+        dec = detector.detect_camera(img, calib)
+        meas = detector.to_measurements(dec, calib)
+        row: dict[str, Any] = {
+            "image": str(p),
+            "n": len(meas),
+            "detections": [
+                {"cls": m.cls, "score": round(m.score, 3), "x": round(m.x, 1),
+                 "y": round(m.y, 1)}
+                for m in meas
+            ],
+        }  # fmt: skip
+        if label_file.is_file():
+            gts = [
+                o for o in read_tracking_labels(label_file)
+                if o.frame == int(p.stem) and o.type.lower() in CLASSES and o.occluded <= 1
+                and o.z < max_range
+            ]  # fmt: skip
+            order = np.argsort(-dec.score)
+            gt_xz = np.array([[o.x, o.z] for o in gts]).reshape(-1, 2)
+            pairs, _ = greedy_match(dec.centre[order][:, [0, 2]], gt_xz, 2.0)
+            right = [
+                (d, g) for d, g in pairs
+                if detector.classes[dec.cls[order][d]] == gts[g].type.lower()
+            ]  # fmt: skip
+            row["labelled"] = len(gts)
+            row["found_right_class_2m"] = len(right)
+        out.append(row)
     return out
 
 
@@ -353,7 +374,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--frames", type=int, default=d.frames, help="held-out rendered frames")
     parser.add_argument("--seed", type=int, default=d.seed, help="seed of the held-out frames")
     parser.add_argument("--match-dist", type=float, default=d.match_dist, help="BEV gate [m]")
-    parser.add_argument("--threshold", type=float, default=0.3, help="detection score threshold")
+    parser.add_argument(
+        "--threshold", type=float, default=DetectorConfig().threshold, help="score threshold"
+    )
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     parser.add_argument("--json", help="write the report as JSON here")
     parser.add_argument("--real", help="also run on real images under this folder and list them")
@@ -386,7 +409,12 @@ def run(args: argparse.Namespace) -> int:
         print(f"real images under {args.real}:")
         for r in real:
             cls = ", ".join(f"{m['cls']}({m['score']:.2f})" for m in r["detections"]) or "-"
-            print(f"  {r['image']}: {r['n']} detections {cls}")
+            gt = (
+                f"; {r['found_right_class_2m']}/{r['labelled']} labelled objects found"
+                if "labelled" in r
+                else "; no labels"
+            )
+            print(f"  {r['image']}: {r['n']} detections{gt}: {cls}")
     if args.json:
         Path(args.json).write_text(json.dumps(rep, indent=2))
     return 0
