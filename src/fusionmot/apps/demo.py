@@ -55,6 +55,10 @@ class DemoConfig:
     cnn_camera : str
         Camera preset for rendered images and the CNN. The shipped weights are trained at KITTI
         P2 geometry (f = 721.5 px, 1.65 m), so ``kitti_p2`` by default.
+    cnn_sigma_scale : tuple of float
+        ``(position, heading)`` factors on the standard deviations of the CNN's own
+        per-detection covariance (a calibration of the detector's uncertainty; 1 = as the
+        network reports it). See ``configs/sim/urban.yaml`` for how the values were obtained.
     match_gate : float
         Track-truth matching gate [m].
     min_lidar_points, min_camera_visible : int, float
@@ -73,6 +77,7 @@ class DemoConfig:
     lidar_sensor: str = "RS-M1x2"
     camera: str = "zed2i"
     cnn_camera: str = "kitti_p2"
+    cnn_sigma_scale: tuple[float, float] = (1.0, 1.0)
     match_gate: float = 2.0
     min_lidar_points: int = 10
     min_camera_visible: float = 0.3
@@ -97,6 +102,8 @@ class DemoConfig:
                     f"demo.{name} must be one of {CAMERA_PRESETS}, got {getattr(self, name)!r}"
                 )
         positive_float("demo.match_gate", self.match_gate)
+        for k in self.cnn_sigma_scale:
+            positive_float("demo.cnn_sigma_scale", k)
         for name in ("min_lidar_points", "gif_stride", "point_stride"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -168,6 +175,17 @@ def _make_camera_detector(kind: str) -> tuple[Any, str]:
             "(--camera noise)", exc
         )
         return None, "noise"
+
+
+def _scale_covariance(dets: Any, scale: tuple[float, float]) -> list[Any]:
+    """Scale the (x, y) and psi standard deviations of detections' own covariances."""
+    if tuple(scale) == (1.0, 1.0):
+        return list(dets)
+    S = np.diag([scale[0], scale[0], scale[1]])
+    return [
+        d if d.covariance is None else dataclasses.replace(d, covariance=S @ d.covariance @ S)
+        for d in dets
+    ]
 
 
 def run_demo(
@@ -266,7 +284,7 @@ def run_demo(
         t2 = time.perf_counter()
         if camera_mode == "cnn":
             image = render(f.world, calib, rng=render_rng)
-            cam = list(detector.detect(image, calib))
+            cam = _scale_covariance(detector.detect(image, calib), demo_cfg.cnn_sigma_scale)
             vis_cam = noise_model.visibility(f.world)
         else:
             cam = noise_model.detect_world(f.world)
