@@ -100,7 +100,7 @@ class DetectorConfig:
         Heading standard deviation per class [rad].
     """
 
-    threshold: float = 0.4
+    threshold: float = 0.3
     top_k: int = 50
     max_range: float = 80.0
     pixel_std: float = 1.0
