@@ -27,13 +27,16 @@ COMMANDS: dict[str, tuple[str, str]] = {
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``fusionmot`` command."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    parser = argparse.ArgumentParser(prog="fusionmot", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="fusionmot", description="Camera-LiDAR fusion multi-object tracking (Pieroni et al.)."
+    )
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (_, help_text) in COMMANDS.items():
         sub.add_parser(name, help=help_text, add_help=False)
-    # Parse the command name first, then let its own module define the rest.
-    head, _ = parser.parse_known_args(argv[:1] if argv and not argv[0].startswith("-") else argv)
+    # Global options come before the command name; everything after it belongs to the command.
+    split = next((i for i, arg in enumerate(argv) if not arg.startswith("-")), len(argv))
+    head = parser.parse_args(argv[: split + 1])
     if head.command is None:
         parser.print_help()
         return 2
@@ -43,7 +46,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     cmd_parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging")
     module.add_arguments(cmd_parser)
-    args = cmd_parser.parse_args(argv[1:])
+    args = cmd_parser.parse_args(argv[split + 1 :])
+    args.verbose += head.verbose
     level = logging.WARNING - 10 * min(args.verbose, 2)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     return int(module.run(args) or 0)

@@ -1,0 +1,56 @@
+"""The ``fusionmot`` dispatcher: global options, unknown commands, per-command parsers."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import types
+
+import pytest
+
+from fusionmot import cli
+
+
+@pytest.fixture()
+def fake_command(monkeypatch: pytest.MonkeyPatch) -> dict:
+    """Register a throw-away sub-command whose run() records the parsed args."""
+    seen: dict = {}
+    mod = types.ModuleType("fusionmot_fake_cmd")
+
+    def add_arguments(parser: argparse.ArgumentParser) -> None:
+        parser.add_argument("--n", type=int, default=1)
+
+    def run(args: argparse.Namespace) -> int:
+        seen["args"] = args
+        return 3
+
+    mod.add_arguments, mod.run = add_arguments, run
+    monkeypatch.setitem(sys.modules, "fusionmot_fake_cmd", mod)
+    monkeypatch.setitem(cli.COMMANDS, "fake", ("fusionmot_fake_cmd", "a test command"))
+    return seen
+
+
+def test_global_and_command_verbosity_add_up(fake_command: dict) -> None:
+    assert cli.main(["-v", "fake", "-v", "--n", "5"]) == 3
+    assert fake_command["args"].n == 5 and fake_command["args"].verbose == 2
+
+
+def test_no_command_prints_help_and_returns_2(capsys: pytest.CaptureFixture[str]) -> None:
+    assert cli.main([]) == 2
+    assert "COMMAND" in capsys.readouterr().out
+
+
+def test_unknown_command_and_option_are_usage_errors(fake_command: dict) -> None:
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["nope"])
+    assert exc.value.code == 2
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["fake", "--bogus"])
+    assert exc.value.code == 2 and "args" not in fake_command
+
+
+@pytest.mark.parametrize("command", sorted(cli.COMMANDS))
+def test_every_registered_command_builds_its_parser(command: str) -> None:
+    with pytest.raises(SystemExit) as exc:
+        cli.main([command, "--help"])
+    assert exc.value.code == 0
