@@ -151,3 +151,16 @@ def test_init_from_copies_matching_and_overlapping_output_channels(tmp_path: Pat
     assert not torch.equal(dst.out.weight[n:], torch.zeros_like(dst.out.weight[n:]))
     with pytest.raises(FileNotFoundError, match="--init"):
         init_from(dst, tmp_path / "missing.pt")
+
+
+def test_separate_rotation_branch_keeps_the_output_layout() -> None:
+    torch.manual_seed(0)
+    shared = MonoNet(ModelConfig((8, 8, 8, 8), 8, 8))
+    split = MonoNet(ModelConfig((8, 8, 8, 8), 8, 8, separate_rot=True))
+    x, r = torch.zeros(1, 3, 64, 96), torch.zeros(1, 2, 16, 24)
+    a, b = shared.eval()(x, r), split.eval()(x, r)
+    assert a.shape == b.shape == (1, shared.layout.total, 16, 24)
+    # the branch's output bias initialises (sin, cos) of alpha and 2 alpha to (0, 1)
+    torch.testing.assert_close(
+        b[0, split.layout.rot, 0, 0], torch.tensor([0.0, 1.0]), atol=0.2, rtol=0
+    )

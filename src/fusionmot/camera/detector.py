@@ -243,6 +243,7 @@ class MonoDetector:
                 neck=int(mc["neck"]),
                 head=int(mc["head"]),
                 num_classes=int(mc["num_classes"]),
+                separate_rot=bool(mc.get("separate_rot", False)),
             )
         )
         model.load_state_dict(payload["state_dict"])

@@ -57,12 +57,19 @@ class ModelConfig:
         Channels at stride 4 (last top-down level and the head), where most of the compute is.
     num_classes : int
         Heatmap channels.
+    separate_rot : bool
+        Give the four orientation outputs their own 3x3 conv branch instead of sharing the one
+        head conv with heatmap, depth and size. Off by default (the shipped weights have none):
+        fine-tuning the shipped weights with it for 8 epochs gave car heading 7.6 vs 8.5 deg
+        (median without flips) but car recall 0.844 vs 0.859 on the same 300 held-out frames,
+        no clear gain.
     """
 
     channels: tuple[int, int, int, int] = (16, 32, 64, 96)
     neck: int = 48
     head: int = 32
     num_classes: int = 3
+    separate_rot: bool = False
 
     def __post_init__(self) -> None:
         if len(self.channels) != 4 or any(int(c) < 4 for c in self.channels):
@@ -164,6 +171,11 @@ class MonoNet(nn.Module):
         self.smooth2 = _conv_bn(nh, nh)
         self.head = nn.Conv2d(nh + 2, nh, 3, padding=1)
         self.out = nn.Conv2d(nh, self.layout.total, 1)
+        self.rot_head: nn.Module | None = None
+        if cfg.separate_rot:
+            self.rot_head = nn.Sequential(
+                nn.Conv2d(nh + 2, nh, 3, padding=1), nn.ReLU(inplace=True), nn.Conv2d(nh, 4, 1)
+            )
         self._init_outputs()
 
     def _init_outputs(self) -> None:
@@ -176,6 +188,10 @@ class MonoNet(nn.Module):
             self.out.bias[lay.log_depth] = math.log(20.0)
             self.out.bias[lay.rot.stop - 1] = 1.0  # cos alpha
             self.out.bias[lay.rot2.stop - 1] = 1.0  # cos 2 alpha
+            if self.rot_head is not None:
+                last = self.rot_head[-1]
+                last.weight.mul_(0.1)
+                last.bias.copy_(torch.tensor([0.0, 1.0, 0.0, 1.0]))
 
     def forward(self, image: torch.Tensor, rays: torch.Tensor) -> torch.Tensor:
         x2 = self.stage2(self.stem(image))
@@ -187,5 +203,9 @@ class MonoNet(nn.Module):
         p = self.smooth3(self.lat3(x3) + F.interpolate(p, scale_factor=2.0, mode="nearest"))
         p = F.interpolate(self.reduce3(p), scale_factor=2.0, mode="nearest")
         p = self.smooth2(self.lat2(x2) + p)
-        h = F.relu(self.head(torch.cat([p, rays], dim=1)))
-        return self.out(h)
+        x = torch.cat([p, rays], dim=1)
+        out = self.out(F.relu(self.head(x)))
+        if self.rot_head is not None:
+            rot = self.rot_head(x)
+            out = torch.cat([out[:, : self.layout.rot.start], rot], dim=1)
+        return out
