@@ -28,7 +28,7 @@ import math
 import numba as nb
 import numpy as np
 
-from .ground import _counting_sort
+from .ground import _counting_sort, _gather_columns
 
 #: Above this many grid blocks (a cloud spread over kilometres) :func:`euclidean_clusters`
 #: falls back to scipy rather than allocate a huge block table.
@@ -148,14 +148,7 @@ def _grid_euclidean(pts, tol):
             perm[q] = idx[srt[j]]
             q += 1
     vstart[nv] = m
-    px = np.empty(m)
-    py = np.empty(m)
-    pz = np.empty(m)
-    for j in range(m):
-        p = perm[j]
-        px[j] = pts[p, 0]
-        py[j] = pts[p, 1]
-        pz[j] = pts[p, 2]
+    px, py, pz = _gather_columns(pts, perm)
     vfc = np.empty(nv, np.int64)  # cell column ix * nvy + iy
     viz = np.empty(nv, np.int64)
     for v in range(nv):
@@ -539,6 +532,24 @@ def convex_hull(xy: np.ndarray) -> np.ndarray:
     return hull
 
 
+@nb.njit(cache=True, nogil=True, fastmath=True, inline="always")
+def _extents(x, y, c, s, stride):
+    """(lo1, hi1, lo2, hi2): ranges of every ``stride``-th point projected on ``e1 = (c, s)``
+    and ``e2 = (-s, c)``."""
+    lo1 = np.inf
+    hi1 = -np.inf
+    lo2 = np.inf
+    hi2 = -np.inf
+    for i in range(0, x.shape[0], stride):
+        c1 = x[i] * c + y[i] * s
+        c2 = -x[i] * s + y[i] * c
+        lo1 = min(lo1, c1)
+        hi1 = max(hi1, c1)
+        lo2 = min(lo2, c2)
+        hi2 = max(hi2, c2)
+    return lo1, hi1, lo2, hi2
+
+
 @nb.njit(cache=True, nogil=True, fastmath=True)
 def _lshape(x, y, step, d0, max_points):
     """Numba core of :func:`fit_lshape`: best heading in radians and the rectangle."""
@@ -551,17 +562,7 @@ def _lshape(x, y, step, d0, max_points):
         t = a * step
         c = math.cos(t)
         s = math.sin(t)
-        lo1 = np.inf
-        hi1 = -np.inf
-        lo2 = np.inf
-        hi2 = -np.inf
-        for i in range(0, n, stride):
-            c1 = x[i] * c + y[i] * s
-            c2 = -x[i] * s + y[i] * c
-            lo1 = min(lo1, c1)
-            hi1 = max(hi1, c1)
-            lo2 = min(lo2, c2)
-            hi2 = max(hi2, c2)
+        lo1, hi1, lo2, hi2 = _extents(x, y, c, s, stride)
         score = 0.0
         for i in range(0, n, stride):
             c1 = x[i] * c + y[i] * s
@@ -575,17 +576,7 @@ def _lshape(x, y, step, d0, max_points):
     # rectangle of every point at the chosen heading
     c = math.cos(best_t)
     s = math.sin(best_t)
-    lo1 = np.inf
-    hi1 = -np.inf
-    lo2 = np.inf
-    hi2 = -np.inf
-    for i in range(n):
-        c1 = x[i] * c + y[i] * s
-        c2 = -x[i] * s + y[i] * c
-        lo1 = min(lo1, c1)
-        hi1 = max(hi1, c1)
-        lo2 = min(lo2, c2)
-        hi2 = max(hi2, c2)
+    lo1, hi1, lo2, hi2 = _extents(x, y, c, s, 1)
     m1 = 0.5 * (lo1 + hi1)
     m2 = 0.5 * (lo2 + hi2)
     return m1 * c - m2 * s, m1 * s + m2 * c, hi1 - lo1, hi2 - lo2, best_t

@@ -218,6 +218,21 @@ def _counting_sort(keys, n_keys):
     return order, start
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _gather_columns(pts, order):
+    """(x, y, z): float64 columns of the rows ``pts[order]`` (points sorted by bin or cell)."""
+    n = order.shape[0]
+    xs = np.empty(n)
+    ys = np.empty(n)
+    zs = np.empty(n)
+    for j in range(n):
+        p = order[j]
+        xs[j] = pts[p, 0]
+        ys[j] = pts[p, 1]
+        zs[j] = pts[p, 2]
+    return xs, ys, zs
+
+
 @nb.njit(cache=True, nogil=True, fastmath=True)
 def _fit_plane(xs, ys, zs, a0, a1, stride, excl, plane, band, zcap, ridge, thr):
     """Ridge least-squares plane ``z = mz + a (x - mx) + b (y - my)`` through selected points.
@@ -495,14 +510,7 @@ def _grid_ground(
         pts[:, 0], pts[:, 1], zone_radii, zone_ring_start, zone_ring_width, ring_nsec, ring_offset
     )
     order, start = _counting_sort(bins, n_bins)
-    xs = np.empty(n)
-    ys = np.empty(n)
-    zs = np.empty(n)
-    for j in range(n):
-        p = order[j]
-        xs[j] = pts[p, 0]
-        ys[j] = pts[p, 1]
-        zs[j] = pts[p, 2]
+    xs, ys, zs = _gather_columns(pts, order)
     low = np.empty(max(lpr_points, 3))
     refit = 0.5 * threshold  # tighter than the classification threshold: object bottoms
     # inside a bin would otherwise lift the plane

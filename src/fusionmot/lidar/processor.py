@@ -49,38 +49,45 @@ __all__ = ["Cluster", "LidarProcessor", "as_point_array"]
 log = logging.getLogger(__name__)
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _row_finite(arr, i):
+    """True when every column of row ``i`` is finite."""
+    # x - x is 0 for a finite x and NaN for NaN/inf (no fastmath here, so it stays)
+    acc = 0.0
+    for j in range(arr.shape[1]):
+        v = np.float64(arr[i, j])
+        acc += v - v
+    return acc == 0.0
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _take_xyz(arr, rows):
+    """float64 (len(rows), 3): the first three columns of the given rows."""
+    out = np.empty((rows.shape[0], 3))
+    for q in range(rows.shape[0]):
+        for j in range(3):
+            out[q, j] = arr[rows[q], j]
+    return out
+
+
 @nb.njit(cache=True, nogil=True)
 def _finite_rows(arr):
     """(xyz float64 (M, 3) of the rows whose every column is finite, their row indices)."""
     n = arr.shape[0]
-    ncol = arr.shape[1]
     rows = np.empty(n, np.int64)
     m = 0
     for i in range(n):
-        # x - x is 0 for a finite x and NaN for NaN/inf (no fastmath here, so it stays)
-        acc = 0.0
-        for j in range(ncol):
-            v = np.float64(arr[i, j])
-            acc += v - v
-        if acc == 0.0:
+        if _row_finite(arr, i):
             rows[m] = i
             m += 1
-    xyz = np.empty((m, 3))
-    for q in range(m):
-        for j in range(3):
-            xyz[q, j] = arr[rows[q], j]
-    return xyz, rows[:m]
+    return _take_xyz(arr, rows[:m]), rows[:m]
 
 
 @nb.njit(cache=True, nogil=True)
 def _all_finite(arr):
-    """True when every entry of a 2D array is finite (x - x is 0 only for finite x)."""
+    """True when every entry of a 2D array is finite."""
     for i in range(arr.shape[0]):
-        acc = 0.0
-        for j in range(arr.shape[1]):
-            v = np.float64(arr[i, j])
-            acc += v - v
-        if acc != 0.0:
+        if not _row_finite(arr, i):
             return False
     return True
 
@@ -99,11 +106,7 @@ def _candidates(xyz, ground, height, max_height, r_min2, r_max2):
             continue
         idx[m] = i
         m += 1
-    sub = np.empty((m, 3))
-    for q in range(m):
-        for j in range(3):
-            sub[q, j] = xyz[idx[q], j]
-    return idx[:m], sub
+    return idx[:m], _take_xyz(xyz, idx[:m])
 
 
 @dataclass(frozen=True, eq=False)
