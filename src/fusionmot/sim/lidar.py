@@ -44,7 +44,7 @@ import numpy as np
 
 from .._validate import finite_float, nonneg_float, positive_float, prob_float
 from ..geometry import Box3D
-from .raycast import DEFAULT_SHAPES, SHAPES, intersect_ground, intersect_shape
+from .raycast import DEFAULT_SHAPES, SHAPES, intersect_ground, intersect_shape, yaw_matrix
 from .world import OBJECT_KINDS, World
 
 __all__ = [
@@ -183,11 +183,9 @@ class LidarUnit:
 
     def rotation(self) -> np.ndarray:
         """``R_ego_unit`` (3, 3): yaw about z, then pitch (nose down positive) about y."""
-        cy, sy = np.cos(np.radians(self.yaw_deg)), np.sin(np.radians(self.yaw_deg))
         cp, sp = np.cos(np.radians(self.pitch_deg)), np.sin(np.radians(self.pitch_deg))
-        yaw = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
         pitch = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
-        return yaw @ pitch
+        return yaw_matrix(np.radians(self.yaw_deg)) @ pitch
 
 
 @dataclass(frozen=True)

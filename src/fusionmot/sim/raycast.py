@@ -37,6 +37,7 @@ __all__ = [
     "intersect_shape",
     "intersect_ground",
     "cast_rays",
+    "yaw_matrix",
 ]
 
 SHAPES = ("box", "cylinder", "ellipsoid")
@@ -55,10 +56,15 @@ DEFAULT_SHAPES: dict[str, str] = {
 _EPS = 1e-12
 
 
+def yaw_matrix(psi: float) -> np.ndarray:
+    """Rotation by ``psi`` [rad] counter-clockwise about ego z, shape (3, 3)."""
+    c, s = np.cos(psi), np.sin(psi)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
 def _to_local(box: Box3D, origins: np.ndarray, dirs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Express rays in the box frame (centre origin, x along ``l``, y along ``w``, z up)."""
-    c, s = np.cos(box.psi), np.sin(box.psi)
-    rot = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])  # R(psi)^T
+    rot = yaw_matrix(box.psi).T
     o = (origins - np.array([box.x, box.y, box.z])) @ rot.T
     d = dirs @ rot.T
     return o, d
@@ -110,9 +116,7 @@ def intersect_box(
 
 
 def _normal_to_ego(box: Box3D, n_local: np.ndarray) -> np.ndarray:
-    c, s = np.cos(box.psi), np.sin(box.psi)
-    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    n = n_local @ rot.T
+    n = n_local @ yaw_matrix(box.psi).T
     norm = np.linalg.norm(n, axis=1, keepdims=True)
     return np.divide(n, norm, out=np.zeros_like(n), where=norm > 0)
 

@@ -37,6 +37,8 @@ import numpy as np
 
 from .._validate import finite_float, nonneg_float, positive_float, prob_float
 from ..geometry import Box3D, CameraCalib
+from .camera import camera_centre
+from .raycast import yaw_matrix
 from .world import OBJECT_KINDS, World
 
 __all__ = [
@@ -277,14 +279,12 @@ def _camera_rays(calib: CameraCalib) -> tuple[np.ndarray, np.ndarray]:
 
     ``d = R_ego_cam K^-1 [u, v, 1]``, so the ray parameter equals camera depth.
     """
-    K_inv = np.linalg.inv(calib.K)
-    centre_cam = -K_inv @ calib.P[:, 3]
-    centre = calib.T_ego_cam[:3, :3] @ centre_cam + calib.T_ego_cam[:3, 3]
+    centre = camera_centre(calib)
     u = np.arange(calib.width, dtype=float) + 0.5
     v = np.arange(calib.height, dtype=float) + 0.5
     uu, vv = np.meshgrid(u, v)
     pix = np.stack([uu, vv, np.ones_like(uu)], axis=-1)
-    M = calib.T_ego_cam[:3, :3] @ K_inv
+    M = calib.T_ego_cam[:3, :3] @ np.linalg.inv(calib.K)
     return centre, (pix @ M.T).astype(np.float32)
 
 
@@ -369,8 +369,7 @@ def _clip_near(poly: np.ndarray, near: float) -> np.ndarray:
 
 def _part_box(box: Box3D, part: Part) -> tuple[np.ndarray, np.ndarray]:
     """Corners (8, 3) of a part in the ego frame and its (3, 3) axes (columns: fwd, left, up)."""
-    c, s = np.cos(box.psi), np.sin(box.psi)
-    axes = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    axes = yaw_matrix(box.psi)
     lo = np.array([part.along[0] * box.l, part.across[0] * box.w, part.up[0] * box.h])
     hi = np.array([part.along[1] * box.l, part.across[1] * box.w, part.up[1] * box.h])
     # same corner order as Box3D.corners(): bottom (+,+), (-,+), (-,-), (+,-), then top

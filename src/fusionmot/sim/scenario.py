@@ -544,12 +544,10 @@ class Scenario:
 
     def ego_ground(self, k: int) -> Ground:
         """The map ground expressed in the ego frame of frame ``k`` (see module notes)."""
-        ex, ey, epsi = self._ego[k, :3]
+        ex, _, epsi = self._ego[k, :3]
         g = self._ground_map
         c, s = np.cos(epsi), np.sin(epsi)
         cos_safe = c if abs(c) > 1e-3 else 1e-3
-        full = Ground(breaks=g.breaks, grades=g.grades, cross_slope=g.cross_slope)
-        z0 = float(full.height(ex, ey))
         # grade at the ego's map x, used for the cross-slope mixing term
         idx = int(np.searchsorted(np.asarray(g.breaks, float), ex, side="right"))
         g_here = g.grades[idx]
@@ -559,9 +557,8 @@ class Scenario:
             breaks = tuple(reversed(breaks))
             grades = tuple(reversed(grades))
         cross = float(g.cross_slope * c - g_here * s)
-        # Ground.height integrates grades from ego x = 0, so z0 is the height under the ego;
-        # we express heights relative to the ground under the ego (origin on the ground).
-        del z0
+        # Ground.height integrates grades from ego x = 0: heights are relative to the ground
+        # under the ego (origin on the ground).
         return Ground(z0=0.0, breaks=breaks, grades=grades, cross_slope=cross)
 
     def frame(self, k: int) -> Frame:
