@@ -25,6 +25,7 @@ import numpy as np
 
 from .._validate import nonneg_float, positive_float, prob_float
 from ..geometry import Box3D, CameraCalib, wrap_angle
+from ..sim.camera import KITTI_P2
 from ..sim.render import Lighting, RenderConfig, render
 from ..sim.world import Ground, SceneObject, World
 
@@ -53,15 +54,6 @@ logger = logging.getLogger(__name__)
 #: The detector's classes, in heatmap-channel order.
 CLASSES: tuple[str, ...] = ("car", "pedestrian", "cyclist")
 
-#: KITTI ``P2`` of tracking sequence 0000 (``training/calib/0000.txt``), 1242 x 375 images.
-KITTI_P2 = np.array(
-    [
-        [7.215377e02, 0.0, 6.095593e02, 4.485728e01],
-        [0.0, 7.215377e02, 1.728540e02, 2.163791e-01],
-        [0.0, 0.0, 1.0, 2.745884e-03],
-    ]
-)
-
 #: KITTI label type -> detector class; types not listed (Van, Truck, Tram, Misc,
 #: Person_sitting, DontCare) become "ignore" regions.
 KITTI_TYPES: Mapping[str, str] = {"Car": "car", "Pedestrian": "pedestrian", "Cyclist": "cyclist"}
@@ -69,7 +61,11 @@ _KITTI_NAME = {v: k for k, v in KITTI_TYPES.items()}
 
 
 def kitti_p2_calib(mount_height: float = 1.65, width: int = 1242, height: int = 375) -> CameraCalib:
-    """KITTI's left colour camera (``P2``) on a level mount ``mount_height`` m above the ground."""
+    """KITTI's left colour camera (``P2``) on a level mount ``mount_height`` m above the ground.
+
+    The camera-rect frame sits at ego ``x = 0`` here, unlike
+    :func:`fusionmot.sim.camera.kitti_p2_calib` (0.27 m ahead, the KITTI car's layout).
+    """
     return CameraCalib(
         P=KITTI_P2, T_cam_ego=CameraCalib.level_extrinsics(mount_height), width=width, height=height
     )
