@@ -43,6 +43,7 @@ Parked road users are detected like moving ones: a real detector sees parked car
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -459,11 +460,11 @@ class CameraNoiseModel:
         cfg = self.config
         lo, hi = cfg.false_positive_range
         cls = list(cfg.classes)[int(self.rng.integers(len(cfg.classes)))]
+        half = np.arctan2(self.calib.width / 2.0, self.calib.K[0, 0])
+        yaw = np.arctan2(self.calib.T_ego_cam[1, 2], self.calib.T_ego_cam[0, 2])
         for _ in range(10):
             r = self.rng.uniform(lo, hi)
-            half = np.arctan2(self.calib.width / 2.0, self.calib.K[0, 0])
             a = self.rng.uniform(-half, half) * 0.9
-            yaw = np.arctan2(self.calib.T_ego_cam[1, 2], self.calib.T_ego_cam[0, 2])
             x, y = self.origin[:2] + r * np.array([np.cos(a + yaw), np.sin(a + yaw)])
             z = float(world.ground.height(x, y))
             if self._in_image(np.array([x, y, z + 0.8])):
@@ -472,10 +473,7 @@ class CameraNoiseModel:
                             float(self.rng.uniform(-np.pi, np.pi)))
                 m = self._measure(box, cls, cfg.classes[cls], -10**9, 0.3)
                 self._state.pop(-10**9, None)
-                return CameraMeasurement(
-                    x=m.x, y=m.y, psi=m.psi, cls=m.cls, score=min(m.score, 0.5), dims=m.dims,
-                    z=m.z, covariance=m.covariance, box2d=m.box2d,
-                )
+                return dataclasses.replace(m, score=min(m.score, 0.5))
         return None
 
     def detect(self, image: object, calib: CameraCalib) -> list[CameraMeasurement]:
