@@ -367,6 +367,18 @@ def _clip_near(poly: np.ndarray, near: float) -> np.ndarray:
     return np.array(out).reshape(-1, 3)
 
 
+def _clipped_pixels(calib: CameraCalib, poly: np.ndarray, near: float) -> np.ndarray | None:
+    """Pixels (K, 2) of a convex camera-frame polygon (N, 3) clipped at ``z = near``.
+
+    ``None`` when fewer than 3 vertices are left in front of the plane.
+    """
+    poly = _clip_near(poly, near)
+    if len(poly) < 3:
+        return None
+    uvw = poly @ calib.K.T + calib.P[:, 3]
+    return uvw[:, :2] / uvw[:, 2:3]
+
+
 def _part_box(box: Box3D, part: Part) -> tuple[np.ndarray, np.ndarray]:
     """Corners (8, 3) of a part in the ego frame and its (3, 3) axes (columns: fwd, left, up)."""
     axes = yaw_matrix(box.psi)
@@ -405,11 +417,9 @@ def _raster_object(
         p0 = corners[idx[0]]
         if float(normal @ (p0 - centre)) >= 0.0:  # back face
             continue
-        poly = _clip_near(cam[list(idx)], near)
-        if len(poly) < 3:
+        uv = _clipped_pixels(calib, cam[list(idx)], near)
+        if uv is None:
             continue
-        uvw = poly @ calib.K.T + calib.P[:, 3]
-        uv = uvw[:, :2] / uvw[:, 2:3]
         lo = np.floor(uv.min(axis=0)).astype(int)
         hi = np.ceil(uv.max(axis=0)).astype(int) + 1
         x0, y0 = max(lo[0], 0), max(lo[1], 0)
@@ -484,11 +494,10 @@ def render(
             grown = (fp - [obj.box.x, obj.box.y]) * 1.12 + [obj.box.x, obj.box.y]
             zg = world.ground.height(grown[:, 0], grown[:, 1])
             cam = calib.ego_to_cam(np.column_stack([grown, zg]))
-            poly = _clip_near(cam, 0.1)
-            if len(poly) < 3:
+            uv = _clipped_pixels(calib, cam, 0.1)
+            if uv is None:
                 continue
-            uvw = poly @ calib.K.T + calib.P[:, 3]
-            uv = np.clip(uvw[:, :2] / uvw[:, 2:3], -1e5, 1e5)
+            uv = np.clip(uv, -1e5, 1e5)
             cv2.fillConvexPoly(shadow, np.round(uv * 16).astype(np.int32), 1, shift=4)
         colour[shadow.astype(bool)] *= 1.0 - cfg.shadow
 
