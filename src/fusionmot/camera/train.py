@@ -40,7 +40,7 @@ import math
 import shlex
 import sys
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -250,14 +250,7 @@ class DetectionDataset(torch.utils.data.Dataset):
             size = (max(1, round(W * scale)), max(1, round(H * scale)))
             img = cv2.resize(img, size, interpolation=cv2.INTER_AREA)
             sx = size[0] / W
-            labels = [
-                ObjectLabel(
-                    lab.cls, lab.centre, lab.dims, lab.ry,
-                    tuple(b * sx for b in lab.box2d),  # type: ignore[arg-type]
-                    lab.truncated, lab.occluded,
-                )
-                for lab in labels
-            ]  # fmt: skip
+            labels = [replace(lab, box2d=tuple(b * sx for b in lab.box2d)) for lab in labels]
             P = affine_projection(P, scale=sx)
         H, W = img.shape[:2]
         img = img.astype(np.float32)
@@ -272,13 +265,10 @@ class DetectionDataset(torch.utils.data.Dataset):
                 img = img[:, x0 : x0 + cfg.crop_width]
                 P = affine_projection(P, crop_x=x0)
                 labels = [
-                    ObjectLabel(
-                        lab.cls, lab.centre, lab.dims, lab.ry,
-                        (lab.box2d[0] - x0, lab.box2d[1], lab.box2d[2] - x0, lab.box2d[3]),
-                        lab.truncated, lab.occluded,
-                    )
+                    replace(lab, box2d=(lab.box2d[0] - x0, lab.box2d[1], lab.box2d[2] - x0,
+                                        lab.box2d[3]))
                     for lab in labels
-                ]  # fmt: skip
+                ]
             img = _photometric(np.ascontiguousarray(img), rng, cfg.photometric)
         h, w = img.shape[:2]
         Hc = cfg.canvas_height
