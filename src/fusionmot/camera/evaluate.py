@@ -325,6 +325,8 @@ def describe_real(
     if not paths:
         raise ValueError(f"no .png images under {image_dir}")
     out = []
+    calibs: dict[tuple[Path, int, int], CameraCalib] = {}  # files read once per sequence
+    tracks: dict[Path, list[Any]] = {}
     for p in paths:
         bgr = cv2.imread(str(p), cv2.IMREAD_COLOR)
         if bgr is None:
@@ -333,10 +335,14 @@ def describe_real(
         H, W = img.shape[:2]
         root, seq = p.parents[2], p.parent.name
         calib_file, label_file = root / "calib" / f"{seq}.txt", root / "label_02" / f"{seq}.txt"
-        if calib_file.is_file():
-            calib = read_calib(calib_file).camera_calib(W, H)
-        else:
-            calib = CameraCalib(kitti_p2_calib().P, CameraCalib.level_extrinsics(1.65), W, H)
+        key = (calib_file, W, H)
+        if key not in calibs:
+            calibs[key] = (
+                read_calib(calib_file).camera_calib(W, H)
+                if calib_file.is_file()
+                else kitti_p2_calib(width=W, height=H)
+            )
+        calib = calibs[key]
         dec = detector.detect_camera(img, calib)
         meas = detector.to_measurements(dec, calib)
         row: dict[str, Any] = {
@@ -349,8 +355,10 @@ def describe_real(
             ],
         }  # fmt: skip
         if label_file.is_file():
+            if label_file not in tracks:
+                tracks[label_file] = read_tracking_labels(label_file)
             gts = [
-                o for o in read_tracking_labels(label_file)
+                o for o in tracks[label_file]
                 if o.frame == int(p.stem) and o.type.lower() in CLASSES and o.occluded <= 1
                 and o.z < max_range
             ]  # fmt: skip
