@@ -18,6 +18,8 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from ..geometry import wrap_angle
+
 __all__ = ["predict", "update", "joseph_covariance", "angle_residual", "symmetrize"]
 
 Residual = Callable[[np.ndarray, np.ndarray], np.ndarray]
@@ -47,7 +49,7 @@ def angle_residual(angle_rows: Sequence[int]) -> Residual:
         y = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
         if rows:
             y = np.array(y, copy=True)
-            y[..., rows] = np.pi - np.mod(np.pi - y[..., rows], 2.0 * np.pi)
+            y[..., rows] = wrap_angle(y[..., rows])
         return y
 
     return residual

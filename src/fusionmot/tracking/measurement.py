@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..geometry import wrap_angle
 from .motion import IPSI, IX, IY, STATE_DIM
 
 __all__ = [
@@ -158,10 +159,10 @@ def resolve_heading_flip(
         Which ones were turned by pi.
     """
     psi_meas = np.asarray(psi_meas, dtype=float)
-    nu = np.pi - np.mod(np.pi - (psi_meas - np.asarray(psi_pred, dtype=float)), 2.0 * np.pi)
+    nu = wrap_angle(psi_meas - np.asarray(psi_pred, dtype=float))
     flipped = np.asarray(enabled, dtype=bool) & (np.abs(nu) > np.asarray(threshold, dtype=float))
     psi = np.where(flipped, psi_meas + np.pi, psi_meas)
-    return np.pi - np.mod(np.pi - psi, 2.0 * np.pi), flipped
+    return wrap_angle(psi), flipped
 
 
 def visible_surface_offset(

@@ -55,7 +55,8 @@ def ctrv_ego_f(
     i.e. the object moves (Euler step along its heading) in the old ego frame, the ego
     translates by ``T_s (v_x^ego, v_y^ego)`` and then rotates by ``omega^ego T_s``, which
     rotates every relative position by ``-omega^ego T_s``. The heading is *not* wrapped here
-    (the filter wraps innovations; callers may wrap the state, see :func:`wrap_angle`).
+    (the filter wraps innovations; callers may wrap the state, see
+    :func:`fusionmot.geometry.wrap_angle`).
 
     Parameters
     ----------

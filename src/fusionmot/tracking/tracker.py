@@ -55,6 +55,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import chi2
 
+from ..geometry import wrap_angle
 from ..types import CameraMeasurement, EgoMotion, LidarMeasurement, Track, TrackStatus
 from . import ekf
 from .association import (
@@ -94,10 +95,6 @@ MAX_POSITION = 1.0e5
 
 _RESIDUAL_PSI = ekf.angle_residual([2])
 H_OMEGA = np.eye(STATE_DIM)[[IOMEGA]]  # (1, 5): the yaw-rate pseudo-measurement
-
-
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
 
 
 @dataclass
@@ -336,16 +333,17 @@ class Tracker:
         # per-track run of flipped camera headings, updated by _flip, written back by _manage
         self._streak = np.array([trk.flip_streak for trk in self._tracks], dtype=int)
 
-        if n and dt > 0.0:
-            X, P = self._predict(X, P, tcls, dt, ego)
-
-        # visible-surface offsets of the tracks' LiDAR centroids, folded into R
-        off_t, R_off_t = self._track_offsets(X, P, tcls)
-        R_lt = _LidarTrackNoise(lid, lidar_noise(self._lidar_sigma[tcls]), R_off_t)
-        # camera boxes' expected LiDAR offsets: computed only for detections left for stage 3
-        off_c, R_off_c = np.zeros((len(cam.psi), 2)), np.zeros((len(cam.psi), 2, 2))
-        assoc = self._associate(X, P, tcls, lid, cam, R_lt, off_t, (off_c, R_off_c))
-        X, P, flipped = self._update(X, P, tcls, lid, cam, R_lt, off_t, assoc)
+        # numpy's overflow warnings are silenced: the finiteness check below rejects such a frame
+        with np.errstate(over="ignore", invalid="ignore"):
+            if n and dt > 0.0:
+                X, P = self._predict(X, P, tcls, dt, ego)
+            # visible-surface offsets of the tracks' LiDAR centroids, folded into R
+            off_t, R_off_t = self._track_offsets(X, P, tcls)
+            R_lt = _LidarTrackNoise(lid, lidar_noise(self._lidar_sigma[tcls]), R_off_t)
+            # camera boxes' expected LiDAR offsets: computed only for detections left for stage 3
+            off_c, R_off_c = np.zeros((len(cam.psi), 2)), np.zeros((len(cam.psi), 2, 2))
+            assoc = self._associate(X, P, tcls, lid, cam, R_lt, off_t, (off_c, R_off_c))
+            X, P, flipped = self._update(X, P, tcls, lid, cam, R_lt, off_t, assoc)
         if not (np.all(np.isfinite(X)) and np.all(np.isfinite(P))):
             # Measurements are bounded by the checks above, so only an extreme (finite) t or ego
             # speed can overflow the prediction; refuse to corrupt the state.
@@ -497,7 +495,7 @@ class Tracker:
                 raise ValueError(f"{name}[{i}].z must be a finite number, got {z.z!r}")
             if z.box2d is not None:
                 _check_box2d(f"{name}[{i}].box2d", z.box2d)
-        return _CameraFrame(items, pos, _wrap(vals[:, 2]), cls, vals[:, 3], R, dims)
+        return _CameraFrame(items, pos, wrap_angle(vals[:, 2]), cls, vals[:, 3], R, dims)
 
     # ------------------------------------------------------------------ filter steps
     def _predict(
@@ -510,7 +508,7 @@ class Tracker:
             (cfg.ego_sigma_v, cfg.ego_sigma_vy, cfg.ego_sigma_omega),
         )
         X, P = ekf.predict(fx, P, F, Q)
-        X[:, IPSI] = _wrap(X[:, IPSI])
+        X[:, IPSI] = wrap_angle(X[:, IPSI])
         self._bound_yaw_rate(X, tcls)
         return X, P
 
@@ -631,7 +629,7 @@ class Tracker:
                     X[tj], P[tj], np.zeros((tj.size, 1)), (sig[tj] ** 2)[:, None, None], H_OMEGA
                 )
         if len(X):
-            X[:, IPSI] = _wrap(X[:, IPSI])
+            X[:, IPSI] = wrap_angle(X[:, IPSI])
             self._normalise_reverse(X, P)
             self._bound_yaw_rate(X, tcls)
         return X, P, flipped_total
@@ -658,7 +656,7 @@ class Tracker:
         turn = flipped & (votes > 0) & (run >= votes)
         if turn.any():
             self._turn_around(X, P, tj[turn])
-            psi[turn] = _wrap(psi_meas[turn])
+            psi[turn] = wrap_angle(psi_meas[turn])
             flipped[turn] = False
             run[turn] = 0
         streak[tj] = run
@@ -670,7 +668,7 @@ class Tracker:
 
         The map ``J = diag(1, 1, 1, -1, 1)`` (plus a constant on psi) gives ``P' = J P J``.
         """
-        X[idx, IPSI] = _wrap(X[idx, IPSI] + np.pi)
+        X[idx, IPSI] = wrap_angle(X[idx, IPSI] + np.pi)
         X[idx, IV] = -X[idx, IV]
         sign = np.ones(STATE_DIM)
         sign[IV] = -1.0
