@@ -115,6 +115,17 @@ def _check_class_map(where: str, mapping: dict[str, Any], classes: tuple[str, ..
             raise ValueError(f"{where}.{k} must be a finite number, got {v!r}")
 
 
+def _check_class_range(
+    where: str, mapping: dict[str, Any], low: float, high: float, low_open: bool = False
+) -> None:
+    """Every key a known class, every value a number in ``[low, high]`` (``(low, high]``)."""
+    for c, v in mapping.items():
+        if c not in _KITTI_TYPE or isinstance(v, bool) or not isinstance(v, (int, float)) \
+                or not (low < v if low_open else low <= v) or not v <= high:
+            interval = f"{'(' if low_open else '['}{low:g}, {high:g}]"
+            raise ValueError(f"{where}.{c} must be in {interval}, got {v!r}")
+
+
 @dataclass(frozen=True)
 class DetectorSettings:
     """Per-detector input filter.
@@ -144,18 +155,9 @@ class DetectorSettings:
     output_min_score: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        for c, v in self.output_min_score.items():
-            if c not in _KITTI_TYPE or isinstance(v, bool) or not isinstance(v, (int, float)) \
-                    or not 0.0 <= v <= 1.0:
-                raise ValueError(f"output_min_score.{c} must be in [0, 1], got {v!r}")
-        for c, v in self.birth_min_score.items():
-            if c not in _KITTI_TYPE or isinstance(v, bool) or not isinstance(v, (int, float)) \
-                    or not 0.0 <= v <= 1.0:
-                raise ValueError(f"birth_min_score.{c} must be in [0, 1], got {v!r}")
-        for c, v in self.box2d_width_scale.items():
-            if c not in _KITTI_TYPE or isinstance(v, bool) or not isinstance(v, (int, float)) \
-                    or not 0.0 < v <= 2.0:
-                raise ValueError(f"box2d_width_scale.{c} must be in (0, 2], got {v!r}")
+        _check_class_range("output_min_score", self.output_min_score, 0.0, 1.0)
+        _check_class_range("birth_min_score", self.birth_min_score, 0.0, 1.0)
+        _check_class_range("box2d_width_scale", self.box2d_width_scale, 0.0, 2.0, low_open=True)
 
 
 @dataclass(frozen=True)
