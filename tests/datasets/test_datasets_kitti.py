@@ -288,6 +288,22 @@ def test_malformed_oxts_and_detections(kitti: Path, training: Path, tmp_path: Pa
         K.read_rrc2d(rbad, "car")
 
 
+@pytest.mark.parametrize(
+    ("reader", "line"),
+    [
+        (K.read_tracking_labels, "-3 1 Car 0 0 0 1 2 3 4 1 1 1 1 1 1 0"),
+        (K.read_detections, "-3,2,1,2,3,4,0.5,1,1,1,1,1,1,0,0"),
+        (lambda p: K.read_rrc2d(p, "car"), "-3,1,2,3,4,0.5"),
+    ],
+    ids=["labels", "detections", "rrc2d"],
+)
+def test_negative_frame_rejected(reader, line: str, tmp_path: Path) -> None:
+    (tmp_path / "f.txt").write_text("\n" + line + "\n")
+    match = r"f\.txt: line 2, column 1 \(frame\): must be >= 0, got -3"
+    with pytest.raises(ValueError, match=match):
+        reader(tmp_path / "f.txt")
+
+
 def test_binary_junk_and_out_of_range_frames(kitti: Path, tmp_path: Path) -> None:
     (tmp_path / "junk.txt").write_bytes(b"\xff\xfe\x00garbage")
     with pytest.raises(ValueError, match=r"junk\.txt.*not UTF-8"):

@@ -147,6 +147,14 @@ def _int(token: str, path: Path, line: int, col: int, name: str) -> int:
         ) from None
 
 
+def _frame(token: str, path: Path, line: int) -> int:
+    """The frame number in column 1: an integer >= 0."""
+    frame = _int(token, path, line, 1, "frame")
+    if frame < 0:
+        raise ValueError(f"{_where(path, line, 1)} (frame): must be >= 0, got {frame}")
+    return frame
+
+
 def _lines(path: str | Path, what: str) -> tuple[Path, list[tuple[int, str]]]:
     """Return the path and the non-blank lines of a text file with their 1-based numbers."""
     path = Path(path)
@@ -470,9 +478,7 @@ def read_tracking_labels(path: str | Path) -> list[KittiObject]:
                 f"{_where(path, line_no, min(len(tok), 17) + 1)}: label lines need 17 columns "
                 f"(18 with a score), got {len(tok)} (truncated or malformed line)"
             )
-        frame = _int(tok[0], path, line_no, 1, "frame")
-        if frame < 0:
-            raise ValueError(f"{_where(path, line_no, 1)} (frame): must be >= 0, got {frame}")
+        frame = _frame(tok[0], path, line_no)
         nums = [_float(tok[i], path, line_no, i + 1, _LABEL_FIELDS[i]) for i in range(3, len(tok))]
         out.append(
             KittiObject(
@@ -602,9 +608,7 @@ def read_detections(path: str | Path) -> list[KittiDetection]:
     for line_no, text in lines:
         tok = [t.strip() for t in text.split(",")]
         _check_ncols(tok, len(_DET_FIELDS), path, line_no, "detection CSV")
-        frame = _int(tok[0], path, line_no, 1, "frame")
-        if frame < 0:
-            raise ValueError(f"{_where(path, line_no, 1)} (frame): must be >= 0, got {frame}")
+        frame = _frame(tok[0], path, line_no)
         type_id = _int(tok[1], path, line_no, 2, "type")
         if type_id not in _DET_ID_TYPE:
             raise ValueError(
@@ -642,9 +646,7 @@ def read_rrc2d(path: str | Path, cls: str) -> list[Detection2D]:
     for line_no, text in lines:
         tok = [t.strip() for t in text.split(",")]
         _check_ncols(tok, 6, path, line_no, "2D detection CSV")
-        frame = _int(tok[0], path, line_no, 1, "frame")
-        if frame < 0:
-            raise ValueError(f"{_where(path, line_no, 1)} (frame): must be >= 0, got {frame}")
+        frame = _frame(tok[0], path, line_no)
         n = [_float(tok[i], path, line_no, i + 1, names[i]) for i in range(1, 6)]
         out.append(Detection2D(frame=frame, cls=cls, bbox=(n[0], n[1], n[2], n[3]), score=n[4]))
     return out
