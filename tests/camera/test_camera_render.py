@@ -92,3 +92,42 @@ def test_bad_inputs(calib: CameraCalib) -> None:
         render_image(World(0.0, ()), None)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="noise_sigma"):
         RenderConfig(noise_sigma=-1.0)
+
+
+def _colour_pixels(
+    img: np.ndarray, rgb: tuple[float, float, float], tol: float = 40.0, min_bright: float = 60.0
+) -> int:
+    """Pixels whose chromaticity is within ``tol`` (per channel, 0-255) of a part colour's."""
+    target = np.asarray(rgb) / max(rgb)  # compare chromaticity: shading scales all channels
+    px = img.reshape(-1, 3).astype(float)
+    bright = px.max(axis=1)
+    ok = bright > min_bright
+    chroma = px[ok] / bright[ok, None]
+    return int(np.sum(np.all(np.abs(chroma - target) * 255 < tol, axis=1)))
+
+
+@pytest.mark.parametrize("kind", ["car", "pedestrian", "cyclist"])
+def test_front_and_back_of_road_users_look_different(calib: CameraCalib, kind: str) -> None:
+    # heading must be observable in one image: seen from behind (psi = 0, facing away) a car
+    # or a cyclist shows red tail lamps and a pedestrian the dark back of the head and a
+    # backpack; seen from the front (psi = pi), they do not. (The lamps were once flush with
+    # the body and lost the depth test, leaving front and back alike.)
+    dims = {"car": (4.2, 1.8, 1.5), "pedestrian": (0.75, 0.6, 1.72), "cyclist": (1.75, 0.6, 1.72)}
+    l, w, h = dims[kind]
+    cfg = RenderConfig(noise_sigma=0.0)
+
+    def view(psi: float) -> np.ndarray:
+        obj = SceneObject(1, kind, Box3D(8.0, 0.0, h / 2, l, w, h, psi), (0.6, 0.6, 0.6), True)
+        return render(World(0.0, (obj,)), calib, rng=0, config=cfg).image
+
+    back, front = view(0.0), view(np.pi)
+    if kind == "pedestrian":
+        hair = (0.18, 0.12, 0.08)
+        n_back, n_front = (_colour_pixels(im, hair, min_bright=10.0) for im in (back, front))
+        assert n_back > 2 * n_front + 20
+    else:
+        # whole lamp faces at 8 m: two 19 x 10 px car lamps (flush lamps gave a 101 px
+        # outline), one 4 x 6 px bicycle reflector
+        red = (0.80, 0.05, 0.05)
+        assert _colour_pixels(back, red) > {"car": 250, "cyclist": 20}[kind]
+        assert _colour_pixels(front, red) < 0.2 * _colour_pixels(back, red)

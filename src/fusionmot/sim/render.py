@@ -14,10 +14,11 @@ The renderer is a small z-buffer rasteriser written with numpy and OpenCV:
    line) between grass verges, with a texture fixed to the ground so that it moves with the
    world, and a contact shadow under every object.
 3. **Objects.** Each object is drawn as a few boxes (its *parts*, e.g. car body, cabin,
-   wheels, lights; pedestrian legs, torso, head), defined per kind in :data:`PARTS` as
-   fractions of the object's :class:`~fusionmot.geometry.Box3D`. Every camera-facing face is
-   clipped against the near plane, filled with :func:`cv2.fillConvexPoly`, and z-tested per
-   pixel against the exact depth of its plane, ``t = n.(p0 - C) / n.d``.
+   wheels, lights; pedestrian legs, shoes, torso, backpack, head, hair), defined per kind in
+   :data:`PARTS` as fractions of the object's :class:`~fusionmot.geometry.Box3D`. Every
+   camera-facing face is clipped against the near plane, filled with
+   :func:`cv2.fillConvexPoly`, and z-tested per pixel against the exact depth of its plane,
+   ``t = n.(p0 - C) / n.d``.
 4. **Shading.** Lambertian faces under a sun plus ambient light, exponential distance fog,
    a vertical sky gradient, then seeded sensor effects (slight blur, Gaussian noise).
 
@@ -190,18 +191,26 @@ _HEAD = (0.95, 0.93, 0.80)
 _TAIL = (0.80, 0.05, 0.05)
 _SKIN = (0.80, 0.62, 0.50)
 _TRUNK = (0.35, 0.25, 0.15)
+_HAIR = (0.18, 0.12, 0.08)
 
-#: Per-kind part lists. Cars carry front/back cues (cabin set back, white head lamps, red tail
-#: lamps) so that heading is observable; clutter is drawn as plain boxes (buildings with windows).
+#: Per-kind part lists. Road users carry front/back cues so that heading, not only its axis, is
+#: observable in one image, as it is in a photograph: cars have the cabin set back, white head
+#: lamps and red tail lamps; pedestrians have shoes pointing forward, a dark backpack and hair on
+#: the back of the head (without them the body is front/back symmetric and a detector can only
+#: guess, measured: 49 % flips); cyclists have the rider set back, a white front lamp, a red
+#: rear reflector and hair on the back of the head. Clutter is drawn as plain boxes (buildings
+#: with windows).
 PARTS: Mapping[str, tuple[Part, ...]] = {
     "car": (
         Part((-0.5, 0.5), (-0.5, 0.5), (0.15, 0.52)),
         Part((-0.32, 0.18), (-0.44, 0.44), (0.52, 1.0), color=_GLASS),
         Part((-0.30, 0.16), (-0.46, 0.46), (0.92, 1.0)),  # roof
-        Part((0.47, 0.5), (0.28, 0.45), (0.36, 0.47), color=_HEAD),
-        Part((0.47, 0.5), (-0.45, -0.28), (0.36, 0.47), color=_HEAD),
-        Part((-0.5, -0.47), (0.28, 0.45), (0.36, 0.47), color=_TAIL),
-        Part((-0.5, -0.47), (-0.45, -0.28), (0.36, 0.47), color=_TAIL),
+        # lamps stand 1 % of the length proud of the body: flush with it, they lost the depth
+        # test to the body face and showed only as a one-pixel outline
+        Part((0.47, 0.51), (0.28, 0.45), (0.36, 0.47), color=_HEAD),
+        Part((0.47, 0.51), (-0.45, -0.28), (0.36, 0.47), color=_HEAD),
+        Part((-0.51, -0.47), (0.28, 0.45), (0.36, 0.47), color=_TAIL),
+        Part((-0.51, -0.47), (-0.45, -0.28), (0.36, 0.47), color=_TAIL),
         Part((0.22, 0.42), (0.38, 0.5), (0.0, 0.28), color=_TYRE),
         Part((0.22, 0.42), (-0.5, -0.38), (0.0, 0.28), color=_TYRE),
         Part((-0.42, -0.22), (0.38, 0.5), (0.0, 0.28), color=_TYRE),
@@ -210,8 +219,12 @@ PARTS: Mapping[str, tuple[Part, ...]] = {
     "pedestrian": (
         Part((-0.2, 0.2), (0.05, 0.4), (0.0, 0.47), tint=0.5),
         Part((-0.2, 0.2), (-0.4, -0.05), (0.0, 0.47), tint=0.5),
+        Part((-0.05, 0.42), (0.07, 0.38), (0.0, 0.05), color=_TYRE),  # shoes point forward
+        Part((-0.05, 0.42), (-0.38, -0.07), (0.0, 0.05), color=_TYRE),
         Part((-0.3, 0.3), (-0.5, 0.5), (0.47, 0.83)),
+        Part((-0.5, -0.3), (-0.35, 0.35), (0.52, 0.8), tint=0.35),  # backpack
         Part((-0.22, 0.22), (-0.2, 0.2), (0.85, 1.0), color=_SKIN),
+        Part((-0.23, 0.02), (-0.21, 0.21), (0.87, 1.0), color=_HAIR),  # back of the head
     ),
     "cyclist": (
         Part((0.22, 0.5), (-0.08, 0.08), (0.0, 0.40), color=_TYRE),
@@ -220,6 +233,9 @@ PARTS: Mapping[str, tuple[Part, ...]] = {
         Part((-0.2, 0.08), (-0.45, 0.45), (0.45, 0.82)),
         Part((-0.15, 0.05), (-0.25, 0.25), (0.30, 0.50), tint=0.5),
         Part((-0.05, 0.15), (-0.18, 0.18), (0.85, 1.0), color=_SKIN),
+        Part((-0.06, 0.05), (-0.19, 0.19), (0.87, 1.0), color=_HAIR),  # back of the head
+        Part((0.44, 0.52), (-0.06, 0.06), (0.42, 0.5), color=_HEAD),  # front lamp
+        Part((-0.52, -0.44), (-0.06, 0.06), (0.40, 0.46), color=_TAIL),  # rear reflector
     ),
     "wall": (Part((-0.5, 0.5), (-0.5, 0.5), (0.0, 1.0)),),
     "pole": (Part((-0.5, 0.5), (-0.5, 0.5), (0.0, 1.0)),),
