@@ -104,6 +104,7 @@ def test_tiny_overfit_on_rendered_frames_then_resume(tmp_path: Path) -> None:
     det = MonoDetector.from_checkpoint(tmp_path / "run" / "best.pt", DetectorConfig(threshold=0.2))
     folder = KittiObjectFolder(next((tmp_path / "cache").iterdir()))
     found = total = 0
+    heading_err: list[float] = []
     for k in range(len(folder)):
         fr = folder[k]
         calib = CameraCalib(fr.P2, kitti_p2_calib().T_cam_ego, fr.image.shape[1], fr.image.shape[0])
@@ -113,10 +114,16 @@ def test_tiny_overfit_on_rendered_frames_then_resume(tmp_path: Path) -> None:
                 continue
             total += 1
             box = box_from_label(lab, calib)
-            if any(m.cls == "car" and math.hypot(m.x - box.x, m.y - box.y) < 1.5 for m in meas):
+            hits = [
+                m for m in meas if m.cls == "car" and math.hypot(m.x - box.x, m.y - box.y) < 1.5
+            ]
+            if hits:
                 found += 1
+                heading_err.append(abs(math.remainder(hits[0].psi - box.psi, 2 * math.pi)))
     assert total >= 3
     assert found / total >= 0.8, f"overfit found {found}/{total} cars"
+    # heading, front/back included (a flip is an error of ~180 deg)
+    assert np.median(heading_err) < math.radians(20), np.degrees(heading_err)
     # resume continues from last.pt for one more epoch
     cfg2 = TrainConfig(**{**cfg.__dict__, "epochs": 301})
     rep = train(cfg2, tmp_path / "run", resume=True, progress=False)
@@ -164,3 +171,32 @@ def test_separate_rotation_branch_keeps_the_output_layout() -> None:
     torch.testing.assert_close(
         b[0, split.layout.rot, 0, 0], torch.tensor([0.0, 1.0]), atol=0.2, rtol=0
     )
+
+
+def test_direction_loss_rewards_the_right_side_of_the_axis() -> None:
+    # L_rot = |r2 - (sin, cos)(2a)|_1 + softplus(-4 r . (sin, cos)(a)): with the axis exact, the
+    # loss is softplus(-4) ~ 0.018 for a direction output on the right side, softplus(4) ~ 4.02
+    # on the wrong one (a flip), and softplus(0) = log 2 for no opinion (the zero vector).
+    from fusionmot.camera.model import HeadLayout
+    from fusionmot.camera.train import detection_loss
+
+    lay = HeadLayout(3)
+    a = 2.0
+    batch = {
+        "heatmap": torch.zeros(1, 3, 4, 4), "weight": torch.ones(1, 4, 4),
+        "index": torch.tensor([[5]]), "mask": torch.ones(1, 1),
+        "offset": torch.zeros(1, 1, 2), "log_depth": torch.zeros(1, 1),
+        "log_dims": torch.zeros(1, 1, 3),
+        "rot": torch.tensor([[[math.sin(a), math.cos(a)]]]),
+        "rot2": torch.tensor([[[math.sin(2 * a), math.cos(2 * a)]]]),
+    }  # fmt: skip
+
+    def rot_loss(direction: float) -> float:
+        out = torch.zeros(1, lay.total, 4, 4)
+        out[0, lay.rot, 1, 1] = direction * batch["rot"][0, 0]
+        out[0, lay.rot2, 1, 1] = batch["rot2"][0, 0]
+        return detection_loss(out, batch, lay, {})[1]["rot"]
+
+    assert rot_loss(1.0) == pytest.approx(math.log1p(math.exp(-4.0)), abs=1e-6)
+    assert rot_loss(-1.0) == pytest.approx(math.log1p(math.exp(4.0)), abs=1e-5)
+    assert rot_loss(0.0) == pytest.approx(math.log(2.0), abs=1e-6)

@@ -19,8 +19,15 @@ Loss (``L = L_heat + w_off L_off + w_z L_z + w_dim L_dim + w_rot L_rot``)
 -------------------------------------------------------------------------
 * ``L_heat``: CenterNet's penalty-reduced focal loss (``alpha = 2``, ``beta = 4``), normalised
   by the number of objects, zero weight in ignore regions;
-* ``L_off``, ``L_dim``, ``L_rot``: L1 at the object cells (``L_rot`` on both
-  ``(sin, cos)(alpha)`` and ``(sin, cos)(2 alpha)``, see :mod:`fusionmot.camera.model`);
+* ``L_off``, ``L_dim``: L1 at the object cells;
+* ``L_rot = |r2 - (sin, cos)(2 alpha)|_1 + softplus(-4 r . (sin, cos)(alpha))``: an L1 on the
+  axis output ``r2`` and a logistic loss on the direction output ``r``, whose only job is to
+  pick the side of the axis (see :mod:`fusionmot.camera.model`). The decoder keeps ``alpha_0``
+  or ``alpha_0 + pi`` by the sign of ``r . (sin, cos)(alpha_0)``, so what matters is the sign
+  of that dot product with a margin, which a logistic loss trains directly. An L1 on ``r``
+  (the first version) is a regression to a two-peaked target where front and back look alike;
+  its optimum there is the zero vector, and it learnt the side only weakly (measured with the
+  first shipped weights: 68 % of car headings on the right side, 51 % of pedestrians);
 * ``L_z = 5 |log z - mu| + sqrt(2) |log z - mu|' e^(-s) + s``: an L1 on log-depth for the depth
   output ``mu`` plus the Laplacian negative log-likelihood for the predicted log scale ``s``,
   where ``'`` marks a stopped gradient (the NLL trains the uncertainty only; its ``e^(-s)``
@@ -51,6 +58,7 @@ from torch.nn import functional as F
 
 from .._validate import positive_float, prob_float
 from ..config import from_dict, load_yaml
+from ..geometry import wrap_angle
 from .data import CLASSES, KittiObjectFolder, ObjectLabel, write_sim_dataset
 from .detector import (
     IMAGE_MEAN,
@@ -98,7 +106,10 @@ class TrainConfig:
     val_fraction : float
         Fraction of the frames held out for validation (the last ones of each source).
     f_net : float
-        Network focal length [px]; KITTI's 721.5 px / 3 (a 414 x 125 input for KITTI).
+        Network focal length [px]; KITTI's 721.5 px / 2 (a 621 x 188 input for KITTI, padded to
+        640 x 192). A third of KITTI's (the first shipped weights) missed 29 % of the cars at
+        30-40 m: there a car's ground contact is 10 px below the horizon and one pixel of it is
+        3 m of depth.
     crop_width : int
         Training crop width [network px] (multiple of 32); 0 trains on whole images.
     canvas_height : int
@@ -128,9 +139,9 @@ class TrainConfig:
     cache_scale: float = 0.5
     kitti: tuple[str, ...] = ()
     val_fraction: float = 0.05
-    f_net: float = 721.5377 / 3
-    crop_width: int = 224
-    canvas_height: int = 128
+    f_net: float = 721.5377 / 2
+    crop_width: int = 256
+    canvas_height: int = 192
     epochs: int = 12
     batch_size: int = 8
     lr: float = 2e-3
@@ -330,7 +341,8 @@ def detection_loss(
     nll = math.sqrt(2.0) * err.detach() * torch.exp(-s) + s
     depth = ((5.0 * err + nll) * m[..., 0]).sum() / n
     dims = (F.l1_loss(feat[..., layout.dims], batch["log_dims"], reduction="none") * m).sum() / n
-    rot = (F.l1_loss(feat[..., layout.rot], batch["rot"], reduction="none") * m).sum() / n
+    side = (feat[..., layout.rot] * batch["rot"]).sum(-1)  # r . (sin, cos)(alpha)
+    rot = (F.softplus(-4.0 * side) * m[..., 0]).sum() / n
     rot = rot + (F.l1_loss(feat[..., layout.rot2], batch["rot2"], reduction="none") * m).sum() / n
     total = (
         heat
@@ -356,16 +368,18 @@ def detection_loss(
 def validate(
     detector: MonoDetector, folders: list[tuple[KittiObjectFolder, list[int]]]
 ) -> dict[str, Any]:
-    """Camera-frame validation: per-class recall / precision and depth error.
+    """Camera-frame validation: per-class recall / precision, depth and heading error.
 
     Ground truth: labels of a known class, occlusion <= 1, truncation <= 0.3, centre depth in
     [1, 60] m. A detection matches the nearest unmatched ground truth of the same class within
     ``max(1 m, 0.05 z)`` in the camera x-z plane (greedy by score); detections near other labels
-    are ignored rather than counted as false positives.
+    are ignored rather than counted as false positives. Heading: the yaw error of matched
+    detections; errors over 90 deg count as front/back flips (``flip_rate``), the others give
+    ``median_heading_err_deg``.
     """
     from .evaluate import greedy_match
 
-    stats = {c: {"tp": 0, "fn": 0, "fp": 0, "rel_depth": []} for c in CLASSES}
+    stats = {c: {"tp": 0, "fn": 0, "fp": 0, "rel_depth": [], "yaw": []} for c in CLASSES}
     for folder, idx in folders:
         for i in idx:
             frame = folder[i]
@@ -390,6 +404,8 @@ def validate(
                 for d, g in pairs:
                     z_gt = gt_xz[g, 1]
                     stats[c]["rel_depth"].append(abs(det_xz[order][d, 1] - z_gt) / z_gt)
+                    ry = dec.ry[sel][order][d]
+                    stats[c]["yaw"].append(abs(float(wrap_angle(ry - gts[g].ry))))
                 stats[c]["tp"] += len(pairs)
                 stats[c]["fn"] += len(gts) - len(pairs)
                 oth = np.array([[o.centre[0], o.centre[2]] for o in others]).reshape(-1, 2)
@@ -407,6 +423,12 @@ def validate(
             "precision": st["tp"] / n_det if n_det else float("nan"),
             "median_rel_depth_err": float(np.median(st["rel_depth"])) if st["rel_depth"] else None,
         }
+        yaw = np.asarray(st["yaw"])
+        flips = yaw > math.pi / 2
+        report[c]["flip_rate"] = float(flips.mean()) if len(yaw) else None
+        report[c]["median_heading_err_deg"] = (
+            float(np.degrees(np.median(yaw[~flips]))) if (~flips).any() else None
+        )
     car = report["car"]
     rec = 0.0 if math.isnan(car["recall"]) else car["recall"]
     prec = 0.0 if math.isnan(car["precision"]) else car["precision"]
