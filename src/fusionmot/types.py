@@ -219,7 +219,11 @@ class Track:
         the class with the largest sum.
     flip_streak : int
         Consecutive camera headings that needed a front/back (pi) correction (the tracker
-        flips the track itself after ``heading_flip_votes`` of them).
+        flips the track itself after ``heading_flip_votes`` of them, or sooner while few
+        headings support the track's own; see ``heading_agree``).
+    heading_agree : int
+        Camera headings that agreed with the track's heading (no pi correction), the birth
+        detection's included; reset to the run of flipped headings when the track is turned.
     """
 
     id: int
@@ -239,6 +243,7 @@ class Track:
     lidar_index: int | None = None
     class_votes: dict[str, float] = field(default_factory=dict)
     flip_streak: int = 0
+    heading_agree: int = 0
 
     @property
     def position(self) -> np.ndarray:

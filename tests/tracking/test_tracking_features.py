@@ -320,6 +320,39 @@ def test_track_born_flipped_recovers_after_a_run_of_flips(votes, recovers):
         assert err > np.pi - 0.2
 
 
+def _standing_pedestrian(headings: list[float]) -> list[float]:
+    """Heading of the track after each frame of a pedestrian standing at (8, 3) [rad]."""
+    tracker = Tracker()
+    out = []
+    for k, psi in enumerate(headings):
+        tracker.step(0.1 * k, EGO0, lidar=[LidarMeasurement(8.0, 3.0)],
+                     camera=[CameraMeasurement(8.0, 3.0, psi, "pedestrian", 0.9)])
+        out.append(float(tracker.tracks[0].state[2]))
+    return out
+
+
+def _heading_err(a: float, b: float) -> float:
+    return abs(float(np.angle(np.exp(1j * (a - b)))))
+
+
+def test_track_born_flipped_turns_once_two_headings_contradict_its_one():
+    # heading_flip_votes = 3, but the birth detection is the only heading behind the track: the
+    # run needed is min(3, 1 + 1) = 2, so the track turns on the second contradicting frame
+    true_psi = 0.5
+    psis = _standing_pedestrian([true_psi + np.pi] + [true_psi] * 4)
+    assert _heading_err(psis[1], true_psi) > np.pi - 0.2  # one contradiction: a tie, kept
+    assert _heading_err(psis[2], true_psi) < 0.2  # two: turned
+
+
+def test_track_backed_by_many_headings_needs_the_full_run_of_flips():
+    # six agreeing headings, then two flipped ones (a detector glitch): the track keeps its
+    # heading; a third flipped heading in a row (votes = 3) turns it
+    true_psi = 0.5
+    psis = _standing_pedestrian([true_psi] * 6 + [true_psi + np.pi] * 3)
+    assert _heading_err(psis[7], true_psi) < 0.2
+    assert _heading_err(psis[8], true_psi) > np.pi - 0.2
+
+
 def test_lidar_mode_surface_correction_is_opt_in():
     """Face-hit LiDAR, lidar-only mode: the car's bias goes once the correction is opted in."""
     import dataclasses

@@ -109,7 +109,9 @@ class ClassParams:
         When this many consecutive camera headings of a track all needed the pi turn, the
         *track* is the one that is flipped (``psi + pi``, ``-v``) and the measurement is used as
         it is: a detector flips rarely and independently, so a run of flips means the track
-        was born from a flipped detection (while slow, the speed cannot reveal that). 0
+        was born from a flipped detection (while slow, the speed cannot reveal that). A
+        shorter run suffices while few camera headings back the track's own: the run needed
+        is ``min(heading_flip_votes, agreeing headings + 1)`` (see ``Tracker._flip``). 0
         disables.
     default_dims : (float, float, float)
         Box ``(l, w, h)`` [m] assumed for a track of this class until a camera detection gives

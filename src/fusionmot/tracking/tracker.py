@@ -330,8 +330,10 @@ class Tracker:
             X = np.zeros((0, STATE_DIM))
             P = np.zeros((0, STATE_DIM, STATE_DIM))
         tcls = np.array([self._class_index[trk.cls] for trk in self._tracks], dtype=int)
-        # per-track run of flipped camera headings, updated by _flip, written back by _manage
+        # per-track run of flipped camera headings and count of agreeing ones, updated by
+        # _flip, written back by _manage
         self._streak = np.array([trk.flip_streak for trk in self._tracks], dtype=int)
+        self._agree = np.array([trk.heading_agree for trk in self._tracks], dtype=int)
 
         # numpy's overflow warnings are silenced: the finiteness check below rejects such a frame
         with np.errstate(over="ignore", invalid="ignore"):
@@ -645,21 +647,35 @@ class Tracker:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Flip-correct camera headings for tracks ``tj``; after a run of flips, flip the track.
 
-        Updates ``X``, ``P`` (tracks turned by pi) and ``streak`` in place; returns the headings
-        to use and which of them were turned.
+        The track is turned when ``run``, its count of consecutive flipped headings, reaches
+        ``min(heading_flip_votes, agree + 1)``, where ``agree`` counts the camera headings that
+        supported the track's own (its birth detection's included). With a detector that flips
+        each heading independently with probability ``p``, a track born from one heading that
+        is then contradicted twice was born flipped with odds ``(1 - p) / p`` (32 to 1 at
+        ``p = 3 %``), so waiting for ``heading_flip_votes`` contradictions would only keep a
+        wrong heading longer; a track backed by many headings still needs the full run. (In
+        the urban scene a pedestrian standing still 43 m away was born from a flipped
+        detection and, seen by the camera only every few frames, kept the wrong heading for
+        13 frames under the plain run rule.)
+
+        Updates ``X``, ``P`` (tracks turned by pi), ``streak`` and ``self._agree`` in place;
+        returns the headings to use and which of them were turned.
         """
         psi, flipped = resolve_heading_flip(
             psi_meas, X[tj, IPSI], self._flip_enabled[cls_j], self._flip_threshold[cls_j]
         )
         votes = self._flip_votes[cls_j]
         run = np.where(flipped, streak[tj] + 1, 0)
-        turn = flipped & (votes > 0) & (run >= votes)
+        agree = np.where(flipped, self._agree[tj], self._agree[tj] + 1)
+        turn = flipped & (votes > 0) & (run >= np.minimum(votes, agree + 1))
         if turn.any():
             self._turn_around(X, P, tj[turn])
             psi[turn] = wrap_angle(psi_meas[turn])
             flipped[turn] = False
+            agree[turn] = run[turn]
             run[turn] = 0
         streak[tj] = run
+        self._agree[tj] = agree
         return psi, flipped
 
     @staticmethod
@@ -723,6 +739,7 @@ class Tracker:
             trk.lidar_index = i
             trk.camera_index = w
             trk.flip_streak = int(self._streak[j])
+            trk.heading_agree = int(self._agree[j])
             if i is not None and w is not None:
                 trk.last_update = "fused"
             elif i is not None:
@@ -765,6 +782,7 @@ class Tracker:
             )
             if w is not None:
                 self._absorb_camera(trk, cam.meas[w], first=True)
+                trk.heading_agree = 1  # the birth heading
             self._next_id += 1
             m_c, n_c, m_e, n_e = self._mn[self._class_index[cls]]
             trk.status = next_status(TrackStatus.TENTATIVE, trk.history, m_c, n_c, m_e, n_e)
