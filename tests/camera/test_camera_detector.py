@@ -200,3 +200,19 @@ def test_direction_loss_rewards_the_right_side_of_the_axis() -> None:
     assert rot_loss(1.0) == pytest.approx(math.log1p(math.exp(-4.0)), abs=1e-6)
     assert rot_loss(-1.0) == pytest.approx(math.log1p(math.exp(4.0)), abs=1e-5)
     assert rot_loss(0.0) == pytest.approx(math.log(2.0), abs=1e-6)
+
+
+def test_crop_truncates_the_objects_it_cuts_like_the_image_border() -> None:
+    from fusionmot.camera.data import ObjectLabel
+    from fusionmot.camera.train import _crop_label
+
+    lab = ObjectLabel("car", (0.0, 1.0, 20.0), (4.0, 1.8, 1.5), 0.0, (100.0, 50.0, 200.0, 90.0),
+                      truncated=0.2)
+    half = _crop_label(lab, 150.0, 256.0)  # the crop keeps the right half of the box
+    assert half.box2d == pytest.approx((0.0, 50.0, 50.0, 90.0))
+    assert half.truncated == pytest.approx(1.0 - 0.8 * 0.5)
+    inside = _crop_label(lab, 50.0, 256.0)
+    assert inside.box2d == pytest.approx((50.0, 50.0, 150.0, 90.0))
+    assert inside.truncated == pytest.approx(0.2)
+    gone = _crop_label(lab, 300.0, 256.0)
+    assert gone.truncated == pytest.approx(1.0)

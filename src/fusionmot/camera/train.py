@@ -59,6 +59,7 @@ from torch.nn import functional as F
 from .._validate import positive_float, prob_float
 from ..config import from_dict, load_yaml
 from ..geometry import wrap_angle
+from ..sim.render import RENDER_VERSION
 from .data import CLASSES, KittiObjectFolder, ObjectLabel, write_sim_dataset
 from .detector import (
     IMAGE_MEAN,
@@ -97,7 +98,8 @@ class TrainConfig:
     sim_seed : int
         Seed of the rendered set (frame ``i`` uses ``(sim_seed, i)``).
     cache : str
-        Folder for the rendered frames.
+        Folder for the rendered frames (in a subfolder ``seed<sim_seed>_s<cache_scale>_r<v>``,
+        ``v`` = :data:`fusionmot.sim.render.RENDER_VERSION`).
     cache_scale : float
         Renders are made at KITTI resolution and stored resized by this factor (>= the network
         scale ``f_net / 721.5``; the loader resizes them to ``f_net``).
@@ -275,11 +277,7 @@ class DetectionDataset(torch.utils.data.Dataset):
                 x0 = int(rng.integers(0, W - cfg.crop_width + 1))
                 img = img[:, x0 : x0 + cfg.crop_width]
                 P = affine_projection(P, crop_x=x0)
-                labels = [
-                    replace(lab, box2d=(lab.box2d[0] - x0, lab.box2d[1], lab.box2d[2] - x0,
-                                        lab.box2d[3]))
-                    for lab in labels
-                ]
+                labels = [_crop_label(lab, x0, cfg.crop_width) for lab in labels]
             img = _photometric(np.ascontiguousarray(img), rng, cfg.photometric)
         h, w = img.shape[:2]
         Hc = cfg.canvas_height
@@ -291,6 +289,24 @@ class DetectionDataset(torch.utils.data.Dataset):
         targets = encode(labels, P, out_shape, CLASSES, cfg.dim_means)
         rays = ray_channels(P, *out_shape)
         return Sample(canvas, rays, targets, P, labels)
+
+
+def _crop_label(lab: ObjectLabel, x0: float, width: float) -> ObjectLabel:
+    """The label of an object in a crop ``[x0, x0 + width)`` of the image.
+
+    The crop is a smaller image, so an object the crop cuts is truncated like one the image
+    border cuts: its visible fraction is the image's times the crop's, ``1 - t = (1 - t_img)
+    (1 - t_crop)`` with ``t_crop`` the fraction of the 2D box width outside the crop, and
+    :func:`~fusionmot.camera.targets.encode` ignores it above ``max_truncation``. (Trained as
+    a positive, a car whose front the crop cut off teaches a heading it cannot see: the first
+    KITTI/2 model flipped 31 % of the cars within 20 m, where side views exceed the crop.)
+    """
+    x1, y1, x2, y2 = lab.box2d
+    w = max(x2 - x1, 1e-6)
+    cut = (max(0.0, x0 - x1) + max(0.0, x2 - (x0 + width))) / w
+    trunc = 1.0 - (1.0 - lab.truncated) * (1.0 - min(cut, 1.0))
+    box = (max(x1 - x0, 0.0), y1, min(x2 - x0, float(width)), y2)
+    return replace(lab, box2d=box, truncated=float(trunc))
 
 
 def collate(samples: list[Sample]) -> dict[str, torch.Tensor]:
@@ -532,7 +548,8 @@ def train(
 
     folders: list[tuple[KittiObjectFolder, list[int], list[int]]] = []
     if cfg.sim_frames:
-        root = Path(cfg.cache) / f"seed{cfg.sim_seed}_s{cfg.cache_scale:g}"
+        # the renderer version is part of the key: frames of an older renderer are not reused
+        root = Path(cfg.cache) / f"seed{cfg.sim_seed}_s{cfg.cache_scale:g}_r{RENDER_VERSION}"
         scale = cfg.cache_scale
         logger.info("rendering / reusing %d frames in %s", cfg.sim_frames, root)
         write_sim_dataset(root, cfg.sim_frames, cfg.sim_seed, scale=scale, progress=progress)

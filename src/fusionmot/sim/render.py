@@ -43,6 +43,7 @@ from .raycast import yaw_matrix
 from .world import OBJECT_KINDS, World
 
 __all__ = [
+    "RENDER_VERSION",
     "Lighting",
     "RenderConfig",
     "Part",
@@ -53,6 +54,12 @@ __all__ = [
 ]
 
 RGB = tuple[float, float, float]
+
+#: Bumped whenever the same scene renders differently (part lists, shading, noise), so that
+#: caches of rendered training frames (:func:`fusionmot.camera.data.write_sim_dataset`, keyed
+#: by it in ``fusionmot train-detector``) are not silently reused across versions.
+#: 2: lamps proud of the car body, pedestrian and cyclist front/back cues.
+RENDER_VERSION = 2
 
 
 def _check_rgb(name: str, value: RGB) -> None:
