@@ -153,11 +153,15 @@ demo:
   lidar_sensor: RS-M1x2      # the paper's two Robosense M1 (180 deg, 0.2 deg)
   camera: zed2i              # the paper's 120-deg camera, for the detection-noise model
   cnn_camera: kitti_p2       # the shipped CNN is trained at KITTI P2 geometry
-  # Calibration of the CNN's own per-detection uncertainty, moment-matched on noise seed 1 (not
-  # the default seed 0): with headings unflipped, E[(e_psi / sigma_psi)^2] = 3.88^2 (the core is
-  # well calibrated, robust std 0.92, but the tails are heavy) and E[d_M^2] / 2 = 1.09^2 for the
-  # position. Scaling the sigmas by these factors makes the EKF's noise model match on average.
-  cnn_sigma_scale: [1.1, 3.9]   # (position, heading) factors on the CNN's standard deviations
+  # Calibration of the CNN's own per-detection uncertainty, per class: (position, heading)
+  # factors on its standard deviations, moment-matched on noise seed 1 (not the default seed
+  # 0) by `python benchmarks/cnn_sigma_calibration.py`: k_pos = sqrt(E[d_M^2] / 2),
+  # k_psi = sqrt(E[(e_psi / sigma_psi)^2]) over unflipped headings. Scaling the sigmas by these
+  # factors makes the EKF's noise model match the detector's errors on average.
+  cnn_sigma_scale:
+    car: [1.59, 3.19]
+    pedestrian: [0.73, 0.85]
+    cyclist: [1.41, 2.14]
   match_gate: 2.0            # track-truth matching gate [m]
   min_lidar_points: 10       # visible: >= 10 LiDAR returns ...
   min_camera_visible: 0.3    # ... or >= 30 % of the object unoccluded in the image

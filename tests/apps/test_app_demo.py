@@ -54,3 +54,21 @@ def test_demo_config_and_arguments_are_validated(tmp_path: Path) -> None:
     bad.write_text("scenario: {name: x}\nweather: {rain: 1}\n")
     with pytest.raises(ValueError, match="weather"):
         run_demo(scenario=bad, out=tmp_path)
+    with pytest.raises(ValueError, match="unknown class 'truck'"):
+        DemoConfig(cnn_sigma_scale={"truck": (1.0, 1.0)})
+
+
+def test_cnn_sigma_scale_is_applied_per_class() -> None:
+    import numpy as np
+
+    from fusionmot.apps.demo import _scale_covariance
+    from fusionmot.types import CameraMeasurement
+
+    C = np.array([[0.5, 0.1, 0.0], [0.1, 0.2, 0.0], [0.0, 0.0, 0.04]])
+    car = CameraMeasurement(10.0, 1.0, 0.0, "car", 0.9, covariance=C)
+    ped = CameraMeasurement(8.0, -1.0, 0.0, "pedestrian", 0.9, covariance=C)
+    out = _scale_covariance([car, ped], {"car": (2.0, 3.0)})
+    # position std x2 (variances x4, cross terms too), heading std x3 (variance x9)
+    expected = C * np.array([[4.0, 4.0, 6.0], [4.0, 4.0, 6.0], [6.0, 6.0, 9.0]])
+    np.testing.assert_allclose(out[0].covariance, expected)
+    np.testing.assert_array_equal(out[1].covariance, C)  # class not listed: unchanged

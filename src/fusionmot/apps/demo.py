@@ -25,6 +25,7 @@ import argparse
 import dataclasses
 import logging
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -55,10 +56,11 @@ class DemoConfig:
     cnn_camera : str
         Camera preset for rendered images and the CNN. The shipped weights are trained at KITTI
         P2 geometry (f = 721.5 px, 1.65 m), so ``kitti_p2`` by default.
-    cnn_sigma_scale : tuple of float
-        ``(position, heading)`` factors on the standard deviations of the CNN's own
-        per-detection covariance (a calibration of the detector's uncertainty; 1 = as the
-        network reports it). See ``configs/sim/urban.yaml`` for how the values were obtained.
+    cnn_sigma_scale : mapping of str to (float, float)
+        Per class, ``(position, heading)`` factors on the standard deviations of the CNN's own
+        per-detection covariance (a calibration of the detector's uncertainty; a class not
+        listed keeps the covariance as the network reports it). Measured by
+        ``benchmarks/cnn_sigma_calibration.py``; see ``configs/sim/urban.yaml``.
     match_gate : float
         Track-truth matching gate [m].
     min_lidar_points, min_camera_visible : int, float
@@ -77,7 +79,7 @@ class DemoConfig:
     lidar_sensor: str = "RS-M1x2"
     camera: str = "zed2i"
     cnn_camera: str = "kitti_p2"
-    cnn_sigma_scale: tuple[float, float] = (1.0, 1.0)
+    cnn_sigma_scale: dict[str, tuple[float, float]] = field(default_factory=dict)
     match_gate: float = 2.0
     min_lidar_points: int = 10
     min_camera_visible: float = 0.3
@@ -102,8 +104,15 @@ class DemoConfig:
                     f"demo.{name} must be one of {CAMERA_PRESETS}, got {getattr(self, name)!r}"
                 )
         positive_float("demo.match_gate", self.match_gate)
-        for k in self.cnn_sigma_scale:
-            positive_float("demo.cnn_sigma_scale", k)
+        for cls, pair in self.cnn_sigma_scale.items():
+            if cls not in self.max_range:
+                raise ValueError(f"demo.cnn_sigma_scale: unknown class {cls!r}")
+            if len(pair) != 2:
+                raise ValueError(
+                    f"demo.cnn_sigma_scale[{cls!r}] must be (position, heading), got {pair!r}"
+                )
+            for k in pair:
+                positive_float(f"demo.cnn_sigma_scale[{cls!r}]", k)
         for name in ("min_lidar_points", "gif_stride", "point_stride"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -177,15 +186,16 @@ def _make_camera_detector(kind: str) -> tuple[Any, str]:
         return None, "noise"
 
 
-def _scale_covariance(dets: Any, scale: tuple[float, float]) -> list[Any]:
-    """Scale the (x, y) and psi standard deviations of detections' own covariances."""
-    if tuple(scale) == (1.0, 1.0):
-        return list(dets)
-    S = np.diag([scale[0], scale[0], scale[1]])
-    return [
-        d if d.covariance is None else dataclasses.replace(d, covariance=S @ d.covariance @ S)
-        for d in dets
-    ]
+def _scale_covariance(dets: Any, scale: Mapping[str, tuple[float, float]]) -> list[Any]:
+    """Scale the (x, y) and psi standard deviations of detections' own covariances, per class."""
+    out = []
+    for d in dets:
+        k = scale.get(d.cls)
+        if k is not None and d.covariance is not None:
+            S = np.diag([k[0], k[0], k[1]])
+            d = dataclasses.replace(d, covariance=S @ d.covariance @ S)
+        out.append(d)
+    return out
 
 
 def run_demo(

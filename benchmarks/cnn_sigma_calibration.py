@@ -1,0 +1,102 @@
+"""Calibrate the camera CNN's per-detection uncertainty on a simulated scene.
+
+The demo's ``cnn_sigma_scale`` (``configs/sim/urban.yaml``) scales the position and heading
+standard deviations that :class:`fusionmot.camera.MonoDetector` attaches to each detection, so
+that the EKF's noise model matches the errors the detector really makes. This script measures
+those factors by moment matching on a scenario run that is *not* the demo's (noise seed 1 by
+default; the demo scores seed 0):
+
+* every frame is rendered at the CNN camera's geometry and detected;
+* each detection is matched to the nearest visible agent of the same class within 2 m
+  (ego ground plane, greedy by score);
+* position: ``k_pos = sqrt(E[d_M^2] / 2)`` with ``d_M^2 = e^T S^-1 e``, ``S`` the detection's
+  2x2 (x, y) covariance (``E[d_M^2] = 2`` for a calibrated 2-D Gaussian);
+* heading: ``k_psi = sqrt(E[(e_psi / sigma_psi)^2])`` over the matched detections whose heading
+  error is below 90 deg (front/back flips are handled by the tracker's flip logic, not by the
+  variance); the robust (MAD) standard deviation of ``e_psi / sigma_psi`` is printed too, to
+  show how much of ``k_psi`` is heavy tails.
+
+Run (about a minute)::
+
+    .venv/bin/python benchmarks/cnn_sigma_calibration.py [--seed 1] [--weights PATH]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+
+from fusionmot.apps.demo import DemoConfig, _load_sections
+from fusionmot.camera import MonoDetector
+from fusionmot.config import from_dict
+from fusionmot.geometry import wrap_angle
+from fusionmot.sim.camera import camera_preset
+from fusionmot.sim.render import render_image
+from fusionmot.sim.scenario import Scenario, scenario_path
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", default="urban")
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--weights", help="checkpoint (default: the shipped weights)")
+    parser.add_argument("--gate", type=float, default=2.0, help="matching gate [m]")
+    args = parser.parse_args()
+
+    data = _load_sections(scenario_path(args.scenario))
+    scen = Scenario.from_mapping(data, seed=args.seed)
+    demo_cfg = from_dict(DemoConfig, data.get("demo") or {}, "demo")
+    calib = camera_preset(demo_cfg.cnn_camera)
+    det = MonoDetector.from_checkpoint(args.weights) if args.weights else MonoDetector.pretrained()
+    rng = np.random.default_rng([args.seed, 3])
+
+    d2: dict[str, list[float]] = {}
+    zpsi: dict[str, list[float]] = {}
+    flips: dict[str, list[bool]] = {}
+    for k in range(len(scen)):
+        f = scen.frame(k)
+        dets = sorted(det.detect(render_image(f.world, calib, rng=rng), calib),
+                      key=lambda m: -m.score)  # fmt: skip
+        taken: set[str] = set()
+        for m in dets:
+            best, best_d = None, args.gate
+            for a in f.truth:
+                d = float(np.hypot(a.x - m.x, a.y - m.y))
+                if a.cls == m.cls and a.name not in taken and d < best_d:
+                    best, best_d = a, d
+            if best is None or m.covariance is None:
+                continue
+            taken.add(best.name)
+            e = np.array([m.x - best.x, m.y - best.y])
+            d2.setdefault(m.cls, []).append(float(e @ np.linalg.solve(m.covariance[:2, :2], e)))
+            epsi = float(wrap_angle(m.psi - best.psi))
+            flipped = abs(epsi) > np.pi / 2
+            flips.setdefault(m.cls, []).append(flipped)
+            if not flipped:
+                zpsi.setdefault(m.cls, []).append(epsi / float(np.sqrt(m.covariance[2, 2])))
+
+    all_d2 = np.concatenate([np.asarray(v) for v in d2.values()])
+    all_z = np.concatenate([np.asarray(v) for v in zpsi.values()])
+    out = {
+        "scenario": args.scenario, "seed": args.seed, "matched": int(len(all_d2)),
+        "k_pos": float(np.sqrt(all_d2.mean() / 2.0)),
+        "k_psi": float(np.sqrt(np.mean(all_z**2))),
+        "psi_robust_std": float(1.4826 * np.median(np.abs(all_z))),
+        "per_class": {
+            c: {
+                "matched": len(d2[c]),
+                "k_pos": float(np.sqrt(np.mean(d2[c]) / 2.0)),
+                "k_psi": float(np.sqrt(np.mean(np.square(zpsi[c])))) if zpsi.get(c) else None,
+                "flip_rate": float(np.mean(flips[c])),
+            }
+            for c in sorted(d2)
+        },
+    }  # fmt: skip
+    print(json.dumps(out, indent=2))
+    print(f"cnn_sigma_scale: [{out['k_pos']:.2f}, {out['k_psi']:.2f}]")
+
+
+if __name__ == "__main__":
+    main()
