@@ -4,11 +4,12 @@ One fixed rendered KITTI-geometry frame (1242 x 375, ``P2``) is detected end to 
 :meth:`fusionmot.camera.MonoDetector.detect` (resize + normalise, network, decode, ego
 conversion). Rows (same weights, same process, same core):
 
-(a) ``deployed``: the shipped network focal length ``f_net`` (KITTI / 3: a 416 x 128 input);
-(b) ``1/2 res``: the same network fed a 640 x 192 input (``f_net`` = 721.5 / 2);
+(a) ``deployed``: the shipped network focal length ``f_net`` (KITTI / 2: a 640 x 192 input);
+(b) ``1/3 res``: the same network fed a 416 x 128 input (``f_net`` = 721.5 / 3, the input size
+    of the first shipped weights);
 (c) ``full res``: the same network on the full-resolution 1248 x 384 input (``f_net`` = 721.5).
 
-(b) and (c) only time the network at larger inputs (their detections are meaningless: the
+(b) and (c) only time the network at other input sizes (their detections are meaningless: the
 weights were trained at ``f_net``). ``torch.set_num_threads(1)``, every BLAS/OpenMP pool is
 limited to one thread before torch is imported, and the process is pinned to one CPU.
 Timings are ``time.perf_counter`` wall-clock: the table shows the minimum and the median
@@ -70,7 +71,7 @@ def main() -> None:
     f_deployed = det.f_net
     for name, f in (
         ("deployed", f_deployed),
-        ("1/2 res", calib.K[0, 0] / 2),
+        ("1/3 res", calib.K[0, 0] / 3),
         ("full res", calib.K[0, 0]),
     ):
         det.f_net = f

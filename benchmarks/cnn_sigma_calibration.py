@@ -14,7 +14,16 @@ default; the demo scores seed 0):
 * heading: ``k_psi = sqrt(E[(e_psi / sigma_psi)^2])`` over the matched detections whose heading
   error is below 90 deg (front/back flips are handled by the tracker's flip logic, not by the
   variance); the robust (MAD) standard deviation of ``e_psi / sigma_psi`` is printed too, to
-  show how much of ``k_psi`` is heavy tails.
+  show how much of ``k_psi`` is heavy tails;
+* time correlation: a detector's errors on one object persist from frame to frame (it sees
+  nearly the same image), so the filter, which assumes white noise, would average them away
+  and trust the camera too much. As for the detection-noise model's AR(1) errors
+  (``configs/sim/urban.yaml``, ``tracker:``), each factor is multiplied by
+  ``sqrt((1 + rho) / (1 - rho))``, the variance inflation that makes an AR(1) error with
+  lag-1 correlation ``rho`` weigh like white noise in a steady-state filter; ``rho`` is measured
+  on the whitened errors of the same agent in consecutive frames.
+
+The printed ``cnn_sigma_scale`` (per class, correlation included) is what the demo config takes.
 
 Run (about a minute)::
 
@@ -55,6 +64,8 @@ def main() -> None:
     d2: dict[str, list[float]] = {}
     zpsi: dict[str, list[float]] = {}
     flips: dict[str, list[bool]] = {}
+    # whitened errors per agent and frame, for the lag-1 correlation
+    white: dict[str, dict[str, dict[int, tuple[np.ndarray, float | None]]]] = {}
     for k in range(len(scen)):
         f = scen.frame(k)
         dets = sorted(det.detect(render_image(f.world, calib, rng=rng), calib),
@@ -74,8 +85,30 @@ def main() -> None:
             epsi = float(wrap_angle(m.psi - best.psi))
             flipped = abs(epsi) > np.pi / 2
             flips.setdefault(m.cls, []).append(flipped)
+            zp = None
             if not flipped:
-                zpsi.setdefault(m.cls, []).append(epsi / float(np.sqrt(m.covariance[2, 2])))
+                zp = epsi / float(np.sqrt(m.covariance[2, 2]))
+                zpsi.setdefault(m.cls, []).append(zp)
+            w = np.linalg.solve(np.linalg.cholesky(m.covariance[:2, :2]), e)
+            white.setdefault(m.cls, {}).setdefault(best.name, {})[k] = (w, zp)
+
+    def lag1(cls: str) -> tuple[float, float]:
+        """Lag-1 correlation of the whitened position and heading errors of one class."""
+        num_p = den_p = num_h = den_h = 0.0
+        for series in white.get(cls, {}).values():
+            for k, (w, zp) in series.items():
+                if k - 1 in series:
+                    w0, zp0 = series[k - 1]
+                    num_p += float(w @ w0)
+                    den_p += 0.5 * float(w @ w + w0 @ w0)
+                    if zp is not None and zp0 is not None:
+                        num_h += zp * zp0
+                        den_h += 0.5 * (zp * zp + zp0 * zp0)
+        return (num_p / den_p if den_p else 0.0), (num_h / den_h if den_h else 0.0)
+
+    def inflation(rho: float) -> float:
+        rho = min(max(rho, 0.0), 0.95)
+        return float(np.sqrt((1 + rho) / (1 - rho)))
 
     all_d2 = np.concatenate([np.asarray(v) for v in d2.values()])
     all_z = np.concatenate([np.asarray(v) for v in zpsi.values()])
@@ -90,12 +123,18 @@ def main() -> None:
                 "k_pos": float(np.sqrt(np.mean(d2[c]) / 2.0)),
                 "k_psi": float(np.sqrt(np.mean(np.square(zpsi[c])))) if zpsi.get(c) else None,
                 "flip_rate": float(np.mean(flips[c])),
+                "rho_pos": lag1(c)[0],
+                "rho_psi": lag1(c)[1],
             }
             for c in sorted(d2)
         },
     }  # fmt: skip
     print(json.dumps(out, indent=2))
-    print(f"cnn_sigma_scale: [{out['k_pos']:.2f}, {out['k_psi']:.2f}]")
+    print("cnn_sigma_scale:")
+    for c, st in out["per_class"].items():
+        k_pos = st["k_pos"] * inflation(st["rho_pos"])
+        k_psi = (st["k_psi"] or 1.0) * inflation(st["rho_psi"])
+        print(f"  {c}: [{k_pos:.2f}, {k_psi:.2f}]")
 
 
 if __name__ == "__main__":

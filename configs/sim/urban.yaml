@@ -154,14 +154,17 @@ demo:
   camera: zed2i              # the paper's 120-deg camera, for the detection-noise model
   cnn_camera: kitti_p2       # the shipped CNN is trained at KITTI P2 geometry
   # Calibration of the CNN's own per-detection uncertainty, per class: (position, heading)
-  # factors on its standard deviations, moment-matched on noise seed 1 (not the default seed
-  # 0) by `python benchmarks/cnn_sigma_calibration.py`: k_pos = sqrt(E[d_M^2] / 2),
-  # k_psi = sqrt(E[(e_psi / sigma_psi)^2]) over unflipped headings. Scaling the sigmas by these
-  # factors makes the EKF's noise model match the detector's errors on average.
+  # factors on its standard deviations, measured on noise seed 1 (not the default seed 0) by
+  # `python benchmarks/cnn_sigma_calibration.py`: moment matching, k_pos = sqrt(E[d_M^2] / 2)
+  # and k_psi = sqrt(E[(e_psi / sigma_psi)^2]) over unflipped headings, times the AR(1)
+  # inflation sqrt((1 + rho) / (1 - rho)) for the measured frame-to-frame correlation rho of
+  # the errors (0.69 cars, 0.54 cyclists, 0.17 pedestrians for position; 0.61-0.77 heading), as
+  # for the noise model below. Without the inflation ([1.30, 2.26] car, [0.68, 0.54] pedestrian,
+  # [1.02, 1.88] cyclist) seed 1 failed 10 Table II cells instead of 9.
   cnn_sigma_scale:
-    car: [1.59, 3.19]
-    pedestrian: [0.73, 0.85]
-    cyclist: [1.41, 2.14]
+    car: [3.04, 4.61]
+    pedestrian: [0.82, 1.38]
+    cyclist: [1.88, 5.24]
   match_gate: 2.0            # track-truth matching gate [m]
   min_lidar_points: 10       # visible: >= 10 LiDAR returns ...
   min_camera_visible: 0.3    # ... or >= 30 % of the object unoccluded in the image

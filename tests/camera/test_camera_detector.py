@@ -82,10 +82,11 @@ def test_shipped_weights_detect_the_cars_in_a_fixed_frame() -> None:
         d = [math.hypot(m.x - b.x, m.y - b.y) for m in found]
         k = int(np.argmin(d))
         assert d[k] < 0.05 * b.x + 0.5, f"car at x={b.x}: nearest detection {d[k]:.2f} m away"
-        # heading axis (front/back is not resolved by the shipped weights: ~50 % flips, see
-        # the model card), so compare modulo pi
-        err = abs(math.remainder(found[k].psi - b.psi, math.pi))
-        assert err < math.radians(15)
+        # full heading, front/back included: the car at 24 m faces the camera, the others
+        # face away (the weights flip about 15 % of car headings on held-out renders, none of
+        # these three; errors measured 8, 3 and 12 deg)
+        err = abs(math.remainder(found[k].psi - b.psi, 2 * math.pi))
+        assert err < math.radians(20), f"car at x={b.x}: heading off by {math.degrees(err)}"
         np.testing.assert_allclose(found[k].dims, (b.l, b.w, b.h), rtol=0.2)
         assert np.all(np.linalg.eigvalsh(found[k].covariance) > 0)
     assert len(found) == 3, f"expected exactly the 3 cars, got {[(m.x, m.y) for m in found]}"

@@ -113,7 +113,11 @@ class TrainConfig:
         30-40 m: there a car's ground contact is 10 px below the horizon and one pixel of it is
         3 m of depth.
     crop_width : int
-        Training crop width [network px] (multiple of 32); 0 trains on whole images.
+        Training crop width [network px] (multiple of 32); 0 trains on whole images. Wide
+        enough for a near car seen side-on (a 4.5 m car at 8 m is 200 px): measured on 300
+        held-out renders after fine-tuning the same weights on 4800 frames, 384 px gave car
+        recall 0.892 and heading error 5.65 deg in 7 epochs, 256 px 0.886 and 5.85 deg in 10
+        (about the same CPU time).
     canvas_height : int
         Height the network input is padded (or cropped) to during training (multiple of 32).
     epochs, batch_size : int
@@ -142,7 +146,7 @@ class TrainConfig:
     kitti: tuple[str, ...] = ()
     val_fraction: float = 0.05
     f_net: float = 721.5377 / 2
-    crop_width: int = 256
+    crop_width: int = 384
     canvas_height: int = 192
     epochs: int = 12
     batch_size: int = 8
@@ -678,6 +682,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--epochs", type=int, help=f"default {d.epochs}")
     parser.add_argument("--batch-size", type=int, help=f"default {d.batch_size}")
     parser.add_argument("--lr", type=float, help=f"default {d.lr}")
+    parser.add_argument(
+        "--crop-width", type=int, help=f"training crop width [px] (default {d.crop_width})"
+    )
     parser.add_argument("--threads", type=int, help=f"torch threads (default {d.threads})")
     parser.add_argument("--seed", type=int, help=f"default {d.seed}")
     parser.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
@@ -690,7 +697,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     """Merge ``--config`` YAML and the command-line overrides into a :class:`TrainConfig`."""
     data: dict[str, Any] = load_yaml(args.config) if args.config else {}
     for key in ("sim_frames", "sim_seed", "cache", "epochs", "batch_size", "lr", "threads",
-                "seed"):  # fmt: skip
+                "seed", "crop_width"):  # fmt: skip
         value = getattr(args, key)
         if value is not None:
             data[key] = value
