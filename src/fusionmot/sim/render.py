@@ -174,7 +174,8 @@ class Part:
     Attributes
     ----------
     along : tuple of float
-        ``(start, end)`` along the object's length, in [-0.5, 0.5] (front is +0.5).
+        ``(start, end)`` along the object's length, in [-0.5, 0.5] (front is +0.5); a part
+        may stand slightly proud of the box (the car lamps reach +-0.51).
     across : tuple of float
         ``(start, end)`` across its width, in [-0.5, 0.5] (left is +0.5).
     up : tuple of float
