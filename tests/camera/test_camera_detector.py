@@ -83,8 +83,8 @@ def test_shipped_weights_detect_the_cars_in_a_fixed_frame() -> None:
         k = int(np.argmin(d))
         assert d[k] < 0.05 * b.x + 0.5, f"car at x={b.x}: nearest detection {d[k]:.2f} m away"
         # full heading, front/back included: the car at 24 m faces the camera, the others
-        # face away (the weights flip about 15 % of car headings on held-out renders, none of
-        # these three; errors measured 8, 3 and 12 deg)
+        # face away (the weights flip about 11 % of car headings on held-out renders, none of
+        # these three; errors measured 7, 1 and 7 deg)
         err = abs(math.remainder(found[k].psi - b.psi, 2 * math.pi))
         assert err < math.radians(20), f"car at x={b.x}: heading off by {math.degrees(err)}"
         np.testing.assert_allclose(found[k].dims, (b.l, b.w, b.h), rtol=0.2)
