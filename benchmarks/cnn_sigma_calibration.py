@@ -39,6 +39,7 @@ import numpy as np
 
 from fusionmot.apps.demo import DemoConfig, _load_sections
 from fusionmot.camera import MonoDetector
+from fusionmot.camera.evaluate import greedy_match
 from fusionmot.config import from_dict
 from fusionmot.geometry import wrap_angle
 from fusionmot.sim.camera import camera_preset
@@ -70,27 +71,26 @@ def main() -> None:
         f = scen.frame(k)
         dets = sorted(det.detect(render_image(f.world, calib, rng=rng), calib),
                       key=lambda m: -m.score)  # fmt: skip
-        taken: set[str] = set()
-        for m in dets:
-            best, best_d = None, args.gate
-            for a in f.truth:
-                d = float(np.hypot(a.x - m.x, a.y - m.y))
-                if a.cls == m.cls and a.name not in taken and d < best_d:
-                    best, best_d = a, d
-            if best is None or m.covariance is None:
-                continue
-            taken.add(best.name)
-            e = np.array([m.x - best.x, m.y - best.y])
-            d2.setdefault(m.cls, []).append(float(e @ np.linalg.solve(m.covariance[:2, :2], e)))
-            epsi = float(wrap_angle(m.psi - best.psi))
-            flipped = abs(epsi) > np.pi / 2
-            flips.setdefault(m.cls, []).append(flipped)
-            zp = None
-            if not flipped:
-                zp = epsi / float(np.sqrt(m.covariance[2, 2]))
-                zpsi.setdefault(m.cls, []).append(zp)
-            w = np.linalg.solve(np.linalg.cholesky(m.covariance[:2, :2]), e)
-            white.setdefault(m.cls, {}).setdefault(best.name, {})[k] = (w, zp)
+        for cls in sorted({m.cls for m in dets}):
+            mine = [m for m in dets if m.cls == cls]
+            truth = [a for a in f.truth if a.cls == cls]
+            pairs, _ = greedy_match([(m.x, m.y) for m in mine], [(a.x, a.y) for a in truth],
+                                    args.gate)  # fmt: skip
+            for d_i, g_i in pairs:
+                m, best = mine[d_i], truth[g_i]
+                if m.covariance is None:
+                    continue
+                e = np.array([m.x - best.x, m.y - best.y])
+                w = np.linalg.solve(np.linalg.cholesky(m.covariance[:2, :2]), e)  # whitened
+                d2.setdefault(cls, []).append(float(w @ w))
+                epsi = float(wrap_angle(m.psi - best.psi))
+                flipped = abs(epsi) > np.pi / 2
+                flips.setdefault(cls, []).append(flipped)
+                zp = None
+                if not flipped:
+                    zp = epsi / float(np.sqrt(m.covariance[2, 2]))
+                    zpsi.setdefault(cls, []).append(zp)
+                white.setdefault(cls, {}).setdefault(best.name, {})[k] = (w, zp)
 
     def lag1(cls: str) -> tuple[float, float]:
         """Lag-1 correlation of the whitened position and heading errors of one class."""
@@ -123,8 +123,7 @@ def main() -> None:
                 "k_pos": float(np.sqrt(np.mean(d2[c]) / 2.0)),
                 "k_psi": float(np.sqrt(np.mean(np.square(zpsi[c])))) if zpsi.get(c) else None,
                 "flip_rate": float(np.mean(flips[c])),
-                "rho_pos": lag1(c)[0],
-                "rho_psi": lag1(c)[1],
+                **dict(zip(("rho_pos", "rho_psi"), lag1(c), strict=True)),
             }
             for c in sorted(d2)
         },

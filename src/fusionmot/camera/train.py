@@ -415,22 +415,21 @@ def validate(
                     and 1.0 <= lab.centre[2] <= 60.0
                 ]  # fmt: skip
                 others = [lab for lab in frame.labels if lab not in gts]
-                sel = dec.cls == c_i
-                det_xz = dec.centre[sel][:, [0, 2]]
-                order = np.argsort(-dec.score[sel])
+                sel = np.flatnonzero(dec.cls == c_i)
+                sel = sel[np.argsort(-dec.score[sel])]  # by score
+                det_xz, det_ry = dec.centre[sel][:, [0, 2]], dec.ry[sel]
                 gt_xz = np.array([[g.centre[0], g.centre[2]] for g in gts]).reshape(-1, 2)
                 gate = np.maximum(1.0, 0.05 * gt_xz[:, 1]) if len(gts) else np.zeros(0)
-                pairs, unmatched = greedy_match(det_xz[order], gt_xz, gate)
+                pairs, unmatched = greedy_match(det_xz, gt_xz, gate)
                 for d, g in pairs:
                     z_gt = gt_xz[g, 1]
-                    stats[c]["rel_depth"].append(abs(det_xz[order][d, 1] - z_gt) / z_gt)
-                    ry = dec.ry[sel][order][d]
-                    stats[c]["yaw"].append(abs(float(wrap_angle(ry - gts[g].ry))))
+                    stats[c]["rel_depth"].append(abs(det_xz[d, 1] - z_gt) / z_gt)
+                    stats[c]["yaw"].append(abs(float(wrap_angle(det_ry[d] - gts[g].ry))))
                 stats[c]["tp"] += len(pairs)
                 stats[c]["fn"] += len(gts) - len(pairs)
                 oth = np.array([[o.centre[0], o.centre[2]] for o in others]).reshape(-1, 2)
                 for d in unmatched:
-                    p = det_xz[order][d]
+                    p = det_xz[d]
                     near_other = len(oth) and np.min(np.hypot(*(oth - p).T)) < 2.0
                     stats[c]["fp"] += 0 if near_other else 1
     report: dict[str, Any] = {}
