@@ -4,6 +4,7 @@ Run::
 
     .venv/bin/python benchmarks/bench_tracker.py            # default: 200 timed frames
     .venv/bin/python benchmarks/bench_tracker.py --frames 50 --repeats 3
+    .venv/bin/python benchmarks/bench_tracker.py --sizes 10 50 --points   # + face anchoring
 
 Scene: ``n`` objects on a grid in front of a turning ego, each seen every frame by one LiDAR
 cluster and one camera detection (plus 5 % clutter), so each step runs prediction, the three
@@ -16,6 +17,11 @@ way, one track at a time -- a ``filterpy.kalman.ExtendedKalmanFilter`` per track
 update, Python double loops for the gated Mahalanobis cost matrices, and the same
 ``linear_sum_assignment`` calls. It skips track management and validation, so the ratio
 understates the speed-up.
+
+``--points``: every LiDAR measurement also carries its cluster's points (200 on the box's
+visible faces), so ``Tracker`` anchors each car's box on them (``lidar_face_anchor``); an extra
+column times that against plain ``Tracker`` on the same frames without points, the cost of the
+anchoring.
 """
 
 from __future__ import annotations
@@ -36,8 +42,31 @@ from fusionmot.tracking.motion import ctrv_ego_f, ctrv_ego_jacobian, process_noi
 DT = 0.1
 
 
-def make_frames(n: int, n_frames: int, seed: int = 0) -> list[tuple]:
-    """Frames of (t, ego, lidar, camera) for n objects moving on a grid."""
+def face_points(
+    pos: np.ndarray, heading: float, rng: np.random.Generator, n: int = 200
+) -> np.ndarray:
+    """(K, 2) points on the faces of a 4.5 x 1.8 m box that a sensor at the origin sees."""
+    half = np.array([2.25, 0.9])
+    s = rng.uniform(-1.0, 1.0, n)
+    face = rng.integers(0, 4, n)  # +x, -x, +y, -y faces in the box frame
+    local = np.where(
+        (face < 2)[:, None],
+        np.column_stack([np.where(face == 0, 1.0, -1.0) * half[0], s * half[1]]),
+        np.column_stack([s * half[0], np.where(face == 2, 1.0, -1.0) * half[1]]),
+    )
+    normal = np.zeros((n, 2))
+    normal[face == 0, 0], normal[face == 1, 0] = 1.0, -1.0
+    normal[face == 2, 1], normal[face == 3, 1] = 1.0, -1.0
+    c, sn = np.cos(heading), np.sin(heading)
+    rot = np.array([[c, -sn], [sn, c]])
+    world, n_world = local @ rot.T + pos, normal @ rot.T
+    seen = np.einsum("ij,ij->i", n_world, -world) > 0.0  # the face looks towards the sensor
+    return world[seen] + rng.normal(0.0, 0.02, (int(seen.sum()), 2))
+
+
+def make_frames(n: int, n_frames: int, seed: int = 0, points: bool = False) -> list[tuple]:
+    """Frames of (t, ego, lidar, camera) for n objects moving on a grid (``points``: LiDAR
+    measurements carry their cluster's points)."""
     rng = np.random.default_rng(seed)
     side = int(np.ceil(np.sqrt(n)))
     gx, gy = np.meshgrid(np.arange(side) * 8.0 + 10.0, (np.arange(side) - side / 2) * 6.0)
@@ -49,8 +78,12 @@ def make_frames(n: int, n_frames: int, seed: int = 0) -> list[tuple]:
         t = k * DT
         pos = pos + DT * speed[:, None] * np.column_stack([np.cos(heading), np.sin(heading)])
         # LiDAR centroids on the visible faces of 4.5 x 1.8 m boxes, as the tracker expects
-        surface = pos + visible_surface_offset(pos, heading, np.full(n, 4.5), np.full(n, 1.8))
-        lidar = [LidarMeasurement(*(p + rng.normal(0, 0.1, 2))) for p in surface]
+        if points:
+            clusters = [face_points(p, h, rng) for p, h in zip(pos, heading, strict=True)]
+            lidar = [LidarMeasurement(*c.mean(axis=0), points_xy=c) for c in clusters]
+        else:
+            surface = pos + visible_surface_offset(pos, heading, np.full(n, 4.5), np.full(n, 1.8))
+            lidar = [LidarMeasurement(*(p + rng.normal(0, 0.1, 2))) for p in surface]
         camera = [
             CameraMeasurement(
                 *(p + rng.normal(0, 0.3, 2)), float(h + rng.normal(0, 0.05)), "car", 0.9
@@ -182,6 +215,8 @@ def main() -> int:
     parser.add_argument("--frames", type=int, default=200, help="timed frames per run")
     parser.add_argument("--repeats", type=int, default=3, help="runs; the best is reported")
     parser.add_argument("--sizes", type=int, nargs="+", default=[10, 50, 200])
+    parser.add_argument("--points", action="store_true",
+                        help="also time Tracker with cluster points (face anchoring)")
     args = parser.parse_args()
     warmup = 5
     config = TrackerConfig()
@@ -195,7 +230,8 @@ def main() -> int:
     )
     print("ms per step: mean wall clock, best of repeats [process CPU time] {median step}")
     print(f"{'objects':>8} {'tracks':>7} {'Tracker':>27} {'baseline':>30} "
-          f"{'speed-up wall (CPU)':>20}")
+          f"{'speed-up wall (CPU)':>20}" + (f" {'Tracker + points':>27} {'cost':>6}"
+                                             if args.points else ""))
     for n in args.sizes:
         frames = make_frames(n, warmup + args.frames)
         probe = Tracker(config)
@@ -206,11 +242,18 @@ def main() -> int:
                                                args.repeats)
         base, base_cpu, base_med = time_runner(lambda: PerTrackLoop(config), frames, warmup,
                                                args.repeats)
-        print(
+        row = (
             f"{n:>8} {n_conf:>7} {ours * 1e3:>8.3f} [{ours_cpu * 1e3:>7.3f}] "
             f"{{{ours_med * 1e3:>7.3f}}} {base * 1e3:>9.3f} [{base_cpu * 1e3:>8.3f}] "
             f"{{{base_med * 1e3:>8.3f}}} {base / ours:>11.1f}x ({base_cpu / ours_cpu:>5.1f}x)"
         )
+        if args.points:
+            with_pts = make_frames(n, warmup + args.frames, points=True)
+            pts, pts_cpu, pts_med = time_runner(lambda: Tracker(config), with_pts, warmup,
+                                                args.repeats)
+            row += (f" {pts * 1e3:>8.3f} [{pts_cpu * 1e3:>7.3f}] {{{pts_med * 1e3:>7.3f}}}"
+                    f" {pts / ours:>5.1f}x")
+        print(row)
     return 0
 
 

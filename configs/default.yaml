@@ -41,6 +41,7 @@ tracker:
       default_dims: [4.5, 1.8, 1.6]   # (l, w, h) [m] until a camera detection gives dims
       lidar_surface_offset: 1.0     # LiDAR centroid on visible faces: 1 = box faces, 0 = off
       lidar_surface_sigma: 0.15     # shape-model error, fraction of that offset
+      lidar_face_anchor: true       # with cluster points: place the box on the faces they show
       max_yaw_rate: 1.0             # |omega| bound [rad/s] (slow tracks drift otherwise)
       yaw_rate_prior_sigma: 1.0     # pseudo-measurement omega = 0 [rad/s] without camera psi
     pedestrian:
@@ -68,6 +69,7 @@ tracker:
       default_dims: [0.6, 0.6, 1.75]
       lidar_surface_offset: 0.64    # about 2/pi: round objects
       lidar_surface_sigma: 0.15
+      lidar_face_anchor: false      # no faces
       max_yaw_rate: 2.0
       yaw_rate_prior_sigma: 1.0
     cyclist:
@@ -95,6 +97,7 @@ tracker:
       default_dims: [1.8, 0.6, 1.7]
       lidar_surface_offset: 1.0
       lidar_surface_sigma: 0.15
+      lidar_face_anchor: true
       max_yaw_rate: 1.5
       yaw_rate_prior_sigma: 1.0
 

@@ -71,12 +71,18 @@ class LidarMeasurement:
         configured LiDAR ``R``.
     n_points : int, optional
         Number of points in the cluster (informational).
+    points_xy : ndarray, shape (K, 2), optional
+        The cluster's points in the ground plane [m], ego frame (read-only copy). With them
+        the tracker places a known box on the faces the points show
+        (:func:`fusionmot.tracking.measurement.anchored_surface_offset`) instead of predicting
+        the centroid's offset from the heading alone.
     """
 
     x: float
     y: float
     covariance: np.ndarray | None = field(default=None, compare=False)
     n_points: int | None = None
+    points_xy: np.ndarray | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         for name in ("x", "y"):
@@ -91,11 +97,36 @@ class LidarMeasurement:
             if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
                 raise ValueError(f"LidarMeasurement.n_points must be an int >= 0, got {n!r}")
             object.__setattr__(self, "n_points", int(n))
+        if self.points_xy is not None:
+            object.__setattr__(
+                self, "points_xy", check_points_xy("LidarMeasurement.points_xy", self.points_xy)
+            )
 
     @property
     def position(self) -> np.ndarray:
         """``(x, y)`` as a (2,) array [m]."""
         return np.array([self.x, self.y])
+
+
+def check_points_xy(name: str, value: object) -> np.ndarray:
+    """``value`` as a read-only finite (K, 2) float array with ``K >= 1``, else ``ValueError``.
+
+    The message names the first bad row rather than printing hundreds of points.
+    """
+    try:
+        pts = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(
+            f"{name} must be a numeric (K, 2) array, got {type(value).__name__}"
+        ) from exc
+    if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] == 0:
+        raise ValueError(f"{name} must have shape (K, 2) with K >= 1, got {pts.shape}")
+    bad = ~np.isfinite(pts).all(axis=1)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"{name}[{i}] must be finite, got {tuple(pts[i])!r}")
+    pts.setflags(write=False)
+    return pts
 
 
 @dataclass(frozen=True)

@@ -50,6 +50,7 @@ def test_clusters_sorted_by_range_and_measurement() -> None:
     m = clusters[0].to_measurement()
     assert isinstance(m, LidarMeasurement)
     assert (m.x, m.y, m.n_points) == (clusters[0].x, clusters[0].y, clusters[0].n_points)
+    np.testing.assert_array_equal(m.points_xy, clusters[0].points[:, :2])  # for face anchoring
     cov = np.diag([0.04, 0.09])
     np.testing.assert_array_equal(clusters[0].to_measurement(cov).covariance, cov)
     hull = clusters[0].footprint

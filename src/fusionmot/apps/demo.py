@@ -288,7 +288,8 @@ def run_demo(
             lidar = [c.to_measurement() for c in clusters]
         else:
             lidar = [
-                LidarMeasurement(float(p[:, 0].mean()), float(p[:, 1].mean()), n_points=len(p))
+                LidarMeasurement(float(p[:, 0].mean()), float(p[:, 1].mean()), n_points=len(p),
+                                 points_xy=p[:, :2])
                 for p in label_clusters(scan, 3).values()
             ]
         t2 = time.perf_counter()

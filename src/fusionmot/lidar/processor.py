@@ -168,8 +168,15 @@ class Cluster:
         )
 
     def to_measurement(self, covariance: np.ndarray | None = None) -> LidarMeasurement:
-        """The paper's ``z_lidar = (x, y)``, with an optional (2, 2) covariance [m^2]."""
-        return LidarMeasurement(x=self.x, y=self.y, covariance=covariance, n_points=self.n_points)
+        """The paper's ``z_lidar = (x, y)``, with an optional (2, 2) covariance [m^2].
+
+        The points' ``(x, y)`` go along (``points_xy``) so that the tracker can anchor the
+        box of a known object on the faces they show.
+        """
+        return LidarMeasurement(
+            x=self.x, y=self.y, covariance=covariance, n_points=self.n_points,
+            points_xy=self.points[:, :2],
+        )
 
 
 def as_point_array(points: object, name: str = "points") -> np.ndarray:

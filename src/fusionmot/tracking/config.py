@@ -125,6 +125,12 @@ class ClassParams:
         ``lidar`` mode.
     lidar_surface_sigma : float
         Shape-model error of that correction, as a fraction of the offset (>= 0).
+    lidar_face_anchor : bool
+        Where a LiDAR measurement carries its points (``points_xy``) and the track's heading
+        is known, place the track's box on the faces the points show
+        (:func:`fusionmot.tracking.measurement.anchored_surface_offset`) instead of using the
+        heading-based offset, which is biased short for boxes seen square-on. For box-shaped
+        classes (cars); a pedestrian has no faces.
     max_yaw_rate : float
         Bound on ``|omega|`` [rad/s]: after every predict and update the estimate is projected
         back into ``[-max_yaw_rate, max_yaw_rate]``. When the heading is barely observable (a
@@ -163,6 +169,7 @@ class ClassParams:
     default_dims: tuple[float, float, float] = (4.5, 1.8, 1.6)
     lidar_surface_offset: float = 1.0
     lidar_surface_sigma: float = 0.15
+    lidar_face_anchor: bool = True
     max_yaw_rate: float = 1.0
     yaw_rate_prior_sigma: float = 1.0
 
@@ -208,8 +215,9 @@ class ClassParams:
                 f"{w}.delete_hits (M_e={self.delete_hits}) must be <= delete_window "
                 f"(N_e={self.delete_window})"
             )
-        if not isinstance(self.heading_flip, bool):
-            raise ValueError(f"{w}.heading_flip must be a bool, got {self.heading_flip!r}")
+        for name in ("heading_flip", "lidar_face_anchor"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{w}.{name} must be a bool, got {getattr(self, name)!r}")
         thr = finite_float(f"{w}.heading_flip_threshold", self.heading_flip_threshold)
         if not 0.0 < thr <= math.pi:
             raise ValueError(f"{w}.heading_flip_threshold must be in (0, pi], got {thr!r}")
@@ -248,6 +256,7 @@ DEFAULT_PER_CLASS: dict[str, ClassParams] = {
         birth_exclusion_radius=0.4,
         default_dims=(0.6, 0.6, 1.75),
         lidar_surface_offset=0.64,
+        lidar_face_anchor=False,
         max_yaw_rate=2.0,
     ),
     "cyclist": ClassParams(

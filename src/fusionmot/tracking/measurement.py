@@ -34,6 +34,8 @@ __all__ = [
     "resolve_heading_flip",
     "visible_surface_offset",
     "surface_offset_moments",
+    "anchored_surface_offsets",
+    "anchored_surface_offset",
 ]
 
 
@@ -293,3 +295,263 @@ def surface_offset_moments(
     cov[:, 0, 0] += model**2
     cov[:, 1, 1] += model**2
     return mean, cov
+
+
+
+#: Points within this distance [m] of a face's extreme belong to the face (LiDAR range noise
+#: plus the curvature of real bodies).
+_FACE_TOL = 0.15
+#: A face counts as seen when at least ``_FACE_MIN_POINTS`` points span this fraction of it.
+_FACE_MIN_SPAN = 0.4
+_FACE_MIN_POINTS = 3
+#: A face whose points span more than the box's width plus this [m] cannot be its end face.
+_FACE_SPAN_MARGIN = 0.3
+#: Coarse search of the box direction: ``_ANCHOR_STEPS`` directions evenly over
+#: ``psi +- clip(3 sigma_psi, 5 deg, 45 deg)``, scored on at most ``_ANCHOR_MAX_POINTS`` points.
+#: Beyond a heading std of ``_ANCHOR_MAX_HEADING_STD`` (as in :func:`surface_offset_moments`)
+#: the heading cannot even say which side is the long one.
+_ANCHOR_STEPS = 9
+_ANCHOR_MIN_HALF = np.radians(5.0)
+_ANCHOR_MAX_POINTS = 32
+_ANCHOR_MAX_HEADING_STD = _UNKNOWN_HEADING_STD
+#: Larger clusters are thinned (evenly, in their stored order) to this many points first.
+_FACE_MAX_POINTS = 512
+_ROT90 = np.array([[0.0, -1.0], [1.0, 0.0]])
+
+
+def _pad(parts: list[np.ndarray], cap: int) -> tuple[np.ndarray, np.ndarray]:
+    """Thin each (K_i, 2) array to at most ``cap`` rows (evenly) and stack them, zero-padded:
+    (P, K, 2) values and a (P, K) mask of the real rows."""
+    thinned = [p[:: -(-p.shape[0] // cap)] for p in parts]
+    k = max(p.shape[0] for p in thinned)
+    out = np.zeros((len(parts), k, 2))
+    valid = np.zeros((len(parts), k), dtype=bool)
+    for i, p in enumerate(thinned):
+        out[i, : p.shape[0]] = p
+        valid[i, : p.shape[0]] = True
+    return out, valid
+
+
+def _masked_extremes(x: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Max and min of ``x`` over ``valid`` along the last axis (keepdims)."""
+    hi = np.where(valid, x, -np.inf).max(axis=-1, keepdims=True)
+    lo = np.where(valid, x, np.inf).min(axis=-1, keepdims=True)
+    return hi, lo
+
+
+def _coarse_direction(pts: np.ndarray, valid: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """Per row of ``theta`` (P, T), the direction whose rectangle fits the points best.
+
+    Variance criterion of Zhang et al.: each point goes to the nearer of the rectangle's
+    edges, and the direction with the least spread of the points about their edges wins.
+    """
+    c, s = np.cos(theta)[:, :, None], np.sin(theta)[:, :, None]  # (P, T, 1)
+    x, y = pts[:, None, :, 0], pts[:, None, :, 1]  # (P, 1, K)
+    m = valid[:, None, :]
+    spread = []
+    for proj in (c * x + s * y, c * y - s * x):  # edges across / along theta
+        hi, lo = _masked_extremes(proj, m)
+        spread.append(np.minimum(hi - proj, proj - lo))
+    d1, d2 = spread
+    on1 = (d1 < d2) & m
+    on2 = ~(d1 < d2) & m
+    var = np.zeros(theta.shape)
+    for d, on in ((d1, on1), (d2, on2)):
+        n = on.sum(axis=-1)
+        s1 = np.where(on, d, 0.0).sum(axis=-1)
+        s2 = np.where(on, d * d, 0.0).sum(axis=-1)
+        safe = np.maximum(n, 1)
+        var += np.where(n > 1, s2 / safe - (s1 / safe) ** 2, 0.0)
+    return np.take_along_axis(theta, var.argmin(axis=1)[:, None], axis=1)[:, 0]
+
+
+def _faces(
+    uv: np.ndarray, valid: np.ndarray, to_sensor: np.ndarray, dims: np.ndarray, tol: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """End (0) and side (1) faces of each row: ``band`` (P, K, 2) points of the face,
+    ``seen`` (P, 2), ``sign`` (P, 2) (+1 where the face is on the positive side) and ``span``
+    (P, 2), the extent of its points along it [m]."""
+    sign = np.where(to_sensor >= 0.0, 1.0, -1.0)  # (P, 2)
+    along = sign[:, None, :] * uv  # (P, K, 2): larger = nearer the sensor
+    top = np.where(valid[..., None], along, -np.inf).max(axis=1, keepdims=True)
+    band = valid[..., None] & (along >= top - tol[:, None, :])
+    other = uv[..., ::-1]  # the coordinate along each face
+    hi = np.where(band, other, -np.inf).max(axis=1)
+    lo = np.where(band, other, np.inf).min(axis=1)
+    span = np.where(band.any(axis=1), hi - lo, 0.0)
+    seen = (band.sum(axis=1) >= _FACE_MIN_POINTS) & (span >= _FACE_MIN_SPAN * dims[:, ::-1])
+    return band, seen, sign, span
+
+
+def _to_box_frame(pts: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """(P, K, 2) coordinates of ``pts`` (P, K, 2) along and across each row's ``theta``."""
+    c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
+    x, y = pts[..., 0], pts[..., 1]
+    return np.stack([c * x + s * y, c * y - s * x], axis=-1)
+
+
+def _masked_median(x: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Median over axis 1 of ``x`` (P, K, 2) where ``mask``; NaN where nothing is masked."""
+    srt = np.sort(np.where(mask, x, np.inf), axis=1)
+    n = mask.sum(axis=1)  # (P, 2)
+    lo = np.take_along_axis(srt, np.maximum((n - 1) // 2, 0)[:, None, :], axis=1)[:, 0]
+    hi = np.take_along_axis(srt, np.maximum(n // 2, 0)[:, None, :], axis=1)[:, 0]
+    return np.where(n > 0, 0.5 * (lo + hi), np.nan)
+
+
+def anchored_surface_offsets(
+    points: list[np.ndarray],
+    centroids: np.ndarray,
+    psi: np.ndarray,
+    sigma_psi: np.ndarray,
+    length: np.ndarray,
+    width: np.ndarray,
+    sensor: np.ndarray,
+    fallback: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Centroid-to-centre offsets of clusters, with each box anchored on the faces it shows.
+
+    :func:`visible_surface_offset` predicts the offset from the heading alone, and it has a
+    kink where a face turns edge-on: a car seen straight from behind shows its rear face only
+    (offset ``l / 2``), but a heading estimate 3 degrees off already "shows" the long side and
+    shrinks the offset by about 11 % (0.26 m for a 4.7 m car at 40 m). Heading estimates are
+    always a few degrees off, so the offset comes out short exactly in the commonest view, the
+    car ahead in the same lane: in the urban scene the tracked cars sat 0.3 m short of the
+    truth for seconds. The cluster itself shows which faces are seen, so the box of the
+    track's dims is placed on its points instead:
+
+    1. **Direction.** The box direction is searched near ``psi`` (``_ANCHOR_STEPS``
+       directions over ``+-clip(3 sigma_psi, 5 deg, 45 deg)``) with the variance criterion
+       of Zhang et al. ("Efficient L-shape fitting for vehicle detection using laser
+       scanners", IV 2017): each point goes to the nearer of the rectangle's edges, and the
+       direction with the least spread of the points about their edges wins. It is then
+       refined by total least squares over the seen faces' points (the end face's normal and
+       the side face's direction are the same axis). The faces' direction thus comes from
+       the points; the heading only says near which direction to look and which side is the
+       long one (a front/back flip does not matter). It is not used as a heading measurement.
+    2. **Faces.** Along each axis the face turned towards the sensor is the points' extreme
+       on the sensor side, and the points within ``_FACE_TOL`` of it are its points. It counts
+       as *seen* when at least ``_FACE_MIN_POINTS`` of them span ``_FACE_MIN_SPAN`` of the face
+       (``w`` for the end face, ``l`` for the side). An end face whose points span more than
+       ``w + _FACE_SPAN_MARGIN`` is a side, so the axes are turned by 90 degrees (a camera
+       heading off by that much, e.g. a car seen broadside, is common at range).
+    3. **Centre.** Along an axis whose face is seen, the centre lies half the box's extent
+       behind the median of the face's points; the extent is the given dim or, if longer,
+       the other face's span (the points lie on the box, so a camera's short length estimate
+       is corrected wherever the side is seen). Along an axis whose face is not seen it takes
+       the centroid's coordinate: the points then all lie on the other face, whose midpoint
+       is the centre along this axis.
+
+    Anchoring on the near faces also survives occlusion of the far end (a car half hidden by
+    a building corner), which moves the centroid but not the faces. The heading-based
+    ``fallback`` is kept where no face is seen (a handful of points), where ``sigma_psi``
+    exceeds ``_ANCHOR_MAX_HEADING_STD``, or where the anchored centre lies more than
+    ``max(l, w) / 2`` from the fallback's (the points are not one box of these dims: a merged
+    cluster, or wrong dims). Clusters are thinned to ``_FACE_MAX_POINTS`` points first; all
+    rows are processed as padded arrays, so the cost is a few dozen numpy calls per frame.
+
+    Parameters
+    ----------
+    points : list of P ndarrays, shape (K_i, 2)
+        Each cluster's points in the ground plane [m], ``K_i >= 1``.
+    centroids : ndarray, shape (P, 2)
+        The measured positions (the points' centroids) [m].
+    psi, sigma_psi : ndarray, shape (P,)
+        Box headings and their std [rad].
+    length, width : ndarray, shape (P,)
+        Box footprints [m].
+    sensor : ndarray, shape (2,)
+        Position of the LiDAR [m], same frame.
+    fallback : ndarray, shape (P, 2)
+        Offsets to use where the points cannot anchor the box.
+
+    Returns
+    -------
+    offset : ndarray, shape (P, 2)
+        ``centroid - anchored centre`` [m] (``fallback`` where not anchored).
+    anchored : ndarray of bool, shape (P,)
+        Where the points anchored the box.
+    """
+    fallback = np.array(fallback, dtype=float).reshape(-1, 2)
+    n = fallback.shape[0]
+    cen = np.asarray(centroids, dtype=float).reshape(n, 2)
+    psi = np.asarray(psi, dtype=float).reshape(n)
+    sigma = np.asarray(sigma_psi, dtype=float).reshape(n)
+    dims = np.column_stack([np.asarray(length, dtype=float).reshape(n),
+                            np.asarray(width, dtype=float).reshape(n)])
+    sizes = np.array([p.shape[0] for p in points], dtype=int).reshape(n)
+    rows = np.flatnonzero((sigma <= _ANCHOR_MAX_HEADING_STD) & (sizes >= _FACE_MIN_POINTS))
+    anchored = np.zeros(n, dtype=bool)
+    if rows.size == 0:
+        return fallback, anchored
+    rel = [np.asarray(points[i], dtype=float) - cen[i] for i in rows]  # centroid at the origin
+    pts, valid = _pad(rel, _FACE_MAX_POINTS)
+    sub, sub_valid = _pad(rel, _ANCHOR_MAX_POINTS)
+    psi_r, dims_r = psi[rows], dims[rows]
+    half = np.clip(3.0 * sigma[rows], _ANCHOR_MIN_HALF, 0.25 * np.pi)
+    grid = np.linspace(-1.0, 1.0, _ANCHOR_STEPS)
+    theta = _coarse_direction(sub, sub_valid, psi_r[:, None] + half[:, None] * grid)
+    sensor_rel = (np.asarray(sensor, dtype=float) - cen[rows])[:, None, :]  # (R, 1, 2)
+    # refine by total least squares over the seen faces, in bands wide enough for the coarse
+    # step's error (half a step of tilt over the face's extent)
+    slack = np.sin(half / (_ANCHOR_STEPS - 1))[:, None] * dims_r[:, ::-1]
+    uv = _to_box_frame(pts, theta)
+    band, seen, _, _ = _faces(uv, valid, _to_box_frame(sensor_rel, theta)[:, 0], dims_r,
+                              _FACE_TOL + slack)
+    scatter = np.zeros((rows.size, 2, 2))
+    for k in (0, 1):
+        w = (band[..., k] & seen[:, k, None]).astype(float)  # (R, K)
+        cnt = np.maximum(w.sum(axis=1), 1.0)[:, None]
+        d = pts - ((w[..., None] * pts).sum(axis=1) / cnt)[:, None, :]
+        s_k = (w[..., None, None] * d[..., :, None] * d[..., None, :]).sum(axis=1)
+        # the end face's normal is the axis; the side face's direction is: rotate it onto it
+        scatter += s_k if k == 0 else _ROT90 @ s_k @ _ROT90.T
+    normal = np.linalg.eigh(scatter)[1][:, :, 0]  # least spread across the faces
+    refined = np.arctan2(normal[:, 1], normal[:, 0])
+    refined += np.pi * np.round((psi_r - refined) / np.pi)  # the axis nearest the heading
+    theta = np.where(seen.any(axis=1), refined, theta)
+    tight = np.full((rows.size, 2), _FACE_TOL)
+    uv = _to_box_frame(pts, theta)
+    band, seen, sign, span = _faces(uv, valid, _to_box_frame(sensor_rel, theta)[:, 0], dims_r,
+                                    tight)
+    # an "end face" longer than the box is wide is a side: the heading was off by about 90 deg
+    too_long = seen & (span > dims_r[:, ::-1] + _FACE_SPAN_MARGIN)
+    swap = too_long[:, 0] & ~too_long[:, 1]
+    if swap.any():
+        theta = theta + np.where(swap, 0.5 * np.pi, 0.0)
+        uv = _to_box_frame(pts, theta)
+        band, seen, sign, span = _faces(uv, valid, _to_box_frame(sensor_rel, theta)[:, 0],
+                                        dims_r, tight)
+    # the points lie on the box: a seen face at least as long as their extent along it
+    dims_r = np.maximum(dims_r, np.where(seen, span, 0.0)[:, ::-1])
+    med = _masked_median(sign[:, None, :] * uv, band)  # (R, 2)
+    centre = np.where(seen, sign * (np.nan_to_num(med) - 0.5 * dims_r), 0.0)  # (u, v)
+    c, s = np.cos(theta), np.sin(theta)  # back to the ego frame: u e_along + v e_across
+    offset = -np.column_stack([c * centre[:, 0] - s * centre[:, 1],
+                               s * centre[:, 0] + c * centre[:, 1]])
+    ok = seen.any(axis=1) & (
+        np.hypot(*(offset - fallback[rows]).T) <= 0.5 * dims_r.max(axis=1)
+    )
+    out = fallback.copy()
+    out[rows[ok]] = offset[ok]
+    anchored[rows[ok]] = True
+    return out, anchored
+
+
+def anchored_surface_offset(
+    points: np.ndarray,
+    centroid: np.ndarray,
+    psi: float,
+    sigma_psi: float,
+    length: float,
+    width: float,
+    sensor: np.ndarray,
+    fallback: np.ndarray,
+) -> tuple[np.ndarray, bool]:
+    """:func:`anchored_surface_offsets` for one cluster: ``(offset (2,), anchored)``."""
+    off, ok = anchored_surface_offsets(
+        [np.asarray(points, dtype=float).reshape(-1, 2)], np.reshape(centroid, (1, 2)),
+        np.array([psi]), np.array([sigma_psi]), np.array([length]), np.array([width]),
+        sensor, np.reshape(fallback, (1, 2)),
+    )
+    return off[0], bool(ok[0])

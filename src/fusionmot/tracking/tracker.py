@@ -19,7 +19,12 @@ Two additions to the paper, both per-class settings that can be switched off:
   faces the LiDAR sees, up to ``l/2`` from the box centre the state describes. Where the box is
   known (track or detection class and dims, so not in ``lidar`` mode) the expected offset
   (:func:`.measurement.surface_offset_moments`) is subtracted from the centroid, in the gate,
-  the update and for births, and its uncertainty is added to ``R``.
+  the update and for births, and its uncertainty is added to ``R``. Where the cluster also
+  carries its points (``LidarMeasurement.points_xy``) and the class is box-shaped
+  (``lidar_face_anchor``), the update and the birth instead place the box on the faces the
+  points show (:func:`.measurement.anchored_surface_offsets`; the update first gathers the
+  unmatched fragments that lie inside the track's box): the heading-based offset is biased
+  short by a few tenths of a metre for a car seen square-on, the commonest view.
 * *Birth exclusion* (``birth_exclusion_radius``): no track is started within that distance of
   an existing one, so an over-segmented object or a duplicate detection does not become a
   second track (the paper ignores extra clusters only when a track takes one of them).
@@ -56,7 +61,14 @@ import numpy as np
 from scipy.stats import chi2
 
 from ..geometry import wrap_angle
-from ..types import CameraMeasurement, EgoMotion, LidarMeasurement, Track, TrackStatus
+from ..types import (
+    CameraMeasurement,
+    EgoMotion,
+    LidarMeasurement,
+    Track,
+    TrackStatus,
+    check_points_xy,
+)
 from . import ekf
 from .association import (
     AssociationResult,
@@ -70,6 +82,8 @@ from .measurement import (
     H_CAMERA,
     H_GROUP,
     H_LIDAR,
+    anchored_surface_offset,
+    anchored_surface_offsets,
     camera_noise,
     group_noise,
     lidar_noise,
@@ -94,6 +108,9 @@ logger = logging.getLogger(__name__)
 MAX_POSITION = 1.0e5
 
 _RESIDUAL_PSI = ekf.angle_residual([2])
+#: How far [m] outside a track's predicted box an unmatched cluster's centroid may lie and
+#: still count as a fragment of it (prediction error plus LiDAR noise).
+_FRAGMENT_MARGIN = 0.5
 H_OMEGA = np.eye(STATE_DIM)[[IOMEGA]]  # (1, 5): the yaw-rate pseudo-measurement
 
 
@@ -102,6 +119,7 @@ class _LidarFrame:
     pos: np.ndarray  # (M, 2)
     cov: np.ndarray  # (M, 2, 2), valid where has_cov
     has_cov: np.ndarray  # (M,) bool
+    points: list[np.ndarray | None]  # (K, 2) cluster points, where given
 
 
 @dataclass
@@ -168,6 +186,9 @@ class FrameReport:
     track_ids : list of int
         Ids of the tracks alive at the start of the frame, in the order the association's
         track indices refer to.
+    anchored : int
+        Number of LiDAR updates whose box was anchored on the cluster's faces
+        (``lidar_face_anchor``); the others used the heading-based offset.
     """
 
     t: float
@@ -177,6 +198,7 @@ class FrameReport:
     deleted: list[int]
     flipped: int
     track_ids: list[int]
+    anchored: int = 0
 
 
 class Tracker:
@@ -237,6 +259,7 @@ class Tracker:
         self._default_dims_tuples = [tuple(p.default_dims) for p in params]
         self._surface_scale = arr("lidar_surface_offset")
         self._surface_sigma = arr("lidar_surface_sigma")
+        self._face_anchor = np.array([p.lidar_face_anchor for p in params], dtype=bool)
         self._max_yaw_rate = arr("max_yaw_rate")
         self._yaw_prior_sigma = arr("yaw_rate_prior_sigma")
         # the correction needs the object's box, which only the camera's class gives
@@ -345,7 +368,7 @@ class Tracker:
             # camera boxes' expected LiDAR offsets: computed only for detections left for stage 3
             off_c, R_off_c = np.zeros((len(cam.psi), 2)), np.zeros((len(cam.psi), 2, 2))
             assoc = self._associate(X, P, tcls, lid, cam, R_lt, off_t, (off_c, R_off_c))
-            X, P, flipped = self._update(X, P, tcls, lid, cam, R_lt, off_t, assoc)
+            X, P, flipped, anchored = self._update(X, P, tcls, lid, cam, R_lt, off_t, assoc)
         if not (np.all(np.isfinite(X)) and np.all(np.isfinite(P))):
             # Measurements are bounded by the checks above, so only an extreme (finite) t or ego
             # speed can overflow the prediction; refuse to corrupt the state.
@@ -359,7 +382,9 @@ class Tracker:
         track_ids = [trk.id for trk in self._tracks]
         births, deleted = self._manage(X, P, lid, cam, assoc, off_c, R_off_c)
         self._t = t
-        self.last_report = FrameReport(t, dt, assoc, births, deleted, flipped, track_ids)
+        self.last_report = FrameReport(
+            t, dt, assoc, births, deleted, flipped, track_ids, anchored
+        )
         if births or deleted:
             logger.debug("t=%.3f births %s deleted %s", t, births, deleted)
         return [
@@ -447,7 +472,11 @@ class Tracker:
         cov = np.zeros((m, 2, 2))
         for i in np.flatnonzero(has_cov):
             cov[i] = _check_cov(f"{name}[{i}].covariance", items[i].covariance, 2)
-        return _LidarFrame(pos, cov, has_cov)
+        points = [
+            None if z.points_xy is None else _check_points(f"{name}[{i}].points_xy", z.points_xy)
+            for i, z in enumerate(items)
+        ]
+        return _LidarFrame(pos, cov, has_cov, points)
 
     def _camera_frame(self, camera: object, name: str) -> _CameraFrame:
         items = _check_sequence(camera, CameraMeasurement, name)
@@ -526,15 +555,96 @@ class Tracker:
         n = X.shape[0]
         if not self._use_surface or n == 0:
             return np.zeros((n, 2)), np.zeros((n, 2, 2))
-        defaults = self._default_dims_tuples
-        dims = np.array(
-            [trk.dims or defaults[k] for trk, k in zip(self._tracks, tcls.tolist(), strict=True)],
-            dtype=float,
-        )
+        dims = self._track_dims(tcls)
         return surface_offset_moments(
             X[:, :2] - self._lidar_origin, X[:, IPSI], P[:, IPSI, IPSI], dims[:, 0], dims[:, 1],
             self._surface_scale[tcls], self._surface_sigma[tcls],
         )
+
+    def _track_dims(self, tcls: np.ndarray) -> np.ndarray:
+        """(N, 3) box dims of the tracks: their smoothed detection dims, else the class default."""
+        defaults = self._default_dims_tuples
+        return np.array(
+            [trk.dims or defaults[k] for trk, k in zip(self._tracks, tcls.tolist(), strict=True)],
+            dtype=float,
+        ).reshape(-1, 3)
+
+    def _lidar_centres(
+        self,
+        X: np.ndarray,
+        P: np.ndarray,
+        tcls: np.ndarray,
+        lid: _LidarFrame,
+        li: np.ndarray,
+        tj: np.ndarray,
+        off_t: np.ndarray,
+        free: set[int],
+    ) -> tuple[np.ndarray, int]:
+        """Box centres measured by LiDAR ``li`` for tracks ``tj``, and how many were anchored.
+
+        By default the centroid minus the track's heading-based offset ``off_t``. For classes
+        with ``lidar_face_anchor`` whose clusters carry points, the track's box is placed on
+        the faces the points show (:func:`.measurement.anchored_surface_offsets`), after
+        gathering the track's *fragments*: the clusters in ``free`` (left unmatched this
+        frame) whose centroid lies inside the track's predicted box grown by
+        ``_FRAGMENT_MARGIN`` (the nearest such box, if several). A sparse LiDAR splits a car
+        into pieces (rear face, cabin, a few columns of side), the association picks one of
+        them, and the faces are only right on their union. Gathered fragments are removed
+        from ``free``.
+
+        Only the update uses the anchored centre: the gate, and ``R`` here too, keep the
+        heading-based offset and its covariance, which is conservative (in the urban scene
+        the anchored centres are 3-5 times closer to the truth).
+        """
+        z = lid.pos[li] - off_t[tj]
+        anchor = self._face_anchor[tcls[tj]] & (self._surface_scale[tcls[tj]] > 0)
+        rows = [k for k in np.flatnonzero(anchor) if lid.points[li[k]] is not None]
+        if not self._use_surface or not rows:
+            return z, 0
+        dims = self._track_dims(tcls)[tj[rows]]
+        xs = X[tj[rows]]
+        owner = self._fragment_owners(xs, dims, lid, free)
+        parts, centroids = [], np.empty((len(rows), 2))
+        for r, k in enumerate(rows):
+            frags = [i for i, o in owner.items() if o == r]
+            if frags:
+                pts = np.concatenate([lid.points[i] for i in (li[k], *frags)])
+                centroids[r] = pts.mean(axis=0)
+            else:
+                pts, centroids[r] = lid.points[li[k]], lid.pos[li[k]]
+            parts.append(pts)
+        free.difference_update(owner)
+        off, ok = anchored_surface_offsets(
+            parts, centroids, xs[:, IPSI], np.sqrt(np.maximum(P[tj[rows], IPSI, IPSI], 0.0)),
+            dims[:, 0], dims[:, 1], self._lidar_origin, centroids - z[rows],
+        )
+        z[rows] = centroids - off
+        return z, int(ok.sum())
+
+    @staticmethod
+    def _fragment_owners(
+        xs: np.ndarray, dims: np.ndarray, lid: _LidarFrame, free: set[int]
+    ) -> dict[int, int]:
+        """Map each cluster in ``free`` (with points) whose centroid lies in the box of one of
+        the states ``xs`` (grown by ``_FRAGMENT_MARGIN``) to the row of the nearest such box."""
+        cand = np.array(sorted(i for i in free if lid.points[i] is not None), dtype=int)
+        if cand.size == 0:
+            return {}
+        c, s = np.cos(xs[:, IPSI])[:, None], np.sin(xs[:, IPSI])[:, None]
+        dx = lid.pos[cand, 0][None, :] - xs[:, 0:1]  # (R, C)
+        dy = lid.pos[cand, 1][None, :] - xs[:, 1:2]
+        u, v = c * dx + s * dy, c * dy - s * dx
+        inside = (np.abs(u) <= 0.5 * dims[:, 0:1] + _FRAGMENT_MARGIN) & (
+            np.abs(v) <= 0.5 * dims[:, 1:2] + _FRAGMENT_MARGIN
+        )
+        dist = np.where(inside, np.hypot(dx, dy), np.inf)
+        best = dist.argmin(axis=0)
+        return {
+            int(i): int(r)
+            for i, r, ok in zip(cand.tolist(), best.tolist(), inside.any(axis=0).tolist(),
+                                strict=True)
+            if ok
+        }
 
     def _camera_offsets(
         self, cam: _CameraFrame, idx: np.ndarray
@@ -596,13 +706,16 @@ class Tracker:
         R_lt: _LidarTrackNoise,
         off_t: np.ndarray,
         assoc: AssociationResult,
-    ) -> tuple[np.ndarray, np.ndarray, int]:
+    ) -> tuple[np.ndarray, np.ndarray, int, int]:
         X, P = X.copy(), P.copy()
         flipped_total = 0
+        anchored = 0
         streak = self._streak
+        free = set(assoc.unmatched_lidar)  # clusters a track may gather as fragments
         if assoc.lidar_track:
             li, tj = np.array(assoc.lidar_track, dtype=int).T
-            z = lid.pos[li] - off_t[tj]
+            z, n_anchored = self._lidar_centres(X, P, tcls, lid, li, tj, off_t, free)
+            anchored += n_anchored
             X[tj], P[tj], _, _ = ekf.update(X[tj], P[tj], z, R_lt.pairs(li, tj), H_LIDAR)
         if assoc.camera_track:
             cw, tj = np.array(assoc.camera_track, dtype=int).T
@@ -616,7 +729,9 @@ class Tracker:
             li, cw, tj = np.array(assoc.groups, dtype=int).T
             psi, flipped = self._flip(cam.psi[cw], X, P, tj, tcls[tj], streak)
             flipped_total += int(flipped.sum())
-            z = np.column_stack([lid.pos[li] - off_t[tj], psi])
+            z_xy, n_anchored = self._lidar_centres(X, P, tcls, lid, li, tj, off_t, free)
+            anchored += n_anchored
+            z = np.column_stack([z_xy, psi])
             R = group_noise(R_lt.pairs(li, tj), cam.R[cw])
             X[tj], P[tj], _, _ = ekf.update(X[tj], P[tj], z, R, H_GROUP, residual=_RESIDUAL_PSI)
         if len(X) and np.any(self._yaw_prior_sigma > 0):
@@ -634,7 +749,7 @@ class Tracker:
             X[:, IPSI] = wrap_angle(X[:, IPSI])
             self._normalise_reverse(X, P)
             self._bound_yaw_rate(X, tcls)
-        return X, P, flipped_total
+        return X, P, flipped_total, anchored
 
     def _flip(
         self,
@@ -808,7 +923,13 @@ class Tracker:
                 if cam.score[w] < self._birth_min_score[k]:
                     continue
                 R_pos = lid.cov[i] if lid.has_cov[i] else lidar_noise(self._lidar_sigma[[k]])[0]
-                centre = lid.pos[i] - off_c[w]
+                off = off_c[w]
+                if self._use_surface and self._face_anchor[k] and lid.points[i] is not None:
+                    off, _ = anchored_surface_offset(
+                        lid.points[i], lid.pos[i], cam.psi[w], math.sqrt(cam.R[w, 2, 2]),
+                        cam.dims[w, 0], cam.dims[w, 1], self._lidar_origin, off_c[w],
+                    )
+                centre = lid.pos[i] - off
                 state = np.array([centre[0], centre[1], cam.psi[w], 0.0, 0.0])
                 cov = self._birth_cov(R_pos + R_off_c[w], cam.R[w, 2, 2], k)
                 out.append((state, cov, classes[k], i, w))
@@ -913,6 +1034,16 @@ def _check_box2d(name: str, box: object) -> None:
         raise ValueError(f"{name} must be 4 finite numbers (x1, y1, x2, y2), got {box!r}") from None
     if arr.shape != (4,) or not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be 4 finite numbers (x1, y1, x2, y2), got {box!r}")
+
+
+def _check_points(name: str, value: object) -> np.ndarray:
+    """A measurement's ``points_xy`` again (without a copy when it is still a valid array)."""
+    if (
+        isinstance(value, np.ndarray) and value.dtype == np.float64 and value.ndim == 2
+        and value.shape[1] == 2 and value.shape[0] > 0 and np.isfinite(value).all()
+    ):
+        return value
+    return check_points_xy(name, value)
 
 
 def _check_sequence(items: object, kind: type, name: str) -> Sequence:

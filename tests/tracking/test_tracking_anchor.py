@@ -1,0 +1,185 @@
+"""Anchoring the box on the faces a LiDAR cluster shows (``lidar_face_anchor``).
+
+Clusters come from the simulator's ray caster (labelled points of one exact box), so the true
+centre is known; the heading-based offset of ``visible_surface_offset`` is the reference the
+anchoring must beat.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from fusionmot import CameraMeasurement, EgoMotion, LidarMeasurement, Tracker, TrackerConfig
+from fusionmot.geometry import Box3D
+from fusionmot.sim.lidar import LidarSimulator
+from fusionmot.sim.world import SceneObject, World
+from fusionmot.tracking.config import ClassParams
+from fusionmot.tracking.measurement import anchored_surface_offset, visible_surface_offset
+
+L, W = 4.7, 1.85
+SENSOR = np.zeros(2)
+
+
+def _scan(x: float, y: float, psi: float, sensor: str = "RS-M1x2") -> np.ndarray:
+    """(K, 2) ground-plane points of one simulated car (no clutter, seeded noise)."""
+    box = Box3D(x, y, 0.75, L, W, 1.45, psi)
+    scan = LidarSimulator(sensor).scan(World(0.0, (SceneObject(1, "car", box, moving=True),)),
+                                       rng=0)
+    return scan.points[scan.labels == 1][:, :2].astype(float)
+
+
+def _heading_based(pts: np.ndarray, x: float, y: float, psi: float) -> np.ndarray:
+    return visible_surface_offset(np.array([[x, y]]), np.array([psi]), np.array([L]),
+                                  np.array([W]))[0]
+
+
+@pytest.mark.parametrize(
+    ("x", "y", "psi"),
+    [(40.0, 0.0, 0.0), (20.0, 5.0, 0.6), (15.0, -6.0, 1.57), (30.0, 3.0, math.pi)],
+    ids=["from-behind", "oblique", "broadside", "head-on"],
+)
+@pytest.mark.parametrize("heading_error", [0.0, 0.05, -0.05, 0.1])
+def test_anchored_centre_is_the_box_centre(x, y, psi, heading_error):
+    pts = _scan(x, y, psi)
+    cen = pts.mean(axis=0)
+    est = psi + heading_error
+    fallback = _heading_based(pts, x, y, est)
+    off, ok = anchored_surface_offset(pts, cen, est, 0.05, L, W, SENSOR, fallback)
+    assert ok
+    np.testing.assert_allclose(cen - off, [x, y], atol=0.03)
+
+
+def test_heading_based_offset_is_biased_where_anchoring_is_not():
+    """The kink: 3 degrees of heading error behind a car shrinks the rear-face offset."""
+    pts = _scan(40.0, 0.0, 0.0)
+    cen = pts.mean(axis=0)
+    fallback = _heading_based(pts, 40.0, 0.0, 0.05)
+    assert np.hypot(*(cen - fallback - [40.0, 0.0])) > 0.2
+    off, ok = anchored_surface_offset(pts, cen, 0.05, 0.05, L, W, SENSOR, fallback)
+    assert ok and np.hypot(*(cen - off - [40.0, 0.0])) < 0.03
+
+
+@pytest.mark.parametrize(("x", "y", "psi"), [(20.0, 5.0, 0.6), (15.0, -6.0, 1.57)])
+@pytest.mark.parametrize("heading_error", [1.2, -1.4, 1.57])
+def test_a_visible_side_corrects_a_heading_off_by_about_90_degrees(x, y, psi, heading_error):
+    """The "end face" the heading points to spans the car's length: it is the side."""
+    pts = _scan(x, y, psi)
+    cen = pts.mean(axis=0)
+    off, ok = anchored_surface_offset(pts, cen, psi + heading_error, 0.3, L, W, SENSOR,
+                                      np.zeros(2))
+    assert ok
+    np.testing.assert_allclose(cen - off, [x, y], atol=0.03)
+
+
+@pytest.mark.parametrize(("x", "y", "psi"), [(20.0, 5.0, 0.6), (15.0, -6.0, 1.57)])
+def test_a_visible_side_lengthens_a_short_box(x, y, psi):
+    """Given 4.2 m for a 4.7 m car, the box still ends where the seen side ends."""
+    pts = _scan(x, y, psi)
+    cen = pts.mean(axis=0)
+    off, ok = anchored_surface_offset(pts, cen, psi, 0.05, 4.2, W, SENSOR, np.zeros(2))
+    assert ok
+    np.testing.assert_allclose(cen - off, [x, y], atol=0.06)
+
+
+def test_flipped_heading_gives_the_same_box():
+    pts = _scan(20.0, 5.0, 0.6)
+    cen = pts.mean(axis=0)
+    a, _ = anchored_surface_offset(pts, cen, 0.6, 0.05, L, W, SENSOR, np.zeros(2))
+    b, _ = anchored_surface_offset(pts, cen, 0.6 + math.pi, 0.05, L, W, SENSOR, np.zeros(2))
+    np.testing.assert_allclose(a, b, atol=1e-9)
+
+
+def test_far_end_occluded_still_anchors_on_the_near_faces():
+    x, y, psi = 20.0, 5.0, 0.6
+    pts = _scan(x, y, psi)
+    u = (pts - [x, y]) @ np.array([math.cos(psi), math.sin(psi)])
+    seen = pts[u < -0.5]  # the front 2.85 m hidden, e.g. behind a building corner
+    cen = seen.mean(axis=0)
+    fallback = _heading_based(seen, x, y, psi)
+    assert np.hypot(*(cen - fallback - [x, y])) > 0.5  # the centroid slid backwards
+    off, ok = anchored_surface_offset(seen, cen, psi, 0.05, L, W, SENSOR, fallback)
+    assert ok
+    np.testing.assert_allclose(cen - off, [x, y], atol=0.05)
+
+
+def test_fallbacks():
+    pts = _scan(20.0, 5.0, 0.6)
+    cen = pts.mean(axis=0)
+    fb = np.array([0.3, -0.2])
+    # heading unknown
+    off, ok = anchored_surface_offset(pts, cen, 0.6, 0.7, L, W, SENSOR, fb)
+    assert not ok and np.array_equal(off, fb)
+    # a handful of points shows no face
+    off, ok = anchored_surface_offset(pts[:2], pts[:2].mean(0), 0.6, 0.05, L, W, SENSOR, fb)
+    assert not ok and np.array_equal(off, fb)
+    # a single column of points (a pole, or one ring's hits on an edge) spans no face
+    col = np.array([[20.0, 5.0]] * 10) + np.linspace(0, 0.02, 10)[:, None]
+    off, ok = anchored_surface_offset(col, col.mean(0), 0.6, 0.05, L, W, SENSOR, fb)
+    assert not ok
+    # anchoring would move the centre by more than max(l, w) / 2 from the fallback's
+    far = np.array([3.0, 3.0])
+    off, ok = anchored_surface_offset(pts, cen, 0.6, 0.05, L, W, SENSOR, far)
+    assert not ok and np.array_equal(off, far)
+
+
+# ---------------------------------------------------------------- in the tracker
+
+
+def _follow(anchor: bool, split: bool = False, frames: int = 12) -> tuple[np.ndarray, Tracker]:
+    """A car parked 40 m ahead of the stopped ego; camera headings 3 degrees off, exact dims.
+
+    Returns the tracked position error of the last frame and the tracker.
+    """
+    car = ClassParams(lidar_face_anchor=anchor, camera_sigma_psi=0.05, lidar_surface_sigma=0.05)
+    cfg = TrackerConfig(per_class={**TrackerConfig().per_class, "car": car})
+    tracker = Tracker(cfg)
+    pts = _scan(40.0, 0.0, 0.0)
+    for k in range(frames):
+        if split:  # the clusterer cut the rear face in two
+            left, right = pts[pts[:, 1] >= 0.0], pts[pts[:, 1] < 0.0]
+            lidar = [LidarMeasurement(*part.mean(axis=0), points_xy=part) for part in (left, right)]
+        else:
+            lidar = [LidarMeasurement(*pts.mean(axis=0), points_xy=pts)]
+        cam = [CameraMeasurement(40.0, 0.0, 0.05, "car", 0.9, dims=(L, W, 1.45))]
+        tracks = tracker.step(0.1 * k, EgoMotion(0.0, 0.0), lidar=lidar, camera=cam)
+    (trk,) = tracks
+    return trk.position - [40.0, 0.0], tracker
+
+
+def test_tracker_anchoring_removes_the_square_on_bias():
+    err_off, _ = _follow(anchor=False)
+    err_on, tracker = _follow(anchor=True)
+    assert err_off[0] < -0.15  # the heading-based offset leaves the track short
+    assert np.hypot(*err_on) < 0.05
+    assert tracker.last_report.anchored == 1
+
+
+def test_tracker_gathers_the_fragments_of_a_split_cluster():
+    err, tracker = _follow(anchor=True, split=True)
+    assert np.hypot(*err) < 0.05
+    assert tracker.last_report.anchored == 1
+
+
+def test_points_xy_validation_names_the_field():
+    with pytest.raises(ValueError, match=r"LidarMeasurement.points_xy\[1\] must be finite"):
+        LidarMeasurement(1.0, 2.0, points_xy=[[1.0, 2.0], [np.nan, 2.0]])
+    with pytest.raises(ValueError, match=r"points_xy must have shape \(K, 2\)"):
+        LidarMeasurement(1.0, 2.0, points_xy=np.zeros((3, 3)))
+    with pytest.raises(ValueError, match=r"points_xy must have shape \(K, 2\)"):
+        LidarMeasurement(1.0, 2.0, points_xy=np.zeros((0, 2)))
+    z = LidarMeasurement(1.0, 2.0, points_xy=[[1.0, 2.0]])
+    assert not z.points_xy.flags.writeable
+    # the tracker checks again (arrays can be swapped in behind the dataclass's back)
+    object.__setattr__(z, "points_xy", np.array([[np.inf, 0.0]]))
+    tracker = Tracker()
+    with pytest.raises(ValueError, match=r"lidar\[0\].points_xy\[0\] must be finite"):
+        tracker.step(0.0, EgoMotion(0.0, 0.0), lidar=[z])
+    assert tracker.tracks == []
+
+
+def test_lidar_face_anchor_must_be_a_bool():
+    with pytest.raises(ValueError, match="lidar_face_anchor must be a bool"):
+        ClassParams(lidar_face_anchor=1)
