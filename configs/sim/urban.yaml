@@ -158,13 +158,15 @@ demo:
   # `python benchmarks/cnn_sigma_calibration.py`: moment matching, k_pos = sqrt(E[d_M^2] / 2)
   # and k_psi = sqrt(E[(e_psi / sigma_psi)^2]) over unflipped headings, times the AR(1)
   # inflation sqrt((1 + rho) / (1 - rho)) for the measured frame-to-frame correlation rho of
-  # the errors (0.71 cars, 0.54 cyclists, 0.17 pedestrians for position; 0.72-0.81 heading), as
-  # for the noise model below. (With the previous weights, seed 1 failed 10 Table II cells
-  # without the inflation and 9 with it.)
+  # the errors (0.71 cars, 0.54 cyclists, 0.17 pedestrians for position; 0.70-0.77 heading), as
+  # for the noise model below. The heading std they scale is per detection (class floor plus
+  # the spread of the regressed heading axis), so the heading factors are about half what a
+  # per-class std needed (car 6.31, cyclist 4.46). (With older weights, seed 1 failed 10 Table
+  # II cells without the inflation and 9 with it.)
   cnn_sigma_scale:
-    car: [3.02, 6.31]
-    pedestrian: [0.78, 1.23]
-    cyclist: [1.91, 4.46]
+    car: [3.02, 3.00]
+    pedestrian: [0.78, 1.16]
+    cyclist: [1.91, 2.40]
   match_gate: 2.0            # track-truth matching gate [m]
   min_lidar_points: 10       # visible: >= 10 LiDAR returns ...
   min_camera_visible: 0.3    # ... or >= 30 % of the object unoccluded in the image

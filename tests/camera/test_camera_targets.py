@@ -83,6 +83,34 @@ def test_encode_decode_round_trip_returns_the_boxes() -> None:
         assert dec.score[k] > 0.99
 
 
+def test_heading_axis_spread_from_the_length_of_the_axis_vector() -> None:
+    """A unit axis vector is certain; one of length R has circular std sqrt(-2 ln R) / 2."""
+    labels = [_label("car", -3.0, 12.0, 0.3), _label("car", 4.0, 27.5, -2.0)]
+    H, W = 48, 160
+    t = encode(labels, P_HALF, (H, W), CLASSES, DIM_MEANS)
+    layout = HeadLayout(3)
+    out = _fake_output(t, layout, H, W)
+    assert list(np.nonzero(t.mask)[0]) == [0, 1]  # target slot k is label k
+    i, j = divmod(int(t.index[1]), W)
+    out[layout.rot2, i, j] *= 0.8  # the network hedges on the second car's axis
+    out[layout.rot, i, j] *= 0.25  # ... and on its front / back
+    dim_arr = np.array([DIM_MEANS[c] for c in CLASSES])
+    dec = decode(out, P_HALF, layout, dim_arr, threshold=0.5)
+    sure, short = (
+        int(np.argmin(np.linalg.norm(dec.centre - np.array(lab.centre), axis=1)))
+        for lab in labels
+    )
+    assert dec.axis_sigma[sure] == pytest.approx(0.0, abs=1e-3)
+    assert dec.axis_sigma[short] == pytest.approx(0.5 * math.sqrt(-2 * math.log(0.8)), rel=1e-6)
+    # the side margin is |r . (sin, cos)(alpha)| with |r| = 1 (then 0.25) and r along alpha
+    assert dec.side_margin[sure] == pytest.approx(1.0, rel=1e-6)
+    assert dec.side_margin[short] == pytest.approx(0.25, rel=1e-6)
+    # the heading itself is unchanged by the shorter vectors
+    for lab in labels:
+        k = int(np.argmin(np.linalg.norm(dec.centre - np.array(lab.centre), axis=1)))
+        assert abs(math.remainder(dec.ry[k] - lab.ry, 2 * math.pi)) < 1e-5
+
+
 def test_ignored_objects_zero_the_heatmap_weight_and_are_not_targets() -> None:
     occluded = ObjectLabel(
         "car", (0.0, 0.9, 20.0), (4, 1.7, 1.5), 0.0, (100, 40, 140, 70), occluded=3

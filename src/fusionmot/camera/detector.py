@@ -14,7 +14,9 @@ Pipeline of :meth:`MonoDetector.detect`:
 4. **Covariance** of ``(x, y, psi)``: along the viewing ray ``sigma_z`` (scaled by the ray
    length), across it ``sigma_lat = z sigma_px / f_net``, so in the ego ground plane
    ``Sigma_xy = sigma_r^2 r r^T + sigma_lat^2 n n^T`` (``r`` the unit bearing, ``n`` its normal),
-   and ``sigma_psi`` from a per-class mapping (the network has no heading-uncertainty head).
+   and ``sigma_psi^2 = psi_std[class]^2 + axis_sigma^2``: a per-class floor plus the spread
+   of the detection's regressed heading axis (its length shrinks where the network hedges;
+   see :class:`~fusionmot.camera.targets.Decoded`).
 """
 
 from __future__ import annotations
@@ -97,7 +99,10 @@ class DetectorConfig:
     min_depth_std : float
         Floor on the depth standard deviation [m].
     psi_std : mapping of str to float
-        Heading standard deviation per class [rad].
+        Heading standard deviation per class of a confident detection [rad]; each
+        detection's heading variance is ``psi_std^2 + axis_sigma^2``, where ``axis_sigma``
+        is the spread of its regressed heading axis (see
+        :class:`~fusionmot.camera.targets.Decoded`).
     """
 
     threshold: float = 0.3
@@ -346,7 +351,7 @@ class MonoDetector:
             n = np.array([-r[1], r[0]])
             cov = np.zeros((3, 3))
             cov[:2, :2] = sigma_r**2 * np.outer(r, r) + sigma_l**2 * np.outer(n, n)
-            cov[2, 2] = cfg.psi_std.get(name, 0.5) ** 2
+            cov[2, 2] = cfg.psi_std.get(name, 0.5) ** 2 + float(dec.axis_sigma[k]) ** 2
             box = Box3D(float(x), float(y), float(z), l, w, h, psi)
             b2 = calib.box_to_image(box)
             out.append(
