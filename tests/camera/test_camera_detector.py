@@ -90,6 +90,16 @@ def test_shipped_weights_detect_the_cars_in_a_fixed_frame() -> None:
         np.testing.assert_allclose(found[k].dims, (b.l, b.w, b.h), rtol=0.2)
         assert np.all(np.linalg.eigvalsh(found[k].covariance) > 0)
     assert len(found) == 3, f"expected exactly the 3 cars, got {[(m.x, m.y) for m in found]}"
+    # heading variance: the class floor plus the spread of each detection's regressed axis
+    dec = det.detect_camera(image, calib)
+    floor = det.config.psi_std["car"] ** 2
+    by_score = sorted(meas, key=lambda m: -m.score)
+    dec_order = np.argsort(-dec.score)
+    for m, k in zip(by_score, dec_order, strict=True):
+        assert m.covariance[2, 2] == pytest.approx(
+            det.config.psi_std.get(m.cls, 0.5) ** 2 + dec.axis_sigma[k] ** 2
+        )
+    assert all(m.covariance[2, 2] >= floor for m in found)
 
 
 @pytest.mark.slow
