@@ -119,6 +119,10 @@ def test_fallbacks():
     col = np.array([[20.0, 5.0]] * 10) + np.linspace(0, 0.02, 10)[:, None]
     off, ok = anchored_surface_offset(col, col.mean(0), 0.6, 0.05, L, W, SENSOR, fb)
     assert not ok
+    # two cars nose to tail: a 9.7 m "side" is not one 4.7 m car
+    two = np.concatenate([pts, pts + 5.0 * np.array([math.cos(0.6), math.sin(0.6)])])
+    off, ok = anchored_surface_offset(two, two.mean(0), 0.6, 0.05, L, W, SENSOR, fb)
+    assert not ok
     # anchoring would move the centre by more than max(l, w) / 2 from the fallback's
     far = np.array([3.0, 3.0])
     off, ok = anchored_surface_offset(pts, cen, 0.6, 0.05, L, W, SENSOR, far)
@@ -161,6 +165,21 @@ def test_tracker_gathers_the_fragments_of_a_split_cluster():
     err, tracker = _follow(anchor=True, split=True)
     assert np.hypot(*err) < 0.05
     assert tracker.last_report.anchored == 1
+
+
+def test_a_merged_cluster_is_not_anchored():
+    """Two cars nose to tail in one cluster: a 9.7 m side is not one 4.7 m car."""
+    a, b = _scan(20.0, 5.0, 0.0), _scan(25.0, 5.0, 0.0)
+    pts = np.concatenate([a, b])
+    tracker = Tracker()
+    for k in range(4):
+        cam = [CameraMeasurement(20.0, 5.0, 0.0, "car", 0.9, dims=(L, W, 1.45))]
+        lidar = [LidarMeasurement(*pts.mean(axis=0), points_xy=pts)]
+        tracks = tracker.step(0.1 * k, EgoMotion(0.0, 0.0), lidar=lidar, camera=cam,
+                              include_tentative=True)
+    (trk,) = tracks
+    assert tracker.last_report.anchored == 0
+    assert trk.last_update == "fused"  # the cluster did update it, with the heading-based offset
 
 
 def test_points_xy_validation_names_the_field():

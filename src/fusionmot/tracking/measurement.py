@@ -306,6 +306,9 @@ _FACE_MIN_SPAN = 0.4
 _FACE_MIN_POINTS = 3
 #: A face whose points span more than the box's width plus this [m] cannot be its end face.
 _FACE_SPAN_MARGIN = 0.3
+#: Seen faces may lengthen the box (a camera's short estimate) up to this factor; longer spans
+#: mean the cluster is more than this object (merged with a neighbour): not anchored.
+_SPAN_MAX_RATIO = 1.3
 #: Coarse search of the box direction: ``_ANCHOR_STEPS`` directions evenly over
 #: ``psi +- clip(3 sigma_psi, 5 deg, 45 deg)``, scored on at most ``_ANCHOR_MAX_POINTS`` points.
 #: Beyond a heading std of ``_ANCHOR_MAX_HEADING_STD`` (as in :func:`surface_offset_moments`)
@@ -438,17 +441,18 @@ def anchored_surface_offsets(
     3. **Centre.** Along an axis whose face is seen, the centre lies half the box's extent
        behind the median of the face's points; the extent is the given dim or, if longer,
        the other face's span (the points lie on the box, so a camera's short length estimate
-       is corrected wherever the side is seen). Along an axis whose face is not seen it takes
-       the centroid's coordinate: the points then all lie on the other face, whose midpoint
-       is the centre along this axis.
+       is corrected wherever the side is seen). Along an axis whose face is not seen it
+       takes the centroid's coordinate: the points then all lie on the other face, whose
+       midpoint is the centre along this axis.
 
     Anchoring on the near faces also survives occlusion of the far end (a car half hidden by
     a building corner), which moves the centroid but not the faces. The heading-based
     ``fallback`` is kept where no face is seen (a handful of points), where ``sigma_psi``
-    exceeds ``_ANCHOR_MAX_HEADING_STD``, or where the anchored centre lies more than
-    ``max(l, w) / 2`` from the fallback's (the points are not one box of these dims: a merged
-    cluster, or wrong dims). Clusters are thinned to ``_FACE_MAX_POINTS`` points first; all
-    rows are processed as padded arrays, so the cost is a few dozen numpy calls per frame.
+    exceeds ``_ANCHOR_MAX_HEADING_STD``, or where the points are not one box of these dims: a
+    seen face longer than ``_SPAN_MAX_RATIO`` times the box (a cluster merged with a
+    neighbour), or an anchored centre more than ``max(l, w) / 2`` from the fallback's.
+    Clusters are thinned to ``_FACE_MAX_POINTS`` points first; all rows are processed as padded
+    arrays, so the cost is a few dozen numpy calls per frame.
 
     Parameters
     ----------
@@ -523,14 +527,17 @@ def anchored_surface_offsets(
         band, seen, sign, span = _faces(uv, valid, _to_box_frame(sensor_rel, theta)[:, 0],
                                         dims_r, tight)
     # the points lie on the box: a seen face at least as long as their extent along it
-    dims_r = np.maximum(dims_r, np.where(seen, span, 0.0)[:, ::-1])
+    seen_span = np.where(seen, span, 0.0)[:, ::-1]  # (side span, end span) ~ (l, w)
+    one_box = np.all(seen_span <= _SPAN_MAX_RATIO * dims_r, axis=1)
+    given = dims_r
+    dims_r = np.maximum(dims_r, seen_span)
     med = _masked_median(sign[:, None, :] * uv, band)  # (R, 2)
     centre = np.where(seen, sign * (np.nan_to_num(med) - 0.5 * dims_r), 0.0)  # (u, v)
     c, s = np.cos(theta), np.sin(theta)  # back to the ego frame: u e_along + v e_across
     offset = -np.column_stack([c * centre[:, 0] - s * centre[:, 1],
                                s * centre[:, 0] + c * centre[:, 1]])
-    ok = seen.any(axis=1) & (
-        np.hypot(*(offset - fallback[rows]).T) <= 0.5 * dims_r.max(axis=1)
+    ok = seen.any(axis=1) & one_box & (
+        np.hypot(*(offset - fallback[rows]).T) <= 0.5 * given.max(axis=1)
     )
     out = fallback.copy()
     out[rows[ok]] = offset[ok]
