@@ -308,7 +308,7 @@ _FACE_MIN_POINTS = 3
 _FACE_SPAN_MARGIN = 0.3
 #: Seen faces may lengthen the box (a camera's short estimate) up to this factor; longer spans
 #: mean the cluster is more than this object (merged with a neighbour): not anchored.
-_SPAN_MAX_RATIO = 1.3
+_SPAN_MAX_RATIO = 1.6
 #: Coarse search of the box direction: ``_ANCHOR_STEPS`` directions evenly over
 #: ``psi +- clip(3 sigma_psi, 5 deg, 45 deg)``, scored on at most ``_ANCHOR_MAX_POINTS`` points.
 #: Beyond a heading std of ``_ANCHOR_MAX_HEADING_STD`` (as in :func:`surface_offset_moments`)
