@@ -130,7 +130,7 @@ class ClassParams:
         is known, place the track's box on the faces the points show
         (:func:`fusionmot.tracking.measurement.anchored_surface_offset`) instead of using the
         heading-based offset, which is biased short for boxes seen square-on. For box-shaped
-        classes (cars); a pedestrian has no faces.
+        classes (on for cars and cyclists; a pedestrian has no faces).
     max_yaw_rate : float
         Bound on ``|omega|`` [rad/s]: after every predict and update the estimate is projected
         back into ``[-max_yaw_rate, max_yaw_rate]``. When the heading is barely observable (a

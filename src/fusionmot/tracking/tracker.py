@@ -594,7 +594,7 @@ class Tracker:
 
         Only the update uses the anchored centre: the gate, and ``R`` here too, keep the
         heading-based offset and its covariance, which is conservative (in the urban scene
-        the anchored centres are 3-5 times closer to the truth).
+        the cars' tracked position RMSE fell by a factor of 1.8 to 5 with the anchoring).
         """
         z = lid.pos[li] - off_t[tj]
         anchor = self._face_anchor[tcls[tj]] & (self._surface_scale[tcls[tj]] > 0)
@@ -924,7 +924,10 @@ class Tracker:
                     continue
                 R_pos = lid.cov[i] if lid.has_cov[i] else lidar_noise(self._lidar_sigma[[k]])[0]
                 off = off_c[w]
-                if self._use_surface and self._face_anchor[k] and lid.points[i] is not None:
+                if (
+                    self._use_surface and self._face_anchor[k] and self._surface_scale[k] > 0
+                    and lid.points[i] is not None
+                ):
                     off, _ = anchored_surface_offset(
                         lid.points[i], lid.pos[i], cam.psi[w], math.sqrt(cam.R[w, 2, 2]),
                         cam.dims[w, 0], cam.dims[w, 1], self._lidar_origin, off_c[w],
