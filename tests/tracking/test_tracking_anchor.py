@@ -31,7 +31,7 @@ def _scan(x: float, y: float, psi: float, sensor: str = "RS-M1x2") -> np.ndarray
     return scan.points[scan.labels == 1][:, :2].astype(float)
 
 
-def _heading_based(pts: np.ndarray, x: float, y: float, psi: float) -> np.ndarray:
+def _heading_based(x: float, y: float, psi: float) -> np.ndarray:
     return visible_surface_offset(np.array([[x, y]]), np.array([psi]), np.array([L]),
                                   np.array([W]))[0]
 
@@ -46,7 +46,7 @@ def test_anchored_centre_is_the_box_centre(x, y, psi, heading_error):
     pts = _scan(x, y, psi)
     cen = pts.mean(axis=0)
     est = psi + heading_error
-    fallback = _heading_based(pts, x, y, est)
+    fallback = _heading_based(x, y, est)
     off, ok = anchored_surface_offset(pts, cen, est, 0.05, L, W, SENSOR, fallback)
     assert ok
     np.testing.assert_allclose(cen - off, [x, y], atol=0.03)
@@ -56,7 +56,7 @@ def test_heading_based_offset_is_biased_where_anchoring_is_not():
     """The kink: 3 degrees of heading error behind a car shrinks the rear-face offset."""
     pts = _scan(40.0, 0.0, 0.0)
     cen = pts.mean(axis=0)
-    fallback = _heading_based(pts, 40.0, 0.0, 0.05)
+    fallback = _heading_based(40.0, 0.0, 0.05)
     assert np.hypot(*(cen - fallback - [40.0, 0.0])) > 0.2
     off, ok = anchored_surface_offset(pts, cen, 0.05, 0.05, L, W, SENSOR, fallback)
     assert ok and np.hypot(*(cen - off - [40.0, 0.0])) < 0.03
@@ -98,7 +98,7 @@ def test_far_end_occluded_still_anchors_on_the_near_faces():
     u = (pts - [x, y]) @ np.array([math.cos(psi), math.sin(psi)])
     seen = pts[u < -0.5]  # the front 2.85 m hidden, e.g. behind a building corner
     cen = seen.mean(axis=0)
-    fallback = _heading_based(seen, x, y, psi)
+    fallback = _heading_based(x, y, psi)
     assert np.hypot(*(cen - fallback - [x, y])) > 0.5  # the centroid slid backwards
     off, ok = anchored_surface_offset(seen, cen, psi, 0.05, L, W, SENSOR, fallback)
     assert ok

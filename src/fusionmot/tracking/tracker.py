@@ -363,12 +363,15 @@ class Tracker:
             if n and dt > 0.0:
                 X, P = self._predict(X, P, tcls, dt, ego)
             # visible-surface offsets of the tracks' LiDAR centroids, folded into R
-            off_t, R_off_t = self._track_offsets(X, P, tcls)
+            dims = self._track_dims(tcls)  # (N, 3): the offsets and the anchoring share them
+            off_t, R_off_t = self._track_offsets(X, P, tcls, dims)
             R_lt = _LidarTrackNoise(lid, lidar_noise(self._lidar_sigma[tcls]), R_off_t)
             # camera boxes' expected LiDAR offsets: computed only for detections left for stage 3
             off_c, R_off_c = np.zeros((len(cam.psi), 2)), np.zeros((len(cam.psi), 2, 2))
             assoc = self._associate(X, P, tcls, lid, cam, R_lt, off_t, (off_c, R_off_c))
-            X, P, flipped, anchored = self._update(X, P, tcls, lid, cam, R_lt, off_t, assoc)
+            X, P, flipped, anchored = self._update(
+                X, P, tcls, lid, cam, R_lt, off_t, dims, assoc
+            )
         if not (np.all(np.isfinite(X)) and np.all(np.isfinite(P))):
             # Measurements are bounded by the checks above, so only an extreme (finite) t or ego
             # speed can overflow the prediction; refuse to corrupt the state.
@@ -549,13 +552,13 @@ class Tracker:
         np.clip(X[:, IOMEGA], -limit, limit, out=X[:, IOMEGA])
 
     def _track_offsets(
-        self, X: np.ndarray, P: np.ndarray, tcls: np.ndarray
+        self, X: np.ndarray, P: np.ndarray, tcls: np.ndarray, dims: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Expected LiDAR-centroid offset (N, 2) of each track and its covariance (N, 2, 2)."""
+        """Expected LiDAR-centroid offset (N, 2) of each track, with box ``dims`` (N, 3), and
+        its covariance (N, 2, 2)."""
         n = X.shape[0]
         if not self._use_surface or n == 0:
             return np.zeros((n, 2)), np.zeros((n, 2, 2))
-        dims = self._track_dims(tcls)
         return surface_offset_moments(
             X[:, :2] - self._lidar_origin, X[:, IPSI], P[:, IPSI, IPSI], dims[:, 0], dims[:, 1],
             self._surface_scale[tcls], self._surface_sigma[tcls],
@@ -578,6 +581,7 @@ class Tracker:
         li: np.ndarray,
         tj: np.ndarray,
         off_t: np.ndarray,
+        dims: np.ndarray,
         free: set[int],
     ) -> tuple[np.ndarray, int]:
         """Box centres measured by LiDAR ``li`` for tracks ``tj``, and how many were anchored.
@@ -601,7 +605,7 @@ class Tracker:
         rows = [k for k in np.flatnonzero(anchor) if lid.points[li[k]] is not None]
         if not self._use_surface or not rows:
             return z, 0
-        dims = self._track_dims(tcls)[tj[rows]]
+        dims = dims[tj[rows]]
         xs = X[tj[rows]]
         owner = self._fragment_owners(xs, dims, lid, free)
         parts, centroids = [], np.empty((len(rows), 2))
@@ -705,6 +709,7 @@ class Tracker:
         cam: _CameraFrame,
         R_lt: _LidarTrackNoise,
         off_t: np.ndarray,
+        dims: np.ndarray,
         assoc: AssociationResult,
     ) -> tuple[np.ndarray, np.ndarray, int, int]:
         X, P = X.copy(), P.copy()
@@ -714,7 +719,7 @@ class Tracker:
         free = set(assoc.unmatched_lidar)  # clusters a track may gather as fragments
         if assoc.lidar_track:
             li, tj = np.array(assoc.lidar_track, dtype=int).T
-            z, n_anchored = self._lidar_centres(X, P, tcls, lid, li, tj, off_t, free)
+            z, n_anchored = self._lidar_centres(X, P, tcls, lid, li, tj, off_t, dims, free)
             anchored += n_anchored
             X[tj], P[tj], _, _ = ekf.update(X[tj], P[tj], z, R_lt.pairs(li, tj), H_LIDAR)
         if assoc.camera_track:
@@ -729,7 +734,7 @@ class Tracker:
             li, cw, tj = np.array(assoc.groups, dtype=int).T
             psi, flipped = self._flip(cam.psi[cw], X, P, tj, tcls[tj], streak)
             flipped_total += int(flipped.sum())
-            z_xy, n_anchored = self._lidar_centres(X, P, tcls, lid, li, tj, off_t, free)
+            z_xy, n_anchored = self._lidar_centres(X, P, tcls, lid, li, tj, off_t, dims, free)
             anchored += n_anchored
             z = np.column_stack([z_xy, psi])
             R = group_noise(R_lt.pairs(li, tj), cam.R[cw])
