@@ -39,11 +39,13 @@ def test_scenario_is_deterministic_and_seeded(urban: Scenario) -> None:
     assert other.static_objects() != urban.static_objects()
 
 
-def _ctrv_ego_frame(x: np.ndarray, v_e: float, w_e: float, T: float) -> np.ndarray:
+def _ctrv_ego_frame(
+    x: np.ndarray, v_e: float, w_e: float, T: float, vy_e: float = 0.0
+) -> np.ndarray:
     """The paper's ego-frame CTRV f(x) (Sec. II-D), written out independently here."""
     px, py, psi, v, w = x
     f1 = px + T * v * math.cos(psi) - T * v_e
-    f2 = py + T * v * math.sin(psi)
+    f2 = py + T * v * math.sin(psi) - T * vy_e
     c, s = math.cos(w_e * T), math.sin(w_e * T)
     return np.array([f1 * c + f2 * s, -f1 * s + f2 * c, psi + T * (w - w_e), v, w])
 
@@ -55,9 +57,10 @@ def _has_kink(profile, t0: float, t1: float) -> bool:
 def test_truth_integrates_to_the_next_frame(urban: Scenario) -> None:
     """Frame k's truth, pushed through the paper's ego-frame CTRV, gives frame k + 1.
 
-    Speeds are averaged over the interval (they are linear in time between keyframes), so
-    the check is exact to O(T^3) except across a keyframe kink; those intervals are skipped
-    here and bounded loosely below.
+    The ego input is ``Frame.ego``, the ego's motion over the interval, which makes the ego
+    part exact. The agents' speeds are averaged over the interval (they are linear in time
+    between keyframes), so the check is exact to O(T^3) except across a keyframe kink of an
+    agent; those intervals are skipped here and bounded loosely below.
     """
     T = 0.1
     cfg = urban.config
@@ -66,8 +69,7 @@ def test_truth_integrates_to_the_next_frame(urban: Scenario) -> None:
     prev = urban.frame(0)
     for k in range(1, len(urban)):
         cur = urban.frame(k)
-        v_e = 0.5 * (prev.ego.v + cur.ego.v)
-        w_e = 0.5 * (prev.ego.omega + cur.ego.omega)
+        v_e, vy_e, w_e = cur.ego.v, cur.ego.vy, cur.ego.omega
         now = cur.truth_by_name()
         for a in prev.truth:
             b = now[a.name]
@@ -76,13 +78,11 @@ def test_truth_integrates_to_the_next_frame(urban: Scenario) -> None:
             # midpoint heading for the direction of the displacement
             x_mid = x.copy()
             x_mid[2] = a.psi + 0.5 * T * x[4]
-            pred = _ctrv_ego_frame(x_mid, v_e, w_e, T)
+            pred = _ctrv_ego_frame(x_mid, v_e, w_e, T, vy_e)
             pred[2] = a.psi + T * (x[4] - w_e)
             err_pos = math.hypot(pred[0] - b.x, pred[1] - b.y)
             err_psi = abs(math.remainder(pred[2] - b.psi, 2 * math.pi))
-            if _has_kink(cfg.ego.profile, prev.t, cur.t) or _has_kink(
-                profiles[a.name], prev.t, cur.t
-            ):
+            if _has_kink(profiles[a.name], prev.t, cur.t):
                 worst_kink = max(worst_kink, err_pos)
                 continue
             checked += 1
@@ -90,11 +90,42 @@ def test_truth_integrates_to_the_next_frame(urban: Scenario) -> None:
             worst_psi = max(worst_psi, err_psi)
         prev = cur
     assert checked > 1000
-    # what remains is the paper's model neglecting the ego's sideways chord offset,
-    # v_e T sin(omega_e T / 2) <= 4 * 0.1 * 0.0157 = 6 mm in this scene
     assert worst_pos < 0.008
     assert worst_psi < 1e-4  # bicycle: omega = v tan(delta)/L is quadratic in t
     assert worst_kink < 0.05
+
+
+def test_frame_ego_compensates_static_objects_exactly(urban: Scenario) -> None:
+    """``Frame.ego`` through the paper's ego model moves a parked object exactly.
+
+    A static object's ego-frame position in frame k, predicted with zero speed and
+    ``frame(k).ego``, lands on its position in frame k to rounding. The instantaneous
+    ``ego_instant`` does not: at 30 m and more it is centimetres off while the ego's speed or
+    yaw rate changes (this error once read as 0.5 m/s of sideways speed on pedestrians).
+    """
+    statics = [o for o in urban.frame(0).world.objects if not o.moving]
+    worst, worst_instant = 0.0, 0.0
+    prev = urban.frame(0)
+    for k in range(1, len(urban)):
+        cur = urban.frame(k)
+        T = cur.t - prev.t
+        now = {o.id: o.box for o in cur.world.objects}
+        for o in statics:
+            a = {p.id: p.box for p in prev.world.objects}[o.id]
+            b = now[o.id]
+            if math.hypot(a.x, a.y) < 30.0:
+                continue
+            x = np.array([a.x, a.y, a.psi, 0.0, 0.0])
+            e = cur.ego
+            p = _ctrv_ego_frame(x, e.v, e.omega, T, e.vy)
+            worst = max(worst, math.hypot(p[0] - b.x, p[1] - b.y))
+            i = cur.ego_instant
+            q = _ctrv_ego_frame(x, i.v, i.omega, T, i.vy)
+            worst_instant = max(worst_instant, math.hypot(q[0] - b.x, q[1] - b.y))
+        prev = cur
+    assert urban.frame(0).ego == urban.frame(0).ego_instant
+    assert worst < 1e-9
+    assert worst_instant > 0.05  # 0.13 m on the urban scene
 
 
 def test_map_truth_matches_finite_differences(urban: Scenario) -> None:

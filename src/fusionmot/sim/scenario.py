@@ -342,13 +342,25 @@ class Frame:
     t : float
         Time [s].
     ego : EgoMotion
-        Ego speeds (body frame).
+        The ego's motion over the interval since the previous frame, as
+        :meth:`fusionmot.Tracker.step` takes it: with ``T`` the frame interval, ``omega`` is
+        the heading change over ``T`` divided by ``T`` and ``(v, vy)`` the displacement,
+        expressed in the previous frame's body axes, divided by ``T``. That is the
+        discretisation of the paper's ego-frame model (translate by ``T (v, vy)``, then
+        rotate by ``omega T``), so static points are compensated exactly. In frame 0 (no
+        interval yet) it equals :attr:`ego_instant`.
     ego_pose : tuple of float
         Ego ``(x, y, psi)`` in the map [m, m, rad].
     world : World
         Everything in the ego frame, for the sensors.
     truth : tuple of AgentTruth
         The moving agents.
+    ego_instant : EgoMotion
+        The ego's instantaneous speed and yaw rate at ``t`` (body frame). Passing these to
+        the tracker instead of :attr:`ego` biases every prediction while the ego accelerates
+        or its yaw rate ramps: half a frame's change of yaw rate, 0.9 deg/s on the urban
+        scene's turn, moves an object 34 m away by 5 cm per frame, which a filter reads as
+        0.5 m/s of sideways speed.
     """
 
     index: int
@@ -357,6 +369,7 @@ class Frame:
     ego_pose: tuple[float, float, float]
     world: World
     truth: tuple[AgentTruth, ...]
+    ego_instant: EgoMotion
 
     def truth_by_name(self) -> dict[str, AgentTruth]:
         """Map name -> truth."""
@@ -601,10 +614,26 @@ class Scenario:
         return Frame(
             index=k,
             t=float(self.times[k]),
-            ego=EgoMotion(v=float(ev), omega=float(ew)),
+            ego=self._ego_over_interval(k),
             ego_pose=(float(ex), float(ey), float(wrap_angle(epsi))),
             world=world,
             truth=tuple(truth),
+            ego_instant=EgoMotion(v=float(ev), omega=float(ew)),
+        )
+
+    def _ego_over_interval(self, k: int) -> EgoMotion:
+        """Ego motion over ``(t_{k-1}, t_k]`` in the tracker's discretisation (see Frame.ego)."""
+        ex, ey, epsi, ev, ew = self._ego[k]
+        if k == 0:
+            return EgoMotion(v=float(ev), omega=float(ew))
+        x0, y0, p0 = self._ego[k - 1, :3]
+        dt = float(self.times[k] - self.times[k - 1])
+        c, s = np.cos(p0), np.sin(p0)
+        dx, dy = ex - x0, ey - y0
+        return EgoMotion(
+            v=float(c * dx + s * dy) / dt,
+            vy=float(-s * dx + c * dy) / dt,
+            omega=float(wrap_angle(epsi - p0)) / dt,
         )
 
     def frames(self) -> Iterator[Frame]:
