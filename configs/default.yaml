@@ -13,6 +13,7 @@ tracker:
   attribute_smoothing: 0.3    # weight of a new detection in dims / z / score smoothing
   reverse_speed_threshold: 0.5  # v < -this [m/s] -> use (psi + pi, -v)
   class_aware_association: false  # true: a camera detection only updates tracks of its class
+  class_mismatch_cost: 0.0     # soft version: extra camera-track cost across classes (0 = paper)
   lidar_origin: [0.0, 0.0]    # LiDAR position (x, y) in the ego frame [m] (surface correction)
   lidar_mode_surface_correction: false  # lidar mode: correct with default_class's box
   per_class:

@@ -178,6 +178,11 @@ tracker:
   # The LiDAR units sit 1 m ahead of the ego origin: exact viewing direction for the
   # visible-surface correction of LiDAR centroids.
   lidar_origin: [1.0, 0.0]
+  # The shipped CNN labels 2.9 % of its detections of the scene's pedestrians as cyclists (0.5 %
+  # the other way, no car confusion; 10 noise seeds, matched within 1.5 m): a detection of
+  # another class costs -2 ln(0.029 / 0.971) = 7.0 more, so an object's own-class detection
+  # wins a contest in the gate (10 CNN seeds: 37 Table II misses instead of 42).
+  class_mismatch_cost: 7.0
   per_class:
     # Camera noise: the detection-noise model's sigmas (fusionmot.sim.camera defaults) times
     # sqrt((1 + rho) / (1 - rho)), the variance inflation that makes an AR(1)-correlated error

@@ -126,6 +126,34 @@ def test_class_aware_association(aware, expected_tracks):
     assert tracker.tracks[0].last_update == ("none" if aware else "camera")
 
 
+@pytest.mark.parametrize(("cost", "winner"), [(0.0, 0), (7.0, 1)])
+def test_class_mismatch_cost_lets_the_own_class_win(cost, winner):
+    """Cyclist detection right on the pedestrian track, pedestrian one 0.6 m off in depth.
+
+    Class-agnostic (the paper), the nearer cyclist detection updates the track; with a
+    mismatch cost above the difference of their Mahalanobis distances (about 1.2 here),
+    the pedestrian detection does.
+    """
+    tracker = Tracker(TrackerConfig(class_mismatch_cost=cost))
+    _static_frames(tracker, 3)
+    dets = [CameraMeasurement(10.0, 2.0, 0.0, "cyclist", 0.9),
+            CameraMeasurement(10.6, 2.0, 0.0, "pedestrian", 0.9)]
+    tracker.step(0.3, EGO0, camera=dets)
+    trk = tracker.tracks[0]
+    assert trk.last_update == "camera"
+    assert trk.camera_index == winner
+
+
+def test_class_mismatch_cost_is_no_gate():
+    """A lone detection of another class still updates the track (class_aware would not)."""
+    tracker = Tracker(TrackerConfig(class_mismatch_cost=7.0))
+    _static_frames(tracker, 3)
+    tracker.step(0.3, EGO0, camera=[CameraMeasurement(10.0, 2.0, 0.0, "cyclist", 0.9)])
+    assert tracker.tracks[0].last_update == "camera"
+    with pytest.raises(ValueError, match="class_mismatch_cost must be >= 0"):
+        TrackerConfig(class_mismatch_cost=-1.0)
+
+
 @pytest.mark.parametrize("mode", ["camera", "lidar"])
 def test_single_modality_births(mode):
     tracker = Tracker(TrackerConfig(mode=mode, default_class="cyclist"))

@@ -310,6 +310,15 @@ class TrackerConfig:
     class_aware_association : bool
         When True, a camera detection may only update a track of its own class (the paper's
         association is class-agnostic: False).
+    class_mismatch_cost : float
+        Soft version of the above (>= 0, used when ``class_aware_association`` is False):
+        added to the camera-track cost of a detection whose class differs from the track's,
+        so that a detection of the track's own class wins a contest within the gate. It is
+        ``-2 ln`` of the odds of a detector's class confusion: 6 says one detection in 20 of
+        an object comes with another class (the shipped CNN confuses cars, cyclists and
+        pedestrians at range). The gate itself still applies to the Mahalanobis distance
+        alone (a mismatched pair stays admissible), and the camera-LiDAR stage is
+        unchanged. 0 (the default) is the paper's class-agnostic association.
     lidar_origin : (float, float)
         Where the LiDAR sits in the ego frame ``(x, y)`` [m]; sets the viewing direction of the
         visible-surface correction (measurements themselves are in the ego frame already).
@@ -330,6 +339,7 @@ class TrackerConfig:
     attribute_smoothing: float = 0.3
     reverse_speed_threshold: float = 0.5
     class_aware_association: bool = False
+    class_mismatch_cost: float = 0.0
     lidar_origin: tuple[float, float] = (0.0, 0.0)
     lidar_mode_surface_correction: bool = False
 
@@ -361,7 +371,8 @@ class TrackerConfig:
         for name, params in self.per_class.items():
             if not isinstance(params, ClassParams):
                 raise ValueError(f"{w}.per_class[{name!r}] must be ClassParams, got {params!r}")
-        for name in ("ego_sigma_v", "ego_sigma_vy", "ego_sigma_omega", "reverse_speed_threshold"):
+        for name in ("ego_sigma_v", "ego_sigma_vy", "ego_sigma_omega", "reverse_speed_threshold",
+                     "class_mismatch_cost"):
             object.__setattr__(self, name, nonneg_float(f"{w}.{name}", getattr(self, name)))
         a = finite_float(f"{w}.attribute_smoothing", self.attribute_smoothing)
         if not 0.0 < a <= 1.0:

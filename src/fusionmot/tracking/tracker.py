@@ -680,10 +680,17 @@ class Tracker:
         d_ct = np.zeros((w, n))
         if n and m:
             d_lt = mahalanobis_sq(lid.pos, pos + off_t, R_lt.innovation_cov(Ppos))
+        gate_ct = self._camera_gate[cam.cls][:, None]
         if n and w:
             d_ct = mahalanobis_sq(cam.pos, pos, Ppos, cam.R[:, :2, :2])
             if self.config.class_aware_association:
                 d_ct = np.where(cam.cls[:, None] == tcls[None, :], d_ct, np.inf)
+            elif self.config.class_mismatch_cost > 0:
+                # a cost, not a gate: cost and gate move together, so admissibility stays
+                # d_ct <= gate while a same-class detection wins a contest
+                extra = np.where(cam.cls[:, None] == tcls[None, :], 0.0,
+                                 self.config.class_mismatch_cost)
+                d_ct, gate_ct = d_ct + extra, gate_ct + extra
         off_c, R_off_c = cam_offsets
 
         def d_lc(rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
@@ -694,7 +701,7 @@ class Tracker:
             d_lt,
             self._lidar_gate[tcls][None, :],
             d_ct,
-            self._camera_gate[cam.cls][:, None],
+            gate_ct,
             d_lc,
             self._camera_lidar_gate[cam.cls][None, :],
         )
