@@ -545,6 +545,11 @@ def track_sequence(
         tracks: list[Track] = []
         t0 = time.perf_counter()
         for cls, tracker in trackers.items():
+            # OXTS gives instantaneous speeds and Tracker.step wants the motion over the
+            # interval; the frame's own sample is used. On the 10 training sequences the
+            # trapezoid mean of the samples at both ends changed HOTA by -0.13 (Car) and
+            # +0.06 (Pedestrian) points, the start sample by -0.36 / +0.18: the OXTS timing
+            # relative to the LiDAR sweep is not known well enough to prefer either.
             tracks += tracker.step(t, ego=seq.ego[frame], lidar=[], camera=split[frame][cls])
         step_seconds += time.perf_counter() - t0
         seen: list[Track] = []
