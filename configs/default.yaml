@@ -43,6 +43,7 @@ tracker:
       lidar_surface_offset: 1.0     # LiDAR centroid on visible faces: 1 = box faces, 0 = off
       lidar_surface_sigma: 0.15     # shape-model error, fraction of that offset
       lidar_face_anchor: true       # with cluster points: place the box on the faces they show
+      lidar_axis_sigma: 0.0         # > 0: faces' axis as a heading measurement, std floor [rad]
       max_yaw_rate: 1.0             # |omega| bound [rad/s] (slow tracks drift otherwise)
       yaw_rate_prior_sigma: 1.0     # pseudo-measurement omega = 0 [rad/s] without camera psi
     pedestrian:
@@ -71,6 +72,7 @@ tracker:
       lidar_surface_offset: 0.64    # about 2/pi: round objects
       lidar_surface_sigma: 0.15
       lidar_face_anchor: false      # no faces
+      lidar_axis_sigma: 0.0
       max_yaw_rate: 2.0
       yaw_rate_prior_sigma: 1.0
     cyclist:
@@ -99,6 +101,7 @@ tracker:
       lidar_surface_offset: 1.0
       lidar_surface_sigma: 0.15
       lidar_face_anchor: true
+      lidar_axis_sigma: 0.0
       max_yaw_rate: 1.5
       yaw_rate_prior_sigma: 1.0
 

@@ -17,7 +17,11 @@ from fusionmot.geometry import Box3D
 from fusionmot.sim.lidar import LidarSimulator
 from fusionmot.sim.world import SceneObject, World
 from fusionmot.tracking.config import ClassParams
-from fusionmot.tracking.measurement import anchored_surface_offset, visible_surface_offset
+from fusionmot.tracking.measurement import (
+    anchored_surface_fit,
+    anchored_surface_offset,
+    visible_surface_offset,
+)
 
 L, W = 4.7, 1.85
 SENSOR = np.zeros(2)
@@ -129,6 +133,46 @@ def test_fallbacks():
     assert not ok and np.array_equal(off, far)
 
 
+@pytest.mark.parametrize(("x", "y", "psi"),
+                         [(40.0, 0.0, 0.0), (20.0, 5.0, 0.6), (40.0, 12.0, 1.57),
+                          (15.0, -6.0, 1.57), (30.0, 10.0, -0.8)],
+                         ids=["from-behind", "oblique", "broadside-40m", "broadside-15m",
+                              "oblique-right"])
+def test_fit_axis_error_is_covered_by_variance_plus_floor(x, y, psi):
+    """The faces' axis is the box's, modulo pi, to within the std the tracker gives it.
+
+    Twelve scans with independent range noise: the axes' RMS error about the truth is below
+    1 deg and below ``sqrt(axis_var + floor^2)`` with a floor (``lidar_axis_sigma``) of
+    0.02 rad. The TLS variance alone is not enough: points of the other face near the corner
+    bias an oblique view's axis by up to 0.7 deg.
+    """
+    sim = LidarSimulator("RS-M1x2")
+    box = Box3D(x, y, 0.75, L, W, 1.45, psi)
+    world = World(0.0, (SceneObject(1, "car", box, moving=True),))
+    err, std = [], []
+    for seed in range(12):
+        scan = sim.scan(world, rng=seed)
+        pts = scan.points[scan.labels == 1][:, :2].astype(float)
+        est = psi + 0.05
+        fit = anchored_surface_fit([pts], pts.mean(0)[None], np.array([est]),
+                                   np.array([0.05]), np.array([L]), np.array([W]), SENSOR,
+                                   _heading_based(x, y, est)[None])
+        assert fit.anchored[0] and np.isfinite(fit.axis[0])
+        err.append(math.remainder(fit.axis[0] - psi, math.pi))
+        std.append(math.sqrt(fit.axis_var[0]))
+    rms = float(np.sqrt(np.mean(np.square(err))))
+    assert rms < math.radians(1.0)
+    assert rms < math.sqrt(np.mean(np.square(std)) + 0.02**2)
+
+
+def test_fit_gives_no_axis_where_it_does_not_anchor():
+    pts = _scan(20.0, 5.0, 0.6)
+    fit = anchored_surface_fit([pts[:2]], pts[:2].mean(0)[None], np.array([0.6]),
+                               np.array([0.05]), np.array([L]), np.array([W]), SENSOR,
+                               np.zeros((1, 2)))
+    assert not fit.anchored[0] and np.isnan(fit.axis[0]) and np.isnan(fit.axis_var[0])
+
+
 # ---------------------------------------------------------------- in the tracker
 
 
@@ -165,6 +209,34 @@ def test_tracker_gathers_the_fragments_of_a_split_cluster():
     err, tracker = _follow(anchor=True, split=True)
     assert np.hypot(*err) < 0.05
     assert tracker.last_report.anchored == 1
+
+
+@pytest.mark.parametrize("axis_sigma", [0.0, 0.02])
+def test_tracker_takes_the_faces_axis_as_heading(axis_sigma):
+    """A car broadside at 40 m, camera headings 8 deg off (std 0.15 rad), exact dims.
+
+    Without the axis measurement the track keeps the camera's bias; with it, the birth and
+    every update take the seen side's direction and the heading is right to within 1 deg.
+    A flipped camera heading stays flipped (the axis fixes the heading modulo pi only).
+    """
+    car = ClassParams(camera_sigma_psi=0.15, lidar_surface_sigma=0.05,
+                      lidar_axis_sigma=axis_sigma)
+    psi = 1.57
+    pts = _scan(40.0, 12.0, psi)
+    for cam_psi, expect in ((psi + 0.14, psi), (psi + 0.14 + math.pi, psi + math.pi)):
+        tracker = Tracker(TrackerConfig(per_class={**TrackerConfig().per_class, "car": car}))
+        for k in range(6):
+            lidar = [LidarMeasurement(*pts.mean(axis=0), points_xy=pts)]
+            cam = [CameraMeasurement(40.0, 12.0, cam_psi, "car", 0.9, dims=(L, W, 1.45))]
+            (trk,) = tracker.step(0.1 * k, EgoMotion(0.0, 0.0), lidar=lidar, camera=cam,
+                                  include_tentative=True)
+            if k == 0 and axis_sigma > 0:  # the birth already takes the axis
+                assert abs(math.remainder(trk.state[2] - expect, 2 * math.pi)) < 0.02
+        err = abs(math.remainder(trk.state[2] - expect, 2 * math.pi))
+        if axis_sigma > 0:
+            assert err < math.radians(1.0)
+        else:
+            assert err > math.radians(4.0)
 
 
 def test_a_merged_cluster_is_not_anchored():

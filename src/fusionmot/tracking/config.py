@@ -131,6 +131,14 @@ class ClassParams:
         (:func:`fusionmot.tracking.measurement.anchored_surface_offset`) instead of using the
         heading-based offset, which is biased short for boxes seen square-on. For box-shaped
         classes (on for cars and cyclists; a pedestrian has no faces).
+    lidar_axis_sigma : float
+        Std floor [rad] of the LiDAR faces' axis as a heading measurement, 0 to disable (the
+        paper's LiDAR measures ``(x, y)`` only). Where ``lidar_face_anchor`` places a track's
+        box on its cluster's faces, the faces' direction (total least squares, see
+        :func:`fusionmot.tracking.measurement.anchored_surface_fit`) also updates the
+        heading, modulo pi, with the fit's variance plus this floor squared (the box model's
+        error: rounded corners, mirrors). At 40 m a monocular camera's heading is good to
+        5-15 deg; a car's seen side fixes its axis to a fraction of a degree.
     max_yaw_rate : float
         Bound on ``|omega|`` [rad/s]: after every predict and update the estimate is projected
         back into ``[-max_yaw_rate, max_yaw_rate]``. When the heading is barely observable (a
@@ -170,6 +178,7 @@ class ClassParams:
     lidar_surface_offset: float = 1.0
     lidar_surface_sigma: float = 0.15
     lidar_face_anchor: bool = True
+    lidar_axis_sigma: float = 0.0
     max_yaw_rate: float = 1.0
     yaw_rate_prior_sigma: float = 1.0
 
@@ -235,7 +244,7 @@ class ClassParams:
             "lidar_surface_offset",
             prob_float(f"{w}.lidar_surface_offset", self.lidar_surface_offset),
         )
-        for name in ("lidar_surface_sigma", "yaw_rate_prior_sigma"):
+        for name in ("lidar_surface_sigma", "yaw_rate_prior_sigma", "lidar_axis_sigma"):
             object.__setattr__(self, name, nonneg_float(f"{w}.{name}", getattr(self, name)))
 
 

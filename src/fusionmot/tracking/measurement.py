@@ -19,6 +19,8 @@ sit at the ego origin; its offset of a metre or two is small against the ranges 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ..geometry import wrap_angle
@@ -36,6 +38,8 @@ __all__ = [
     "surface_offset_moments",
     "anchored_surface_offsets",
     "anchored_surface_offset",
+    "AnchorFit",
+    "anchored_surface_fit",
 ]
 
 
@@ -476,6 +480,54 @@ def anchored_surface_offsets(
     anchored : ndarray of bool, shape (P,)
         Where the points anchored the box.
     """
+    fit = anchored_surface_fit(points, centroids, psi, sigma_psi, length, width, sensor,
+                               fallback)
+    return fit.offset, fit.anchored
+
+
+@dataclass(frozen=True)
+class AnchorFit:
+    """Result of :func:`anchored_surface_fit` for P clusters.
+
+    Attributes
+    ----------
+    offset : ndarray, shape (P, 2)
+        ``centroid - anchored centre`` [m] (the fallback where not anchored).
+    anchored : ndarray of bool, shape (P,)
+        Where the points anchored the box.
+    axis : ndarray, shape (P,)
+        Direction of the box's long axis that the seen faces give [rad], the one of the two
+        (``axis``, ``axis + pi``) nearer the given heading; NaN where not anchored or where
+        the axes were turned by 90 degrees (the heading was far off, see step 2).
+    axis_var : ndarray, shape (P,)
+        Variance of ``axis`` from the total-least-squares fit [rad^2]: the points' spread
+        across the faces per degree of freedom over their second moment along them (NaN
+        where ``axis`` is). A model-error floor is the caller's to add.
+    """
+
+    offset: np.ndarray
+    anchored: np.ndarray
+    axis: np.ndarray
+    axis_var: np.ndarray
+
+
+def anchored_surface_fit(
+    points: list[np.ndarray],
+    centroids: np.ndarray,
+    psi: np.ndarray,
+    sigma_psi: np.ndarray,
+    length: np.ndarray,
+    width: np.ndarray,
+    sensor: np.ndarray,
+    fallback: np.ndarray,
+) -> AnchorFit:
+    """:func:`anchored_surface_offsets`, plus the faces' axis direction and its variance.
+
+    Same parameters; see :class:`AnchorFit` for the outputs. The axis is the refined
+    direction of step 1, which the faces determine to a fraction of a degree when a long
+    face is seen (an RS-M1 sees a 4.7 m side at 40 m with ~30 points): a heading measurement
+    the camera cannot match at range. Used by the tracker where ``lidar_axis_heading`` is on.
+    """
     fallback = np.array(fallback, dtype=float).reshape(-1, 2)
     n = fallback.shape[0]
     cen = np.asarray(centroids, dtype=float).reshape(n, 2)
@@ -486,8 +538,9 @@ def anchored_surface_offsets(
     sizes = np.array([p.shape[0] for p in points], dtype=int).reshape(n)
     rows = np.flatnonzero((sigma <= _ANCHOR_MAX_HEADING_STD) & (sizes >= _FACE_MIN_POINTS))
     anchored = np.zeros(n, dtype=bool)
+    axis, axis_var = np.full(n, np.nan), np.full(n, np.nan)
     if rows.size == 0:
-        return fallback, anchored
+        return AnchorFit(fallback, anchored, axis, axis_var)
     rel = [np.asarray(points[i], dtype=float) - cen[i] for i in rows]  # centroid at the origin
     pts, valid = _pad(rel, _FACE_MAX_POINTS)
     sub, sub_valid = _pad(rel, _ANCHOR_MAX_POINTS)
@@ -503,16 +556,23 @@ def anchored_surface_offsets(
     band, seen, _, _ = _faces(uv, valid, _to_box_frame(sensor_rel, theta)[:, 0], dims_r,
                               _FACE_TOL + slack)
     scatter = np.zeros((rows.size, 2, 2))
+    n_fit = np.zeros(rows.size)
     for k in (0, 1):
         w = (band[..., k] & seen[:, k, None]).astype(float)  # (R, K)
+        n_fit += w.sum(axis=1)
         cnt = np.maximum(w.sum(axis=1), 1.0)[:, None]
         d = pts - ((w[..., None] * pts).sum(axis=1) / cnt)[:, None, :]
         s_k = (w[..., None, None] * d[..., :, None] * d[..., None, :]).sum(axis=1)
         # the end face's normal is the axis; the side face's direction is: rotate it onto it
         scatter += s_k if k == 0 else _ROT90 @ s_k @ _ROT90.T
-    normal = np.linalg.eigh(scatter)[1][:, :, 0]  # least spread across the faces
+    lam, vec = np.linalg.eigh(scatter)
+    normal = vec[:, :, 0]  # least spread across the faces
+    # TLS direction variance: residual variance across the faces (one centre per face and
+    # the direction fitted) over the points' second moment along them
+    fit_var = lam[:, 0] / np.maximum(n_fit - 3.0, 1.0) / np.maximum(lam[:, 1], 1e-12)
     refined = np.arctan2(normal[:, 1], normal[:, 0])
     refined += np.pi * np.round((psi_r - refined) / np.pi)  # the axis nearest the heading
+    was_refined = seen.any(axis=1) & (n_fit >= 2 * _FACE_MIN_POINTS)
     theta = np.where(seen.any(axis=1), refined, theta)
     tight = np.full((rows.size, 2), _FACE_TOL)
     uv = _to_box_frame(pts, theta)
@@ -542,7 +602,10 @@ def anchored_surface_offsets(
     out = fallback.copy()
     out[rows[ok]] = offset[ok]
     anchored[rows[ok]] = True
-    return out, anchored
+    axis_ok = ok & ~swap & was_refined
+    axis[rows[axis_ok]] = theta[axis_ok]
+    axis_var[rows[axis_ok]] = fit_var[axis_ok]
+    return AnchorFit(out, anchored, axis, axis_var)
 
 
 def anchored_surface_offset(

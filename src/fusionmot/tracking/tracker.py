@@ -82,8 +82,7 @@ from .measurement import (
     H_CAMERA,
     H_GROUP,
     H_LIDAR,
-    anchored_surface_offset,
-    anchored_surface_offsets,
+    anchored_surface_fit,
     camera_noise,
     group_noise,
     lidar_noise,
@@ -112,6 +111,10 @@ _RESIDUAL_PSI = ekf.angle_residual([2])
 #: still count as a fragment of it (prediction error plus LiDAR noise).
 _FRAGMENT_MARGIN = 0.5
 H_OMEGA = np.eye(STATE_DIM)[[IOMEGA]]  # (1, 5): the yaw-rate pseudo-measurement
+H_PSI = np.eye(STATE_DIM)[[IPSI]]  # (1, 5): the LiDAR faces' axis as a heading measurement
+_RESIDUAL_AXIS = ekf.angle_residual([0])
+#: Innovation gate (squared, 1 dof; 99.7 %) of the LiDAR axis heading: a worse one is skipped.
+_AXIS_GATE = 9.0
 
 
 @dataclass
@@ -260,6 +263,7 @@ class Tracker:
         self._surface_scale = arr("lidar_surface_offset")
         self._surface_sigma = arr("lidar_surface_sigma")
         self._face_anchor = np.array([p.lidar_face_anchor for p in params], dtype=bool)
+        self._axis_sigma = arr("lidar_axis_sigma")
         self._max_yaw_rate = arr("max_yaw_rate")
         self._yaw_prior_sigma = arr("yaw_rate_prior_sigma")
         # the correction needs the object's box, which only the camera's class gives
@@ -583,8 +587,10 @@ class Tracker:
         off_t: np.ndarray,
         dims: np.ndarray,
         free: set[int],
-    ) -> tuple[np.ndarray, int]:
-        """Box centres measured by LiDAR ``li`` for tracks ``tj``, and how many were anchored.
+    ) -> tuple[np.ndarray, int, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """Box centres measured by LiDAR ``li`` for tracks ``tj``, how many were anchored, and
+        the faces' axis headings ``(rows of tj, axis, variance)`` where ``lidar_axis_sigma``
+        is on (variance = fit variance + ``lidar_axis_sigma^2``).
 
         By default the centroid minus the track's heading-based offset ``off_t``. For classes
         with ``lidar_face_anchor`` whose clusters carry points, the track's box is placed on
@@ -601,10 +607,11 @@ class Tracker:
         the cars' tracked position RMSE fell by a factor of 1.8 to 5 with the anchoring).
         """
         z = lid.pos[li] - off_t[tj]
+        no_axis = (np.empty(0, dtype=int), np.empty(0), np.empty(0))
         anchor = self._face_anchor[tcls[tj]] & (self._surface_scale[tcls[tj]] > 0)
         rows = [k for k in np.flatnonzero(anchor) if lid.points[li[k]] is not None]
         if not self._use_surface or not rows:
-            return z, 0
+            return z, 0, no_axis
         dims = dims[tj[rows]]
         xs = X[tj[rows]]
         owner = self._fragment_owners(xs, dims, lid, free)
@@ -618,12 +625,41 @@ class Tracker:
                 pts, centroids[r] = lid.points[li[k]], lid.pos[li[k]]
             parts.append(pts)
         free.difference_update(owner)
-        off, ok = anchored_surface_offsets(
+        fit = anchored_surface_fit(
             parts, centroids, xs[:, IPSI], np.sqrt(np.maximum(P[tj[rows], IPSI, IPSI], 0.0)),
             dims[:, 0], dims[:, 1], self._lidar_origin, centroids - z[rows],
         )
-        z[rows] = centroids - off
-        return z, int(ok.sum())
+        z[rows] = centroids - fit.offset
+        floor = self._axis_sigma[tcls[tj[rows]]]
+        use = np.flatnonzero(np.isfinite(fit.axis) & (floor > 0))
+        axis = (np.asarray(rows, dtype=int)[use], fit.axis[use],
+                fit.axis_var[use] + floor[use] ** 2)
+        return z, int(fit.anchored.sum()), axis
+
+    @staticmethod
+    def _axis_update(
+        X: np.ndarray, P: np.ndarray, tj: np.ndarray, axis: np.ndarray, var: np.ndarray
+    ) -> None:
+        """Heading update of tracks ``tj`` with the LiDAR faces' axis (in place).
+
+        The axis fixes the heading modulo pi only, so the measurement is the one of
+        ``axis, axis + pi`` nearer the track's heading: it never turns a track round (the
+        camera's flip handling does that). Innovations beyond :data:`_AXIS_GATE` are skipped
+        (a cluster that is not the box it is taken for). A sequential scalar update after the
+        position update, equivalent to stacking it with independent noise.
+        """
+        if tj.size == 0:
+            return
+        psi = X[tj, IPSI]
+        z = axis + np.pi * np.round((psi - axis) / np.pi)
+        nu = wrap_angle(z - psi)
+        ok = nu**2 <= _AXIS_GATE * (P[tj, IPSI, IPSI] + var)
+        if not ok.any():
+            return
+        j = tj[ok]
+        X[j], P[j], _, _ = ekf.update(
+            X[j], P[j], z[ok, None], var[ok, None, None], H_PSI, residual=_RESIDUAL_AXIS
+        )
 
     @staticmethod
     def _fragment_owners(
@@ -726,9 +762,12 @@ class Tracker:
         free = set(assoc.unmatched_lidar)  # clusters a track may gather as fragments
         if assoc.lidar_track:
             li, tj = np.array(assoc.lidar_track, dtype=int).T
-            z, n_anchored = self._lidar_centres(X, P, tcls, lid, li, tj, off_t, dims, free)
+            z, n_anchored, (ka, axis, var) = self._lidar_centres(
+                X, P, tcls, lid, li, tj, off_t, dims, free
+            )
             anchored += n_anchored
             X[tj], P[tj], _, _ = ekf.update(X[tj], P[tj], z, R_lt.pairs(li, tj), H_LIDAR)
+            self._axis_update(X, P, tj[ka], axis, var)
         if assoc.camera_track:
             cw, tj = np.array(assoc.camera_track, dtype=int).T
             psi, flipped = self._flip(cam.psi[cw], X, P, tj, tcls[tj], streak)
@@ -741,11 +780,14 @@ class Tracker:
             li, cw, tj = np.array(assoc.groups, dtype=int).T
             psi, flipped = self._flip(cam.psi[cw], X, P, tj, tcls[tj], streak)
             flipped_total += int(flipped.sum())
-            z_xy, n_anchored = self._lidar_centres(X, P, tcls, lid, li, tj, off_t, dims, free)
+            z_xy, n_anchored, (ka, axis, var) = self._lidar_centres(
+                X, P, tcls, lid, li, tj, off_t, dims, free
+            )
             anchored += n_anchored
             z = np.column_stack([z_xy, psi])
             R = group_noise(R_lt.pairs(li, tj), cam.R[cw])
             X[tj], P[tj], _, _ = ekf.update(X[tj], P[tj], z, R, H_GROUP, residual=_RESIDUAL_PSI)
+            self._axis_update(X, P, tj[ka], axis, var)
         if len(X) and np.any(self._yaw_prior_sigma > 0):
             # tracks without a camera heading this frame: weak prior omega = 0
             no_heading = np.ones(len(X), dtype=bool)
@@ -936,17 +978,23 @@ class Tracker:
                     continue
                 R_pos = lid.cov[i] if lid.has_cov[i] else lidar_noise(self._lidar_sigma[[k]])[0]
                 off = off_c[w]
+                psi, var_psi = float(cam.psi[w]), float(cam.R[w, 2, 2])
                 if (
                     self._use_surface and self._face_anchor[k] and self._surface_scale[k] > 0
                     and lid.points[i] is not None
                 ):
-                    off, _ = anchored_surface_offset(
-                        lid.points[i], lid.pos[i], cam.psi[w], math.sqrt(cam.R[w, 2, 2]),
-                        cam.dims[w, 0], cam.dims[w, 1], self._lidar_origin, off_c[w],
+                    fit = anchored_surface_fit(
+                        [lid.points[i]], lid.pos[i][None], cam.psi[w][None],
+                        np.sqrt(cam.R[w, 2, 2])[None], cam.dims[w, 0][None],
+                        cam.dims[w, 1][None], self._lidar_origin, off_c[w][None],
                     )
+                    off = fit.offset[0]
+                    if self._axis_sigma[k] > 0 and np.isfinite(fit.axis[0]):
+                        psi, var_psi = _fuse_axis(psi, var_psi, float(fit.axis[0]),
+                                                  float(fit.axis_var[0]) + self._axis_sigma[k] ** 2)
                 centre = lid.pos[i] - off
-                state = np.array([centre[0], centre[1], cam.psi[w], 0.0, 0.0])
-                cov = self._birth_cov(R_pos + R_off_c[w], cam.R[w, 2, 2], k)
+                state = np.array([centre[0], centre[1], psi, 0.0, 0.0])
+                cov = self._birth_cov(R_pos + R_off_c[w], var_psi, k)
                 out.append((state, cov, classes[k], i, w))
         elif cfg.mode == "camera":
             for w in assoc.unmatched_camera:
@@ -1011,6 +1059,17 @@ class Tracker:
 
 
 # ---------------------------------------------------------------------- helpers
+def _fuse_axis(psi: float, var: float, axis: float, var_axis: float) -> tuple[float, float]:
+    """Fuse a heading ``(psi, var)`` with an axis direction known modulo pi (scalar Kalman
+    update with the axis turned to the side of ``psi``; skipped beyond :data:`_AXIS_GATE`)."""
+    z = axis + math.pi * round((psi - axis) / math.pi)
+    nu = float(wrap_angle(z - psi))
+    if nu * nu > _AXIS_GATE * (var + var_axis):
+        return psi, var
+    gain = var / (var + var_axis)
+    return float(wrap_angle(psi + gain * nu)), (1.0 - gain) * var
+
+
 def _check_ego(ego: object) -> EgoMotion:
     if not isinstance(ego, EgoMotion):
         raise ValueError(f"ego must be an EgoMotion, got {ego!r} ({type(ego).__name__})")
