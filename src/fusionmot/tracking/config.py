@@ -138,7 +138,11 @@ class ClassParams:
         :func:`fusionmot.tracking.measurement.anchored_surface_fit`) also updates the
         heading, modulo pi, with the fit's variance plus this floor squared (the box model's
         error: rounded corners, mirrors). At 40 m a monocular camera's heading is good to
-        5-15 deg; a car's seen side fixes its axis to a fraction of a degree.
+        5-15 deg; a car's seen side fixes its axis to a fraction of a degree. In the urban
+        scene (10 seeds, floor 0.02) it cuts the cars' heading RMSE from about 2 to 0.4-0.8
+        deg with either camera. It is off by default because, with the shipped CNN, a track
+        it keeps alive through a crossing occlusion gets captured by the other car's
+        detection there (Table II misses 37 -> 45, all car_2 position).
     max_yaw_rate : float
         Bound on ``|omega|`` [rad/s]: after every predict and update the estimate is projected
         back into ``[-max_yaw_rate, max_yaw_rate]``. When the heading is barely observable (a
