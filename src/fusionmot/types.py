@@ -27,6 +27,12 @@ __all__ = [
 class EgoMotion:
     """Speeds of the ego vehicle over ground, expressed in its own body frame.
 
+    As input of :meth:`fusionmot.Tracker.step` they describe the motion over the interval since
+    the previous frame: the displacement in the previous body axes divided by ``T_s`` as
+    ``(v, vy)`` and the heading change divided by ``T_s`` as ``omega`` (what
+    :attr:`fusionmot.sim.scenario.Frame.ego` holds). An instantaneous sample at the frame
+    time is an approximation that is biased while the ego accelerates or turns in or out.
+
     Attributes
     ----------
     v : float
