@@ -497,7 +497,8 @@ class AnchorFit:
         Where the points anchored the box.
     axis : ndarray, shape (P,)
         Direction of the box's long axis that the seen faces give [rad], the one of the two
-        (``axis``, ``axis + pi``) nearer the given heading; NaN where not anchored or where
+        (``axis``, ``axis + pi``) nearer the given heading; NaN where not anchored, where
+        the seen faces hold fewer than ``2 * _FACE_MIN_POINTS`` points for the fit, or where
         the axes were turned by 90 degrees (the heading was far off, see step 2).
     axis_var : ndarray, shape (P,)
         Variance of ``axis`` from the total-least-squares fit [rad^2]: the points' spread
@@ -526,7 +527,7 @@ def anchored_surface_fit(
     Same parameters; see :class:`AnchorFit` for the outputs. The axis is the refined
     direction of step 1, which the faces determine to a fraction of a degree when a long
     face is seen (an RS-M1 sees a 4.7 m side at 40 m with ~30 points): a heading measurement
-    the camera cannot match at range. Used by the tracker where ``lidar_axis_heading`` is on.
+    the camera cannot match at range. Used by the tracker where ``lidar_axis_sigma > 0``.
     """
     fallback = np.array(fallback, dtype=float).reshape(-1, 2)
     n = fallback.shape[0]
