@@ -90,9 +90,11 @@ def test_truth_integrates_to_the_next_frame(urban: Scenario) -> None:
             worst_psi = max(worst_psi, err_psi)
         prev = cur
     assert checked > 1000
-    assert worst_pos < 0.008
+    # 0.3 mm and 1.5 mm on the urban scene (with the instantaneous ego speeds averaged over
+    # the interval, 6 mm: the paper's model then misses the ego's sideways chord offset)
+    assert worst_pos < 0.001
     assert worst_psi < 1e-4  # bicycle: omega = v tan(delta)/L is quadratic in t
-    assert worst_kink < 0.05
+    assert worst_kink < 0.005
 
 
 def test_frame_ego_compensates_static_objects_exactly(urban: Scenario) -> None:
