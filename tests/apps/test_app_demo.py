@@ -72,3 +72,43 @@ def test_cnn_sigma_scale_is_applied_per_class() -> None:
     expected = C * np.array([[4.0, 4.0, 6.0], [4.0, 4.0, 6.0], [6.0, 6.0, 9.0]])
     np.testing.assert_allclose(out[0].covariance, expected)
     np.testing.assert_array_equal(out[1].covariance, C)  # class not listed: unchanged
+
+
+@pytest.mark.slow
+def test_replayed_sensor_frames_reproduce_the_demo(tmp_path: Path) -> None:
+    """``DemoSensors`` yields exactly the demo's measurements: replaying them through a fused
+    tracker gives the demo's fused metrics (what ``benchmarks/tracker_replay.py`` relies on)."""
+    from fusionmot import Tracker
+    from fusionmot.apps.demo import DemoSensors
+    from fusionmot.eval.state import StateEvaluator
+
+    res = run_demo(camera="noise", frames=15, lidar_sensor="RS-M1x2-fast", gif=False,
+                   progress=False, out=tmp_path / "demo")
+    sensors = DemoSensors(camera="noise", lidar_sensor="RS-M1x2-fast")
+    tracker = Tracker(sensors.tracker_config)
+    ev = StateEvaluator(gate=sensors.demo_config.match_gate)
+    for sf in sensors.frames(15):
+        ev.add_frame(sf.frame.t, sf.frame.truth,
+                     tracker.step(sf.frame.t, sf.frame.ego, lidar=sf.lidar, camera=sf.camera),
+                     sf.visible)
+    assert ev.result().to_dict() == res.results["fused"].to_dict()
+    assert set(sensors.timings) == {"lidar_sim", "lidar_proc", "camera"}
+
+
+def test_tracker_replay_overrides_and_seeds() -> None:
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[2] / "benchmarks" / "tracker_replay.py"
+    spec = importlib.util.spec_from_file_location("tracker_replay", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert mod.parse_seeds("0-2,5") == [0, 1, 2, 5]
+    base = {"lidar_origin": [1.0, 0.0], "per_class": {"car": {"confirm_hits": 3}}}
+    out = mod.apply_overrides(base, "per_class.car.lidar_axis_sigma=0.02, class_mismatch_cost=7")
+    assert out == {"lidar_origin": [1.0, 0.0], "class_mismatch_cost": 7,
+                   "per_class": {"car": {"confirm_hits": 3, "lidar_axis_sigma": 0.02}}}
+    assert base["per_class"]["car"] == {"confirm_hits": 3}  # the input is not modified
+    with pytest.raises(ValueError, match="not key=value"):
+        mod.apply_overrides(base, "class_mismatch_cost")
+    with pytest.raises(ValueError, match="is not a mapping"):
+        mod.apply_overrides(base, "lidar_origin.x=1")

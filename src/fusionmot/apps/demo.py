@@ -25,7 +25,7 @@ import argparse
 import dataclasses
 import logging
 import time
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -198,6 +198,142 @@ def _scale_covariance(dets: Any, scale: Mapping[str, tuple[float, float]]) -> li
     return out
 
 
+@dataclass
+class SensorFrame:
+    """One frame of the demo's simulated sensors, as the trackers see it.
+
+    Attributes
+    ----------
+    frame : fusionmot.sim.scenario.Frame
+        The scenario frame (time, ego motion, truth, world).
+    scan : fusionmot.sim.lidar.LidarScan
+        The raw scan (points and labels), for the animation.
+    lidar : list of LidarMeasurement
+        Clusters of the LiDAR front end.
+    camera : list of CameraMeasurement
+        Detections (the CNN's with ``demo.cnn_sigma_scale`` applied, or the noise model's).
+    visible : set of str
+        Names of the agents scored in this frame (module docstring).
+    """
+
+    frame: Any
+    scan: Any
+    lidar: list[Any]
+    camera: list[Any]
+    visible: set[str]
+
+
+class DemoSensors:
+    """The demo's scenario and simulated sensors for one seed.
+
+    The same random streams as ``fusionmot demo --seed N`` (LiDAR ``[seed, 1]``, noise model
+    ``[seed, 2]``, renderer ``[seed, 3]``), so :meth:`frames` yields exactly the measurements
+    the demo's trackers get; ``benchmarks/tracker_replay.py`` caches them to compare tracker
+    settings without re-simulating. Parameters as for :func:`run_demo`.
+    """
+
+    def __init__(
+        self,
+        scenario: str | Path = "urban",
+        seed: int = 0,
+        camera: str = "cnn",
+        lidar_sensor: str | None = None,
+        lidar_seg: str = "processor",
+        camera_preset: str | None = None,
+    ) -> None:
+        from .. import TrackerConfig
+        from ..sim.camera import CameraNoiseConfig, CameraNoiseModel
+        from ..sim.camera import camera_preset as preset_calib
+        from ..sim.lidar import LidarSimulator
+        from ..sim.scenario import Scenario, scenario_path
+
+        if camera not in ("cnn", "noise"):
+            raise ValueError(f"camera must be 'cnn' or 'noise', got {camera!r}")
+        if lidar_seg not in ("processor", "labels"):
+            raise ValueError(f"lidar_seg must be 'processor' or 'labels', got {lidar_seg!r}")
+        data = _load_sections(scenario_path(scenario))
+        self.data = data
+        self.seed = seed
+        self.lidar_seg = lidar_seg
+        self.scenario = Scenario.from_mapping(data, seed=seed)
+        demo_cfg = from_dict(DemoConfig, data.get("demo") or {}, "demo")
+        if lidar_sensor is not None:
+            demo_cfg = dataclasses.replace(demo_cfg, lidar_sensor=lidar_sensor)
+        if camera_preset is not None:
+            demo_cfg = dataclasses.replace(demo_cfg, camera=camera_preset,
+                                           cnn_camera=camera_preset)
+        self.demo_config = demo_cfg
+        noise_cfg = from_dict(CameraNoiseConfig, data.get("camera_noise") or {}, "camera_noise")
+        self.tracker_config = TrackerConfig.from_mapping({"tracker": data.get("tracker") or {}})
+        self._lidar_sim = LidarSimulator(demo_cfg.lidar_sensor)
+        self._processor = None
+        if lidar_seg == "processor":
+            from ..lidar import LidarConfig, LidarProcessor
+
+            self._processor = LidarProcessor(from_dict(LidarConfig, data.get("lidar") or {},
+                                                       "lidar"))
+        self._detector, self.camera_mode = _make_camera_detector(camera)
+        self.calib = preset_calib(
+            demo_cfg.cnn_camera if self.camera_mode == "cnn" else demo_cfg.camera
+        )
+        # the noise model is also the visibility oracle in CNN mode (its own rng)
+        self._noise = CameraNoiseModel(self.calib, noise_cfg,
+                                       rng=np.random.default_rng([seed, 2]))
+        self._lidar_rng = np.random.default_rng([seed, 1])
+        self._render_rng = np.random.default_rng([seed, 3])
+        self.timings = {"lidar_sim": 0.0, "lidar_proc": 0.0, "camera": 0.0}
+
+    def __len__(self) -> int:
+        return len(self.scenario)
+
+    def frames(self, n: int | None = None) -> Iterator[SensorFrame]:
+        """Simulate and process the first ``n`` frames (all by default), in order; once."""
+        from ..sim.lidar import label_clusters
+        from ..types import LidarMeasurement
+
+        cfg = self.demo_config
+        if self.camera_mode == "cnn":
+            from ..sim.render import render_image
+        n = len(self.scenario) if n is None else min(n, len(self.scenario))
+        for k in range(n):
+            f = self.scenario.frame(k)
+            t0 = time.perf_counter()
+            scan = self._lidar_sim.scan(f.world, rng=self._lidar_rng)
+            t1 = time.perf_counter()
+            if self._processor is not None:
+                lidar = [c.to_measurement() for c in self._processor.process(scan.points)]
+            else:
+                lidar = [
+                    LidarMeasurement(float(p[:, 0].mean()), float(p[:, 1].mean()),
+                                     n_points=len(p), points_xy=p[:, :2])
+                    for p in label_clusters(scan, 3).values()
+                ]
+            t2 = time.perf_counter()
+            if self.camera_mode == "cnn":
+                image = render_image(f.world, self.calib, rng=self._render_rng)
+                cam = _scale_covariance(self._detector.detect(image, self.calib),
+                                        cfg.cnn_sigma_scale)
+                vis_cam = self._noise.visibility(f.world)
+            else:
+                cam = self._noise.detect_world(f.world)
+                vis_cam = self._noise.last_visibility
+            t3 = time.perf_counter()
+            counts = scan.counts()
+            visible = {
+                a.name
+                for a in f.truth
+                if np.hypot(a.x, a.y) <= cfg.max_range[a.cls]
+                and (
+                    counts.get(a.id, 0) >= cfg.min_lidar_points
+                    or vis_cam.get(a.id, 0.0) >= cfg.min_camera_visible
+                )
+            }
+            self.timings["lidar_sim"] += t1 - t0
+            self.timings["lidar_proc"] += t2 - t1
+            self.timings["camera"] += t3 - t2
+            yield SensorFrame(f, scan, lidar, cam, visible)
+
+
 def run_demo(
     scenario: str | Path = "urban",
     seed: int = 0,
@@ -211,7 +347,7 @@ def run_demo(
     progress: bool = True,
 ) -> DemoResult:
     """Run the demo (see the module docstring) and write its report; returns the metrics."""
-    from .. import Tracker, TrackerConfig
+    from .. import Tracker
     from ..eval.state import (
         StateEvaluator,
         beats_paper,
@@ -221,48 +357,13 @@ def run_demo(
         tracking_markdown,
         write_json,
     )
-    from ..sim.camera import CameraNoiseConfig, CameraNoiseModel
-    from ..sim.camera import camera_preset as preset_calib
-    from ..sim.lidar import LidarSimulator, label_clusters
-    from ..sim.scenario import Scenario, scenario_path
-    from ..types import LidarMeasurement
     from ..viz import BevFrame, animate_bev, plot_bev_tracks, plot_errors
 
-    if camera not in ("cnn", "noise"):
-        raise ValueError(f"camera must be 'cnn' or 'noise', got {camera!r}")
-    if lidar_seg not in ("processor", "labels"):
-        raise ValueError(f"lidar_seg must be 'processor' or 'labels', got {lidar_seg!r}")
     if frames is not None and frames < 2:
         raise ValueError(f"frames must be >= 2, got {frames}")
-    path = scenario_path(scenario)
-    data = _load_sections(path)
-    scen = Scenario.from_mapping(data, seed=seed)
-    demo_cfg = from_dict(DemoConfig, data.get("demo") or {}, "demo")
-    if lidar_sensor is not None:
-        demo_cfg = dataclasses.replace(demo_cfg, lidar_sensor=lidar_sensor)
-    if camera_preset is not None:
-        demo_cfg = dataclasses.replace(demo_cfg, camera=camera_preset, cnn_camera=camera_preset)
-    noise_cfg = from_dict(CameraNoiseConfig, data.get("camera_noise") or {}, "camera_noise")
-    tracker_cfg = TrackerConfig.from_mapping({"tracker": data.get("tracker") or {}})
-    lidar_sim = LidarSimulator(demo_cfg.lidar_sensor)
-
-    processor = None
-    if lidar_seg == "processor":
-        from ..lidar import LidarConfig, LidarProcessor
-
-        lcfg = from_dict(LidarConfig, data.get("lidar") or {}, "lidar")
-        processor = LidarProcessor(lcfg)
-    detector, camera_mode = _make_camera_detector(camera)
-    calib = preset_calib(demo_cfg.cnn_camera if camera_mode == "cnn" else demo_cfg.camera)
-    render = None
-    if camera_mode == "cnn":
-        from ..sim.render import render_image
-
-        render = render_image
-    # the noise model is also the visibility oracle in CNN mode (its own rng)
-    noise_model = CameraNoiseModel(calib, noise_cfg, rng=np.random.default_rng([seed, 2]))
-    lidar_rng = np.random.default_rng([seed, 1])
-    render_rng = np.random.default_rng([seed, 3])
+    sensors = DemoSensors(scenario, seed, camera, lidar_sensor, lidar_seg, camera_preset)
+    scen, demo_cfg, camera_mode = sensors.scenario, sensors.demo_config, sensors.camera_mode
+    tracker_cfg = sensors.tracker_config
 
     trackers = {m: Tracker(tracker_cfg.replace(mode=m)) for m in MODES}
     evals = {m: StateEvaluator(gate=demo_cfg.match_gate) for m in MODES}
@@ -271,52 +372,22 @@ def run_demo(
     out.mkdir(parents=True, exist_ok=True)
     track_map: dict[str, dict[int, list[tuple[int, float, float]]]] = {m: {} for m in MODES}
     bev: list[BevFrame] = []
-    timings = {"lidar_sim": 0.0, "lidar_proc": 0.0, "camera": 0.0, "tracking": 0.0}
-    iterator: Any = range(n)
+    tracking = 0.0
+    iterator: Any = sensors.frames(n)
     if progress:
         from tqdm import tqdm
 
-        iterator = tqdm(iterator, desc=f"demo {scen.config.name} ({camera_mode} camera)",
-                        unit="frame")
-    for k in iterator:
-        f = scen.frame(k)
-        t0 = time.perf_counter()
-        scan = lidar_sim.scan(f.world, rng=lidar_rng)
-        t1 = time.perf_counter()
-        if processor is not None:
-            clusters = processor.process(scan.points)
-            lidar = [c.to_measurement() for c in clusters]
-        else:
-            lidar = [
-                LidarMeasurement(float(p[:, 0].mean()), float(p[:, 1].mean()), n_points=len(p),
-                                 points_xy=p[:, :2])
-                for p in label_clusters(scan, 3).values()
-            ]
-        t2 = time.perf_counter()
-        if camera_mode == "cnn":
-            image = render(f.world, calib, rng=render_rng)
-            cam = _scale_covariance(detector.detect(image, calib), demo_cfg.cnn_sigma_scale)
-            vis_cam = noise_model.visibility(f.world)
-        else:
-            cam = noise_model.detect_world(f.world)
-            vis_cam = noise_model.last_visibility
+        iterator = tqdm(iterator, total=n, unit="frame",
+                        desc=f"demo {scen.config.name} ({camera_mode} camera)")
+    for sf in iterator:
+        f, scan, lidar, cam, k = sf.frame, sf.scan, sf.lidar, sf.camera, sf.frame.index
         t3 = time.perf_counter()
-        counts = scan.counts()
-        visible = {
-            a.name
-            for a in f.truth
-            if np.hypot(a.x, a.y) <= demo_cfg.max_range[a.cls]
-            and (
-                counts.get(a.id, 0) >= demo_cfg.min_lidar_points
-                or vis_cam.get(a.id, 0.0) >= demo_cfg.min_camera_visible
-            )
-        }
         ex, ey, epsi = f.ego_pose
         c, s = np.cos(epsi), np.sin(epsi)
         fused_tracks = []
         for m in MODES:
             tracks = trackers[m].step(f.t, f.ego, lidar=lidar, camera=cam)
-            evals[m].add_frame(f.t, f.truth, tracks, visible)
+            evals[m].add_frame(f.t, f.truth, tracks, sf.visible)
             for trk in tracks:
                 x, y = float(trk.state[0]), float(trk.state[1])
                 xm, ym = ex + c * x - s * y, ey + s * x + c * y
@@ -327,11 +398,7 @@ def run_demo(
                      *(trk.dims[:2] if trk.dims else (1.0, 1.0)), trk.cls)
                     for trk in tracks
                 ]
-        t4 = time.perf_counter()
-        timings["lidar_sim"] += t1 - t0
-        timings["lidar_proc"] += t2 - t1
-        timings["camera"] += t3 - t2
-        timings["tracking"] += t4 - t3
+        tracking += time.perf_counter() - t3
         if gif and k % demo_cfg.gif_stride == 0:
             pts = scan.points[scan.labels != 0][:: demo_cfg.point_stride, :3]
             gnd = scan.points[scan.labels == 0][:: demo_cfg.point_stride * 8, :3]
@@ -345,6 +412,8 @@ def run_demo(
                     truth=[(a.name, a.x, a.y, a.psi, a.dims[0], a.dims[1]) for a in f.truth],
                 )
             )
+    timings = {**sensors.timings, "tracking": tracking}
+    lidar_seg = sensors.lidar_seg
 
     results = {m: evals[m].result() for m in MODES}
     metrics = {
