@@ -983,7 +983,7 @@ class Tracker:
                     continue
                 R_pos = lid.cov[i] if lid.has_cov[i] else lidar_noise(self._lidar_sigma[[k]])[0]
                 off = off_c[w]
-                psi, var_psi = float(cam.psi[w]), float(cam.R[w, 2, 2])
+                axis = None
                 if (
                     self._use_surface and self._face_anchor[k] and self._surface_scale[k] > 0
                     and lid.points[i] is not None
@@ -995,11 +995,15 @@ class Tracker:
                     )
                     off = fit.offset[0]
                     if self._axis_sigma[k] > 0 and np.isfinite(fit.axis[0]):
-                        psi, var_psi = _fuse_axis(psi, var_psi, float(fit.axis[0]),
-                                                  float(fit.axis_var[0]) + self._axis_sigma[k] ** 2)
+                        axis = (fit.axis[:1], fit.axis_var[:1] + self._axis_sigma[k] ** 2)
                 centre = lid.pos[i] - off
-                state = np.array([centre[0], centre[1], psi, 0.0, 0.0])
-                cov = self._birth_cov(R_pos + R_off_c[w], var_psi, k)
+                state = np.array([centre[0], centre[1], cam.psi[w], 0.0, 0.0])
+                cov = self._birth_cov(R_pos + R_off_c[w], cam.R[w, 2, 2], k)
+                if axis is not None:  # the camera heading and the faces' axis, fused
+                    X1, P1 = state[None], cov[None]
+                    self._axis_update(X1, P1, np.zeros(1, dtype=int), *axis)
+                    state, cov = X1[0], P1[0]
+                    state[IPSI] = wrap_angle(state[IPSI])
                 out.append((state, cov, classes[k], i, w))
         elif cfg.mode == "camera":
             for w in assoc.unmatched_camera:
@@ -1064,17 +1068,6 @@ class Tracker:
 
 
 # ---------------------------------------------------------------------- helpers
-def _fuse_axis(psi: float, var: float, axis: float, var_axis: float) -> tuple[float, float]:
-    """Fuse a heading ``(psi, var)`` with an axis direction known modulo pi (scalar Kalman
-    update with the axis turned to the side of ``psi``; skipped beyond :data:`_AXIS_GATE`)."""
-    z = axis + math.pi * round((psi - axis) / math.pi)
-    nu = float(wrap_angle(z - psi))
-    if nu * nu > _AXIS_GATE * (var + var_axis):
-        return psi, var
-    gain = var / (var + var_axis)
-    return float(wrap_angle(psi + gain * nu)), (1.0 - gain) * var
-
-
 def _check_ego(ego: object) -> EgoMotion:
     if not isinstance(ego, EgoMotion):
         raise ValueError(f"ego must be an EgoMotion, got {ego!r} ({type(ego).__name__})")
