@@ -44,6 +44,7 @@ tracker:
       lidar_surface_sigma: 0.15     # shape-model error, fraction of that offset
       lidar_face_anchor: true       # with cluster points: place the box on the faces they show
       lidar_axis_sigma: 0.0         # > 0: faces' axis as a heading measurement, std floor [rad]
+      birth_axis_sigma: 0.0         # > 0: unknown camera heading at birth -> cluster axis, std [rad]
       max_yaw_rate: 1.0             # |omega| bound [rad/s] (slow tracks drift otherwise)
       yaw_rate_prior_sigma: 1.0     # pseudo-measurement omega = 0 [rad/s] without camera psi
     pedestrian:
@@ -73,6 +74,7 @@ tracker:
       lidar_surface_sigma: 0.15
       lidar_face_anchor: false      # no faces
       lidar_axis_sigma: 0.0
+      birth_axis_sigma: 0.0
       max_yaw_rate: 2.0
       yaw_rate_prior_sigma: 1.0
     cyclist:
@@ -102,6 +104,7 @@ tracker:
       lidar_surface_sigma: 0.15
       lidar_face_anchor: true
       lidar_axis_sigma: 0.0
+      birth_axis_sigma: 0.5
       max_yaw_rate: 1.5
       yaw_rate_prior_sigma: 1.0
 

@@ -20,6 +20,7 @@ from fusionmot.tracking.config import ClassParams
 from fusionmot.tracking.measurement import (
     anchored_surface_fit,
     anchored_surface_offset,
+    cluster_axis,
     visible_surface_offset,
 )
 
@@ -274,3 +275,78 @@ def test_points_xy_validation_names_the_field():
 def test_lidar_face_anchor_must_be_a_bool():
     with pytest.raises(ValueError, match="lidar_face_anchor must be a bool"):
         ClassParams(lidar_face_anchor=1)
+
+
+# ---------------------------------------------------------------- birth heading from the axis
+
+
+@pytest.mark.parametrize(
+    ("x", "y", "psi", "tol_deg"),
+    [(30.0, 0.0, 1.57, 0.5), (40.0, 12.0, 1.57, 8.0), (15.0, -6.0, 1.57, 8.0),
+     (20.0, 5.0, 0.6, 20.0)],
+    ids=["broadside", "side-and-a-bit-of-end", "near-side-and-end", "oblique"],
+)
+def test_cluster_axis_is_the_box_axis_modulo_pi(x, y, psi, tol_deg):
+    """A side alone gives the axis exactly; an end face in view leans it towards the diagonal
+    (measured: 5.4 deg with the end 17 deg into view, 17 deg for an oblique L-shape)."""
+    axis = cluster_axis(_scan(x, y, psi), L)
+    assert -math.pi / 2 < axis <= math.pi / 2
+    assert abs(math.remainder(axis - psi, math.pi)) < math.radians(tol_deg)
+
+
+def test_cluster_axis_rejects_clusters_that_show_no_length():
+    """From behind only the rear face shows: its line lies across the axis, so no axis."""
+    assert math.isnan(cluster_axis(_scan(40.0, 0.0, 0.0), L))
+    rng = np.random.default_rng(0)
+    assert math.isnan(cluster_axis(rng.normal(size=(50, 2)) * 0.2, 0.6))  # a round blob
+    assert math.isnan(cluster_axis(np.array([[0.0, 0.0], [1.0, 0.0]]), L))  # too few points
+
+
+@pytest.mark.parametrize("birth_axis_sigma", [0.0, 0.5])
+def test_an_unknown_camera_heading_is_born_from_the_cluster_axis(birth_axis_sigma):
+    """Car at 40 m, 17 deg left, seen side-on; camera heading 40 deg off and uncertain (std 2
+    rad).
+
+    With ``birth_axis_sigma`` the birth takes the cluster's axis (5.4 deg off here: a strip of
+    the rear face is in view), on the camera's side of it, and the faces then anchor the box;
+    without it the track keeps the camera's value.
+    """
+    psi = 1.57
+    pts = _scan(40.0, 12.0, psi)
+    car = ClassParams(birth_axis_sigma=birth_axis_sigma)
+    cfg = TrackerConfig(per_class={**TrackerConfig().per_class, "car": car})
+    cov = np.diag([1.0, 0.1, 4.0])
+    for cam_psi, expect in ((psi + 0.7, psi), (psi + math.pi - 0.7, psi + math.pi)):
+        tracker = Tracker(cfg)
+        cam = [CameraMeasurement(40.0, 12.0, cam_psi, "car", 0.9, dims=(L, W, 1.45),
+                                 covariance=cov)]
+        lidar = [LidarMeasurement(*pts.mean(axis=0), points_xy=pts)]
+        (trk,) = tracker.step(0.0, EgoMotion(0.0, 0.0), lidar=lidar, camera=cam,
+                              include_tentative=True)
+        err = abs(math.remainder(trk.state[2] - expect, 2 * math.pi))
+        if birth_axis_sigma > 0:
+            assert err < math.radians(6.0)
+            assert trk.covariance[2, 2] == pytest.approx(birth_axis_sigma**2)
+            assert np.hypot(*(trk.position - [40.0, 12.0])) < 0.05  # anchored on the side
+        else:
+            assert err == pytest.approx(0.7, abs=1e-9)
+            assert trk.covariance[2, 2] == pytest.approx(4.0)
+
+
+def test_birth_axis_leaves_a_known_camera_heading_alone():
+    psi = 1.57
+    pts = _scan(40.0, 12.0, psi)
+    car = ClassParams(birth_axis_sigma=0.5)
+    tracker = Tracker(TrackerConfig(per_class={**TrackerConfig().per_class, "car": car}))
+    cam = [CameraMeasurement(40.0, 12.0, psi + 0.3, "car", 0.9, dims=(L, W, 1.45),
+                             covariance=np.diag([1.0, 0.1, 0.25]))]  # std 0.5 < 0.6 rad
+    lidar = [LidarMeasurement(*pts.mean(axis=0), points_xy=pts)]
+    (trk,) = tracker.step(0.0, EgoMotion(0.0, 0.0), lidar=lidar, camera=cam,
+                          include_tentative=True)
+    assert trk.state[2] == pytest.approx(psi + 0.3)
+    assert trk.covariance[2, 2] == pytest.approx(0.25)
+
+
+def test_birth_axis_sigma_must_not_be_negative():
+    with pytest.raises(ValueError, match="ClassParams.birth_axis_sigma"):
+        ClassParams(birth_axis_sigma=-0.1)

@@ -143,6 +143,23 @@ class ClassParams:
         deg with either camera. It is off by default because, with the shipped CNN, a track
         it keeps alive through a crossing occlusion gets captured by the other car's
         detection there (Table II misses 37 -> 45, all car_2 position).
+    birth_axis_sigma : float
+        Heading std [rad] of a birth whose camera heading is unknown, 0 to disable (on for
+        cyclists by default). Where the camera's heading std at birth exceeds 0.6 rad (a
+        monocular CNN hedging on an object seen broadside far away: the shipped one reports
+        90-140 deg for car_2 of the urban scene at 45 m) and the LiDAR cluster is elongated
+        along a box length (:func:`fusionmot.tracking.measurement.cluster_axis`), the track is
+        born with the cluster's axis as heading, the one of ``axis, axis + pi`` nearer the
+        camera's, with this std; below 0.6 rad the faces then anchor the box from the first
+        frame (``lidar_face_anchor``). It must stay loose: the principal axis of an L-shaped
+        cluster leans towards the box diagonal, and front and back are still the camera's
+        guess. Urban scene, CNN, 10 seeds (``benchmarks/tracker_replay.py``): for the
+        cyclist, 0.5 cuts the heading RMSE from 4.3 to 1.0 deg and the yaw-rate RMSE from 6.9
+        to 2.0 deg/s (Table II misses 37 -> 33); for the cars it halves car_2's heading RMSE
+        (30 -> 18 deg) but the better-held track survives into its crossing behind car_3,
+        where the other car's detection captures it (position 0.37 -> 0.41 m, misses 33 -> 35),
+        so it is off for cars. 0.1 is too tight (47 misses with both on). It never acts where
+        the camera's heading std is below 0.6 rad.
     max_yaw_rate : float
         Bound on ``|omega|`` [rad/s]: after every predict and update the estimate is projected
         back into ``[-max_yaw_rate, max_yaw_rate]``. When the heading is barely observable (a
@@ -183,6 +200,7 @@ class ClassParams:
     lidar_surface_sigma: float = 0.15
     lidar_face_anchor: bool = True
     lidar_axis_sigma: float = 0.0
+    birth_axis_sigma: float = 0.0
     max_yaw_rate: float = 1.0
     yaw_rate_prior_sigma: float = 1.0
 
@@ -248,7 +266,9 @@ class ClassParams:
             "lidar_surface_offset",
             prob_float(f"{w}.lidar_surface_offset", self.lidar_surface_offset),
         )
-        for name in ("lidar_surface_sigma", "yaw_rate_prior_sigma", "lidar_axis_sigma"):
+        for name in (
+            "lidar_surface_sigma", "yaw_rate_prior_sigma", "lidar_axis_sigma", "birth_axis_sigma",
+        ):
             object.__setattr__(self, name, nonneg_float(f"{w}.{name}", getattr(self, name)))
 
 
@@ -284,6 +304,7 @@ DEFAULT_PER_CLASS: dict[str, ClassParams] = {
         init_sigma_omega=0.8,
         birth_exclusion_radius=1.2,
         default_dims=(1.8, 0.6, 1.7),
+        birth_axis_sigma=0.5,
         max_yaw_rate=1.5,
     ),
 }

@@ -19,6 +19,7 @@ sit at the ego origin; its offset of a metre or two is small against the ranges 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,6 +41,8 @@ __all__ = [
     "anchored_surface_offset",
     "AnchorFit",
     "anchored_surface_fit",
+    "cluster_axis",
+    "UNKNOWN_HEADING_STD",
 ]
 
 
@@ -228,7 +231,7 @@ def visible_surface_offset(
 _GH_NODES = np.array([-np.sqrt(3.0), 0.0, np.sqrt(3.0)])
 _GH_WEIGHTS = np.array([1.0 / 6.0, 2.0 / 3.0, 1.0 / 6.0])
 #: Beyond this heading std [rad] the heading counts as unknown: average over the circle.
-_UNKNOWN_HEADING_STD = 0.6
+UNKNOWN_HEADING_STD = 0.6
 _RING = np.linspace(-np.pi, np.pi, 16, endpoint=False)
 
 
@@ -272,7 +275,7 @@ def surface_offset_moments(
     scale = np.asarray(scale, dtype=float).reshape(n)
     mean = np.zeros((n, 2))
     cov = np.zeros((n, 2, 2))
-    unknown = sigma > _UNKNOWN_HEADING_STD
+    unknown = sigma > UNKNOWN_HEADING_STD
     ring = np.broadcast_to(_RING, (n, _RING.size))
     for rows, heads, weights in (
         (~unknown, psi[:, None] + sigma[:, None] * _GH_NODES, _GH_WEIGHTS),
@@ -320,7 +323,7 @@ _SPAN_MAX_RATIO = 1.6
 _ANCHOR_STEPS = 9
 _ANCHOR_MIN_HALF = np.radians(5.0)
 _ANCHOR_MAX_POINTS = 32
-_ANCHOR_MAX_HEADING_STD = _UNKNOWN_HEADING_STD
+_ANCHOR_MAX_HEADING_STD = UNKNOWN_HEADING_STD
 #: Larger clusters are thinned (evenly, in their stored order) to this many points first.
 _FACE_MAX_POINTS = 512
 _ROT90 = np.array([[0.0, -1.0], [1.0, 0.0]])
@@ -607,6 +610,55 @@ def anchored_surface_fit(
     axis[rows[axis_ok]] = theta[axis_ok]
     axis_var[rows[axis_ok]] = fit_var[axis_ok]
     return AnchorFit(out, anchored, axis, axis_var)
+
+
+#: :func:`cluster_axis`: the spread along the principal axis must be at least this many times
+#: the spread across it (standard deviations), and the points must extend along it over at
+#: least ``_AXIS_MIN_EXTENT`` of the box length.
+_AXIS_MIN_STD_RATIO = 2.0
+_AXIS_MIN_EXTENT = 0.6
+
+
+def cluster_axis(points: np.ndarray, length: float) -> float:
+    """Direction of a cluster's long axis [rad], modulo pi, or NaN if it shows none.
+
+    The principal axis of the ground-plane points (the eigenvector of their scatter with the
+    largest eigenvalue), accepted only where the cluster is elongated (standard deviations
+    along / across at least ``_AXIS_MIN_STD_RATIO``) and long (extent along the axis at least
+    ``_AXIS_MIN_EXTENT * length``). The second test rejects the clusters whose long axis is
+    *not* the box's: a car seen end-on shows only its rear face, a line across its axis.
+
+    It is a coarse estimate, for when no other heading is known: the principal axis of an
+    L-shaped cluster (a side and an end face) leans towards the box's diagonal by up to about
+    20 deg. :func:`anchored_surface_fit` refines it on the faces.
+
+    Parameters
+    ----------
+    points : ndarray, shape (K, 2)
+        Cluster points (x, y) [m], any frame.
+    length : float
+        Expected box length [m].
+
+    Returns
+    -------
+    float
+        Axis direction in ``(-pi/2, pi/2]`` [rad] in the points' frame, or NaN.
+    """
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    if pts.shape[0] < 2 * _FACE_MIN_POINTS:
+        return math.nan
+    d = pts - pts.mean(axis=0)
+    lam, vec = np.linalg.eigh(d.T @ d / pts.shape[0])
+    major = vec[:, 1]
+    extent = float(np.ptp(d @ major))
+    if lam[1] < _AXIS_MIN_STD_RATIO**2 * lam[0] or extent < _AXIS_MIN_EXTENT * length:
+        return math.nan
+    axis = math.atan2(major[1], major[0])  # in (-pi, pi]: fold into (-pi/2, pi/2]
+    if axis <= -math.pi / 2:
+        axis += math.pi
+    elif axis > math.pi / 2:
+        axis -= math.pi
+    return axis
 
 
 def anchored_surface_offset(

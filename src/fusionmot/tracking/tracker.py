@@ -87,8 +87,10 @@ from .measurement import (
     H_CAMERA,
     H_GROUP,
     H_LIDAR,
+    UNKNOWN_HEADING_STD,
     anchored_surface_fit,
     camera_noise,
+    cluster_axis,
     group_noise,
     lidar_noise,
     resolve_heading_flip,
@@ -269,6 +271,7 @@ class Tracker:
         self._surface_sigma = arr("lidar_surface_sigma")
         self._face_anchor = np.array([p.lidar_face_anchor for p in params], dtype=bool)
         self._axis_sigma = arr("lidar_axis_sigma")
+        self._birth_axis_sigma = arr("birth_axis_sigma")
         self._max_yaw_rate = arr("max_yaw_rate")
         self._yaw_prior_sigma = arr("yaw_rate_prior_sigma")
         # the correction needs the object's box, which only the camera's class gives
@@ -984,21 +987,22 @@ class Tracker:
                 R_pos = lid.cov[i] if lid.has_cov[i] else lidar_noise(self._lidar_sigma[[k]])[0]
                 off = off_c[w]
                 axis = None
+                psi, var_psi = self._birth_heading(lid, cam, i, w, k)
                 if (
                     self._use_surface and self._face_anchor[k] and self._surface_scale[k] > 0
                     and lid.points[i] is not None
                 ):
                     fit = anchored_surface_fit(
-                        [lid.points[i]], lid.pos[i][None], cam.psi[w][None],
-                        np.sqrt(cam.R[w, 2, 2])[None], cam.dims[w, 0][None],
+                        [lid.points[i]], lid.pos[i][None], np.array([psi]),
+                        np.array([math.sqrt(var_psi)]), cam.dims[w, 0][None],
                         cam.dims[w, 1][None], self._lidar_origin, off_c[w][None],
                     )
                     off = fit.offset[0]
                     if self._axis_sigma[k] > 0 and np.isfinite(fit.axis[0]):
                         axis = (fit.axis[:1], fit.axis_var[:1] + self._axis_sigma[k] ** 2)
                 centre = lid.pos[i] - off
-                state = np.array([centre[0], centre[1], cam.psi[w], 0.0, 0.0])
-                cov = self._birth_cov(R_pos + R_off_c[w], cam.R[w, 2, 2], k)
+                state = np.array([centre[0], centre[1], psi, 0.0, 0.0])
+                cov = self._birth_cov(R_pos + R_off_c[w], var_psi, k)
                 if axis is not None:  # the camera heading and the faces' axis, fused
                     X1, P1 = state[None], cov[None]
                     self._axis_update(X1, P1, np.zeros(1, dtype=int), *axis)
@@ -1035,6 +1039,27 @@ class Tracker:
                 cov = self._birth_cov(R_pos, var_psi, k)
                 out.append((state, cov, classes[k], i, None))
         return out
+
+    def _birth_heading(
+        self, lid: _LidarFrame, cam: _CameraFrame, i: int, w: int, k: int
+    ) -> tuple[float, float]:
+        """Heading and its variance for a track born from cluster ``i`` and detection ``w``.
+
+        The camera's, unless its std exceeds the unknown-heading limit (0.6 rad) and
+        ``birth_axis_sigma`` of class ``k`` is on: then the cluster's long axis
+        (:func:`.measurement.cluster_axis`), turned to the side of the camera's heading, with
+        std ``birth_axis_sigma``.
+        """
+        psi, var = float(cam.psi[w]), float(cam.R[w, 2, 2])
+        sigma = self._birth_axis_sigma[k]
+        pts = lid.points[i]
+        if sigma <= 0 or var <= UNKNOWN_HEADING_STD**2 or pts is None:
+            return psi, var
+        axis = cluster_axis(pts, float(cam.dims[w, 0]))
+        if not math.isfinite(axis):
+            return psi, var
+        axis += math.pi * round((psi - axis) / math.pi)  # the end the camera points to
+        return float(wrap_angle(axis)), float(sigma) ** 2
 
     def _birth_cov(self, R_pos: np.ndarray, var_psi: float, k: int) -> np.ndarray:
         cov = np.zeros((STATE_DIM, STATE_DIM))
