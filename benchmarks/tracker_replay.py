@@ -16,9 +16,10 @@ keys for nested entries (values are YAML)::
 It prints, per variant, the Table II cells missed (fused RMSE not below the paper's) per seed
 and in total, and the mean fused RMSE (pos / psi / v / omega) of each agent over the seeds.
 
-The cache (``--cache``, default ``runs/replay_cache``) is keyed by scenario, camera and seed
-only: rebuild it (``--rebuild``) after changing the sensor models, the LiDAR front end, the
-detector or the scenario.
+The cache (``--cache``, default ``runs/replay_cache``) holds the sensor data only, keyed by
+scenario, camera and seed: rebuild it (``--rebuild``) after changing the sensor models, the
+LiDAR front end, the detector or the scenario's agents. The scenario's ``tracker:`` section is
+read afresh on every run.
 """
 
 from __future__ import annotations
@@ -35,7 +36,9 @@ import yaml
 
 from fusionmot import Tracker, TrackerConfig
 from fusionmot.apps.demo import DemoSensors
+from fusionmot.config import load_yaml
 from fusionmot.eval.state import PAPER_TABLE_II, QUANTITIES, StateEvaluator, beats_paper
+from fusionmot.sim.scenario import scenario_path
 
 CACHE_VERSION = 1
 
@@ -69,19 +72,24 @@ def apply_overrides(section: dict[str, Any], spec: str) -> dict[str, Any]:
 def sensor_frames(scenario: str, camera: str, seed: int, cache: Path,
                   rebuild: bool) -> tuple[list[tuple[Any, ...]], dict[str, Any], float]:
     """The fused tracker's inputs per frame ``(t, ego, truth, lidar, camera, visible)``, the
-    scenario's ``tracker:`` section and the demo's match gate, from the cache if there."""
+    scenario's ``tracker:`` section and the demo's match gate.
+
+    The sensor data comes from the cache if there; the ``tracker:`` section is always read
+    from the scenario file as it is now, so that editing it needs no ``--rebuild``."""
     path = cache / f"{Path(scenario).stem}_{camera}_{seed}_v{CACHE_VERSION}.pkl"
     if path.exists() and not rebuild:
         with path.open("rb") as fh:
-            return pickle.load(fh)
-    sensors = DemoSensors(scenario, seed, camera)
-    frames = [(sf.frame.t, sf.frame.ego, sf.frame.truth, sf.lidar, sf.camera, sf.visible)
-              for sf in sensors.frames()]
-    out = (frames, sensors.data.get("tracker") or {}, sensors.demo_config.match_gate)
-    cache.mkdir(parents=True, exist_ok=True)
-    with path.open("wb") as fh:
-        pickle.dump(out, fh)
-    return out
+            frames, _, gate = pickle.load(fh)
+    else:
+        sensors = DemoSensors(scenario, seed, camera)
+        frames = [(sf.frame.t, sf.frame.ego, sf.frame.truth, sf.lidar, sf.camera, sf.visible)
+                  for sf in sensors.frames()]
+        gate = sensors.demo_config.match_gate
+        cache.mkdir(parents=True, exist_ok=True)
+        with path.open("wb") as fh:
+            pickle.dump((frames, {}, gate), fh)
+    section = load_yaml(scenario_path(scenario)).get("tracker") or {}
+    return frames, section, gate
 
 
 def replay(frames: list[tuple[Any, ...]], config: TrackerConfig, gate: float) -> Any:
