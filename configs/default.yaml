@@ -35,6 +35,7 @@ tracker:
       delete_hits: 2                # M_e
       delete_window: 10             # N_e
       birth_min_score: 0.3          # weaker detections never start a track
+      birth_min_extent: 0.0         # > 0: cluster extent >= this x min(l, w) to start a track
       birth_exclusion_radius: 2.5   # no birth this close [m] to an existing track
       heading_flip: true            # correct front/back flips of the camera heading
       heading_flip_threshold: 1.5707963267948966  # flip when |wrapped innovation| > this [rad]
@@ -65,6 +66,7 @@ tracker:
       delete_hits: 2
       delete_window: 8
       birth_min_score: 0.3
+      birth_min_extent: 0.0
       birth_exclusion_radius: 0.4
       heading_flip: true
       heading_flip_threshold: 1.5707963267948966
@@ -95,6 +97,7 @@ tracker:
       delete_hits: 2
       delete_window: 10
       birth_min_score: 0.3
+      birth_min_extent: 0.0
       birth_exclusion_radius: 1.2
       heading_flip: true
       heading_flip_threshold: 1.5707963267948966

@@ -189,10 +189,14 @@ tracker:
     # with coefficient rho behave like white noise in the filter (rho = 0.7 cars/cyclists ->
     # x2.38, 0.6 pedestrians -> x2.0). Simulated cars are exact boxes, so the shape-model error
     # of the LiDAR surface correction is small (5 % instead of 15 %). Confirmation after 3 hits
-    # of 3 frames lets the speed (born at 0) converge before a track is reported.
+    # of 3 frames lets the speed (born at 0) converge before a track is reported. The CNN's far
+    # detections are metres off in depth and pair with whatever cluster lies on their ray: a
+    # birth needs a cluster over 0.3 of the detection's min(l, w) (10 CNN seeds: 30 Table II
+    # misses instead of 33).
     car:
       confirm_hits: 3
       confirm_window: 3
+      birth_min_extent: 0.3
       lidar_surface_sigma: 0.05
       camera_sigma_depth: [0.24, 0.06]
       camera_sigma_lateral: [0.12, 0.0095]
@@ -200,6 +204,7 @@ tracker:
     cyclist:
       confirm_hits: 3
       confirm_window: 3
+      birth_min_extent: 0.3
       lidar_surface_sigma: 0.05
       camera_sigma_depth: [0.24, 0.071]
       camera_sigma_lateral: [0.12, 0.0095]
@@ -207,6 +212,7 @@ tracker:
     pedestrian:
       confirm_hits: 3
       confirm_window: 3
+      birth_min_extent: 0.3
       sigma_yaw_accel: 1.0     # pedestrians here turn at <= 25 deg/s on walking arcs
       camera_sigma_depth: [0.16, 0.06]
       camera_sigma_lateral: [0.08, 0.008]

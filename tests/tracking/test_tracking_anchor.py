@@ -350,3 +350,31 @@ def test_birth_axis_leaves_a_known_camera_heading_alone():
 def test_birth_axis_sigma_must_not_be_negative():
     with pytest.raises(ValueError, match="ClassParams.birth_axis_sigma"):
         ClassParams(birth_axis_sigma=-0.1)
+
+
+@pytest.mark.parametrize("birth_min_extent", [0.0, 0.3])
+def test_a_car_detection_does_not_start_a_track_on_a_pedestrian_sized_cluster(
+    birth_min_extent,
+):
+    """A far car detection, 1.5 m off in depth, pairs with a 0.4 m wide cluster on its ray
+    (a pedestrian's): with ``birth_min_extent`` 0.3 (0.54 m of a 1.8 m wide car) no track
+    starts there, while the car's own 4.7 m cluster still starts one."""
+    car = ClassParams(birth_min_extent=birth_min_extent)
+    cfg = TrackerConfig(per_class={**TrackerConfig().per_class, "car": car})
+    rng = np.random.default_rng(0)
+    blob = np.array([30.0, 0.0]) + rng.uniform(-0.2, 0.2, size=(40, 2))
+    cam = [CameraMeasurement(31.5, 0.0, 0.0, "car", 0.9, dims=(L, W, 1.45))]
+    tracker = Tracker(cfg)
+    tracks = tracker.step(0.0, EgoMotion(0.0, 0.0), camera=cam, include_tentative=True,
+                          lidar=[LidarMeasurement(*blob.mean(axis=0), points_xy=blob)])
+    assert len(tracks) == (0 if birth_min_extent > 0 else 1)
+    pts = _scan(30.0, 0.0, 1.57)  # the car itself, broadside
+    tracker = Tracker(cfg)
+    tracks = tracker.step(0.0, EgoMotion(0.0, 0.0), camera=cam, include_tentative=True,
+                          lidar=[LidarMeasurement(*pts.mean(axis=0), points_xy=pts)])
+    assert len(tracks) == 1
+
+
+def test_birth_min_extent_must_not_be_negative():
+    with pytest.raises(ValueError, match="ClassParams.birth_min_extent"):
+        ClassParams(birth_min_extent=-0.1)

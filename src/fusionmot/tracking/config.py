@@ -94,6 +94,19 @@ class ClassParams:
         its last ``N_e`` frames.
     birth_min_score : float
         Camera detections below this score never start a track (they may still update one).
+    birth_min_extent : float
+        A camera-LiDAR pair starts a track only if the cluster, where it carries its points,
+        extends over at least this fraction of the detection's smaller horizontal dimension
+        (``min(l, w)`` of its dims, else of ``default_dims``) along x or y; 0 disables (the
+        paper: any pair). A monocular CNN's far detection is metres off in depth, so the
+        camera-LiDAR gate pairs it with whatever cluster lies on its ray: a pedestrian's, or a
+        sliver of the car's rear face split off by the clusterer. Such a track is born with the
+        wrong class or in the wrong place and misleads the association until it dies. A small
+        fraction still admits partly occluded objects (0.3: 0.54 m of a car, 0.18 m of a
+        pedestrian); their track is born a few frames later, when more of them shows. Urban
+        scene, CNN, 10 seeds: 0.2 and 0.3 gave 30 Table II misses instead of 33 (car_2's
+        speed RMSE 0.64 -> 0.54 m/s), 0.4 gave 36 (far pedestrians' births blocked); the
+        noise camera 10 instead of 11.
     birth_exclusion_radius : float
         No track is started within this distance [m] of an existing track's predicted
         position (of any class): a second cluster of an over-segmented object, or a duplicate
@@ -191,6 +204,7 @@ class ClassParams:
     delete_hits: int = 2
     delete_window: int = 10
     birth_min_score: float = 0.3
+    birth_min_extent: float = 0.0
     birth_exclusion_radius: float = 2.5
     heading_flip: bool = True
     heading_flip_threshold: float = math.pi / 2
@@ -268,6 +282,7 @@ class ClassParams:
         )
         for name in (
             "lidar_surface_sigma", "yaw_rate_prior_sigma", "lidar_axis_sigma", "birth_axis_sigma",
+            "birth_min_extent",
         ):
             object.__setattr__(self, name, nonneg_float(f"{w}.{name}", getattr(self, name)))
 
