@@ -29,10 +29,13 @@ Two additions to the paper, both per-class settings that can be switched off:
   an existing one, so an over-segmented object or a duplicate detection does not become a
   second track (the paper ignores extra clusters only when a track takes one of them).
 
-Two options beyond the paper, off by default: ``class_mismatch_cost`` adds a cost to
-camera-track pairs of different classes (a soft class-aware association), and
+Options beyond the paper, off by default unless said: ``class_mismatch_cost`` adds a cost to
+camera-track pairs of different classes (a soft class-aware association);
 ``lidar_axis_sigma`` turns the faces' direction that the anchoring finds into a heading
-measurement (modulo pi), at birth and in every anchored update.
+measurement (modulo pi), at birth and in every anchored update; ``birth_axis_sigma`` (on for
+cyclists) gives a track born from a detection whose heading the camera does not know the
+cluster's long axis as heading; ``birth_min_extent`` refuses births from clusters too small
+for the detection's class.
 
 All tracks are processed as stacked arrays, so the cost per frame is a handful of vectorised
 numpy calls plus three small assignment problems.
