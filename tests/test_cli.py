@@ -54,3 +54,23 @@ def test_every_registered_command_builds_its_parser(command: str) -> None:
     with pytest.raises(SystemExit) as exc:
         cli.main([command, "--help"])
     assert exc.value.code == 0
+
+
+def test_bad_input_is_one_line_and_status_2(monkeypatch: pytest.MonkeyPatch,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    """A command's ValueError (bad option or config value) is printed as one line, no
+    traceback; with -vv it propagates for debugging."""
+    mod = types.ModuleType("fusionmot_bad_cmd")
+    mod.add_arguments = lambda parser: None
+
+    def run(args: argparse.Namespace) -> int:
+        raise ValueError("EvalConfig.frames must be >= 1, got 0")
+
+    mod.run = run
+    monkeypatch.setitem(sys.modules, "fusionmot_bad_cmd", mod)
+    monkeypatch.setitem(cli.COMMANDS, "bad", ("fusionmot_bad_cmd", "fails"))
+    assert cli.main(["bad"]) == 2
+    err = capsys.readouterr().err
+    assert err == "fusionmot bad: error: EvalConfig.frames must be >= 1, got 0\n"
+    with pytest.raises(ValueError, match="frames must be"):
+        cli.main(["-vv", "bad"])

@@ -50,7 +50,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     args.verbose += head.verbose
     level = logging.WARNING - 10 * min(args.verbose, 2)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
-    return int(module.run(args) or 0)
+    try:
+        return int(module.run(args) or 0)
+    except (ValueError, FileNotFoundError) as exc:
+        # bad input (options, config values, files): the library's message names the field
+        # and the value; a traceback only helps a developer, so only with -vv
+        if args.verbose >= 2:
+            raise
+        print(f"fusionmot {head.command}: error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":  # pragma: no cover
