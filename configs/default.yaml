@@ -26,6 +26,7 @@ tracker:
       camera_sigma_psi: 0.1         # camera heading std [rad]
       lidar_gate_prob: 0.999        # LiDAR-track chi-square (2 dof) gate probability
       camera_gate: 20.0             # camera-track gate on squared Mahalanobis distance
+      camera_max_distance: 0.0      # > 0: also gate camera-track pairs on distance [m]
       camera_lidar_gate: 4.0        # camera-LiDAR gate on squared Euclidean distance [m^2]
       init_sigma_psi: 1.5707963267948966  # initial heading std without a camera [rad]
       init_sigma_v: 6.0             # initial speed std [m/s] (speed starts at 0)
@@ -57,6 +58,7 @@ tracker:
       camera_sigma_psi: 0.3
       lidar_gate_prob: 0.999
       camera_gate: 20.0
+      camera_max_distance: 0.0
       camera_lidar_gate: 2.0
       init_sigma_psi: 1.5707963267948966
       init_sigma_v: 1.5
@@ -88,6 +90,7 @@ tracker:
       camera_sigma_psi: 0.2
       lidar_gate_prob: 0.999
       camera_gate: 20.0
+      camera_max_distance: 0.0
       camera_lidar_gate: 3.0
       init_sigma_psi: 1.5707963267948966
       init_sigma_v: 4.0

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from fusionmot import CameraMeasurement, EgoMotion, LidarMeasurement, Tracker, TrackerConfig
+from fusionmot.tracking.config import ClassParams
 from fusionmot.tracking.measurement import surface_offset_moments, visible_surface_offset
 from fusionmot.types import TrackStatus
 
@@ -444,3 +445,27 @@ def test_random_frames_never_crash_or_go_non_finite(mode):
             assert np.linalg.eigvalsh(trk.covariance).min() > 0
         ids = [trk.id for trk in tracker.tracks]
         assert ids == sorted(set(ids))
+
+
+@pytest.mark.parametrize("cap", [0.0, 5.0])
+def test_camera_max_distance_refuses_far_detections_whatever_their_covariance(cap):
+    """A detection 8 m from a car track, with a 20 m depth std (a far, hedged CNN detection):
+    the Mahalanobis gate alone admits it and it counts as a hit; a 5 m cap refuses it, while
+    a detection 1 m off still updates the track."""
+    car = ClassParams(camera_max_distance=cap)
+    tracker = Tracker(TrackerConfig(per_class={**TrackerConfig().per_class, "car": car}))
+    for k in range(3):  # a confirmed car parked at (20, 0), its rear face 2.25 m nearer
+        tracks = tracker.step(0.1 * k, EgoMotion(0.0, 0.0), lidar=[LidarMeasurement(17.8, 0.0)],
+                              camera=[CameraMeasurement(20.0, 0.0, 0.0, "car", 0.9)])
+    assert len(tracks) == 1
+    far = CameraMeasurement(28.0, 0.0, 0.0, "car", 0.9, covariance=np.diag([400.0, 1.0, 0.1]))
+    (trk,) = tracker.step(0.3, EgoMotion(0.0, 0.0), camera=[far])
+    assert trk.last_update == ("none" if cap > 0 else "camera")
+    near = CameraMeasurement(21.0, 0.0, 0.0, "car", 0.9, covariance=np.diag([1.0, 0.1, 0.1]))
+    (trk,) = tracker.step(0.4, EgoMotion(0.0, 0.0), camera=[near])
+    assert trk.last_update == "camera"
+
+
+def test_camera_max_distance_must_not_be_negative():
+    with pytest.raises(ValueError, match="ClassParams.camera_max_distance"):
+        ClassParams(camera_max_distance=-1.0)

@@ -77,6 +77,20 @@ class ClassParams:
         camera detection's class. For Gaussian errors it is chi-square with 2 dof (9.21 is the
         99 % quantile); the default 20 (99.995 %) allows for the heavier tails of monocular
         depth errors, which otherwise cut close pedestrians loose from their tracks.
+    camera_max_distance : float
+        Also gate camera-track pairs on the plain distance [m] between the detection and the
+        track's predicted position, chosen by the detection's class; 0 disables (the paper:
+        Mahalanobis only). A monocular CNN's own covariance can be tens of metres deep for a
+        far, hedged detection (the shipped one reports up to 10 m depth std at 45 m, 30 m
+        after the urban demo's correlation inflation), and the Mahalanobis gate then admits
+        it for any track along its ray, 40 m away included. Each such update weighs little,
+        but it counts as a hit: in the urban scene one kept the track of a parked car alive
+        for 7 s after the car had left the field of view, and dragged it to 21 m/s; another
+        turned car_2's track during its crossing. 5 m is beyond the CNN's depth errors
+        within 40 m (median 0.6 m at 30-40 m). Urban scene, CNN (stage-7 weights), 10
+        seeds: Table II misses 37 -> 24 at 4 or 5 m, 35 at 6 m or more (the crossing's
+        capturing detection lies 5-6 m from car_2's track); noise camera 10 -> 9. With the
+        demo's final settings (faces' axis on for cars) 31 without the cap, 19 with it.
     camera_lidar_gate : float
         Camera-LiDAR gate on the squared Euclidean distance [m^2], chosen by the camera
         detection's class.
@@ -104,9 +118,10 @@ class ClassParams:
         wrong class or in the wrong place and misleads the association until it dies. A small
         fraction still admits partly occluded objects (0.3: 0.54 m of a car, 0.18 m of a
         pedestrian); their track is born a few frames later, when more of them shows. Urban
-        scene, CNN, 10 seeds: 0.2 and 0.3 gave 30 Table II misses instead of 33 (car_2's
-        speed RMSE 0.64 -> 0.54 m/s), 0.4 gave 36 (far pedestrians' births blocked); the
-        noise camera 10 instead of 11.
+        scene, CNN, 10 seeds: with the stage-6 weights 0.2 and 0.3 gave 30 Table II misses
+        instead of 33 (car_2's speed RMSE 0.64 -> 0.54 m/s), 0.4 gave 36 (far pedestrians'
+        births blocked), the noise camera 10 instead of 11; with the demo's final settings
+        and the stage-7 weights 0.3 gives 19 instead of 22.
     birth_exclusion_radius : float
         No track is started within this distance [m] of an existing track's predicted
         position (of any class): a second cluster of an over-segmented object, or a duplicate
@@ -152,10 +167,13 @@ class ClassParams:
         heading, modulo pi, with the fit's variance plus this floor squared (the box model's
         error: rounded corners, mirrors). At 40 m a monocular camera's heading is good to
         5-15 deg; a car's seen side fixes its axis to a fraction of a degree. In the urban
-        scene (10 seeds, floor 0.02) it cuts the cars' heading RMSE from about 2 to 0.4-0.8
-        deg with either camera. It is off by default because, with the shipped CNN, a track
-        it keeps alive through a crossing occlusion gets captured by the other car's
-        detection there (Table II misses 37 -> 45, all car_2 position).
+        scene (10 seeds, floor 0.02) it cuts the cars' heading RMSE from about 2 to 0.4-0.7
+        deg with either camera. Off by default (the paper); on for cars in the urban demo.
+        There it first cost Table II cells with the CNN: the better-held track of car_2
+        survived into its crossing behind car_3 and was captured by a far, deep-covariance
+        detection (37 -> 45 misses with the stage-6 weights). ``camera_max_distance`` stops
+        that; with it and the stage-7 weights the axis takes the misses from 24 to 19 (car_2
+        heading RMSE 16.7 -> 11.4 deg; the noise camera stays at 9).
     birth_axis_sigma : float
         Heading std [rad] of a birth whose camera heading is unknown, 0 to disable (on for
         cyclists by default). Where the camera's heading std at birth exceeds 0.6 rad (a
@@ -166,13 +184,14 @@ class ClassParams:
         camera's, with this std; below 0.6 rad the faces then anchor the box from the first
         frame (``lidar_face_anchor``). It must stay loose: the principal axis of an L-shaped
         cluster leans towards the box diagonal, and front and back are still the camera's
-        guess. Urban scene, CNN, 10 seeds (``benchmarks/tracker_replay.py``): for the
-        cyclist, 0.5 cuts the heading RMSE from 4.3 to 1.0 deg and the yaw-rate RMSE from 6.9
-        to 2.0 deg/s (Table II misses 37 -> 33); for the cars it halves car_2's heading RMSE
-        (30 -> 18 deg) but the better-held track survives into its crossing behind car_3,
-        where the other car's detection captures it (position 0.37 -> 0.41 m, misses 33 -> 35),
-        so it is off for cars. 0.1 is too tight (47 misses with both on). It never acts where
-        the camera's heading std is below 0.6 rad.
+        guess. Urban scene, CNN, 10 seeds (``benchmarks/tracker_replay.py``, the demo's
+        settings): for the cyclist 0.5 cuts the heading RMSE from 3.3 to 1.7 deg and the
+        yaw-rate RMSE from 6.3 to 2.6 deg/s (Table II misses 21 -> 19); for the cars it gains
+        nothing once ``lidar_axis_sigma`` fixes their heading from the faces (19 misses either
+        way; before that, with the stage-6 weights, it halved car_2's heading RMSE but the
+        better-held track was captured in its crossing), so it is off for cars. 0.1 is too
+        tight (47 misses with both on, stage-6 weights). It never acts where the camera's
+        heading std is below 0.6 rad.
     max_yaw_rate : float
         Bound on ``|omega|`` [rad/s]: after every predict and update the estimate is projected
         back into ``[-max_yaw_rate, max_yaw_rate]``. When the heading is barely observable (a
@@ -195,6 +214,7 @@ class ClassParams:
     camera_sigma_psi: float = 0.1
     lidar_gate_prob: float = 0.999
     camera_gate: float = 20.0
+    camera_max_distance: float = 0.0
     camera_lidar_gate: float = 4.0
     init_sigma_psi: float = math.pi / 2
     init_sigma_v: float = 6.0
@@ -282,7 +302,7 @@ class ClassParams:
         )
         for name in (
             "lidar_surface_sigma", "yaw_rate_prior_sigma", "lidar_axis_sigma", "birth_axis_sigma",
-            "birth_min_extent",
+            "birth_min_extent", "camera_max_distance",
         ):
             object.__setattr__(self, name, nonneg_float(f"{w}.{name}", getattr(self, name)))
 

@@ -253,6 +253,7 @@ class Tracker:
         self._cam_sigma_psi = arr("camera_sigma_psi")
         self._lidar_gate = chi2.ppf(arr("lidar_gate_prob"), df=2)
         self._camera_gate = arr("camera_gate")
+        self._camera_max_distance = arr("camera_max_distance")
         self._camera_lidar_gate = arr("camera_lidar_gate")
         self._init_sigma = np.stack(
             [arr("init_sigma_psi"), arr("init_sigma_v"), arr("init_sigma_omega")], axis=1
@@ -731,6 +732,10 @@ class Tracker:
         gate_ct = self._camera_gate[cam.cls][:, None]
         if n and w:
             d_ct = mahalanobis_sq(cam.pos, pos, Ppos, cam.R[:, :2, :2])
+            cap = self._camera_max_distance[cam.cls][:, None]  # (w, 1), 0 = no cap
+            if np.any(cap > 0):
+                dist = np.linalg.norm(cam.pos[:, None, :] - pos[None, :, :], axis=-1)
+                d_ct = np.where((cap > 0) & (dist > cap), np.inf, d_ct)
             if self.config.class_aware_association:
                 d_ct = np.where(cam.cls[:, None] == tcls[None, :], d_ct, np.inf)
             elif self.config.class_mismatch_cost > 0:
