@@ -158,15 +158,16 @@ demo:
   # `python benchmarks/cnn_sigma_calibration.py`: moment matching, k_pos = sqrt(E[d_M^2] / 2)
   # and k_psi = sqrt(E[(e_psi / sigma_psi)^2]) over unflipped headings, times the AR(1)
   # inflation sqrt((1 + rho) / (1 - rho)) for the measured frame-to-frame correlation rho of
-  # the errors (0.71 cars, 0.54 cyclists, 0.17 pedestrians for position; 0.70-0.77 heading), as
+  # the errors (0.75 cars, 0.58 cyclists, 0.30 pedestrians for position; 0.64-0.83 heading), as
   # for the noise model below. The heading std they scale is per detection (class floor plus
   # the spread of the regressed heading axis), so the heading factors are about half what a
-  # per-class std needed (car 6.31, cyclist 4.46). (With older weights, seed 1 failed 10 Table
-  # II cells without the inflation and 9 with it.)
+  # per-class std needed (car 6.31, cyclist 4.46 with the stage-6 weights). Measured for the
+  # shipped (stage 7) weights. (With older weights, seed 1 failed 10 Table II cells without the
+  # inflation and 9 with it.)
   cnn_sigma_scale:
-    car: [3.02, 3.00]
-    pedestrian: [0.78, 1.16]
-    cyclist: [1.91, 2.40]
+    car: [3.11, 2.83]
+    pedestrian: [0.91, 1.24]
+    cyclist: [2.05, 2.07]
   match_gate: 2.0            # track-truth matching gate [m]
   min_lidar_points: 10       # visible: >= 10 LiDAR returns ...
   min_camera_visible: 0.3    # ... or >= 30 % of the object unoccluded in the image
@@ -178,10 +179,11 @@ tracker:
   # The LiDAR units sit 1 m ahead of the ego origin: exact viewing direction for the
   # visible-surface correction of LiDAR centroids.
   lidar_origin: [1.0, 0.0]
-  # The shipped CNN labels 2.9 % of its detections of the scene's pedestrians as cyclists (0.5 %
+  # The shipped CNN labels 2.4 % of its detections of the scene's pedestrians as cyclists (1.7 %
   # the other way, no car confusion; 10 noise seeds, matched within 1.5 m): a detection of
-  # another class costs -2 ln(0.029 / 0.971) = 7.0 more, so an object's own-class detection
-  # wins a contest in the gate (10 CNN seeds: 37 Table II misses instead of 42).
+  # another class costs -2 ln(0.024 / 0.976) = 7.4 more (7.0 was measured with the stage-6
+  # weights, 2.9 %), so an object's own-class detection wins a contest in the gate (10 CNN
+  # seeds: 19 Table II misses instead of 29).
   class_mismatch_cost: 7.0
   per_class:
     # Camera noise: the detection-noise model's sigmas (fusionmot.sim.camera defaults) times
@@ -191,12 +193,17 @@ tracker:
     # of the LiDAR surface correction is small (5 % instead of 15 %). Confirmation after 3 hits
     # of 3 frames lets the speed (born at 0) converge before a track is reported. The CNN's far
     # detections are metres off in depth and pair with whatever cluster lies on their ray: a
-    # birth needs a cluster over 0.3 of the detection's min(l, w) (10 CNN seeds: 30 Table II
-    # misses instead of 33).
+    # birth needs a cluster over 0.3 of the detection's min(l, w). A far CNN detection can be
+    # 10-30 m deep in its own covariance: a camera-track pair more than 5 m apart is refused
+    # whatever its Mahalanobis distance. With that, the cars' seen faces can also give their
+    # heading (lidar_axis_sigma). 10 CNN seeds, Table II misses with all of these: 19; without
+    # the extent check 22, without the distance cap 31, without the faces' axis 24.
     car:
       confirm_hits: 3
       confirm_window: 3
       birth_min_extent: 0.3
+      camera_max_distance: 5.0
+      lidar_axis_sigma: 0.02   # the seen faces' axis as a heading measurement (floor 1.1 deg)
       lidar_surface_sigma: 0.05
       camera_sigma_depth: [0.24, 0.06]
       camera_sigma_lateral: [0.12, 0.0095]
@@ -205,6 +212,7 @@ tracker:
       confirm_hits: 3
       confirm_window: 3
       birth_min_extent: 0.3
+      camera_max_distance: 5.0
       lidar_surface_sigma: 0.05
       camera_sigma_depth: [0.24, 0.071]
       camera_sigma_lateral: [0.12, 0.0095]
@@ -213,6 +221,7 @@ tracker:
       confirm_hits: 3
       confirm_window: 3
       birth_min_extent: 0.3
+      camera_max_distance: 5.0
       sigma_yaw_accel: 1.0     # pedestrians here turn at <= 25 deg/s on walking arcs
       camera_sigma_depth: [0.16, 0.06]
       camera_sigma_lateral: [0.08, 0.008]
