@@ -35,7 +35,9 @@ camera-track pairs of different classes (a soft class-aware association);
 measurement (modulo pi), at birth and in every anchored update; ``birth_axis_sigma`` (on for
 cyclists) gives a track born from a detection whose heading the camera does not know the
 cluster's long axis as heading; ``birth_min_extent`` refuses births from clusters too small
-for the detection's class.
+for the detection's class; ``camera_max_distance`` caps the plain distance of camera-track
+pairs, which the Mahalanobis gate alone leaves unbounded for a detection with a huge
+covariance.
 
 All tracks are processed as stacked arrays, so the cost per frame is a handful of vectorised
 numpy calls plus three small assignment problems.
@@ -1055,8 +1057,8 @@ class Tracker:
 
         Checked on the pairs the camera-LiDAR stage made, not inside that stage: making the
         small clusters inadmissible there lets a far detection pair with another wrong
-        cluster on its ray instead (urban scene, CNN, 10 seeds: 41 Table II misses, against
-        30 this way and 33 without the check).
+        cluster on its ray instead (urban scene, CNN with the stage-6 weights, 10 seeds: 41
+        Table II misses, against 30 this way and 33 without the check).
         """
         frac, pts = self._birth_min_extent[int(cam.cls[w])], lid.points[i]
         if frac <= 0 or pts is None:
