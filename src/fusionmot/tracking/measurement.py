@@ -42,6 +42,7 @@ __all__ = [
     "AnchorFit",
     "anchored_surface_fit",
     "cluster_axis",
+    "axis_nearest",
     "UNKNOWN_HEADING_STD",
 ]
 
@@ -409,6 +410,15 @@ def _masked_median(x: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return np.where(n > 0, 0.5 * (lo + hi), np.nan)
 
 
+def axis_nearest(axis: np.ndarray | float, psi: np.ndarray | float) -> np.ndarray | float:
+    """The direction ``axis + k pi`` (integer ``k``) nearest the heading ``psi`` [rad].
+
+    A box axis fixes a heading modulo pi only; this picks the end ``psi`` points to. Not
+    wrapped: within pi/2 of ``psi`` itself.
+    """
+    return axis + np.pi * np.round((psi - axis) / np.pi)
+
+
 def anchored_surface_offsets(
     points: list[np.ndarray],
     centroids: np.ndarray,
@@ -575,7 +585,7 @@ def anchored_surface_fit(
     # the direction fitted) over the points' second moment along them
     fit_var = lam[:, 0] / np.maximum(n_fit - 3.0, 1.0) / np.maximum(lam[:, 1], 1e-12)
     refined = np.arctan2(normal[:, 1], normal[:, 0])
-    refined += np.pi * np.round((psi_r - refined) / np.pi)  # the axis nearest the heading
+    refined = axis_nearest(refined, psi_r)
     was_refined = seen.any(axis=1) & (n_fit >= 2 * _FACE_MIN_POINTS)
     theta = np.where(seen.any(axis=1), refined, theta)
     tight = np.full((rows.size, 2), _FACE_TOL)

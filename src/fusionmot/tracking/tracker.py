@@ -94,6 +94,7 @@ from .measurement import (
     H_LIDAR,
     UNKNOWN_HEADING_STD,
     anchored_surface_fit,
+    axis_nearest,
     camera_noise,
     cluster_axis,
     group_noise,
@@ -666,7 +667,7 @@ class Tracker:
         if tj.size == 0:
             return
         psi = X[tj, IPSI]
-        z = axis + np.pi * np.round((psi - axis) / np.pi)
+        z = axis_nearest(axis, psi)
         nu = wrap_angle(z - psi)
         ok = nu**2 <= _AXIS_GATE * (P[tj, IPSI, IPSI] + var)
         if not ok.any():
@@ -1084,8 +1085,8 @@ class Tracker:
         axis = cluster_axis(pts, float(cam.dims[w, 0]))
         if not math.isfinite(axis):
             return psi, var
-        axis += math.pi * round((psi - axis) / math.pi)  # the end the camera points to
-        return float(wrap_angle(axis)), float(sigma) ** 2
+        # the end the camera points to
+        return float(wrap_angle(axis_nearest(axis, psi))), float(sigma) ** 2
 
     def _birth_cov(self, R_pos: np.ndarray, var_psi: float, k: int) -> np.ndarray:
         cov = np.zeros((STATE_DIM, STATE_DIM))
