@@ -41,6 +41,7 @@ tracker:
       heading_flip: true            # correct front/back flips of the camera heading
       heading_flip_threshold: 1.5707963267948966  # flip when |wrapped innovation| > this [rad]
       heading_flip_votes: 3         # after this many flips in a row, flip the track instead
+      heading_vote_max_std: 0.6     # only camera headings with std <= this [rad] vote
       default_dims: [4.5, 1.8, 1.6]   # (l, w, h) [m] until a camera detection gives dims
       lidar_surface_offset: 1.0     # LiDAR centroid on visible faces: 1 = box faces, 0 = off
       lidar_surface_sigma: 0.15     # shape-model error, fraction of that offset
@@ -73,6 +74,7 @@ tracker:
       heading_flip: true
       heading_flip_threshold: 1.5707963267948966
       heading_flip_votes: 3
+      heading_vote_max_std: 0.6
       default_dims: [0.6, 0.6, 1.75]
       lidar_surface_offset: 0.64    # about 2/pi: round objects
       lidar_surface_sigma: 0.15
@@ -105,6 +107,7 @@ tracker:
       heading_flip: true
       heading_flip_threshold: 1.5707963267948966
       heading_flip_votes: 3
+      heading_vote_max_std: 0.6
       default_dims: [1.8, 0.6, 1.7]
       lidar_surface_offset: 1.0
       lidar_surface_sigma: 0.15

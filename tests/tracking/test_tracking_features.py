@@ -382,6 +382,51 @@ def test_track_backed_by_many_headings_needs_the_full_run_of_flips():
     assert _heading_err(psis[8], true_psi) > np.pi - 0.2
 
 
+def _standing_pedestrian_with_std(headings: list[float], psi_std: list[float],
+                                   config: TrackerConfig | None = None) -> list[float]:
+    """As :func:`_standing_pedestrian`, each heading with its own std [rad]."""
+    tracker = Tracker(config)
+    out = []
+    for k, (psi, std) in enumerate(zip(headings, psi_std, strict=True)):
+        cov = np.diag([0.2**2, 0.2**2, std**2])
+        tracker.step(0.1 * k, EGO0, lidar=[LidarMeasurement(8.0, 3.0)],
+                     camera=[CameraMeasurement(8.0, 3.0, psi, "pedestrian", 0.9, covariance=cov)])
+        out.append(float(tracker.tracks[0].state[2]))
+    return out
+
+
+def test_vague_headings_do_not_vote_the_track_around():
+    # born from a precise heading, then two flipped headings with a 1.5 rad std (a detector
+    # that cannot tell front from back): by the rule above two contradictions would turn the
+    # track, but such headings do not vote; two precise flipped ones still do
+    import dataclasses
+
+    true_psi = 0.5
+    headings = [true_psi] + [true_psi + np.pi] * 2
+    psis = _standing_pedestrian_with_std(headings, [0.1, 1.5, 1.5])
+    assert _heading_err(psis[-1], true_psi) < 0.2
+    psis = _standing_pedestrian_with_std(headings, [0.1, 0.3, 0.3])
+    assert _heading_err(psis[-1], true_psi) > np.pi - 0.2
+    base = TrackerConfig()  # every heading votes
+    ped = dataclasses.replace(base.per_class["pedestrian"], heading_vote_max_std=np.inf)
+    everyone = base.replace(per_class={**base.per_class, "pedestrian": ped})
+    psis = _standing_pedestrian_with_std(headings, [0.1, 1.5, 1.5], everyone)
+    assert _heading_err(psis[-1], true_psi) > np.pi - 0.2
+    for bad in (0.0, -1.0, float("nan"), "wide"):
+        with pytest.raises(ValueError, match="heading_vote_max_std"):
+            dataclasses.replace(base.per_class["pedestrian"], heading_vote_max_std=bad)
+
+
+def test_track_born_from_a_vague_heading_turns_on_one_precise_contradiction():
+    # the birth heading (std 1.5 rad) does not count for itself: the first precise heading
+    # that contradicts it turns the track
+    true_psi = 0.5
+    psis = _standing_pedestrian_with_std([true_psi + np.pi, true_psi], [1.5, 0.2])
+    assert _heading_err(psis[1], true_psi) < 0.2
+    psis = _standing_pedestrian_with_std([true_psi + np.pi, true_psi], [0.2, 0.2])
+    assert _heading_err(psis[1], true_psi) > np.pi - 0.2  # a tie: kept
+
+
 def test_lidar_mode_surface_correction_is_opt_in():
     """Face-hit LiDAR, lidar-only mode: the car's bias goes once the correction is opted in."""
     import dataclasses

@@ -28,6 +28,7 @@ from typing import Any
 
 from .._validate import finite_float, nonneg_float, positive_float, prob_float
 from ..config import from_dict, load_yaml, to_dict
+from .measurement import UNKNOWN_HEADING_STD
 
 __all__ = ["ClassParams", "TrackerConfig", "MODES", "DEFAULT_PER_CLASS"]
 
@@ -141,6 +142,21 @@ class ClassParams:
         shorter run suffices while few camera headings back the track's own: the run needed
         is ``min(heading_flip_votes, agreeing headings + 1)`` (see ``Tracker._flip``). 0
         disables.
+    heading_vote_max_std : float
+        Only a camera heading whose std (``sqrt(R[2, 2])``) is at most this [rad] counts for
+        or against the track's heading in ``heading_flip_votes``; a vaguer one is still
+        flip-corrected and used in the update, but leaves the run and the count of agreeing
+        headings as they are. A heading known to +-60 deg says little about front and back:
+        in the urban scene (CNN) car_2, 35 m away and broadside, had its correct heading
+        turned by two such detections (std 118 and 61 deg) and back two frames later, 180
+        deg of error twice over. A birth heading counts for itself only if it is precise
+        enough, so a track born from a vague one turns on the first precise contradiction.
+        Urban scene, ``benchmarks/tracker_replay.py``, Table II misses with every heading
+        voting / with this rule: CNN 19 / 16 (seeds 0-9), 18 / 14 (seeds 10-19); noise
+        camera 9 / 9 and 7 / 7 (its heading std is below 0.6 rad). The default is
+        :data:`fusionmot.tracking.measurement.UNKNOWN_HEADING_STD` (0.6 rad, 34 deg),
+        the std above which the birth also treats the camera's heading as unknown; ``inf``
+        lets every heading vote.
     default_dims : (float, float, float)
         Box ``(l, w, h)`` [m] assumed for a track of this class until a camera detection gives
         its dims.
@@ -229,6 +245,7 @@ class ClassParams:
     heading_flip: bool = True
     heading_flip_threshold: float = math.pi / 2
     heading_flip_votes: int = 3
+    heading_vote_max_std: float = UNKNOWN_HEADING_STD
     default_dims: tuple[float, float, float] = (4.5, 1.8, 1.6)
     lidar_surface_offset: float = 1.0
     lidar_surface_sigma: float = 0.15
@@ -253,6 +270,12 @@ class ClassParams:
             "max_yaw_rate",
         ):
             object.__setattr__(self, name, positive_float(f"{w}.{name}", getattr(self, name)))
+        std = self.heading_vote_max_std
+        if isinstance(std, bool) or not isinstance(std, (int, float)) or not std > 0:
+            raise ValueError(
+                f"{w}.heading_vote_max_std must be > 0 [rad] (inf allowed), got {std!r}"
+            )
+        object.__setattr__(self, "heading_vote_max_std", float(std))
         for name in ("camera_sigma_depth", "camera_sigma_lateral"):
             object.__setattr__(self, name, _linear_sigma(f"{w}.{name}", getattr(self, name)))
         p = finite_float(f"{w}.lidar_gate_prob", self.lidar_gate_prob)

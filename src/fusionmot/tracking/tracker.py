@@ -266,6 +266,7 @@ class Tracker:
         self._flip_enabled = np.array([p.heading_flip for p in params], dtype=bool)
         self._flip_threshold = arr("heading_flip_threshold")
         self._flip_votes = np.array([p.heading_flip_votes for p in params], dtype=int)
+        self._vote_max_var = arr("heading_vote_max_std") ** 2
         self._mn = [
             (p.confirm_hits, p.confirm_window, p.delete_hits, p.delete_window) for p in params
         ]
@@ -790,7 +791,7 @@ class Tracker:
             self._axis_update(X, P, tj[ka], axis, var)
         if assoc.camera_track:
             cw, tj = np.array(assoc.camera_track, dtype=int).T
-            psi, flipped = self._flip(cam.psi[cw], X, P, tj, tcls[tj], streak)
+            psi, flipped = self._flip(cam.psi[cw], cam.R[cw, 2, 2], X, P, tj, tcls[tj], streak)
             flipped_total += int(flipped.sum())
             z = np.column_stack([cam.pos[cw], psi])
             X[tj], P[tj], _, _ = ekf.update(
@@ -798,7 +799,7 @@ class Tracker:
             )
         if assoc.groups:
             li, cw, tj = np.array(assoc.groups, dtype=int).T
-            psi, flipped = self._flip(cam.psi[cw], X, P, tj, tcls[tj], streak)
+            psi, flipped = self._flip(cam.psi[cw], cam.R[cw, 2, 2], X, P, tj, tcls[tj], streak)
             flipped_total += int(flipped.sum())
             z_xy, n_anchored, (ka, axis, var) = self._lidar_centres(
                 X, P, tcls, lid, li, tj, off_t, dims, free
@@ -828,6 +829,7 @@ class Tracker:
     def _flip(
         self,
         psi_meas: np.ndarray,
+        var_meas: np.ndarray,
         X: np.ndarray,
         P: np.ndarray,
         tj: np.ndarray,
@@ -845,7 +847,9 @@ class Tracker:
         wrong heading longer; a track backed by many headings still needs the full run. (In
         the urban scene a pedestrian standing still 43 m away was born from a flipped
         detection and, seen by the camera only every few frames, kept the wrong heading for
-        13 frames under the plain run rule.)
+        13 frames under the plain run rule.) Only headings with variance ``var_meas`` [rad^2]
+        at most ``heading_vote_max_std**2`` vote; the others leave ``run`` and ``agree`` as
+        they are.
 
         Updates ``X``, ``P`` (tracks turned by pi), ``streak`` and ``self._agree`` in place;
         returns the headings to use and which of them were turned.
@@ -854,9 +858,10 @@ class Tracker:
             psi_meas, X[tj, IPSI], self._flip_enabled[cls_j], self._flip_threshold[cls_j]
         )
         votes = self._flip_votes[cls_j]
-        run = np.where(flipped, streak[tj] + 1, 0)
-        agree = np.where(flipped, self._agree[tj], self._agree[tj] + 1)
-        turn = flipped & (votes > 0) & (run >= np.minimum(votes, agree + 1))
+        vote = var_meas <= self._vote_max_var[cls_j]
+        run = np.where(vote, np.where(flipped, streak[tj] + 1, 0), streak[tj])
+        agree = self._agree[tj] + (vote & ~flipped)
+        turn = vote & flipped & (votes > 0) & (run >= np.minimum(votes, agree + 1))
         if turn.any():
             self._turn_around(X, P, tj[turn])
             psi[turn] = wrap_angle(psi_meas[turn])
@@ -971,7 +976,8 @@ class Tracker:
             )
             if w is not None:
                 self._absorb_camera(trk, cam.meas[w], first=True)
-                trk.heading_agree = 1  # the birth heading
+                # the birth heading counts as a vote for itself if it was precise enough
+                trk.heading_agree = int(cam.R[w, 2, 2] <= self._vote_max_var[k])
             self._next_id += 1
             m_c, n_c, m_e, n_e = self._mn[self._class_index[cls]]
             trk.status = next_status(TrackStatus.TENTATIVE, trk.history, m_c, n_c, m_e, n_e)
