@@ -7,7 +7,10 @@ conversion). Rows (same weights, same process, same core):
 (a) ``deployed``: the shipped network focal length ``f_net`` (KITTI / 2: a 640 x 192 input);
 (b) ``1/3 res``: the same network fed a 416 x 128 input (``f_net`` = 721.5 / 3, the input size
     of the first shipped weights);
-(c) ``full res``: the same network on the full-resolution 1248 x 384 input (``f_net`` = 721.5).
+(c) ``full res``: the same network on the full-resolution 1248 x 384 input (``f_net`` = 721.5);
+(d) ``unfused``: the deployed input through the plain eval-mode network, NCHW, BatchNorm kept:
+    the baseline of the detector's inference copy (:meth:`fusionmot.camera.model.MonoNet.
+    inference_copy`, BatchNorm folded, channels-last), which rows (a)-(c) use.
 
 (b) and (c) only time the network at other input sizes (their detections are meaningless: the
 weights were trained at ``f_net``). ``torch.set_num_threads(1)``, every BLAS/OpenMP pool is
@@ -69,19 +72,22 @@ def main() -> None:
     image, _, _ = render_sample(calib, np.random.default_rng([1000, 0]))
     rows = []
     f_deployed = det.f_net
-    for name, f in (
-        ("deployed", f_deployed),
-        ("1/3 res", calib.K[0, 0] / 3),
-        ("full res", calib.K[0, 0]),
+    fused = det._net
+    plain = det.model.eval()
+    for name, f, net in (
+        ("deployed", f_deployed, fused),
+        ("1/3 res", calib.K[0, 0] / 3, fused),
+        ("full res", calib.K[0, 0], fused),
+        ("unfused", f_deployed, lambda image_t, rays: plain(image_t.contiguous(), rays)),
     ):
-        det.f_net = f
+        det.f_net, det._net = f, net
         chw, _ = prepare_image(image, calib.P, f)
         best, med, cpu = _time(lambda: det.detect(image, calib), args.repeats)
         rows.append(
             {"input": name, "size": f"{chw.shape[2]}x{chw.shape[1]}", "min_ms": best,
              "median_ms": med, "cpu_ms": cpu}
         )  # fmt: skip
-    det.f_net = f_deployed
+    det.f_net, det._net = f_deployed, fused
     n = len(det.detect(image, calib))
     base = rows[0]["min_ms"]
     print(

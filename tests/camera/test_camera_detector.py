@@ -45,6 +45,28 @@ def test_bad_images_raise_clear_value_errors() -> None:
     assert isinstance(det.detect(good, calib), list)
 
 
+def test_inference_copy_folds_batchnorm_without_changing_outputs() -> None:
+    torch.manual_seed(3)
+    model = MonoNet(ModelConfig((8, 16, 16, 16), 8, 8))
+    model.train()
+    with torch.no_grad():  # non-trivial running statistics and affine parameters
+        for _ in range(3):
+            model(torch.randn(2, 3, 64, 128) * 2 + 0.5, torch.randn(2, 2, 16, 32))
+        for mod in model.modules():
+            if isinstance(mod, torch.nn.BatchNorm2d):
+                mod.weight.uniform_(0.5, 1.5)
+                mod.bias.uniform_(-0.3, 0.3)
+    model.eval()
+    fused = model.inference_copy()
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in fused.modules())
+    assert any(isinstance(m, torch.nn.BatchNorm2d) for m in model.modules())  # untouched
+    x, rays = torch.randn(1, 3, 64, 128), torch.randn(1, 2, 16, 32)
+    with torch.no_grad():
+        want = model(x, rays)
+        got = fused(x.contiguous(memory_format=torch.channels_last), rays)
+    assert torch.allclose(got, want, rtol=1e-4, atol=1e-4), (got - want).abs().max()
+
+
 def test_missing_or_foreign_checkpoint_says_how_to_train(tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError, match="fusionmot train-detector"):
         MonoDetector.from_checkpoint(tmp_path / "nope.pt")

@@ -175,7 +175,9 @@ class MonoDetector:
     Parameters
     ----------
     model : MonoNet
-        The network (put in eval mode here).
+        The network (put in eval mode here). Detection runs a copy made here with its
+        BatchNorm folded in (:meth:`MonoNet.inference_copy`, about a quarter faster on one
+        core), so later changes of ``model`` are not seen: build a new detector.
     classes : sequence of str
         Class names in heatmap-channel order.
     dim_means : mapping of str to (l, w, h)
@@ -200,6 +202,7 @@ class MonoDetector:
         info: Mapping[str, Any] | None = None,
     ) -> None:
         self.model = model.eval()
+        self._net = model.inference_copy()
         self.classes = tuple(classes)
         if len(self.classes) != model.layout.num_classes:
             raise ValueError(
@@ -295,7 +298,8 @@ class MonoDetector:
         chw, P_net = prepare_image(image, P, self.f_net)
         rays = ray_channels(P_net, chw.shape[1] // 4, chw.shape[2] // 4)
         with torch.inference_mode():
-            out = self.model(torch.from_numpy(chw)[None], torch.from_numpy(rays)[None])[0]
+            image_t = torch.from_numpy(chw)[None].contiguous(memory_format=torch.channels_last)
+            out = self._net(image_t, torch.from_numpy(rays)[None])[0]
         return out, P_net
 
     def detect_camera(self, image: np.ndarray, calib: CameraCalib) -> Decoded:
