@@ -8,6 +8,7 @@ anchoring must beat.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -164,6 +165,52 @@ def test_fit_axis_error_is_covered_by_variance_plus_floor(x, y, psi):
     rms = float(np.sqrt(np.mean(np.square(err))))
     assert rms < math.radians(1.0)
     assert rms < math.sqrt(np.mean(np.square(std)) + 0.02**2)
+
+
+DATA = Path(__file__).parent / "data"
+
+
+def test_fit_rejects_a_direction_that_contradicts_the_clusters_long_axis():
+    """car_2 of the urban scene (CNN seed 4, t = 4.5 s), broadside 46 m away: 381 points on its
+    side (a 4.6 m line along y, long axis -85 deg) plus 33 sparse ones up to 2 m behind it,
+    while the track's heading is -52 +- 32 deg. The search within 3 std of that heading settled
+    on -10.5 deg, 75 deg off the side, and fitted it to 1.7 deg, so the faces' axis turned the
+    track. With the long-axis check the frame gives no fit (one frame later, from -55 deg, it
+    gives -89.7)."""
+    d = np.load(DATA / "broadside_car_46m.npz")
+    assert abs(math.remainder(cluster_axis(d["points"], float(d["length"])) - math.pi / 2,
+                              math.pi)) < math.radians(6.0)
+    fit = anchored_surface_fit([d["points"].astype(float)], d["centroid"][None],
+                               np.array([d["psi"]]), np.array([d["sigma_psi"]]),
+                               np.array([d["length"]]), np.array([d["width"]]), d["sensor"],
+                               d["fallback"][None])
+    if np.isfinite(fit.axis[0]):
+        assert abs(math.remainder(fit.axis[0] - math.pi / 2, math.pi)) < math.radians(5.0)
+    assert not fit.anchored[0] or np.isfinite(fit.axis[0])
+
+
+@pytest.mark.parametrize("est_deg", [-52.0, -40.0, 130.0, 140.0])
+def test_long_axis_check_keeps_right_fits_from_a_heading_far_off(est_deg):
+    """The same broadside car, simulated cleanly: from headings 40-52 deg off (std 32 deg) the
+    fit finds the side's direction in some scans and no fit in others, never a wrong one."""
+    x, y, psi = 46.0, 12.0, math.pi / 2
+    est, sig = math.radians(est_deg), math.radians(32.0)
+    hits = 0
+    for seed in range(4):
+        box = Box3D(x, y, 0.75, L, W, 1.45, psi)
+        scan = LidarSimulator("RS-M1x2").scan(
+            World(0.0, (SceneObject(1, "car", box, moving=True),)), rng=seed)
+        pts = scan.points[scan.labels == 1][:, :2].astype(float)
+        fit = anchored_surface_fit([pts], pts.mean(0)[None], np.array([est]), np.array([sig]),
+                                   np.array([L]), np.array([W]), SENSOR,
+                                   _heading_based(x, y, est)[None])
+        if np.isfinite(fit.axis[0]):
+            hits += 1
+            assert abs(math.remainder(fit.axis[0] - psi, math.pi)) < math.radians(3.0)
+        if fit.anchored[0]:
+            cen = pts.mean(0) - fit.offset[0]
+            assert np.hypot(*(cen - [x, y])) < 0.3
+    assert hits >= 1
 
 
 def test_fit_gives_no_axis_where_it_does_not_anchor():

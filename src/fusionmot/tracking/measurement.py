@@ -541,6 +541,12 @@ def anchored_surface_fit(
     direction of step 1, which the faces determine to a fraction of a degree when a long
     face is seen (an RS-M1 sees a 4.7 m side at 40 m with ~30 points): a heading measurement
     the camera cannot match at range. Used by the tracker where ``lidar_axis_sigma > 0``.
+
+    A fit whose direction lies more than 25 deg (modulo pi) from the cluster's own long axis,
+    where it shows one (:func:`cluster_axis`), is rejected: offset and axis fall back as for a
+    cluster that does not anchor. From a heading 40-50 deg off, the search window around it
+    can miss the true direction, and the refinement then fits a wrong one to a degree or two.
+    Urban scene, replay of 20 seeds: Table II misses 30 -> 28 (CNN), 16 -> 15 (noise camera).
     """
     fallback = np.array(fallback, dtype=float).reshape(-1, 2)
     n = fallback.shape[0]
@@ -613,6 +619,12 @@ def anchored_surface_fit(
     ok = seen.any(axis=1) & one_box & (
         np.hypot(*(offset - fallback[rows]).T) <= 0.5 * given.max(axis=1)
     )
+    # a cluster with a clear long axis of its own (a side seen broadside) bounds the box's
+    # direction: the coarse search only looks within 3 sigma of the heading, and from a heading
+    # 40 deg off it can settle on a wrong direction that the refinement then fits to 2 deg
+    long_axis = _long_axes(pts, valid, given[:, 0])
+    off_axis = np.abs(np.mod(theta - long_axis + 0.5 * np.pi, np.pi) - 0.5 * np.pi)
+    ok &= ~(np.isfinite(long_axis) & (off_axis > _AXIS_MAX_DISAGREE))
     out = fallback.copy()
     out[rows[ok]] = offset[ok]
     anchored[rows[ok]] = True
@@ -627,6 +639,29 @@ def anchored_surface_fit(
 #: least ``_AXIS_MIN_EXTENT`` of the box length.
 _AXIS_MIN_STD_RATIO = 2.0
 _AXIS_MIN_EXTENT = 0.6
+#: :func:`anchored_surface_fit` rejects a box direction farther than this from the cluster's
+#: long axis (:func:`cluster_axis`, which leans up to about 20 deg off an L-shape's axis) [rad].
+_AXIS_MAX_DISAGREE = math.radians(25.0)
+
+
+def _long_axes(pts: np.ndarray, valid: np.ndarray, length: np.ndarray) -> np.ndarray:
+    """:func:`cluster_axis` of each row of padded points ``pts`` (P, K, 2), ``valid`` (P, K),
+    with box lengths ``length`` (P,): (P,) directions in (-pi/2, pi/2] [rad] or NaN."""
+    n = valid.sum(axis=1)
+    w = valid[..., None].astype(float)
+    mean = (w * pts).sum(axis=1) / np.maximum(n, 1)[:, None]
+    d = (pts - mean[:, None, :]) * w
+    lam, vec = np.linalg.eigh(np.einsum("pki,pkj->pij", d, d) / np.maximum(n, 1)[:, None, None])
+    major = vec[..., 1]  # (P, 2)
+    proj = np.einsum("pki,pi->pk", d, major)
+    hi, lo = _masked_extremes(proj, valid)
+    extent = (hi - lo)[:, 0]
+    ok = ((n >= 2 * _FACE_MIN_POINTS) & (lam[:, 1] >= _AXIS_MIN_STD_RATIO**2 * lam[:, 0])
+          & (extent >= _AXIS_MIN_EXTENT * np.asarray(length, dtype=float)))
+    axis = np.arctan2(major[:, 1], major[:, 0])  # fold (-pi, pi] into (-pi/2, pi/2]
+    axis = np.where(axis <= -np.pi / 2, axis + np.pi, np.where(axis > np.pi / 2, axis - np.pi,
+                                                                 axis))
+    return np.where(ok, axis, np.nan)
 
 
 def cluster_axis(points: np.ndarray, length: float) -> float:
@@ -654,21 +689,9 @@ def cluster_axis(points: np.ndarray, length: float) -> float:
     float
         Axis direction in ``(-pi/2, pi/2]`` [rad] in the points' frame, or NaN.
     """
-    pts = np.asarray(points, dtype=float).reshape(-1, 2)
-    if pts.shape[0] < 2 * _FACE_MIN_POINTS:
-        return math.nan
-    d = pts - pts.mean(axis=0)
-    lam, vec = np.linalg.eigh(d.T @ d / pts.shape[0])
-    major = vec[:, 1]
-    extent = float(np.ptp(d @ major))
-    if lam[1] < _AXIS_MIN_STD_RATIO**2 * lam[0] or extent < _AXIS_MIN_EXTENT * length:
-        return math.nan
-    axis = math.atan2(major[1], major[0])  # in (-pi, pi]: fold into (-pi/2, pi/2]
-    if axis <= -math.pi / 2:
-        axis += math.pi
-    elif axis > math.pi / 2:
-        axis -= math.pi
-    return axis
+    pts = np.asarray(points, dtype=float).reshape(1, -1, 2)
+    valid = np.ones(pts.shape[:2], dtype=bool)
+    return float(_long_axes(pts, valid, np.array([length], dtype=float))[0])
 
 
 def anchored_surface_offset(
