@@ -197,7 +197,9 @@ tracker:
     # 10-30 m deep in its own covariance: a camera-track pair more than 5 m apart is refused
     # whatever its Mahalanobis distance. With that, the cars' seen faces can also give their
     # heading (lidar_axis_sigma). 10 CNN seeds, Table II misses with all of these: 19; without
-    # the extent check 22, without the distance cap 31, without the faces' axis 24.
+    # the extent check 22, without the distance cap 31, without the faces' axis 24. Since
+    # then vague camera headings no longer vote on flips (heading_vote_max_std) and the faces
+    # fit is checked against the cluster's long axis: 15 (seeds 0-9), 28 (seeds 0-19).
     car:
       confirm_hits: 3
       confirm_window: 3
