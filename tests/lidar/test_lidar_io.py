@@ -95,6 +95,37 @@ def test_read_point_cloud_garbage(tmp_path: Path) -> None:
         read_point_cloud(path)
 
 
+_PCD_HEADER = (
+    "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 3\nHEIGHT 1\n"
+    "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 3\nDATA ascii\n"
+)
+
+
+def test_read_point_cloud_refuses_an_ascii_pcd_with_a_missing_row(tmp_path: Path) -> None:
+    """open3d returns uninitialised memory (values like 6.9e-310) for the missing point."""
+    pytest.importorskip("open3d")
+    path = tmp_path / "short.pcd"
+    path.write_text(_PCD_HEADER + "1 2 3\n4 5\n")
+    with pytest.raises(ValueError, match=r"short\.pcd.*declares 3 points.*data for 1"):
+        read_point_cloud(path)
+    path.write_text(_PCD_HEADER + "1 2 3\n4 5 6\n7 8 9\n")
+    np.testing.assert_array_equal(read_point_cloud(path), [[1, 2, 3], [4, 5, 6], [7, 8, 9]])
+
+
+@pytest.mark.parametrize("suffix", [".pcd", ".ply"])
+@pytest.mark.parametrize("binary", [True, False])
+def test_read_point_cloud_refuses_a_truncated_file(
+    tmp_path: Path, suffix: str, binary: bool
+) -> None:
+    pytest.importorskip("open3d")
+    path = tmp_path / f"cloud{suffix}"
+    write_point_cloud(path, np.random.default_rng(2).uniform(-9, 9, (100, 3)), binary=binary)
+    raw = path.read_bytes()
+    path.write_bytes(raw[:-30])  # the last point or two cut off
+    with pytest.raises(ValueError, match=r"declares 100 points but the file holds data for 9\d"):
+        read_point_cloud(path)
+
+
 def test_io_and_config_import_without_heavy_dependencies() -> None:
     """``fusionmot.lidar.io`` / ``LidarConfig`` must not import open3d, numba or patchwork."""
     import subprocess

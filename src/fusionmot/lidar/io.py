@@ -93,13 +93,16 @@ def read_point_cloud(path: str | Path) -> np.ndarray:
     Raises
     ------
     ValueError
-        If the file is missing, has an unsupported extension, or open3d cannot parse it.
+        If the file is missing, has an unsupported extension, holds fewer points than its
+        header declares (open3d would fill the rest with uninitialised memory), or open3d
+        cannot parse it.
     """
     path = Path(path)
     if path.suffix.lower() not in (".pcd", ".ply"):
         raise ValueError(f"point cloud {str(path)!r}: extension must be .pcd or .ply")
     if not path.is_file():
         raise ValueError(f"point cloud {str(path)!r} does not exist or is not a file")
+    _check_complete(path)
     o3d = _open3d()
     pcd = o3d.io.read_point_cloud(str(path), format="auto")
     pts = np.asarray(pcd.points, dtype=np.float64)
@@ -119,6 +122,85 @@ def _declares_zero_points(path: Path) -> bool:
         if len(parts) >= 3 and parts[:2] == ["element", "vertex"] and parts[2] == "0":
             return True
     return False
+
+
+_PLY_TYPE_BYTES = {
+    "char": 1, "int8": 1, "uchar": 1, "uint8": 1, "short": 2, "int16": 2, "ushort": 2,
+    "uint16": 2, "int": 4, "int32": 4, "uint": 4, "uint32": 4, "float": 4, "float32": 4,
+    "double": 8, "float64": 8,
+}
+
+
+def _check_complete(path: Path) -> None:
+    """Raise ValueError when a .pcd/.ply holds less data than its header declares.
+
+    open3d reads a truncated file without complaint and returns uninitialised memory for the
+    missing points, so the declared count is checked here first: complete data rows for
+    ASCII files, data bytes for binary ones. Files whose size cannot be known from the header
+    (``binary_compressed`` PCD, PLY vertices with list properties) and headers this parser
+    does not understand are left to open3d.
+    """
+    raw = path.read_bytes()
+    head, _, _ = raw[:65536].partition(b"\nDATA " if path.suffix.lower() == ".pcd"
+                                       else b"end_header")
+    header = head.decode("ascii", errors="replace").splitlines()
+    try:
+        if path.suffix.lower() == ".pcd":
+            found = _pcd_data(raw, header)
+        else:
+            found = _ply_data(raw, header)
+    except (ValueError, IndexError, KeyError, StopIteration):
+        return  # not a header we understand: open3d decides
+    if found is not None and found[1] < found[0]:
+        raise ValueError(
+            f"point cloud {str(path)!r}: the header declares {found[0]} points but the file "
+            f"holds data for {found[1]} ({found[2]}): truncated or malformed"
+        )
+
+
+def _pcd_data(raw: bytes, header: list[str]) -> tuple[int, int, str] | None:
+    """(declared points, complete points in the data, unit) of a PCD; None if unknown."""
+    fields: dict[str, list[str]] = {ln.split()[0].upper(): ln.split()[1:]
+                                    for ln in header if ln.split()}
+    n = int(fields["POINTS"][0])
+    start = raw.index(b"\nDATA ") + 1
+    line_end = raw.index(b"\n", start) if b"\n" in raw[start:] else len(raw)
+    kind = raw[start:line_end].split()[1].decode("ascii").lower()
+    body = raw[line_end + 1:]
+    counts = [int(c) for c in fields.get("COUNT", ["1"] * len(fields["SIZE"]))]
+    if kind == "ascii":
+        ncol = sum(counts)
+        rows = sum(1 for ln in body.splitlines() if len(ln.split()) == ncol)
+        return n, rows, f"rows of {ncol} numbers"
+    if kind == "binary":
+        size = sum(int(b) * c for b, c in zip(fields["SIZE"], counts, strict=True))
+        return n, len(body) // size, f"{size} bytes per point"
+    return None
+
+
+def _ply_data(raw: bytes, header: list[str]) -> tuple[int, int, str] | None:
+    """(declared vertices, complete vertices in the data, unit) of a PLY; None if unknown."""
+    fmt = next(ln.split()[1] for ln in header if ln.startswith("format"))
+    elements = [ln.split() for ln in header if ln.startswith(("element", "property"))]
+    if not elements or elements[0][:2] != ["element", "vertex"]:
+        return None  # no vertices, or another element precedes them
+    n = int(elements[0][2])
+    props = []
+    for parts in elements[1:]:
+        if parts[0] == "element":
+            break
+        if parts[1] == "list":
+            return None  # variable-size records
+        props.append(_PLY_TYPE_BYTES[parts[1]])
+    if not props:
+        return None
+    body = raw[raw.index(b"end_header") + len(b"end_header"):]
+    body = body[body.index(b"\n") + 1:]
+    if fmt == "ascii":
+        rows = sum(1 for ln in body.splitlines()[:n] if len(ln.split()) >= len(props))
+        return n, rows, f"rows of {len(props)} numbers"
+    size = sum(props)
+    return n, len(body) // size, f"{size} bytes per vertex"
 
 
 def write_point_cloud(path: str | Path, points: np.ndarray, *, binary: bool = True) -> None:
