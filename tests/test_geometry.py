@@ -84,7 +84,38 @@ def test_box_to_image_clips_and_rejects_boxes_behind() -> None:
 def test_camera_calib_validates() -> None:
     with pytest.raises(ValueError, match="CameraCalib.P"):
         CameraCalib(P=np.eye(3), T_cam_ego=np.eye(4), width=10, height=10)
+    P = np.array([[100.0, 0, 5, 0], [0, 100.0, 5, 0], [0, 0, 1, 0]])
     with pytest.raises(ValueError, match="CameraCalib.width"):
-        CameraCalib(P=np.zeros((3, 4)), T_cam_ego=np.eye(4), width=0, height=10)
+        CameraCalib(P=P, T_cam_ego=np.eye(4), width=0, height=10)
     with pytest.raises(ValueError, match="hfov"):
         CameraCalib.from_fov(10, 10, 4.0)
+
+
+@pytest.mark.parametrize("fx, fy", [(0.0, 100.0), (-80.0, -80.0), (100.0, 0.0)])
+def test_camera_calib_refuses_a_focal_length_that_is_not_positive(fx: float, fy: float) -> None:
+    """A zero focal length crashed the detector (ZeroDivisionError); a negative one gave no
+    detections and no error."""
+    P = np.array([[fx, 0, 5, 0], [0, fy, 5, 0], [0, 0, 1, 0]])
+    with pytest.raises(ValueError, match=r"CameraCalib.P must have positive focal.*fx="):
+        CameraCalib(P=P, T_cam_ego=np.eye(4), width=10, height=10)
+
+
+@pytest.mark.parametrize("T", [
+    np.zeros((4, 4)),
+    np.diag([2.0, 2.0, 2.0, 1.0]),  # scaled: the rigid inverse would be off by 4x
+    np.diag([1.0, 1.0, -1.0, 1.0]),  # a reflection
+    np.array([[1.0, 0.5, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]),  # shear
+    np.vstack([np.eye(4)[:3], [0.0, 0.0, 1.0, 1.0]]),  # not homogeneous
+])
+def test_camera_calib_refuses_an_extrinsic_that_is_not_rigid(T: np.ndarray) -> None:
+    P = np.array([[100.0, 0, 5, 0], [0, 100.0, 5, 0], [0, 0, 1, 0]])
+    with pytest.raises(ValueError, match=r"CameraCalib.T_cam_ego must be a rigid transform"):
+        CameraCalib(P=P, T_cam_ego=T, width=10, height=10)
+
+
+def test_camera_calib_accepts_an_extrinsic_rounded_like_a_calibration_file() -> None:
+    P = np.array([[100.0, 0, 5, 0], [0, 100.0, 5, 0], [0, 0, 1, 0]])
+    T = CameraCalib.level_extrinsics(1.65, 0.0)
+    T[:3, :3] += np.random.default_rng(0).uniform(-1e-7, 1e-7, (3, 3))  # KITTI prints ~1e-7
+    cam = CameraCalib(P=P, T_cam_ego=T, width=10, height=10)
+    np.testing.assert_allclose(cam.T_ego_cam @ cam.T_cam_ego, np.eye(4), atol=1e-6)

@@ -21,6 +21,7 @@ __all__ = [
     "wrap_angle",
     "rot2d",
     "make_transform",
+    "check_rigid",
     "invert_transform",
     "transform_points",
     "Box3D",
@@ -61,6 +62,29 @@ def make_transform(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
     T[:3, :3] = np.asarray(rotation, dtype=float).reshape(3, 3)
     T[:3, 3] = np.asarray(translation, dtype=float).reshape(3)
     return T
+
+
+RIGID_TOLERANCE = 1e-4
+"""Largest ``|R^T R - I|`` entry (and last-row deviation) accepted as a rigid transform."""
+
+
+def check_rigid(name: str, T: np.ndarray, tol: float = RIGID_TOLERANCE) -> None:
+    """Raise ValueError unless the 4x4 ``T`` is a rigid transform ``[R t; 0 0 0 1]``.
+
+    ``R`` must be a proper rotation: ``max |R^T R - I| <= tol`` and ``det R > 0``. A scaled,
+    sheared or singular matrix is refused, since :func:`invert_transform` (``R^T, -R^T t``)
+    would silently give a wrong inverse for it.
+    """
+    T = np.asarray(T, dtype=float)
+    R = T[:3, :3]
+    err = float(np.max(np.abs(R.T @ R - np.eye(3))))
+    row = float(np.max(np.abs(T[3] - (0.0, 0.0, 0.0, 1.0))))
+    if not (err <= tol and row <= tol and np.linalg.det(R) > 0):
+        raise ValueError(
+            f"{name} must be a rigid transform [R t; 0 0 0 1] with R a rotation: "
+            f"max |R^T R - I| = {err:.3g}, last row {T[3].tolist()}, det R = "
+            f"{np.linalg.det(R):.3g}"
+        )
 
 
 def invert_transform(T: np.ndarray) -> np.ndarray:
@@ -152,6 +176,14 @@ class CameraCalib:
     def __post_init__(self) -> None:
         object.__setattr__(self, "P", finite_array("CameraCalib.P", self.P, (3, 4)))
         T = finite_array("CameraCalib.T_cam_ego", self.T_cam_ego, (4, 4))
+        check_rigid("CameraCalib.T_cam_ego", T)
+        fx, fy = self.P[0, 0], self.P[1, 1]
+        if not (fx > 0 and fy > 0 and self.P[2, 2] > 0):
+            raise ValueError(
+                "CameraCalib.P must have positive focal lengths P[0,0], P[1,1] and P[2,2] > 0 "
+                f"(a pinhole camera looking along +z), got fx={fx!r}, fy={fy!r}, "
+                f"P[2,2]={self.P[2, 2]!r}"
+            )
         object.__setattr__(self, "T_cam_ego", T)
         object.__setattr__(self, "T_ego_cam", invert_transform(T))
         for name in ("width", "height"):

@@ -43,6 +43,12 @@ def test_bad_images_raise_clear_value_errors() -> None:
         det.detect(good, "P2")  # type: ignore[arg-type]
     assert isinstance(det, CameraDetector)
     assert isinstance(det.detect(good, calib), list)
+    # fx = 0.01 px used to ask OpenCV for a 24 TB image ("Insufficient memory")
+    P = calib.P.copy()
+    P[0, 0] = P[1, 1] = 0.01
+    tiny_f = CameraCalib(P=P, T_cam_ego=calib.T_cam_ego, width=1242, height=375)
+    with pytest.raises(ValueError, match=r"focal length fx = P\[0,0\] = 0.01 px"):
+        det.detect(good, tiny_f)
 
 
 def test_inference_copy_folds_batchnorm_without_changing_outputs() -> None:

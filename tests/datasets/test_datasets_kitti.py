@@ -258,6 +258,21 @@ def test_malformed_calib(training: Path, tmp_path: Path) -> None:
         K.read_calib(few)
 
 
+def test_calib_refuses_a_matrix_that_is_not_a_rotation(training: Path, tmp_path: Path) -> None:
+    """The SVD re-orthonormalisation used to turn an all-zero R_rect into the identity and a
+    scaled Tr_velo_cam into a rotation, silently."""
+    src = training / "calib" / "0000.txt"
+    lines = src.read_text().splitlines()
+    zero = _copy_with(src, tmp_path / "zero.txt", 5, "R_rect " + " ".join(["0"] * 9))
+    with pytest.raises(ValueError, match=r"zero\.txt.*KittiCalib\.R_rect is not a rotation"):
+        K.read_calib(zero)
+    name, *vals = lines[5].split()
+    big = " ".join([name] + [f"{1000 * float(v):.9e}" for v in vals])
+    scaled = _copy_with(src, tmp_path / "scaled.txt", 6, big)
+    with pytest.raises(ValueError, match=r"KittiCalib\.Tr_velo_cam is not a rotation"):
+        K.read_calib(scaled)
+
+
 def test_malformed_oxts_and_detections(kitti: Path, training: Path, tmp_path: Path) -> None:
     src = training / "oxts" / "0000.txt"
     tok = src.read_text().splitlines()[9].split()

@@ -123,6 +123,10 @@ class DetectorConfig:
             positive_float(f"DetectorConfig.psi_std[{name!r}]", value)
 
 
+MAX_INPUT_SIDE = 8192
+"""Largest side [px] of the resized network input (KITTI P2 at the shipped f_net: 621)."""
+
+
 def prepare_image(
     image: np.ndarray, P: np.ndarray, f_net: float, multiple: int = 32
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -137,6 +141,12 @@ def prepare_image(
     """
     scale = f_net / float(P[0, 0])
     H, W = image.shape[:2]
+    if not max(H, W) * scale <= MAX_INPUT_SIDE:
+        raise ValueError(
+            f"the focal length fx = P[0,0] = {float(P[0, 0])!r} px would resize the {W}x{H} "
+            f"image by f_net / fx = {scale:.3g} to more than {MAX_INPUT_SIDE} px a side: "
+            "check the calibration's units (pixels) and the image size"
+        )
     if abs(scale - 1.0) > 1e-3:
         size = (max(1, round(W * scale)), max(1, round(H * scale)))
         interp = cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR

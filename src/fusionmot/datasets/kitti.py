@@ -236,8 +236,10 @@ class KittiCalib:
             object.__setattr__(self, name, arr)
         # The files store rotations to ~1e-7: re-orthonormalise (SVD) so that the exact rigid
         # inverse holds; the change is below 1e-6 everywhere.
-        T_cv = _rigid(self.R_rect @ self.Tr_velo_cam)
-        T_ve = _rigid(self.Tr_imu_velo)
+        _rigid(np.column_stack([self.R_rect, np.zeros(3)]), "R_rect")
+        _rigid(self.Tr_velo_cam, "Tr_velo_cam")
+        T_cv = _rigid(self.R_rect @ self.Tr_velo_cam, "R_rect @ Tr_velo_cam")
+        T_ve = _rigid(self.Tr_imu_velo, "Tr_imu_velo")
         T_ce = T_cv @ T_ve
         derived = {
             "T_cam_velo": T_cv,
@@ -265,12 +267,24 @@ class KittiCalib:
         return out.astype(pts.dtype, copy=False)
 
 
-def _rigid(Tr: np.ndarray) -> np.ndarray:
-    """A (3, 4) ``[R | t]`` as a 4x4 rigid transform, with R projected onto SO(3) by SVD."""
-    U, _, Vt = np.linalg.svd(Tr[:, :3])
+_ROTATION_TOLERANCE = 1e-4
+"""Largest ``|singular value - 1|`` of a stored calibration rotation (KITTI's: below 5e-8)."""
+
+
+def _rigid(Tr: np.ndarray, name: str) -> np.ndarray:
+    """A (3, 4) ``[R | t]`` as a 4x4 rigid transform, with R projected onto SO(3) by SVD.
+
+    The projection only removes rounding: a matrix whose singular values are more than
+    ``_ROTATION_TOLERANCE`` from 1 (zero, scaled or rank-deficient) is not a rotation, and the
+    SVD would silently replace it by one, so it is refused.
+    """
+    U, sv, Vt = np.linalg.svd(Tr[:, :3])
     R = U @ Vt
-    if np.linalg.det(R) < 0:
-        raise ValueError(f"calibration rotation has negative determinant: {Tr[:, :3]!r}")
+    if np.max(np.abs(sv - 1.0)) > _ROTATION_TOLERANCE or np.linalg.det(R) < 0:
+        raise ValueError(
+            f"KittiCalib.{name} is not a rotation (singular values {np.round(sv, 6).tolist()}, "
+            f"det {np.linalg.det(Tr[:, :3]):.3g}): {Tr[:, :3].tolist()!r}"
+        )
     return make_transform(R, Tr[:, 3])
 
 
@@ -318,7 +332,10 @@ def read_calib(path: str | Path) -> KittiCalib:
     missing = sorted(set(_CALIB_KEYS) - set(values))
     if missing:
         raise ValueError(f"{path}: calibration is missing {missing}")
-    return KittiCalib(**values)
+    try:
+        return KittiCalib(**values)
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
 
 
 # --------------------------------------------------------------------------------------------
