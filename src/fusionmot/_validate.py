@@ -19,7 +19,10 @@ def finite_float(name: str, value: Any) -> float:
     """Return ``value`` as a finite float or raise ``ValueError`` naming ``name``."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise ValueError(f"{name} must be a real number, got {value!r} ({type(value).__name__})")
-    out = float(value)
+    try:
+        out = float(value)
+    except OverflowError:  # a Python int beyond the float range, e.g. 10**400
+        raise ValueError(f"{name} must be finite, got an int of {len(str(value))} digits") from None
     if not math.isfinite(out):
         raise ValueError(f"{name} must be finite, got {out!r}")
     return out

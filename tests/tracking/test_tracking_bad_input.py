@@ -184,6 +184,9 @@ BAD_CONFIGS = [
     (dict(ego_sigma_v=-1.0), r"ego_sigma_v must be >= 0"),
     (dict(ego_sigma_omega=math.nan), r"ego_sigma_omega must be finite"),
     (dict(attribute_smoothing=0.0), r"attribute_smoothing must be in \(0, 1\]"),
+    (dict(ego_sigma_v=1e200), r"ego_sigma_v must be <= 10000"),
+    (dict(per_class={1: ClassParams(), "car": ClassParams()}),
+     r"per_class keys must be class names, got 1"),
 ]
 
 
@@ -207,6 +210,13 @@ BAD_PARAMS = [
     (dict(birth_min_score=1.2), r"birth_min_score must be in \[0, 1\]"),
     (dict(heading_flip="yes"), r"heading_flip must be a bool"),
     (dict(heading_flip_threshold=4.0), r"heading_flip_threshold must be in \(0, pi\]"),
+    # finite but overflowing when squared: a birth with an inf covariance made every later
+    # frame fail with "the track states overflow"
+    (dict(init_sigma_v=1e200), r"init_sigma_v must be <= 10000 .*got 1e\+200"),
+    (dict(sigma_accel=1e200), r"sigma_accel must be <= 10000"),
+    (dict(lidar_surface_sigma=1e200), r"lidar_surface_sigma must be <= 10000"),
+    (dict(camera_sigma_depth=(1e200, 0.0)), r"camera_sigma_depth\[0\] must be <= 10000"),
+    (dict(default_dims=(4.0, 2.0, 1e9)), r"default_dims\[2\] must be <= 10000"),
 ]
 
 
@@ -223,7 +233,12 @@ def test_yaml_unknown_keys_and_bad_values(tmp_path):
         "tracker:\n  per_class:\n    car: {sigma_accel: -1}\n": r"sigma_accel must be > 0",
         "tracker:\n  per_class:\n    truck: {}\n": r"per_class must have exactly the classes",
         "tracker: [1, 2]\n": r"must be a mapping",
+        "tracker: 0\n": r"tracker config section must be a mapping, got 0",
+        "tracker: false\n": r"tracker config section must be a mapping, got False",
+        "tracker:\n  per_class: []\n": r"per_class must be a mapping, got \[\]",
+        "tracker:\n  per_class: {car: 0}\n": r"per_class.car must be a mapping, got 0",
         "tracker:\n  mode: [\n": r"not valid YAML",
+        "tracker:\n  per_class: {1: {}, truck: {}}\n": r"per_class keys must be class names",
     }
     for k, (text, match) in enumerate(cases.items()):
         path = tmp_path / f"c{k}.yaml"
@@ -249,3 +264,31 @@ def test_far_measurement_never_poisons_a_fresh_tracker(mode):
     assert trk.tracks, "the tracker must still start tracks from good frames"
     for t in trk.tracks:
         assert np.all(np.isfinite(t.state)) and np.all(np.isfinite(t.covariance))
+
+
+@pytest.mark.parametrize(("make", "field"), [
+    (lambda: Tracker(TrackerConfig()).step(10**400, EGO), "t"),
+    (lambda: EgoMotion(v=10**400, omega=0.0), "EgoMotion.v"),
+    (lambda: LidarMeasurement(x=10**400, y=0.0), "LidarMeasurement.x"),
+    (lambda: CameraMeasurement(x=0.0, y=0.0, psi=10**400, cls="car"), "CameraMeasurement.psi"),
+])
+def test_an_int_beyond_the_float_range_is_a_value_error(make, field):
+    """float(10**400) raises OverflowError, which used to escape from the checks."""
+    with pytest.raises(ValueError, match=rf"^{field} must be finite, got an int of 401 digits"):
+        make()
+
+
+@pytest.mark.parametrize("scale", [1e-200, 1e200])
+def test_a_tiny_or_huge_but_valid_lidar_covariance_is_accepted(scale):
+    """The 2x2 determinant test underflowed to 0 for 1e-200 I (refused as not positive
+    definite, though the measurement's own check had accepted it) and overflowed for 1e200 I."""
+    from fusionmot.tracking.tracker import _check_cov
+
+    cov = np.array([[1.0, 0.3], [0.3, 2.0]]) * scale
+    tracker = Tracker(TrackerConfig(mode="lidar"))
+    tracker.step(0.0, EGO, lidar=[LidarMeasurement(x=20.0, y=1.0, covariance=cov)])
+    assert len(tracker.tracks) == 1
+    # the scale-free test still refuses an indefinite matrix at either scale (the
+    # measurement's constructor refuses it before the tracker sees it)
+    with pytest.raises(ValueError, match=r"z must be positive definite"):
+        _check_cov("z", np.array([[1.0, 2.0], [2.0, 1.0]]) * scale, 2)

@@ -26,6 +26,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .._validate import finite_float, nonneg_float, positive_float, prob_float
 from ..config import from_dict, load_yaml, to_dict
 from .measurement import UNKNOWN_HEADING_STD
@@ -36,18 +38,35 @@ MODES = ("fused", "camera", "lidar")
 
 
 def _int_at_least(where: str, value: Any, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int):
+    """``value`` as a Python int >= ``low`` (numpy integers accepted)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
         raise ValueError(f"{where} must be an int, got {value!r}")
     if value < low:
         raise ValueError(f"{where} must be >= {low}, got {value!r}")
+    return int(value)
+
+
+MAX_SETTING = 1e4
+"""Upper bound on the tracker's standard deviations, gates and distances (SI units).
+
+Larger values are not physical, and squared (1e200**2 overflows to inf) they would give a
+birth an infinite covariance: every later frame would then be refused."""
+
+
+def _bounded(where: str, value: float) -> float:
+    if value > MAX_SETTING:
+        raise ValueError(
+            f"{where} must be <= {MAX_SETTING:g} (SI units; larger overflows the covariance "
+            f"arithmetic), got {value!r}"
+        )
     return value
 
 
 def _linear_sigma(where: str, value: Any) -> tuple[float, float]:
     if not isinstance(value, (tuple, list)) or len(value) != 2:
         raise ValueError(f"{where} must be a pair (a [m], b [m/m]), got {value!r}")
-    a = positive_float(f"{where}[0]", value[0])
-    b = nonneg_float(f"{where}[1]", value[1])
+    a = _bounded(f"{where}[0]", positive_float(f"{where}[0]", value[0]))
+    b = _bounded(f"{where}[1]", nonneg_float(f"{where}[1]", value[1]))
     return (a, b)
 
 
@@ -269,7 +288,8 @@ class ClassParams:
             "init_sigma_omega",
             "max_yaw_rate",
         ):
-            object.__setattr__(self, name, positive_float(f"{w}.{name}", getattr(self, name)))
+            value = _bounded(f"{w}.{name}", positive_float(f"{w}.{name}", getattr(self, name)))
+            object.__setattr__(self, name, value)
         std = self.heading_vote_max_std
         if isinstance(std, bool) or not isinstance(std, (int, float)) or not std > 0:
             raise ValueError(
@@ -291,8 +311,9 @@ class ClassParams:
             nonneg_float(f"{w}.birth_exclusion_radius", self.birth_exclusion_radius),
         )
         for name in ("confirm_hits", "confirm_window", "delete_hits", "delete_window"):
-            _int_at_least(f"{w}.{name}", getattr(self, name), 1)
-        _int_at_least(f"{w}.heading_flip_votes", self.heading_flip_votes, 0)
+            object.__setattr__(self, name, _int_at_least(f"{w}.{name}", getattr(self, name), 1))
+        votes = _int_at_least(f"{w}.heading_flip_votes", self.heading_flip_votes, 0)
+        object.__setattr__(self, "heading_flip_votes", votes)
         if self.confirm_hits > self.confirm_window:
             raise ValueError(
                 f"{w}.confirm_hits (M_c={self.confirm_hits}) must be <= confirm_window "
@@ -316,7 +337,8 @@ class ClassParams:
         object.__setattr__(
             self,
             "default_dims",
-            tuple(positive_float(f"{w}.default_dims[{i}]", d) for i, d in enumerate(dims)),
+            tuple(_bounded(f"{w}.default_dims[{i}]", positive_float(f"{w}.default_dims[{i}]", d))
+                  for i, d in enumerate(dims)),
         )
         object.__setattr__(
             self,
@@ -327,7 +349,8 @@ class ClassParams:
             "lidar_surface_sigma", "yaw_rate_prior_sigma", "lidar_axis_sigma", "birth_axis_sigma",
             "birth_min_extent", "camera_max_distance",
         ):
-            object.__setattr__(self, name, nonneg_float(f"{w}.{name}", getattr(self, name)))
+            value = _bounded(f"{w}.{name}", nonneg_float(f"{w}.{name}", getattr(self, name)))
+            object.__setattr__(self, name, value)
 
 
 #: Built-in per-class defaults (also spelled out in configs/default.yaml).
@@ -453,6 +476,9 @@ class TrackerConfig:
             )
         if not isinstance(self.per_class, dict):
             raise ValueError(f"{w}.per_class must be a mapping, got {self.per_class!r}")
+        not_names = [k for k in self.per_class if not isinstance(k, str)]
+        if not_names:
+            raise ValueError(f"{w}.per_class keys must be class names, got {not_names[0]!r}")
         missing = [c for c in self.classes if c not in self.per_class]
         extra = sorted(set(self.per_class) - set(self.classes))
         if missing or extra:
@@ -465,7 +491,8 @@ class TrackerConfig:
                 raise ValueError(f"{w}.per_class[{name!r}] must be ClassParams, got {params!r}")
         for name in ("ego_sigma_v", "ego_sigma_vy", "ego_sigma_omega", "reverse_speed_threshold",
                      "class_mismatch_cost"):
-            object.__setattr__(self, name, nonneg_float(f"{w}.{name}", getattr(self, name)))
+            value = _bounded(f"{w}.{name}", nonneg_float(f"{w}.{name}", getattr(self, name)))
+            object.__setattr__(self, name, value)
         a = finite_float(f"{w}.attribute_smoothing", self.attribute_smoothing)
         if not 0.0 < a <= 1.0:
             raise ValueError(f"{w}.attribute_smoothing must be in (0, 1], got {a!r}")
@@ -517,19 +544,19 @@ class TrackerConfig:
         if not isinstance(data, dict):
             raise ValueError(f"tracker config must be a mapping, got {data!r}")
         if "tracker" in data:
-            data = data["tracker"] or {}
+            data = {} if data["tracker"] is None else data["tracker"]  # "tracker:" left empty
             if not isinstance(data, dict):
                 raise ValueError(f"tracker config section must be a mapping, got {data!r}")
         data = dict(data)
         classes = data.get("classes", TrackerConfig.classes)
-        given = data.get("per_class") or {}
+        given = {} if data.get("per_class") is None else data["per_class"]
         if not isinstance(given, dict):
             raise ValueError(f"TrackerConfig.per_class must be a mapping, got {given!r}")
         merged: dict[str, Any] = {}
         names = list(classes) if isinstance(classes, (list, tuple)) else []
         for name in names + [n for n in given if n not in names]:
             base = to_dict(DEFAULT_PER_CLASS.get(name, ClassParams()))
-            override = given.get(name) or {}
+            override = {} if given.get(name) is None else given[name]
             if not isinstance(override, dict):
                 raise ValueError(
                     f"TrackerConfig.per_class.{name} must be a mapping, got {override!r}"

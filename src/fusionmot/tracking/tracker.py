@@ -70,6 +70,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import chi2
 
+from .._validate import finite_float
 from ..geometry import wrap_angle
 from ..types import (
     CameraMeasurement,
@@ -474,9 +475,7 @@ class Tracker:
     def _check_time(self, t: object) -> tuple[float, float]:
         if isinstance(t, bool) or not isinstance(t, (int, float, np.integer, np.floating)):
             raise ValueError(f"t must be a real number [s], got {t!r} ({type(t).__name__})")
-        t = float(t)
-        if not math.isfinite(t):
-            raise ValueError(f"t must be finite, got {t!r}")
+        t = finite_float("t", t)  # also refuses an int beyond the float range
         if self._t is None:
             return t, 0.0
         if t <= self._t:
@@ -1205,7 +1204,9 @@ def _check_cov(name: str, cov: object, dim: int) -> np.ndarray:
     if not np.allclose(arr, arr.T, atol=1e-12):
         raise ValueError(f"{name} must be symmetric, got {arr!r}")
     if dim == 2:
-        pd = arr[0, 0] > 0 and arr[0, 0] * arr[1, 1] - arr[0, 1] * arr[1, 0] > 0
+        # |b| < sqrt(a) sqrt(d): the determinant test without its under/overflow (1e-200 I)
+        a, d = arr[0, 0], arr[1, 1]
+        pd = a > 0 and d > 0 and abs(arr[0, 1]) < math.sqrt(a) * math.sqrt(d)
     else:
         pd = bool(np.all(np.linalg.eigvalsh(arr) > 0))
     if not pd:
