@@ -74,3 +74,20 @@ def test_bad_input_is_one_line_and_status_2(monkeypatch: pytest.MonkeyPatch,
     assert err == "fusionmot bad: error: EvalConfig.frames must be >= 1, got 0\n"
     with pytest.raises(ValueError, match="frames must be"):
         cli.main(["-vv", "bad"])
+
+
+def test_an_output_folder_that_cannot_be_made_is_one_line_and_status_2(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """NotADirectoryError (an OSError) used to escape as a traceback with status 1."""
+    assert cli.main(["demo", "--camera", "noise", "--out", "/dev/null/report"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("fusionmot demo: error: ") and "/dev/null/report" in err
+    assert err.count("\n") == 1
+
+
+def test_eval_detector_refuses_zero_threads(capsys: pytest.CaptureFixture[str]) -> None:
+    """torch.set_num_threads(0) raised a RuntimeError: now a one-line error."""
+    assert cli.main(["eval-detector", "--threads", "0", "--frames", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err == "fusionmot eval-detector: error: --threads must be >= 1, got 0\n"

@@ -52,9 +52,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     try:
         return int(module.run(args) or 0)
-    except (ValueError, FileNotFoundError) as exc:
-        # bad input (options, config values, files): the library's message names the field
-        # and the value; a traceback only helps a developer, so only with -vv
+    except (ValueError, OSError) as exc:
+        # bad input (options, config values, files, an output folder that cannot be made):
+        # the message names the field or path and the value; a traceback only helps a
+        # developer, so only with -vv
         if args.verbose >= 2:
             raise
         print(f"fusionmot {head.command}: error: {exc}", file=sys.stderr)

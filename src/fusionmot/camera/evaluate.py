@@ -70,7 +70,7 @@ def greedy_match(
             unmatched.append(d)
             continue
         dist = np.hypot(*(gt - det[d]).T)
-        dist[taken | (dist > gate)] = np.inf
+        dist[taken | ~(dist <= gate)] = np.inf  # a NaN gate admits nothing
         g = int(np.argmin(dist))
         if np.isfinite(dist[g]):
             taken[g] = True
@@ -113,8 +113,10 @@ class EvalConfig:
     def __post_init__(self) -> None:
         if self.frames < 1:
             raise ValueError(f"EvalConfig.frames must be >= 1, got {self.frames}")
-        if self.match_dist <= 0:
-            raise ValueError(f"EvalConfig.match_dist must be > 0, got {self.match_dist}")
+        if not (math.isfinite(self.match_dist) and self.match_dist > 0):
+            raise ValueError(
+                f"EvalConfig.match_dist must be finite and > 0 [m], got {self.match_dist}"
+            )
         if list(self.range_bins) != sorted(self.range_bins) or len(self.range_bins) < 2:
             raise ValueError(f"EvalConfig.range_bins must be increasing, got {self.range_bins}")
 
@@ -394,6 +396,8 @@ def run(args: argparse.Namespace) -> int:
     """Entry point of ``fusionmot eval-detector``."""
     import torch
 
+    if args.threads < 1:
+        raise ValueError(f"--threads must be >= 1, got {args.threads}")
     torch.set_num_threads(args.threads)
     dcfg = DetectorConfig(threshold=args.threshold)
     det = (
