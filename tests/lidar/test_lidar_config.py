@@ -56,6 +56,13 @@ def test_unknown_key_is_an_error() -> None:
         ({"zone_sectors": (16, 0, 8, 8)}, "zone_sectors"),
         ({"ground_threshold": -0.1}, "ground_threshold"),
         ({"box_fit_step_deg": 50.0}, "box_fit_step_deg"),
+        # too large: these hung, ran out of memory or overflowed inside numba
+        ({"box_fit_step_deg": 1e-9}, r"box_fit_step_deg must be in \[0.01, 45\]"),
+        ({"plane_iterations": 10**9}, r"plane_iterations must be in \[1, 100\]"),
+        ({"min_bin_points": 10**30}, r"min_bin_points must be in \[3, 100000000\]"),
+        ({"zone_sectors": (16, 36, 72, 10**8)}, r"zone_rings x zone_sectors give 400000928"),
+        ({"zone_sectors": (16, 36, 72, 2**63)}, r"ground bins, more than 1000000"),
+        ({"seed": 2**40}, r"seed must be in \[0, 2147483647\]"),
     ],
 )
 def test_bad_values_name_the_field(kwargs: dict, match: str) -> None:

@@ -141,19 +141,25 @@ def test_nonfinite_points_dropped_counted_logged(caplog: pytest.LogCaptureFixtur
     clean = LidarProcessor().process(points4)
     dirty = points4.copy()
     rng = np.random.default_rng(0)
-    bad_rows = rng.choice(len(points), 50, replace=False)
+    bad_rows = rng.choice(len(points), 40, replace=False)
     dirty[bad_rows[:20], 0] = np.nan
     dirty[bad_rows[20:40], 2] = np.inf
-    dirty[bad_rows[40:], 3] = -np.inf
+    bad_intensity = rng.choice(np.flatnonzero(labels > 0), 10, replace=False)
+    dirty[bad_intensity, 3] = -np.inf  # intensity only: the point itself is good
     proc = LidarProcessor()
     with caplog.at_level(logging.WARNING, logger="fusionmot.lidar.processor"):
         out = proc.process(dirty)
-    assert proc.last_stats["n_nonfinite"] == 50
-    assert "dropped 50" in caplog.text
+    assert proc.last_stats["n_nonfinite"] == 40
+    assert "dropped 40" in caplog.text
     assert len(out) == len(clean)
+    kept = np.concatenate([c.indices for c in out])
     for c in out:  # indices refer to rows of the array given, never to a dropped row
         assert not np.isin(c.indices, bad_rows).any()
         np.testing.assert_allclose(dirty[c.indices, :3], c.points, rtol=1e-6)
+    # the rows with a bad intensity only are clustered as in the clean cloud
+    in_clean = np.concatenate([c.indices for c in clean])
+    should = np.intersect1d(np.setdiff1d(bad_intensity, bad_rows), in_clean)
+    assert should.size and np.isin(should, kept).all()
 
 
 def test_all_nonfinite() -> None:

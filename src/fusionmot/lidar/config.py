@@ -35,12 +35,18 @@ CLUSTER_METHODS = ("euclidean", "dbscan")
 POSITION_METHODS = ("centroid", "voxel_centroid", "box")
 
 
-def _int(name: str, value: Any, minimum: int) -> int:
+def _int(name: str, value: Any, minimum: int, maximum: int) -> int:
     if isinstance(value, bool) or not isinstance(value, int):
         raise ValueError(f"LidarConfig.{name} must be an int, got {value!r}")
-    if value < minimum:
-        raise ValueError(f"LidarConfig.{name} must be >= {minimum}, got {value!r}")
+    if not minimum <= value <= maximum:
+        raise ValueError(
+            f"LidarConfig.{name} must be in [{minimum}, {maximum}], got {value!r}"
+        )
     return value
+
+
+_MAX_COUNT = 10**8  # point counts: far above any scan (HDL-64E: ~1.2e5 points)
+_MAX_ZONE_BINS = 10**6  # rings x sectors over all zones (default 1008)
 
 
 def _choice(name: str, value: Any, choices: tuple[str, ...]) -> None:
@@ -218,25 +224,27 @@ class LidarConfig:
             raise ValueError(
                 f"LidarConfig.min_range ({self.min_range}) must be < max_range ({self.max_range})"
             )
-        for name, minimum in (
-            ("lpr_points", 1),
-            ("plane_iterations", 1),
-            ("min_bin_points", 3),
-            ("min_cluster_points", 1),
-            ("max_cluster_points", 1),
-            ("dbscan_min_points", 1),
-            ("ransac_iterations", 1),
-            ("seed", 0),
+        # upper bounds: a huge value used to hang (plane_iterations 1e9), run out of memory or
+        # overflow inside numba instead of being refused here
+        for name, minimum, maximum in (
+            ("lpr_points", 1, _MAX_COUNT),
+            ("plane_iterations", 1, 100),
+            ("min_bin_points", 3, _MAX_COUNT),
+            ("min_cluster_points", 1, _MAX_COUNT),
+            ("max_cluster_points", 1, _MAX_COUNT),
+            ("dbscan_min_points", 1, _MAX_COUNT),
+            ("ransac_iterations", 1, 10**6),
+            ("seed", 0, 2**31 - 1),
         ):
-            _int(name, getattr(self, name), minimum)
+            _int(name, getattr(self, name), minimum, maximum)
         if self.max_cluster_points < self.min_cluster_points:
             raise ValueError(
                 f"LidarConfig.max_cluster_points ({self.max_cluster_points}) must be >= "
                 f"min_cluster_points ({self.min_cluster_points})"
             )
-        if self.box_fit_step_deg > 45.0:
+        if not 0.01 <= self.box_fit_step_deg <= 45.0:
             raise ValueError(
-                f"LidarConfig.box_fit_step_deg must be <= 45, got {self.box_fit_step_deg!r}"
+                f"LidarConfig.box_fit_step_deg must be in [0.01, 45], got {self.box_fit_step_deg!r}"
             )
         if self.patchwork_sensor_height is not None:
             object.__setattr__(
@@ -268,6 +276,13 @@ class LidarConfig:
                         f"LidarConfig.{name} entries must be ints >= 1, got {values!r}"
                     )
             object.__setattr__(self, name, values)
+        bins = sum(r * c for r, c in zip(self.zone_rings, self.zone_sectors, strict=True))
+        if bins > _MAX_ZONE_BINS:
+            raise ValueError(
+                f"LidarConfig.zone_rings x zone_sectors give {bins} ground bins, more than "
+                f"{_MAX_ZONE_BINS}: zone_rings {self.zone_rings!r}, zone_sectors "
+                f"{self.zone_sectors!r}"
+            )
         object.__setattr__(self, "zone_radii", radii)
 
     @property

@@ -3,7 +3,8 @@
 ``LidarProcessor(LidarConfig()).process(points)`` runs
 
 1. input checks: an (N, 3) or (N, 4) array in the ego frame (x forward, y left, z up);
-   rows with NaN/inf are dropped and counted in :attr:`LidarProcessor.last_stats`;
+   rows with NaN/inf coordinates are dropped and counted in
+   :attr:`LidarProcessor.last_stats` (a non-finite intensity alone reads as 0);
 2. ground removal (:mod:`fusionmot.lidar.ground`), which also gives every point its height
    above the local ground;
 3. a region of interest: horizontal range in ``[min_range, max_range]`` and height above
@@ -51,10 +52,10 @@ log = logging.getLogger(__name__)
 
 @nb.njit(cache=True, nogil=True, inline="always")
 def _row_finite(arr, i):
-    """True when every column of row ``i`` is finite."""
+    """True when the coordinates (first three columns) of row ``i`` are finite."""
     # x - x is 0 for a finite x and NaN for NaN/inf (no fastmath here, so it stays)
     acc = 0.0
-    for j in range(arr.shape[1]):
+    for j in range(3):
         v = np.float64(arr[i, j])
         acc += v - v
     return acc == 0.0
@@ -72,7 +73,7 @@ def _take_xyz(arr, rows):
 
 @nb.njit(cache=True, nogil=True)
 def _finite_rows(arr):
-    """(xyz float64 (M, 3) of the rows whose every column is finite, their row indices)."""
+    """(xyz float64 (M, 3) of the rows with finite coordinates, their row indices)."""
     n = arr.shape[0]
     rows = np.empty(n, np.int64)
     m = 0
@@ -85,7 +86,7 @@ def _finite_rows(arr):
 
 @nb.njit(cache=True, nogil=True)
 def _all_finite(arr):
-    """True when every entry of a 2D array is finite."""
+    """True when the coordinates (first three columns) of every row are finite."""
     for i in range(arr.shape[0]):
         if not _row_finite(arr, i):
             return False
@@ -269,6 +270,7 @@ class LidarProcessor:
         intensity = None  # only Patchwork++ uses it
         if arr.shape[1] == 4 and isinstance(self.ground, PatchworkGround):
             intensity = (arr[:, 3] if rows is None else arr[rows, 3]).astype(np.float64)
+            intensity[~np.isfinite(intensity)] = 0.0  # the coordinates are what matter
         return xyz, intensity, rows
 
     def _segment(self, xyz: np.ndarray, intensity: np.ndarray | None) -> GroundResult:
