@@ -55,3 +55,22 @@ def test_load_yaml_errors_name_the_file(tmp_path: Path) -> None:
         load_yaml(bad)
     with pytest.raises(ValueError, match="does not exist"):
         load_yaml(tmp_path / "missing.yaml")
+
+
+def test_load_yaml_refuses_a_repeated_key_and_names_both_lines(tmp_path: Path) -> None:
+    """A plain YAML loader keeps the last of two keys silently."""
+    path = tmp_path / "dup.yaml"
+    path.write_text("tracker:\n  per_class:\n    car:\n      sigma_accel: 1.0\n"
+                    "      sigma_accel: 3.0\n")
+    with pytest.raises(ValueError, match=r"dup\.yaml.*'sigma_accel' is repeated \(lines 4 and 5\)"):
+        load_yaml(path)
+    # the same key in different mappings, anchors and merges are fine
+    path.write_text("a: &base {x: 1, y: 2}\nb:\n  <<: *base\n  x: 3\nc: {x: 1}\n")
+    assert load_yaml(path) == {"a": {"x": 1, "y": 2}, "b": {"x": 3, "y": 2}, "c": {"x": 1}}
+
+
+def test_load_yaml_names_a_file_that_is_not_utf8(tmp_path: Path) -> None:
+    path = tmp_path / "latin1.yaml"
+    path.write_bytes("tracker: {mode: 'fus\xe9'}\n".encode("latin-1"))
+    with pytest.raises(ValueError, match=r"latin1\.yaml' is not UTF-8 text"):
+        load_yaml(path)

@@ -85,16 +85,61 @@ def from_dict(cls: type[T], data: Any, where: str | None = None) -> T:
     return cls(**kwargs)
 
 
+class _StrictLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses a key repeated in one mapping.
+
+    Plain YAML loaders keep the last value of a repeated key silently; in a config file that
+    is nearly always an editing mistake (two ``sigma_accel:`` lines), so it is an error here,
+    in the spirit of unknown keys being errors.
+    """
+
+
+def _mapping_without_duplicates(loader: _StrictLoader, node: yaml.MappingNode) -> dict:
+    seen: dict[Any, int] = {}
+    for key_node, _ in node.value:
+        if key_node.tag == "tag:yaml.org,2002:merge":
+            continue  # "<<: *anchor": its keys may be overridden, as YAML intends
+        key = loader.construct_object(key_node, deep=True)
+        try:
+            hash(key)
+        except TypeError:
+            continue  # an unhashable key: construct_mapping reports it
+        if key in seen:
+            raise yaml.constructor.ConstructorError(
+                None, None,
+                f"key {key!r} is repeated (lines {seen[key] + 1} and "
+                f"{key_node.start_mark.line + 1})",
+                key_node.start_mark,
+            )
+        seen[key] = key_node.start_mark.line
+    loader.flatten_mapping(node)
+    return dict(loader.construct_pairs(node, deep=True))
+
+
+_StrictLoader.add_constructor(
+    yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _mapping_without_duplicates
+)
+
+
 def load_yaml(path: str | Path) -> Any:
-    """Read a YAML file, with an error naming the file when it cannot be parsed."""
+    """Read a YAML file, with an error naming the file when it cannot be parsed.
+
+    Raises
+    ------
+    ValueError
+        If the file does not exist, is not UTF-8 text, is not valid YAML, or repeats a key
+        within one mapping.
+    """
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"config file {str(path)!r} does not exist")
     try:
         with path.open("r", encoding="utf-8") as fh:
-            return yaml.safe_load(fh)
+            return yaml.load(fh, Loader=_StrictLoader)  # a SafeLoader: no arbitrary objects
     except yaml.YAMLError as exc:
         raise ValueError(f"config file {str(path)!r} is not valid YAML: {exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"config file {str(path)!r} is not UTF-8 text: {exc}") from exc
 
 
 def to_dict(config: Any) -> Any:
