@@ -51,6 +51,17 @@ def test_bad_images_raise_clear_value_errors() -> None:
         det.detect(good, tiny_f)
 
 
+def test_detector_config_psi_std_must_be_a_mapping_of_the_models_classes() -> None:
+    """psi_std=None crashed with AttributeError; a misspelt class fell back to 0.5 silently."""
+    with pytest.raises(ValueError, match=r"DetectorConfig.psi_std must be a mapping"):
+        DetectorConfig(psi_std=None)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"psi_std has classes \['truck'\] that the model"):
+        MonoDetector.pretrained(DetectorConfig(psi_std={"car": 0.1, "truck": 0.1}))
+    assert MonoDetector.pretrained(DetectorConfig(psi_std={"car": 0.1})).config.psi_std == {
+        "car": 0.1
+    }
+
+
 def test_inference_copy_folds_batchnorm_without_changing_outputs() -> None:
     torch.manual_seed(3)
     model = MonoNet(ModelConfig((8, 16, 16, 16), 8, 8))

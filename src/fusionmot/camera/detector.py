@@ -77,6 +77,10 @@ class CameraDetector(Protocol):
         ...
 
 
+_FALLBACK_PSI_STD = 0.5
+"""Heading std [rad] of a class that ``DetectorConfig.psi_std`` leaves out."""
+
+
 def _default_psi_std() -> dict[str, float]:
     return {"car": 0.08, "pedestrian": 0.6, "cyclist": 0.25}
 
@@ -119,6 +123,10 @@ class DetectorConfig:
         positive_float("DetectorConfig.max_range", self.max_range)
         positive_float("DetectorConfig.pixel_std", self.pixel_std)
         positive_float("DetectorConfig.min_depth_std", self.min_depth_std)
+        if not isinstance(self.psi_std, Mapping):
+            raise ValueError(
+                f"DetectorConfig.psi_std must be a mapping class -> std [rad], got {self.psi_std!r}"
+            )
         for name, value in self.psi_std.items():
             positive_float(f"DetectorConfig.psi_std[{name!r}]", value)
 
@@ -226,6 +234,14 @@ class MonoDetector:
         self._dim_array = np.array([self.dim_means[c] for c in self.classes])
         self.f_net = positive_float("f_net", f_net)
         self.config = DetectorConfig() if config is None else config
+        if not isinstance(self.config, DetectorConfig):
+            raise ValueError(f"config must be a DetectorConfig, got {self.config!r}")
+        unknown = sorted(set(self.config.psi_std) - set(self.classes))
+        if unknown:  # a misspelt class silently fell back to the default std
+            raise ValueError(
+                f"DetectorConfig.psi_std has classes {unknown} that the model does not detect "
+                f"({self.classes})"
+            )
         self.info = dict(info or {})
 
     # ---------------------------------------------------------------- loading
@@ -365,7 +381,8 @@ class MonoDetector:
             n = np.array([-r[1], r[0]])
             cov = np.zeros((3, 3))
             cov[:2, :2] = sigma_r**2 * np.outer(r, r) + sigma_l**2 * np.outer(n, n)
-            cov[2, 2] = cfg.psi_std.get(name, 0.5) ** 2 + float(dec.axis_sigma[k]) ** 2
+            psi_floor = cfg.psi_std.get(name, _FALLBACK_PSI_STD)
+            cov[2, 2] = psi_floor**2 + float(dec.axis_sigma[k]) ** 2
             box = Box3D(float(x), float(y), float(z), l, w, h, psi)
             b2 = calib.box_to_image(box)
             out.append(
