@@ -55,6 +55,9 @@ def test_camera_measurement_checks():
         CameraMeasurement(1, 1, 0, "car", box2d=(0, 0, 5))
     with pytest.raises(ValueError, match="CameraMeasurement.box2d"):
         CameraMeasurement(1, 1, 0, "car", box2d=(0, 0, math.inf, 5))
+    with pytest.raises(ValueError, match=r"box2d must be \(x1, y1, x2, y2\) with x1 <= x2"):
+        CameraMeasurement(1, 1, 0, "car", box2d=(10, 0, 5, 5))  # corners swapped
+    assert CameraMeasurement(1, 1, 0, "car", box2d=(5, 0, 5, 5)).box2d == (5.0, 0.0, 5.0, 5.0)
     with pytest.raises(ValueError, match="CameraMeasurement.covariance"):
         CameraMeasurement(1, 1, 0, "car", covariance=np.eye(2))
     with pytest.raises(ValueError, match="CameraMeasurement.cls"):

@@ -188,6 +188,11 @@ class CameraMeasurement:
             object.__setattr__(self, "z", finite_float("CameraMeasurement.z", self.z))
         if self.box2d is not None:
             box = finite_array("CameraMeasurement.box2d", self.box2d, (4,))
+            if box[2] < box[0] or box[3] < box[1]:
+                raise ValueError(
+                    "CameraMeasurement.box2d must be (x1, y1, x2, y2) with x1 <= x2 and "
+                    f"y1 <= y2 [px], got {tuple(box.tolist())!r}"
+                )
             object.__setattr__(self, "box2d", tuple(float(b) for b in box))
         object.__setattr__(
             self, "covariance", _optional_cov("CameraMeasurement.covariance", self.covariance, 3)
