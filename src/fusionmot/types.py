@@ -226,9 +226,10 @@ class Track:
         Tentative, confirmed or deleted.
     state : ndarray, shape (5,)
         ``(x, y, psi, v, omega)``: relative position [m] and heading [rad] in the ego frame,
-        absolute speed [m/s] and yaw rate [rad/s].
+        absolute speed [m/s] and yaw rate [rad/s]. Read-only once returned by
+        :meth:`fusionmot.Tracker.step` (copy it to modify it).
     covariance : ndarray, shape (5, 5)
-        State covariance, in the units of ``state`` squared.
+        State covariance, in the units of ``state`` squared; read-only like ``state``.
     age : int
         Frames since birth (0 on the birth frame).
     hits : int

@@ -292,3 +292,20 @@ def test_a_tiny_or_huge_but_valid_lidar_covariance_is_accepted(scale):
     # measurement's constructor refuses it before the tracker sees it)
     with pytest.raises(ValueError, match=r"z must be positive definite"):
         _check_cov("z", np.array([[1.0, 2.0], [2.0, 1.0]]) * scale, 2)
+
+
+def test_returned_track_arrays_are_read_only():
+    """A caller writing NaN into a returned track's state used to poison the tracker: every
+    later frame was refused ("the track states overflow")."""
+    tracker = Tracker(TrackerConfig(mode="lidar"))
+    (trk,) = tracker.step(0.0, EGO, lidar=[LidarMeasurement(x=20.0, y=1.0)],
+                          include_tentative=True)
+    with pytest.raises(ValueError, match="read-only"):
+        trk.state[0] = math.nan
+    with pytest.raises(ValueError, match="read-only"):
+        trk.covariance[0, 0] = -1.0
+    state = trk.state.copy()
+    state[0] = 99.0  # a copy is the caller's own
+    (trk,) = tracker.step(0.1, EGO, lidar=[LidarMeasurement(x=19.6, y=1.0)],
+                          include_tentative=True)
+    assert np.all(np.isfinite(trk.state)) and abs(trk.state[0] - 19.6) < 0.5

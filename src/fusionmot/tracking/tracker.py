@@ -982,6 +982,9 @@ class Tracker:
             trk.status = next_status(TrackStatus.TENTATIVE, trk.history, m_c, n_c, m_e, n_e)
             survivors.append(trk)
             births.append(trk.id)
+        for trk in survivors:  # handed out read-only: a caller's write cannot poison a filter
+            trk.state.setflags(write=False)
+            trk.covariance.setflags(write=False)
         self._tracks = survivors
         return births, deleted
 
