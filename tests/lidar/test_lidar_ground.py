@@ -167,3 +167,22 @@ def test_car_beside_sensor_with_no_ground_in_view() -> None:
     assert not mask[labels == 1].any()
     near_only = LidarProcessor(LidarConfig(reference_radius=5.5)).ground_mask(points)
     assert near_only[labels == 1].mean() > 0.05  # the failure the consensus plane prevents
+
+
+def test_ransac_without_a_ground_plane_finds_no_ground_and_no_nan() -> None:
+    """open3d returns the plane (0, 0, 0, 0) for identical points, which gave NaN heights; a
+    wall is steeper than max_tilt_deg and is not ground either."""
+    pytest.importorskip("open3d")
+    from fusionmot.lidar.ground import RansacGround
+
+    ground = RansacGround(LidarConfig(ground_method="ransac"))
+    same = ground(np.full((50, 3), [10.0, 2.0, -1.7]))
+    assert not same.mask.any() and not np.isnan(same.height).any()
+    rng = np.random.default_rng(0)
+    wall = np.column_stack([np.full(400, 8.0), rng.uniform(-5, 5, 400), rng.uniform(-1.7, 2, 400)])
+    res = ground(wall)
+    assert not res.mask.any() and not np.isnan(res.height).any()
+    flat = np.column_stack([rng.uniform(3, 30, 400), rng.uniform(-5, 5, 400), np.full(400, -1.7)])
+    res = ground(np.vstack([flat, wall]))  # the road is found; the wall is not ground
+    assert res.mask[:400].all() and not res.mask[400:][wall[:, 2] > -1.4].any()
+    np.testing.assert_allclose(res.height[:400], 0.0, atol=0.05)  # RANSAC: 3 sampled points

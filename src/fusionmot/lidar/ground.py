@@ -793,6 +793,10 @@ class RansacGround:
         )
         a, b, c, d = plane
         norm = math.sqrt(a * a + b * b + c * c)
+        if not (norm > 0 and abs(c) / norm >= math.cos(self.config.max_tilt_rad)):
+            # no plane (all points identical or collinear: open3d returns zeros, which gave NaN
+            # heights) or one steeper than max_tilt_deg (a wall): no ground in this scan
+            return GroundResult(np.zeros(n, dtype=bool), np.full(n, np.inf))
         sign = 1.0 if c >= 0 else -1.0
         height = sign * (xyz @ np.array([a, b, c]) + d) / norm
         return GroundResult(mask=np.abs(height) < self.config.ransac_distance, height=height)
