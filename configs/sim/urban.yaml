@@ -199,8 +199,8 @@ tracker:
     # heading (lidar_axis_sigma). 10 CNN seeds, Table II misses with all of these: 19; without
     # the extent check 22, without the distance cap 31, without the faces' axis 24. Since
     # then vague camera headings no longer vote on flips (heading_vote_max_std) and the faces
-    # fit is checked against the cluster's long axis: 15 (seeds 0-9), 29 (seeds 0-19; 28 on
-    # sensor data cached before the detector's BatchNorm was folded, detections within 5e-5).
+    # fit is checked against the cluster's long axis where the heading is vague: 15 (seeds
+    # 0-9), 30 (seeds 0-19).
     car:
       confirm_hits: 3
       confirm_window: 3

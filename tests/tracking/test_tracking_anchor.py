@@ -175,8 +175,8 @@ def test_fit_rejects_a_direction_that_contradicts_the_clusters_long_axis():
     side (a 4.6 m line along y, long axis -85 deg) plus 33 sparse ones up to 2 m behind it,
     while the track's heading is -52 +- 32 deg. The search within 3 std of that heading settled
     on -10.5 deg, 75 deg off the side, and fitted it to 1.7 deg, so the faces' axis turned the
-    track. With the long-axis check the frame gives no fit (one frame later, from -55 deg, it
-    gives -89.7)."""
+    track. With the long-axis check (the heading is vague) the frame gives no fit (one frame
+    later, from -55 deg, it gives -89.7)."""
     d = np.load(DATA / "broadside_car_46m.npz")
     assert abs(math.remainder(cluster_axis(d["points"], float(d["length"])) - math.pi / 2,
                               math.pi)) < math.radians(6.0)
@@ -184,9 +184,27 @@ def test_fit_rejects_a_direction_that_contradicts_the_clusters_long_axis():
                                np.array([d["psi"]]), np.array([d["sigma_psi"]]),
                                np.array([d["length"]]), np.array([d["width"]]), d["sensor"],
                                d["fallback"][None])
-    if np.isfinite(fit.axis[0]):
-        assert abs(math.remainder(fit.axis[0] - math.pi / 2, math.pi)) < math.radians(5.0)
-    assert not fit.anchored[0] or np.isfinite(fit.axis[0])
+    assert not fit.anchored[0] and np.isnan(fit.axis[0])
+
+
+def test_long_axis_check_keeps_the_fit_of_a_partly_seen_car_with_a_known_heading():
+    """Half of a car's side and its rear face, in equal numbers: the cluster's principal axis
+    leans 34 deg off the box, past the check's 25 deg, but with a heading known to 6 deg the
+    fit is right (1.1 deg, centre 2 cm) and is kept; applying the check to every fit threw it
+    away (49 of 330 such fits in simulated, partly hidden scans)."""
+    length, width, xc, yc = 4.5, 1.8, 15.0, 6.0
+    rng = np.random.default_rng(0)
+    x0, y0 = xc - length / 2, yc - width / 2  # the corner the sensor sees
+    side = np.column_stack([x0 + np.linspace(0, 2.25, 40), np.full(40, y0)])
+    rear = np.column_stack([np.full(40, x0), y0 + np.linspace(0, width, 40)])
+    pts = np.vstack([side, rear]) + rng.normal(0.0, 0.02, (80, 2))
+    cen = pts.mean(0)
+    assert abs(math.degrees(cluster_axis(pts - cen, length))) > 30.0
+    fit = anchored_surface_fit([pts], cen[None], np.array([0.0]), np.array([0.1]),
+                               np.array([length]), np.array([width]), SENSOR,
+                               (cen - [xc, yc] + [0.3, 0.2])[None])
+    assert fit.anchored[0] and abs(math.degrees(fit.axis[0])) < 2.0
+    assert np.hypot(*(cen - fit.offset[0] - [xc, yc])) < 0.05
 
 
 @pytest.mark.parametrize("est_deg", [-52.0, -40.0, 130.0, 140.0])
@@ -347,6 +365,7 @@ def test_cluster_axis_rejects_clusters_that_show_no_length():
     rng = np.random.default_rng(0)
     assert math.isnan(cluster_axis(rng.normal(size=(50, 2)) * 0.2, 0.6))  # a round blob
     assert math.isnan(cluster_axis(np.array([[0.0, 0.0], [1.0, 0.0]]), L))  # too few points
+    assert math.isnan(cluster_axis(np.zeros((0, 2)), L))  # none
 
 
 @pytest.mark.parametrize("birth_axis_sigma", [0.0, 0.5])

@@ -542,11 +542,15 @@ def anchored_surface_fit(
     face is seen (an RS-M1 sees a 4.7 m side at 40 m with ~30 points): a heading measurement
     the camera cannot match at range. Used by the tracker where ``lidar_axis_sigma > 0``.
 
-    A fit whose direction lies more than 25 deg (modulo pi) from the cluster's own long axis,
-    where it shows one (:func:`cluster_axis`), is rejected: offset and axis fall back as for a
-    cluster that does not anchor. From a heading 40-50 deg off, the search window around it
-    can miss the true direction, and the refinement then fits a wrong one to a degree or two.
-    Urban scene, replay of 20 seeds: Table II misses 30 -> 28 (CNN), 16 -> 15 (noise camera).
+    Where the heading is vague (std above ``_AXIS_CHECK_MIN_STD``, 8.3 deg), a fit whose
+    direction lies more than 25 deg (modulo pi) from the cluster's own long axis, where it
+    shows one (:func:`cluster_axis`), is rejected: offset and axis fall back as for a cluster
+    that does not anchor. From a heading 40-50 deg off, the search window around it can miss
+    the true direction, and the refinement then fits a wrong one to a degree or two (car_2 of
+    the urban scene, broadside at 46 m). Urban scene, replay of 20 seeds, Table II misses:
+    31 -> 30 (CNN), 16 -> 16 (noise camera). Applied to every fit, the check gave 29 / 15, but
+    it rejected 49 of 330 right fits of simulated, partly hidden cars with a known heading,
+    whose L-shaped clusters have a long axis 27-40 deg off the box's.
     """
     fallback = np.array(fallback, dtype=float).reshape(-1, 2)
     n = fallback.shape[0]
@@ -624,7 +628,8 @@ def anchored_surface_fit(
     # 40 deg off it can settle on a wrong direction that the refinement then fits to 2 deg
     long_axis = _long_axes(pts, valid, given[:, 0])
     off_axis = np.abs(np.mod(theta - long_axis + 0.5 * np.pi, np.pi) - 0.5 * np.pi)
-    ok &= ~(np.isfinite(long_axis) & (off_axis > _AXIS_MAX_DISAGREE))
+    vague = sigma[rows] > _AXIS_CHECK_MIN_STD
+    ok &= ~(vague & np.isfinite(long_axis) & (off_axis > _AXIS_MAX_DISAGREE))
     out = fallback.copy()
     out[rows[ok]] = offset[ok]
     anchored[rows[ok]] = True
@@ -640,8 +645,13 @@ def anchored_surface_fit(
 _AXIS_MIN_STD_RATIO = 2.0
 _AXIS_MIN_EXTENT = 0.6
 #: :func:`anchored_surface_fit` rejects a box direction farther than this from the cluster's
-#: long axis (:func:`cluster_axis`, which leans up to about 20 deg off an L-shape's axis) [rad].
+#: long axis (:func:`cluster_axis`) [rad], where the heading's std exceeds
+#: ``_AXIS_CHECK_MIN_STD``. The long axis of an L-shaped cluster (a side and an end face)
+#: leans 20 deg off the box's, and 27-40 deg when only part of the side is seen; below that
+#: std the search window (3 std either side) is narrower than this tolerance, so the check
+#: could only reject fits that agree with a confident heading.
 _AXIS_MAX_DISAGREE = math.radians(25.0)
+_AXIS_CHECK_MIN_STD = _AXIS_MAX_DISAGREE / 3.0
 
 
 def _long_axes(pts: np.ndarray, valid: np.ndarray, length: np.ndarray) -> np.ndarray:
@@ -690,6 +700,8 @@ def cluster_axis(points: np.ndarray, length: float) -> float:
         Axis direction in ``(-pi/2, pi/2]`` [rad] in the points' frame, or NaN.
     """
     pts = np.asarray(points, dtype=float).reshape(1, -1, 2)
+    if pts.shape[1] == 0:
+        return math.nan
     valid = np.ones(pts.shape[:2], dtype=bool)
     return float(_long_axes(pts, valid, np.array([length], dtype=float))[0])
 
