@@ -60,6 +60,10 @@ def test_detector_config_psi_std_must_be_a_mapping_of_the_models_classes() -> No
     assert MonoDetector.pretrained(DetectorConfig(psi_std={"car": 0.1})).config.psi_std == {
         "car": 0.1
     }
+    # a car-only model with the default config (which names all three built-in classes)
+    car_only = MonoNet(ModelConfig((8, 8, 8, 8), 8, 8, num_classes=1))
+    det = MonoDetector(car_only, ("car",), {"car": (4.2, 1.8, 1.55)}, f_net=360.0)
+    assert det.classes == ("car",)
 
 
 def test_inference_copy_folds_batchnorm_without_changing_outputs() -> None:

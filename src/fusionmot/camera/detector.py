@@ -106,7 +106,9 @@ class DetectorConfig:
         Heading standard deviation per class of a confident detection [rad]; each
         detection's heading variance is ``psi_std^2 + axis_sigma^2``, where ``axis_sigma``
         is the spread of its regressed heading axis (see
-        :class:`~fusionmot.camera.targets.Decoded`).
+        :class:`~fusionmot.camera.targets.Decoded`). A class left out gets 0.5 rad; a name
+        that is neither a class of the model nor a built-in class is refused by
+        :class:`MonoDetector`.
     """
 
     threshold: float = 0.3
@@ -146,6 +148,12 @@ def prepare_image(
         Normalised image, zero (= mean) padded to multiples of ``multiple``.
     P_net : ndarray, shape (3, 4)
         Projection of the network input (``P`` with rows 0 and 1 scaled by ``s = f_net / f_x``).
+
+    Raises
+    ------
+    ValueError
+        If the resized image would exceed ``MAX_INPUT_SIDE`` px on a side (a focal length far
+        too small, e.g. in the wrong units).
     """
     scale = f_net / float(P[0, 0])
     H, W = image.shape[:2]
@@ -236,8 +244,10 @@ class MonoDetector:
         self.config = DetectorConfig() if config is None else config
         if not isinstance(self.config, DetectorConfig):
             raise ValueError(f"config must be a DetectorConfig, got {self.config!r}")
-        unknown = sorted(set(self.config.psi_std) - set(self.classes))
-        if unknown:  # a misspelt class silently fell back to the default std
+        # a misspelt class silently fell back to the default std; the built-in classes may be
+        # absent from a model (the default config names all three)
+        unknown = sorted(set(self.config.psi_std) - set(self.classes) - set(_default_psi_std()))
+        if unknown:
             raise ValueError(
                 f"DetectorConfig.psi_std has classes {unknown} that the model does not detect "
                 f"({self.classes})"
