@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -113,9 +115,16 @@ def test_camera_calib_refuses_an_extrinsic_that_is_not_rigid(T: np.ndarray) -> N
         CameraCalib(P=P, T_cam_ego=T, width=10, height=10)
 
 
-def test_camera_calib_accepts_an_extrinsic_rounded_like_a_calibration_file() -> None:
+@pytest.mark.parametrize("decimals", [7, 3])
+def test_camera_calib_accepts_an_extrinsic_rounded_like_a_calibration_file(decimals: int) -> None:
+    """KITTI prints its rotations to ~1e-7; a hand-written config may give three decimals
+    (a 5 deg pitch as 0.996 / 0.087). The rotation is made exact, so the inverse is exact."""
     P = np.array([[100.0, 0, 5, 0], [0, 100.0, 5, 0], [0, 0, 1, 0]])
+    pitch = math.radians(5.0)
+    Ry = np.array([[math.cos(pitch), 0, math.sin(pitch)], [0, 1, 0],
+                   [-math.sin(pitch), 0, math.cos(pitch)]])
     T = CameraCalib.level_extrinsics(1.65, 0.0)
-    T[:3, :3] += np.random.default_rng(0).uniform(-1e-7, 1e-7, (3, 3))  # KITTI prints ~1e-7
+    T[:3, :3] = np.round(Ry @ T[:3, :3], decimals)
     cam = CameraCalib(P=P, T_cam_ego=T, width=10, height=10)
-    np.testing.assert_allclose(cam.T_ego_cam @ cam.T_cam_ego, np.eye(4), atol=1e-6)
+    np.testing.assert_allclose(cam.T_ego_cam @ cam.T_cam_ego, np.eye(4), atol=1e-12)
+    np.testing.assert_allclose(cam.T_cam_ego, T, atol=10.0 ** -decimals)

@@ -64,16 +64,38 @@ def make_transform(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
     return T
 
 
-RIGID_TOLERANCE = 1e-4
-"""Largest ``|R^T R - I|`` entry (and last-row deviation) accepted as a rigid transform."""
+RIGID_TOLERANCE = 1e-2
+"""Largest ``|R^T R - I|`` entry (and last-row deviation) of a transform accepted as rigid.
+
+Loose enough for a rotation written to three decimals (a 5 deg pitch as 0.996 / 0.087 is off
+by 4e-4), tight enough to refuse a zero, scaled (x1000: mm for m) or sheared matrix."""
 
 
-def check_rigid(name: str, T: np.ndarray, tol: float = RIGID_TOLERANCE) -> None:
-    """Raise ValueError unless the 4x4 ``T`` is a rigid transform ``[R t; 0 0 0 1]``.
+def check_rigid(name: str, T: np.ndarray, tol: float = RIGID_TOLERANCE) -> np.ndarray:
+    """Check that a 4x4 ``T`` is a rigid transform ``[R t; 0 0 0 1]``; return it exactly rigid.
 
-    ``R`` must be a proper rotation: ``max |R^T R - I| <= tol`` and ``det R > 0``. A scaled,
-    sheared or singular matrix is refused, since :func:`invert_transform` (``R^T, -R^T t``)
-    would silently give a wrong inverse for it.
+    Parameters
+    ----------
+    name : str
+        Field name for the error message.
+    T : ndarray, shape (4, 4)
+        The transform.
+    tol : float, optional
+        Largest accepted entry of ``|R^T R - I|`` and of the last row's deviation from
+        ``(0, 0, 0, 1)``.
+
+    Returns
+    -------
+    ndarray, shape (4, 4)
+        ``T`` with ``R`` replaced by the nearest rotation (SVD), so that
+        :func:`invert_transform` (``R^T, -R^T t``) is its exact inverse.
+
+    Raises
+    ------
+    ValueError
+        If ``R`` is not a proper rotation within ``tol`` (scaled, sheared, singular or a
+        reflection) or the last row is not ``(0, 0, 0, 1)``: the rigid inverse would silently
+        be wrong for such a matrix.
     """
     T = np.asarray(T, dtype=float)
     R = T[:3, :3]
@@ -85,6 +107,8 @@ def check_rigid(name: str, T: np.ndarray, tol: float = RIGID_TOLERANCE) -> None:
             f"max |R^T R - I| = {err:.3g}, last row {T[3].tolist()}, det R = "
             f"{np.linalg.det(R):.3g}"
         )
+    U, _, Vt = np.linalg.svd(R)
+    return make_transform(U @ Vt, T[:3, 3])
 
 
 def invert_transform(T: np.ndarray) -> np.ndarray:
@@ -175,8 +199,9 @@ class CameraCalib:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "P", finite_array("CameraCalib.P", self.P, (3, 4)))
-        T = finite_array("CameraCalib.T_cam_ego", self.T_cam_ego, (4, 4))
-        check_rigid("CameraCalib.T_cam_ego", T)
+        T = check_rigid(
+            "CameraCalib.T_cam_ego", finite_array("CameraCalib.T_cam_ego", self.T_cam_ego, (4, 4))
+        )
         fx, fy = self.P[0, 0], self.P[1, 1]
         if not (fx > 0 and fy > 0 and self.P[2, 2] > 0):
             raise ValueError(

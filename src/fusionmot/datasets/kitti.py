@@ -234,8 +234,9 @@ class KittiCalib:
                 raise ValueError(f"KittiCalib.{name} must be a finite {shape} array, got {arr!r}")
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
-        # The files store rotations to ~1e-7: re-orthonormalise (SVD) so that the exact rigid
-        # inverse holds; the change is below 1e-6 everywhere.
+        # The files store rotations to ~1e-7: each must be a rotation to _ROTATION_TOLERANCE,
+        # and is then re-orthonormalised (SVD) so that the exact rigid inverse holds; the
+        # change is below 1e-6 everywhere on KITTI's files.
         _rigid(np.column_stack([self.R_rect, np.zeros(3)]), "R_rect")
         _rigid(self.Tr_velo_cam, "Tr_velo_cam")
         T_cv = _rigid(self.R_rect @ self.Tr_velo_cam, "R_rect @ Tr_velo_cam")
@@ -267,8 +268,9 @@ class KittiCalib:
         return out.astype(pts.dtype, copy=False)
 
 
-_ROTATION_TOLERANCE = 1e-4
-"""Largest ``|singular value - 1|`` of a stored calibration rotation (KITTI's: below 5e-8)."""
+_ROTATION_TOLERANCE = 5e-3
+"""Largest ``|singular value - 1|`` of a stored calibration rotation (KITTI's: below 5e-8;
+one written to three decimals: about 2e-4)."""
 
 
 def _rigid(Tr: np.ndarray, name: str) -> np.ndarray:
@@ -303,8 +305,9 @@ def read_calib(path: str | Path) -> KittiCalib:
     Raises
     ------
     ValueError
-        If the file is missing, a key is missing or repeated, or a line has the wrong number of
-        values or a non-number (the message names the file, line and column).
+        If the file is missing, a key is missing or repeated, a line has the wrong number of
+        values or a non-number (the message names the file, line and column), or ``R_rect``,
+        ``Tr_velo_cam`` or ``Tr_imu_velo`` is not a rotation (zero, scaled or singular).
     """
     aliases = {"R0_rect": "R_rect", "Tr_velo_to_cam": "Tr_velo_cam",
                "Tr_imu_to_velo": "Tr_imu_velo"}
