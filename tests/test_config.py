@@ -69,6 +69,13 @@ def test_load_yaml_refuses_a_repeated_key_and_names_both_lines(tmp_path: Path) -
     assert load_yaml(path) == {"a": {"x": 1, "y": 2}, "b": {"x": 3, "y": 2}, "c": {"x": 1}}
 
 
+def test_load_yaml_refuses_a_list_as_a_key(tmp_path: Path) -> None:
+    path = tmp_path / "key.yaml"
+    path.write_text("? [1, 2]\n: 3\n")
+    with pytest.raises(ValueError, match=r"key\.yaml.*key \[1, 2\] is not a plain value"):
+        load_yaml(path)
+
+
 def test_load_yaml_names_a_file_that_is_not_utf8(tmp_path: Path) -> None:
     path = tmp_path / "latin1.yaml"
     path.write_bytes("tracker: {mode: 'fus\xe9'}\n".encode("latin-1"))

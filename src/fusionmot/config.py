@@ -103,7 +103,10 @@ def _mapping_without_duplicates(loader: _StrictLoader, node: yaml.MappingNode) -
         try:
             hash(key)
         except TypeError:
-            continue  # an unhashable key: construct_mapping reports it
+            raise yaml.constructor.ConstructorError(
+                None, None, f"key {key!r} is not a plain value (a list or mapping)",
+                key_node.start_mark,
+            ) from None
         if key in seen:
             raise yaml.constructor.ConstructorError(
                 None, None,
