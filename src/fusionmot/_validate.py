@@ -22,7 +22,8 @@ def finite_float(name: str, value: Any) -> float:
     try:
         out = float(value)
     except OverflowError:  # a Python int beyond the float range, e.g. 10**400
-        raise ValueError(f"{name} must be finite, got an int of {len(str(value))} digits") from None
+        digits = int(int(value).bit_length() * math.log10(2)) + 1  # str() may refuse it
+        raise ValueError(f"{name} must be finite, got an int of {digits} digits") from None
     if not math.isfinite(out):
         raise ValueError(f"{name} must be finite, got {out!r}")
     return out

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -68,3 +69,9 @@ def test_unknown_key_is_an_error() -> None:
 def test_bad_values_name_the_field(kwargs: dict, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         LidarConfig(**kwargs)
+
+
+def test_numpy_integers_are_accepted_and_stored_as_int() -> None:
+    cfg = LidarConfig(seed=np.int64(3), zone_sectors=tuple(np.array([16, 36, 72, 72])))
+    assert type(cfg.seed) is int and cfg.seed == 3
+    assert all(type(v) is int for v in cfg.zone_sectors)

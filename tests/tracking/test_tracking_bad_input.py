@@ -296,7 +296,8 @@ def test_a_tiny_or_huge_but_valid_lidar_covariance_is_accepted(scale):
 
 def test_returned_track_arrays_are_read_only():
     """A caller writing NaN into a returned track's state used to poison the tracker: every
-    later frame was refused ("the track states overflow")."""
+    later frame was refused ("the track states overflow"). In-place writes are refused now;
+    reassigning the attribute is not guarded (the Track docstring says not to)."""
     tracker = Tracker(TrackerConfig(mode="lidar"))
     (trk,) = tracker.step(0.0, EGO, lidar=[LidarMeasurement(x=20.0, y=1.0)],
                           include_tentative=True)
@@ -309,3 +310,11 @@ def test_returned_track_arrays_are_read_only():
     (trk,) = tracker.step(0.1, EGO, lidar=[LidarMeasurement(x=19.6, y=1.0)],
                           include_tentative=True)
     assert np.all(np.isfinite(trk.state)) and abs(trk.state[0] - 19.6) < 0.5
+
+
+def test_numpy_numbers_are_accepted_in_class_params():
+    params = ClassParams(confirm_hits=np.int64(2), heading_vote_max_std=np.float32(0.6))
+    assert type(params.confirm_hits) is int and params.confirm_hits == 2
+    assert params.heading_vote_max_std == pytest.approx(0.6)
+    with pytest.raises(ValueError, match=r"heading_vote_max_std must be a real number"):
+        ClassParams(heading_vote_max_std="0.6")

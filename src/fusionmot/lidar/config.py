@@ -18,6 +18,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .._validate import finite_float, nonneg_float, positive_float
 
 __all__ = ["LidarConfig", "GROUND_METHODS", "CLUSTER_METHODS", "POSITION_METHODS"]
@@ -36,13 +38,14 @@ POSITION_METHODS = ("centroid", "voxel_centroid", "box")
 
 
 def _int(name: str, value: Any, minimum: int, maximum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int):
+    """``value`` as a Python int in ``[minimum, maximum]`` (numpy integers accepted)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
         raise ValueError(f"LidarConfig.{name} must be an int, got {value!r}")
     if not minimum <= value <= maximum:
         raise ValueError(
             f"LidarConfig.{name} must be in [{minimum}, {maximum}], got {value!r}"
         )
-    return value
+    return int(value)
 
 
 _MAX_COUNT = 10**8  # point counts: far above any scan (HDL-64E: ~1.2e5 points)
@@ -236,7 +239,7 @@ class LidarConfig:
             ("ransac_iterations", 1, 10**6),
             ("seed", 0, 2**31 - 1),
         ):
-            _int(name, getattr(self, name), minimum, maximum)
+            object.__setattr__(self, name, _int(name, getattr(self, name), minimum, maximum))
         if self.max_cluster_points < self.min_cluster_points:
             raise ValueError(
                 f"LidarConfig.max_cluster_points ({self.max_cluster_points}) must be >= "
@@ -271,11 +274,11 @@ class LidarConfig:
                     f"zone_radii), got {values!r}"
                 )
             for v in values:
-                if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < 1:
                     raise ValueError(
                         f"LidarConfig.{name} entries must be ints >= 1, got {values!r}"
                     )
-            object.__setattr__(self, name, values)
+            object.__setattr__(self, name, tuple(int(v) for v in values))
         bins = sum(r * c for r, c in zip(self.zone_rings, self.zone_sectors, strict=True))
         if bins > _MAX_ZONE_BINS:
             raise ValueError(

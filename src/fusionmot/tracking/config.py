@@ -291,7 +291,13 @@ class ClassParams:
             value = _bounded(f"{w}.{name}", positive_float(f"{w}.{name}", getattr(self, name)))
             object.__setattr__(self, name, value)
         std = self.heading_vote_max_std
-        if isinstance(std, bool) or not isinstance(std, (int, float)) or not std > 0:
+        if isinstance(std, (bool, np.bool_)) or not isinstance(
+            std, (int, float, np.integer, np.floating)
+        ):
+            raise ValueError(
+                f"{w}.heading_vote_max_std must be a real number [rad], got {std!r}"
+            )
+        if not std > 0:
             raise ValueError(
                 f"{w}.heading_vote_max_std must be > 0 [rad] (inf allowed), got {std!r}"
             )
