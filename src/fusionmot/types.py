@@ -227,7 +227,8 @@ class Track:
     state : ndarray, shape (5,)
         ``(x, y, psi, v, omega)``: relative position [m] and heading [rad] in the ego frame,
         absolute speed [m/s] and yaw rate [rad/s]. Read-only once returned by
-        :meth:`fusionmot.Tracker.step` (copy it to modify it).
+        :meth:`fusionmot.Tracker.step` (copy it to modify it; the tracker reads the track's
+        attributes back on the next step, so do not reassign them either).
     covariance : ndarray, shape (5, 5)
         State covariance, in the units of ``state`` squared; read-only like ``state``.
     age : int
@@ -263,10 +264,12 @@ class Track:
     flip_streak : int
         Consecutive camera headings that needed a front/back (pi) correction (the tracker
         flips the track itself after ``heading_flip_votes`` of them, or sooner while few
-        headings support the track's own; see ``heading_agree``).
+        headings support the track's own; see ``heading_agree``). Only headings whose std is
+        at most the class's ``heading_vote_max_std`` count; vaguer ones leave it unchanged.
     heading_agree : int
-        Camera headings that agreed with the track's heading (no pi correction), the birth
-        detection's included; reset to the run of flipped headings when the track is turned.
+        Camera headings (of such precision) that agreed with the track's heading (no pi
+        correction), the birth detection's included if it was precise enough; reset to the run
+        of flipped headings when the track is turned.
     """
 
     id: int

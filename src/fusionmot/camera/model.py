@@ -206,6 +206,11 @@ class MonoNet(nn.Module):
         to 12.8-14.3 ms (minima of 30 runs, two interleaved rounds). Feed it
         ``image.contiguous(memory_format=torch.channels_last)``; the copy does not follow
         later changes of ``self``.
+
+        Returns
+        -------
+        MonoNet
+            A new network in eval mode; ``self`` (and its training mode) is left unchanged.
         """
         net = copy.deepcopy(self).eval()
         for mod in net.modules():

@@ -241,9 +241,10 @@ class LidarProcessor:
     def _finite(self, points: object) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
         """(cloud, intensity (M,) or None, kept row indices or None if all rows are kept).
 
-        ``cloud`` is a C-contiguous float32/float64 (M, >=3) array of finite rows; on the
-        common path (every row finite) it is the input itself, not a copy (the numba kernels
-        read float32 KITTI scans directly, saving a conversion per scan).
+        ``cloud`` is a C-contiguous float32/float64 (M, >=3) array of the rows with finite
+        coordinates; on the common path (all of them finite) it is the input itself, not a
+        copy, with any intensity column as given (the numba kernels read float32 KITTI scans
+        directly, saving a conversion per scan).
         """
         arr = as_point_array(points)
         if arr.dtype not in (np.float32, np.float64):

@@ -838,8 +838,9 @@ class Tracker:
         """Flip-correct camera headings for tracks ``tj``; after a run of flips, flip the track.
 
         The track is turned when ``run``, its count of consecutive flipped headings, reaches
-        ``min(heading_flip_votes, agree + 1)``, where ``agree`` counts the camera headings that
-        supported the track's own (its birth detection's included). With a detector that flips
+        ``min(heading_flip_votes, agree + 1)``, where ``agree`` counts the precise camera
+        headings that supported the track's own (its birth detection's included if it was
+        precise; see below). With a detector that flips
         each heading independently with probability ``p``, a track born from one heading that
         is then contradicted twice was born flipped with odds ``(1 - p) / p`` (32 to 1 at
         ``p = 3 %``), so waiting for ``heading_flip_votes`` contradictions would only keep a
