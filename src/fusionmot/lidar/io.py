@@ -149,8 +149,8 @@ def _check_complete(path: Path) -> None:
             found = _pcd_data(raw, header)
         else:
             found = _ply_data(raw, header)
-    except (ValueError, IndexError, KeyError, StopIteration):
-        return  # not a header we understand: open3d decides
+    except (ValueError, IndexError, KeyError, StopIteration, ZeroDivisionError):
+        return  # not a header we understand (e.g. SIZE 0): open3d decides
     if found is not None and found[1] < found[0]:
         raise ValueError(
             f"point cloud {str(path)!r}: the header declares {found[0]} points but the file "
