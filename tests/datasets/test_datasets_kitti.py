@@ -241,6 +241,26 @@ def test_malformed_label(training: Path, tmp_path: Path) -> None:
         K.read_tracking_labels(short)
     with pytest.raises(ValueError, match="does not exist"):
         K.read_tracking_labels(tmp_path / "missing.txt")
+    trunc = _copy_with(src, tmp_path / "trunc5.txt", 3, " ".join(tok[:3] + ["5"] + tok[4:]))
+    with pytest.raises(ValueError, match=r"trunc5\.txt: line 3, column 4 \(truncated\).*'5'"):
+        K.read_tracking_labels(trunc)
+    occl = _copy_with(src, tmp_path / "occl9.txt", 3, " ".join(tok[:4] + ["9"] + tok[5:]))
+    with pytest.raises(ValueError, match=r"occl9\.txt: line 3, column 5 \(occluded\).*'9'"):
+        K.read_tracking_labels(occl)
+
+
+def test_all_shared_tracking_labels_are_within_kittis_ranges(training: Path) -> None:
+    """The range checks accept every shared label file (10 sequences; DontCare is -1 -1)."""
+    files = sorted((training / "label_02").glob("*.txt"))
+    assert len(files) == 10  # the labelled sequences in ../shared (its README)
+    objs = [o for f in files for o in K.read_tracking_labels(f)]
+    assert {o.occluded for o in objs} == {-1, 0, 1, 2, 3}
+    assert {o.truncated for o in objs} == {-1.0, 0.0, 1.0, 2.0}
+
+
+def test_group_by_frame_refuses_a_negative_frame_count() -> None:
+    with pytest.raises(ValueError, match=r"n_frames must be an int >= 0, got -3"):
+        K.group_by_frame([], -3)
 
 
 def test_malformed_calib(training: Path, tmp_path: Path) -> None:

@@ -486,8 +486,9 @@ def read_tracking_labels(path: str | Path) -> list[KittiObject]:
     Raises
     ------
     ValueError
-        On a missing file, a line with another column count, or a token that does not parse,
-        naming the file, line and column.
+        On a missing file, a line with another column count, a token that does not parse, or
+        a truncation or occlusion level outside KITTI's ranges, naming the file, line and
+        column.
     """
     path, lines = _lines(path, "label")
     out: list[KittiObject] = []
@@ -500,13 +501,24 @@ def read_tracking_labels(path: str | Path) -> list[KittiObject]:
             )
         frame = _frame(tok[0], path, line_no)
         nums = [_float(tok[i], path, line_no, i + 1, _LABEL_FIELDS[i]) for i in range(3, len(tok))]
+        occluded = _int(tok[4], path, line_no, 5, "occluded")
+        if not (nums[0] == -1 or 0 <= nums[0] <= 2):
+            raise ValueError(
+                f"{_where(path, line_no, 4)} (truncated): must be 0, 1, 2 (or a fraction in "
+                f"[0, 1]) or -1 for DontCare, got {tok[3]!r}"
+            )
+        if occluded not in (-1, 0, 1, 2, 3):
+            raise ValueError(
+                f"{_where(path, line_no, 5)} (occluded): must be 0-3 or -1 for DontCare, "
+                f"got {tok[4]!r}"
+            )
         out.append(
             KittiObject(
                 frame=frame,
                 track_id=_int(tok[1], path, line_no, 2, "track_id"),
                 type=tok[2],
                 truncated=nums[0],
-                occluded=_int(tok[4], path, line_no, 5, "occluded"),
+                occluded=occluded,
                 alpha=nums[2],
                 bbox=(nums[3], nums[4], nums[5], nums[6]),
                 h=nums[7], w=nums[8], l=nums[9],
@@ -680,6 +692,8 @@ def group_by_frame(items: Iterable, n_frames: int, source: str | Path | None = N
     ValueError
         If an item's frame is outside ``[0, n_frames)`` (naming ``source`` when given).
     """
+    if isinstance(n_frames, bool) or not isinstance(n_frames, (int, np.integer)) or n_frames < 0:
+        raise ValueError(f"n_frames must be an int >= 0, got {n_frames!r}")
     out: list[list] = [[] for _ in range(n_frames)]
     for item in items:
         if not 0 <= item.frame < n_frames:
