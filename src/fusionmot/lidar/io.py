@@ -136,50 +136,66 @@ def _check_complete(path: Path) -> None:
 
     open3d reads a truncated file without complaint and returns uninitialised memory for the
     missing points, so the declared count is checked here first: complete data rows for
-    ASCII files, data bytes for binary ones. Files whose size cannot be known from the header
-    (``binary_compressed`` PCD, PLY vertices with list properties) and headers this parser
-    does not understand are left to open3d.
+    ASCII files, data bytes (from the file size, without reading them) for binary ones. Files
+    whose size cannot be known from the header (``binary_compressed`` PCD, PLY vertices with
+    list properties) and headers this parser does not understand are left to open3d.
     """
-    raw = path.read_bytes()
-    head, _, _ = raw[:65536].partition(b"\nDATA " if path.suffix.lower() == ".pcd"
-                                       else b"end_header")
-    header = head.decode("ascii", errors="replace").splitlines()
-    try:
-        if path.suffix.lower() == ".pcd":
-            found = _pcd_data(raw, header)
+    pcd = path.suffix.lower() == ".pcd"
+    with path.open("rb") as fh:
+        head = fh.read(_HEADER_BYTES)
+        try:
+            if pcd:  # the header ends with its "DATA <kind>" line
+                start = head.index(b"\nDATA ") + 1
+                nl = head.find(b"\n", start)
+                data_at = nl + 1 if nl >= 0 else len(head)
+            else:  # ... and a PLY header with its "end_header" line
+                data_at = head.index(b"\n", head.index(b"end_header")) + 1
+            header = head[:data_at].decode("ascii", errors="replace").splitlines()
+            found = _pcd_layout(header) if pcd else _ply_layout(header)
+        except (ValueError, IndexError, KeyError, StopIteration):
+            return  # not a header we understand: open3d decides
+        if found is None:
+            return
+        n, ascii_cols, record_bytes = found
+        if ascii_cols:
+            fh.seek(data_at)
+            lines = fh.read().splitlines()
+            if pcd:
+                have = sum(1 for ln in lines if len(ln.split()) == ascii_cols)
+            else:  # elements after the vertices follow them
+                have = sum(1 for ln in lines[:n] if len(ln.split()) >= ascii_cols)
+            unit = f"rows of {ascii_cols} numbers"
         else:
-            found = _ply_data(raw, header)
-    except (ValueError, IndexError, KeyError, StopIteration, ZeroDivisionError):
-        return  # not a header we understand (e.g. SIZE 0): open3d decides
-    if found is not None and found[1] < found[0]:
+            have = (path.stat().st_size - data_at) // record_bytes
+            unit = f"{record_bytes} bytes per {'point' if pcd else 'vertex'}"
+    if have < n:
         raise ValueError(
-            f"point cloud {str(path)!r}: the header declares {found[0]} points but the file "
-            f"holds data for {found[1]} ({found[2]}): truncated or malformed"
+            f"point cloud {str(path)!r}: the header declares {n} points but the file "
+            f"holds data for {have} ({unit}): truncated or malformed"
         )
 
 
-def _pcd_data(raw: bytes, header: list[str]) -> tuple[int, int, str] | None:
-    """(declared points, complete points in the data, unit) of a PCD; None if unknown."""
-    fields: dict[str, list[str]] = {ln.split()[0].upper(): ln.split()[1:]
-                                    for ln in header if ln.split()}
+_HEADER_BYTES = 65536  # read for the header; real ones are a few hundred bytes
+
+
+def _pcd_layout(header: list[str]) -> tuple[int, int, int] | None:
+    """(declared points, numbers per ASCII row or 0, bytes per binary record) of a PCD
+    header, or None if its data size cannot be known (``binary_compressed``)."""
+    fields = {parts[0].upper(): parts[1:] for parts in map(str.split, header) if parts}
     n = int(fields["POINTS"][0])
-    start = raw.index(b"\nDATA ") + 1
-    line_end = raw.index(b"\n", start) if b"\n" in raw[start:] else len(raw)
-    kind = raw[start:line_end].split()[1].decode("ascii").lower()
-    body = raw[line_end + 1:]
+    kind = fields["DATA"][0].lower()
     counts = [int(c) for c in fields.get("COUNT", ["1"] * len(fields["SIZE"]))]
     if kind == "ascii":
-        ncol = sum(counts)
-        rows = sum(1 for ln in body.splitlines() if len(ln.split()) == ncol)
-        return n, rows, f"rows of {ncol} numbers"
+        return n, sum(counts), 0
     if kind == "binary":
         size = sum(int(b) * c for b, c in zip(fields["SIZE"], counts, strict=True))
-        return n, len(body) // size, f"{size} bytes per point"
+        return (n, 0, size) if size > 0 else None  # SIZE 0: left to open3d
     return None
 
 
-def _ply_data(raw: bytes, header: list[str]) -> tuple[int, int, str] | None:
-    """(declared vertices, complete vertices in the data, unit) of a PLY; None if unknown."""
+def _ply_layout(header: list[str]) -> tuple[int, int, int] | None:
+    """(declared vertices, numbers per ASCII row or 0, bytes per binary vertex) of a PLY
+    header, or None if unknown (no vertices first, or list properties)."""
     fmt = next(ln.split()[1] for ln in header if ln.startswith("format"))
     elements = [ln.split() for ln in header if ln.startswith(("element", "property"))]
     if not elements or elements[0][:2] != ["element", "vertex"]:
@@ -194,13 +210,7 @@ def _ply_data(raw: bytes, header: list[str]) -> tuple[int, int, str] | None:
         props.append(_PLY_TYPE_BYTES[parts[1]])
     if not props:
         return None
-    body = raw[raw.index(b"end_header") + len(b"end_header"):]
-    body = body[body.index(b"\n") + 1:]
-    if fmt == "ascii":
-        rows = sum(1 for ln in body.splitlines()[:n] if len(ln.split()) >= len(props))
-        return n, rows, f"rows of {len(props)} numbers"
-    size = sum(props)
-    return n, len(body) // size, f"{size} bytes per vertex"
+    return (n, len(props), 0) if fmt == "ascii" else (n, 0, sum(props))
 
 
 def write_point_cloud(path: str | Path, points: np.ndarray, *, binary: bool = True) -> None:
