@@ -626,10 +626,11 @@ def anchored_surface_fit(
     # a cluster with a clear long axis of its own (a side seen broadside) bounds the box's
     # direction: the coarse search only looks within 3 sigma of the heading, and from a heading
     # 40 deg off it can settle on a wrong direction that the refinement then fits to 2 deg
-    long_axis = _long_axes(pts, valid, given[:, 0])
-    off_axis = np.abs(np.mod(theta - long_axis + 0.5 * np.pi, np.pi) - 0.5 * np.pi)
-    vague = sigma[rows] > _AXIS_CHECK_MIN_STD
-    ok &= ~(vague & np.isfinite(long_axis) & (off_axis > _AXIS_MAX_DISAGREE))
+    vague = np.flatnonzero(sigma[rows] > _AXIS_CHECK_MIN_STD)  # only these are checked
+    if vague.size:
+        long_axis = _long_axes(pts[vague], valid[vague], given[vague, 0])
+        off_axis = np.abs(np.mod(theta[vague] - long_axis + 0.5 * np.pi, np.pi) - 0.5 * np.pi)
+        ok[vague] &= ~(np.isfinite(long_axis) & (off_axis > _AXIS_MAX_DISAGREE))
     out = fallback.copy()
     out[rows[ok]] = offset[ok]
     anchored[rows[ok]] = True
