@@ -223,6 +223,11 @@ def test_sigmoid() -> None:
 # ------------------------------------------------------------------ malformed files
 
 
+def _with_token(tokens: list[str], index: int, value: str, sep: str = " ") -> str:
+    """A line of ``tokens`` joined by ``sep``, with the token at ``index`` replaced."""
+    return sep.join([*tokens[:index], value, *tokens[index + 1:]])
+
+
 def _copy_with(src: Path, dst: Path, line: int, new: str) -> Path:
     lines = src.read_text().splitlines()
     lines[line - 1] = new
@@ -233,7 +238,7 @@ def _copy_with(src: Path, dst: Path, line: int, new: str) -> Path:
 def test_malformed_label(training: Path, tmp_path: Path) -> None:
     src = training / "label_02" / "0000.txt"
     tok = src.read_text().splitlines()[2].split()
-    bad = _copy_with(src, tmp_path / "bad.txt", 3, " ".join(tok[:7] + ["x1?"] + tok[8:]))
+    bad = _copy_with(src, tmp_path / "bad.txt", 3, _with_token(tok, 7, "x1?"))
     with pytest.raises(ValueError, match=r"bad\.txt: line 3, column 8 \(y1\)"):
         K.read_tracking_labels(bad)
     short = _copy_with(src, tmp_path / "short.txt", 5, " ".join(tok[:12]))
@@ -241,10 +246,10 @@ def test_malformed_label(training: Path, tmp_path: Path) -> None:
         K.read_tracking_labels(short)
     with pytest.raises(ValueError, match="does not exist"):
         K.read_tracking_labels(tmp_path / "missing.txt")
-    trunc = _copy_with(src, tmp_path / "trunc5.txt", 3, " ".join(tok[:3] + ["5"] + tok[4:]))
+    trunc = _copy_with(src, tmp_path / "trunc5.txt", 3, _with_token(tok, 3, "5"))
     with pytest.raises(ValueError, match=r"trunc5\.txt: line 3, column 4 \(truncated\).*'5'"):
         K.read_tracking_labels(trunc)
-    occl = _copy_with(src, tmp_path / "occl9.txt", 3, " ".join(tok[:4] + ["9"] + tok[5:]))
+    occl = _copy_with(src, tmp_path / "occl9.txt", 3, _with_token(tok, 4, "9"))
     with pytest.raises(ValueError, match=r"occl9\.txt: line 3, column 5 \(occluded\).*'9'"):
         K.read_tracking_labels(occl)
 
@@ -270,7 +275,7 @@ def test_malformed_calib(training: Path, tmp_path: Path) -> None:
     with pytest.raises(ValueError, match=r"missing \['Tr_imu_velo'\]"):
         K.read_calib(tmp_path / "trunc.txt")
     tok = lines[4].split()
-    bad = _copy_with(src, tmp_path / "nan.txt", 5, " ".join(tok[:3] + ["nan"] + tok[4:]))
+    bad = _copy_with(src, tmp_path / "nan.txt", 5, _with_token(tok, 3, "nan"))
     with pytest.raises(ValueError, match=r"nan\.txt: line 5, column 4 \(R_rect\).*finite"):
         K.read_calib(bad)
     few = _copy_with(src, tmp_path / "few.txt", 3, " ".join(lines[2].split()[:10]))
@@ -296,14 +301,14 @@ def test_calib_refuses_a_matrix_that_is_not_a_rotation(training: Path, tmp_path:
 def test_malformed_oxts_and_detections(kitti: Path, training: Path, tmp_path: Path) -> None:
     src = training / "oxts" / "0000.txt"
     tok = src.read_text().splitlines()[9].split()
-    bad = _copy_with(src, tmp_path / "oxts.txt", 10, " ".join(tok[:22] + ["abc"] + tok[23:]))
+    bad = _copy_with(src, tmp_path / "oxts.txt", 10, _with_token(tok, 22, "abc"))
     with pytest.raises(ValueError, match=r"oxts\.txt: line 10, column 23 \(wu\)"):
         K.read_oxts(bad)
     # columns the reader does not use (here lat) are parsed too: never silently accepted
-    lat = _copy_with(src, tmp_path / "lat.txt", 7, " ".join(["12.3.4"] + tok[1:]))
+    lat = _copy_with(src, tmp_path / "lat.txt", 7, _with_token(tok, 0, "12.3.4"))
     with pytest.raises(ValueError, match=r"lat\.txt: line 7, column 1 \(lat\)"):
         K.read_oxts(lat)
-    nsat = _copy_with(src, tmp_path / "nsat.txt", 3, " ".join(tok[:26] + ["inf"] + tok[27:]))
+    nsat = _copy_with(src, tmp_path / "nsat.txt", 3, _with_token(tok, 26, "inf"))
     with pytest.raises(ValueError, match=r"nsat\.txt: line 3, column 27 \(numsats\).*finite"):
         K.read_oxts(nsat)
     (tmp_path / "cut.txt").write_text(" ".join(tok[:20]))
@@ -311,10 +316,10 @@ def test_malformed_oxts_and_detections(kitti: Path, training: Path, tmp_path: Pa
         K.read_oxts(tmp_path / "cut.txt")
     dsrc = kitti / "detections" / "pointrcnn" / "Car" / "0000.txt"
     dtok = dsrc.read_text().splitlines()[1].split(",")
-    bad_type = _copy_with(dsrc, tmp_path / "type.txt", 2, ",".join(dtok[:1] + ["7"] + dtok[2:]))
+    bad_type = _copy_with(dsrc, tmp_path / "type.txt", 2, _with_token(dtok, 1, "7", sep=","))
     with pytest.raises(ValueError, match=r"type\.txt: line 2, column 2 \(type\)"):
         K.read_detections(bad_type)
-    neg = _copy_with(dsrc, tmp_path / "neg.txt", 4, ",".join(dtok[:8] + ["-1.0"] + dtok[9:]))
+    neg = _copy_with(dsrc, tmp_path / "neg.txt", 4, _with_token(dtok, 8, "-1.0", sep=","))
     with pytest.raises(ValueError, match=r"neg\.txt: line 4, column 9 \(w\): must be > 0"):
         K.read_detections(neg)
     rsrc = kitti / "detections" / "rrc2d" / "Car" / "0000.txt"
