@@ -10,7 +10,10 @@ conversion). Rows (same weights, same process, same core):
 (c) ``full res``: the same network on the full-resolution 1248 x 384 input (``f_net`` = 721.5);
 (d) ``unfused``: the deployed input through the plain eval-mode network, NCHW, BatchNorm kept:
     the baseline of the detector's inference copy (:meth:`fusionmot.camera.model.MonoNet.
-    inference_copy`, BatchNorm folded, channels-last), which rows (a)-(c) use.
+    inference_copy`, BatchNorm folded, channels-last), which rows (a)-(c) and (e) use;
+(e) ``flip test``: the deployed input with ``DetectorConfig(flip_test=True)``, the image and
+    its mirror image in one batch of two, outputs averaged (:func:`fusionmot.camera.targets.
+    merge_flipped`).
 
 (b) and (c) only time the network at other input sizes (their detections are meaningless: the
 weights were trained at ``f_net``). ``torch.set_num_threads(1)``, every BLAS/OpenMP pool is
@@ -31,6 +34,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUME
     os.environ[_var] = "1"
 
 import argparse  # noqa: E402
+import dataclasses  # noqa: E402
 import json  # noqa: E402
 import time  # noqa: E402
 
@@ -43,8 +47,12 @@ from fusionmot.camera.detector import prepare_image  # noqa: E402
 
 
 def _time(fn, repeats: int) -> tuple[float, float, float]:
-    fn()  # warm-up
-    fn()
+    # warm-up: at least 3 calls and 1 s (with 2 calls, the first row measured 20-45 % slower
+    # than the same network timed again later in the run)
+    t_end, n = time.perf_counter() + 1.0, 0
+    while n < 3 or time.perf_counter() < t_end:
+        fn()
+        n += 1
     walls, cpus = [], []
     for _ in range(repeats):
         t0, c0 = time.perf_counter(), time.thread_time()
@@ -74,20 +82,23 @@ def main() -> None:
     f_deployed = det.f_net
     fused = det._net
     plain = det.model.eval()
-    for name, f, net in (
-        ("deployed", f_deployed, fused),
-        ("1/3 res", calib.K[0, 0] / 3, fused),
-        ("full res", calib.K[0, 0], fused),
-        ("unfused", f_deployed, lambda image_t, rays: plain(image_t.contiguous(), rays)),
+    config = det.config
+    for name, f, net, flip in (
+        ("deployed", f_deployed, fused, False),
+        ("1/3 res", calib.K[0, 0] / 3, fused, False),
+        ("full res", calib.K[0, 0], fused, False),
+        ("unfused", f_deployed, lambda image_t, rays: plain(image_t.contiguous(), rays), False),
+        ("flip test", f_deployed, fused, True),
     ):
         det.f_net, det._net = f, net
+        det.config = dataclasses.replace(config, flip_test=flip)
         chw, _ = prepare_image(image, calib.P, f)
         best, med, cpu = _time(lambda: det.detect(image, calib), args.repeats)
         rows.append(
             {"input": name, "size": f"{chw.shape[2]}x{chw.shape[1]}", "min_ms": best,
              "median_ms": med, "cpu_ms": cpu}
         )  # fmt: skip
-    det.f_net, det._net = f_deployed, fused
+    det.f_net, det._net, det.config = f_deployed, fused, config
     n = len(det.detect(image, calib))
     base = rows[0]["min_ms"]
     print(

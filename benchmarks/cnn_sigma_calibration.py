@@ -27,7 +27,7 @@ The printed ``cnn_sigma_scale`` (per class, correlation included) is what the de
 
 Run (about a minute)::
 
-    .venv/bin/python benchmarks/cnn_sigma_calibration.py [--seed 1] [--weights PATH]
+    .venv/bin/python benchmarks/cnn_sigma_calibration.py [--seed 1] [--weights PATH] [--flip-test]
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ import json
 import numpy as np
 
 from fusionmot.apps.demo import DemoConfig, _load_sections
-from fusionmot.camera import MonoDetector
+from fusionmot.camera import DetectorConfig, MonoDetector
 from fusionmot.camera.evaluate import greedy_match
 from fusionmot.config import from_dict
 from fusionmot.geometry import wrap_angle
@@ -53,13 +53,17 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--weights", help="checkpoint (default: the shipped weights)")
     parser.add_argument("--gate", type=float, default=2.0, help="matching gate [m]")
+    parser.add_argument("--flip-test", action="store_true",
+                        help="detect with DetectorConfig(flip_test=True) (demo.cnn_flip_test)")
     args = parser.parse_args()
 
     data = _load_sections(scenario_path(args.scenario))
     scen = Scenario.from_mapping(data, seed=args.seed)
     demo_cfg = from_dict(DemoConfig, data.get("demo") or {}, "demo")
     calib = camera_preset(demo_cfg.cnn_camera)
-    det = MonoDetector.from_checkpoint(args.weights) if args.weights else MonoDetector.pretrained()
+    det_cfg = DetectorConfig(flip_test=args.flip_test)
+    det = (MonoDetector.from_checkpoint(args.weights, det_cfg) if args.weights
+           else MonoDetector.pretrained(det_cfg))
     rng = np.random.default_rng([args.seed, 3])
 
     d2: dict[str, list[float]] = {}

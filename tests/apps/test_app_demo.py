@@ -56,6 +56,17 @@ def test_demo_config_and_arguments_are_validated(tmp_path: Path) -> None:
         run_demo(scenario=bad, out=tmp_path)
     with pytest.raises(ValueError, match="unknown class 'truck'"):
         DemoConfig(cnn_sigma_scale={"truck": (1.0, 1.0)})
+    with pytest.raises(ValueError, match="demo.cnn_flip_test must be true or false, got 'yes'"):
+        DemoConfig(cnn_flip_test="yes")  # type: ignore[arg-type]
+
+
+def test_cnn_flip_test_reaches_the_detector() -> None:
+    from fusionmot.apps.demo import _make_camera_detector
+
+    for flip in (False, True):
+        det, kind = _make_camera_detector("cnn", flip)
+        assert kind == "cnn" and det.config.flip_test is flip
+    assert _make_camera_detector("noise", True) == (None, "noise")
 
 
 def test_cnn_sigma_scale_is_applied_per_class() -> None:

@@ -13,6 +13,7 @@ from fusionmot.camera import CameraDetector, DetectorConfig, MonoDetector
 from fusionmot.camera.data import KittiObjectFolder, box_from_label, kitti_p2_calib, render_sample
 from fusionmot.camera.detector import WEIGHTS_PATH
 from fusionmot.camera.model import ModelConfig, MonoNet
+from fusionmot.camera.targets import affine_projection, merge_flipped
 from fusionmot.camera.train import TrainConfig, train
 from fusionmot.geometry import Box3D, CameraCalib
 from fusionmot.sim.render import render_image
@@ -143,6 +144,42 @@ def test_shipped_weights_detect_the_cars_in_a_fixed_frame() -> None:
             det.config.psi_std.get(m.cls, 0.5) ** 2 + dec.axis_sigma[k] ** 2
         )
     assert all(m.covariance[2, 2] >= floor for m in found)
+
+
+@pytest.mark.skipif(not WEIGHTS_PATH.is_file(), reason="shipped weights not built yet")
+def test_flip_test_is_mirror_symmetric_and_finds_the_same_cars() -> None:
+    """With flip_test, the output for an image is exactly the mirror of the output for the
+    mirror image (the two passes swap), whatever the weights; and on a fixed frame it finds the
+    cars the single pass finds, at most 0.5 m and 3 deg from them."""
+    det = MonoDetector.pretrained(DetectorConfig(flip_test=True))
+    calib = kitti_p2_calib()
+    # 1280 px at f_net / f_x = 0.5 is 640, a multiple of 32: no padding to break the symmetry
+    rng = np.random.default_rng(4)
+    image = rng.integers(0, 256, size=(384, 1280, 3), dtype=np.uint8)
+    out, _ = det.forward(image, calib.P)
+    P_mirror = affine_projection(calib.P, flip_width=1280.0)
+    out_mirror, _ = det.forward(np.ascontiguousarray(image[:, ::-1]), P_mirror)
+    layout = det.model.layout
+    # merge_flipped(out, out_mirror) = out exactly when out_mirror maps back onto out
+    assert torch.allclose(merge_flipped(out, out_mirror, layout), out, atol=1e-4)
+    assert not torch.allclose(out, torch.flip(out_mirror, dims=(2,)), atol=1e-2)
+    with pytest.raises(ValueError, match="flip_test must be a bool"):
+        DetectorConfig(flip_test="yes")  # type: ignore[arg-type]
+
+    cars = [
+        SceneObject(1, "car", Box3D(12.0, 3.2, 0.78, 4.3, 1.8, 1.56, 0.05), (0.7, 0.1, 0.1), True),
+        SceneObject(
+            2, "car", Box3D(24.0, -3.5, 0.75, 4.0, 1.75, 1.5, math.pi), (0.1, 0.2, 0.6), True
+        ),
+    ]
+    frame = render_image(World(0.0, tuple(cars)), calib, rng=0)
+    single = [m for m in MonoDetector.pretrained().detect(frame, calib) if m.cls == "car"]
+    both = [m for m in det.detect(frame, calib) if m.cls == "car"]
+    assert len(both) == len(single) == 2
+    for m in single:
+        k = int(np.argmin([math.hypot(n.x - m.x, n.y - m.y) for n in both]))
+        assert math.hypot(both[k].x - m.x, both[k].y - m.y) < 0.5
+        assert abs(math.remainder(both[k].psi - m.psi, 2 * math.pi)) < math.radians(3)
 
 
 @pytest.mark.slow

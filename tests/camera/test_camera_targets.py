@@ -25,6 +25,7 @@ from fusionmot.camera.targets import (
     encode,
     flip_label,
     gaussian_radius,
+    merge_flipped,
     project_centre,
     ry_to_alpha,
 )
@@ -169,6 +170,60 @@ def test_affine_projection_crop_scale_flip() -> None:
     assert (u3, v3) == pytest.approx((W - u, v))
     assert fl.alpha == pytest.approx(math.remainder(math.pi - lab.alpha, 2 * math.pi))
     assert fl.box2d == (W - 30, 20, W - 10, 40)
+
+
+def test_merged_flip_test_output_decodes_to_the_boxes() -> None:
+    """The mirror image's targets (encoded from the labels mirrored as in training: flip_label
+    and affine_projection), mapped back by merge_flipped, agree with the image's own: the merge
+    decodes to the original boxes. A wrong sign or offset in the mapping moves or turns them."""
+    labels = [
+        _label("car", -3.0, 12.0, 0.3),
+        _label("car", 4.0, 27.5, -2.0),
+        _label("pedestrian", 1.5, 8.0, 1.2, (0.8, 0.6, 1.75)),
+        _label("cyclist", -6.0, 33.0, 2.6, (1.8, 0.6, 1.7)),
+    ]
+    H, W = 48, 160
+    layout = HeadLayout(3)
+    t = encode(labels, P_HALF, (H, W), CLASSES, DIM_MEANS)
+    width = float(W * STRIDE)
+    P_mirror = affine_projection(P_HALF, flip_width=width)
+    t_mirror = encode([flip_label(lab, width) for lab in labels], P_mirror, (H, W), CLASSES,
+                      DIM_MEANS)  # fmt: skip
+    merged = merge_flipped(
+        _fake_output(t, layout, H, W), _fake_output(t_mirror, layout, H, W), layout
+    )
+    dim_arr = np.array([DIM_MEANS[c] for c in CLASSES])
+    dec = decode(merged, P_HALF, layout, dim_arr, threshold=0.5)
+    assert len(dec) == 4
+    for lab in labels:
+        k = int(np.argmin(np.linalg.norm(dec.centre - np.array(lab.centre), axis=1)))
+        np.testing.assert_allclose(dec.centre[k], lab.centre, atol=1e-4)
+        np.testing.assert_allclose(dec.dims[k], lab.dims, rtol=1e-5)
+        assert abs(math.remainder(dec.ry[k] - lab.ry, 2 * math.pi)) < 1e-5
+        assert dec.axis_sigma[k] == pytest.approx(0.0, abs=1e-3)
+        assert dec.side_margin[k] == pytest.approx(1.0, rel=1e-6)  # (sin, cos) alpha kept whole
+        assert CLASSES[dec.cls[k]] == lab.cls
+
+
+def test_merge_flipped_averages_log_depth_and_heatmap_probabilities() -> None:
+    layout = HeadLayout(3)
+    a = torch.zeros(layout.total, 4, 8)
+    b = torch.zeros(layout.total, 4, 8)
+    a[layout.log_depth.start] = math.log(10.0)
+    b[layout.log_depth.start] = math.log(40.0)
+    a[0, 1, 2] = math.log(0.9 / 0.1)  # p = 0.9 at column 2; the mirror says 0.5 at column 5
+    out = merge_flipped(a, b, layout)
+    np.testing.assert_allclose(out[layout.log_depth.start].exp().numpy(), 20.0, rtol=1e-6)
+    assert float(torch.sigmoid(out[0, 1, 2])) == pytest.approx(0.7, rel=1e-5)
+    assert float(torch.sigmoid(out[0, 1, 5])) == pytest.approx(0.5, rel=1e-5)
+    # a mirrored offset o_u is 1 - o_u here; a vertical offset is the same
+    b[layout.offset.start] = 0.25
+    b[layout.offset.start + 1] = 0.25
+    out = merge_flipped(a, b, layout)
+    assert float(out[layout.offset.start, 0, 0]) == pytest.approx(0.5 * 0.75)
+    assert float(out[layout.offset.start + 1, 0, 0]) == pytest.approx(0.5 * 0.25)
+    with pytest.raises(ValueError, match="must both have shape"):
+        merge_flipped(a, b[:, :, :4], layout)
 
 
 def test_gaussian_radius_grows_with_box_and_offsets_in_unit_square() -> None:

@@ -61,6 +61,9 @@ class DemoConfig:
         per-detection covariance (a calibration of the detector's uncertainty; a class not
         listed keeps the covariance as the network reports it). Measured by
         ``benchmarks/cnn_sigma_calibration.py``; see ``configs/sim/urban.yaml``.
+    cnn_flip_test : bool
+        Run the CNN with ``DetectorConfig(flip_test=True)`` (the image and its mirror image,
+        outputs averaged). ``cnn_sigma_scale`` must be measured with the same setting.
     match_gate : float
         Track-truth matching gate [m].
     min_lidar_points, min_camera_visible : int, float
@@ -80,6 +83,7 @@ class DemoConfig:
     camera: str = "zed2i"
     cnn_camera: str = "kitti_p2"
     cnn_sigma_scale: dict[str, tuple[float, float]] = field(default_factory=dict)
+    cnn_flip_test: bool = False
     match_gate: float = 2.0
     min_lidar_points: int = 10
     min_camera_visible: float = 0.3
@@ -104,6 +108,10 @@ class DemoConfig:
                     f"demo.{name} must be one of {CAMERA_PRESETS}, got {getattr(self, name)!r}"
                 )
         positive_float("demo.match_gate", self.match_gate)
+        if not isinstance(self.cnn_flip_test, bool):
+            raise ValueError(
+                f"demo.cnn_flip_test must be true or false, got {self.cnn_flip_test!r}"
+            )
         for cls, pair in self.cnn_sigma_scale.items():
             if cls not in self.max_range:
                 raise ValueError(f"demo.cnn_sigma_scale: unknown class {cls!r}")
@@ -170,14 +178,14 @@ def _load_sections(path: Path) -> dict[str, Any]:
     return data
 
 
-def _make_camera_detector(kind: str) -> tuple[Any, str]:
+def _make_camera_detector(kind: str, flip_test: bool = False) -> tuple[Any, str]:
     """The CNN detector, or ``None`` and ``"noise"`` with a logged reason when unavailable."""
     if kind == "noise":
         return None, "noise"
     try:
-        from ..camera import MonoDetector
+        from ..camera import DetectorConfig, MonoDetector
 
-        return MonoDetector.pretrained(), "cnn"
+        return MonoDetector.pretrained(DetectorConfig(flip_test=flip_test)), "cnn"
     except (ImportError, FileNotFoundError, ValueError, RuntimeError, OSError) as exc:
         logger.warning(
             "camera CNN unavailable (%s); falling back to the detection-noise model "
@@ -272,7 +280,7 @@ class DemoSensors:
 
             self._processor = LidarProcessor(from_dict(LidarConfig, data.get("lidar") or {},
                                                        "lidar"))
-        self._detector, self.camera_mode = _make_camera_detector(camera)
+        self._detector, self.camera_mode = _make_camera_detector(camera, demo_cfg.cnn_flip_test)
         self.calib = preset_calib(
             demo_cfg.cnn_camera if self.camera_mode == "cnn" else demo_cfg.camera
         )

@@ -36,7 +36,7 @@ from .._validate import positive_float, prob_float
 from ..geometry import Box3D, CameraCalib
 from ..types import CameraMeasurement
 from .model import ModelConfig, MonoNet
-from .targets import Decoded, decode, ray_channels
+from .targets import STRIDE, Decoded, affine_projection, decode, merge_flipped, ray_channels
 
 __all__ = [
     "CameraDetector",
@@ -109,6 +109,13 @@ class DetectorConfig:
         :class:`~fusionmot.camera.targets.Decoded`). A class left out gets 0.5 rad; a name
         that is neither a class of the model nor a built-in class is refused by
         :class:`MonoDetector`.
+    flip_test : bool
+        Also run the network on the mirror image and average the two outputs
+        (:func:`~fusionmot.camera.targets.merge_flipped`; one batch of two). Off by default:
+        it costs 1.6-2.2 times the inference time (``benchmarks/bench_camera.py``). On the 300
+        held-out renders of ``eval-detector`` it lowers the median car heading error (flips
+        excluded) from 5.1 to 4.1 deg and the pedestrians' from 7.5 to 6.7 deg; car recall
+        does not change (see ``camera/weights/README.md``).
     """
 
     threshold: float = 0.3
@@ -117,9 +124,12 @@ class DetectorConfig:
     pixel_std: float = 1.0
     min_depth_std: float = 0.1
     psi_std: dict[str, float] = field(default_factory=_default_psi_std)
+    flip_test: bool = False
 
     def __post_init__(self) -> None:
         prob_float("DetectorConfig.threshold", self.threshold)
+        if not isinstance(self.flip_test, bool):
+            raise ValueError(f"DetectorConfig.flip_test must be a bool, got {self.flip_test!r}")
         if isinstance(self.top_k, bool) or not isinstance(self.top_k, int) or self.top_k < 1:
             raise ValueError(f"DetectorConfig.top_k must be a positive int, got {self.top_k!r}")
         positive_float("DetectorConfig.max_range", self.max_range)
@@ -330,13 +340,22 @@ class MonoDetector:
             )
 
     def forward(self, image: np.ndarray, P: np.ndarray) -> tuple[torch.Tensor, np.ndarray]:
-        """Raw network output ``(total, H/4, W/4)`` for an RGB image and the network-input ``P``."""
+        """Raw network output ``(total, H/4, W/4)`` for an RGB image and the network-input ``P``
+        (with ``config.flip_test``, merged with the mirror image's by :func:`merge_flipped`)."""
         chw, P_net = prepare_image(image, P, self.f_net)
-        rays = ray_channels(P_net, chw.shape[1] // 4, chw.shape[2] // 4)
+        h, w = chw.shape[1] // STRIDE, chw.shape[2] // STRIDE
+        rays = ray_channels(P_net, h, w)
+        batch, ray_batch = chw[None], rays[None]
+        if self.config.flip_test:
+            # the mirrored padded input, seen through the mirrored world's projection
+            P_flip = affine_projection(P_net, flip_width=float(chw.shape[2]))
+            batch = np.stack([chw, chw[:, :, ::-1]])
+            ray_batch = np.stack([rays, ray_channels(P_flip, h, w)])
         with torch.inference_mode():
-            image_t = torch.from_numpy(chw)[None].contiguous(memory_format=torch.channels_last)
-            out = self._net(image_t, torch.from_numpy(rays)[None])[0]
-        return out, P_net
+            image_t = torch.from_numpy(batch).contiguous(memory_format=torch.channels_last)
+            out = self._net(image_t, torch.from_numpy(ray_batch))
+            merged = merge_flipped(out[0], out[1], self.model.layout) if len(out) > 1 else out[0]
+        return merged, P_net
 
     def detect_camera(self, image: np.ndarray, calib: CameraCalib) -> Decoded:
         """Detections in the camera frame (see :class:`~fusionmot.camera.targets.Decoded`)."""

@@ -387,6 +387,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--threshold", type=float, default=DetectorConfig().threshold, help="score threshold"
     )
+    parser.add_argument("--flip-test", action="store_true",
+                        help="average each image's output with its mirror image's (slower)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     parser.add_argument("--json", help="write the report as JSON here")
     parser.add_argument("--real", help="also run on real images under this folder and list them")
@@ -399,7 +401,7 @@ def run(args: argparse.Namespace) -> int:
     if args.threads < 1:
         raise ValueError(f"--threads must be >= 1, got {args.threads}")
     torch.set_num_threads(args.threads)
-    dcfg = DetectorConfig(threshold=args.threshold)
+    dcfg = DetectorConfig(threshold=args.threshold, flip_test=args.flip_test)
     det = (
         MonoDetector.from_checkpoint(args.weights, dcfg)
         if args.weights
