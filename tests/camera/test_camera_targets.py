@@ -61,20 +61,18 @@ def _fake_output(t, layout: HeadLayout, H: int, W: int) -> torch.Tensor:
     return out
 
 
-def test_encode_decode_round_trip_returns_the_boxes() -> None:
-    labels = [
+def _four_labels(cyclist_ry: float = 3.0) -> list[ObjectLabel]:
+    return [
         _label("car", -3.0, 12.0, 0.3),
         _label("car", 4.0, 27.5, -2.0),
         _label("pedestrian", 1.5, 8.0, 1.2, (0.8, 0.6, 1.75)),
-        _label("cyclist", -6.0, 33.0, 3.0, (1.8, 0.6, 1.7)),
+        _label("cyclist", -6.0, 33.0, cyclist_ry, (1.8, 0.6, 1.7)),
     ]
-    H, W = 48, 160
-    t = encode(labels, P_HALF, (H, W), CLASSES, DIM_MEANS)
-    assert t.mask.sum() == 4
-    layout = HeadLayout(3)
-    dim_arr = np.array([DIM_MEANS[c] for c in CLASSES])
-    dec = decode(_fake_output(t, layout, H, W), P_HALF, layout, dim_arr, threshold=0.5)
-    assert len(dec) == 4
+
+
+def _assert_decodes_to(dec, labels: list[ObjectLabel]) -> None:
+    """``dec`` holds exactly ``labels``' boxes (centre, dims, full yaw, class), each certain."""
+    assert len(dec) == len(labels)
     for lab in labels:
         k = int(np.argmin(np.linalg.norm(dec.centre - np.array(lab.centre), axis=1)))
         np.testing.assert_allclose(dec.centre[k], lab.centre, atol=1e-4)
@@ -82,6 +80,19 @@ def test_encode_decode_round_trip_returns_the_boxes() -> None:
         assert abs(math.remainder(dec.ry[k] - lab.ry, 2 * math.pi)) < 1e-5
         assert CLASSES[dec.cls[k]] == lab.cls
         assert dec.score[k] > 0.99
+        assert dec.axis_sigma[k] == pytest.approx(0.0, abs=1e-3)
+        assert dec.side_margin[k] == pytest.approx(1.0, rel=1e-6)  # (sin, cos) alpha kept whole
+
+
+def test_encode_decode_round_trip_returns_the_boxes() -> None:
+    labels = _four_labels()
+    H, W = 48, 160
+    t = encode(labels, P_HALF, (H, W), CLASSES, DIM_MEANS)
+    assert t.mask.sum() == 4
+    layout = HeadLayout(3)
+    dim_arr = np.array([DIM_MEANS[c] for c in CLASSES])
+    dec = decode(_fake_output(t, layout, H, W), P_HALF, layout, dim_arr, threshold=0.5)
+    _assert_decodes_to(dec, labels)
 
 
 def test_heading_axis_spread_from_the_length_of_the_axis_vector() -> None:
@@ -176,12 +187,7 @@ def test_merged_flip_test_output_decodes_to_the_boxes() -> None:
     """The mirror image's targets (encoded from the labels mirrored as in training: flip_label
     and affine_projection), mapped back by merge_flipped, agree with the image's own: the merge
     decodes to the original boxes. A wrong sign or offset in the mapping moves or turns them."""
-    labels = [
-        _label("car", -3.0, 12.0, 0.3),
-        _label("car", 4.0, 27.5, -2.0),
-        _label("pedestrian", 1.5, 8.0, 1.2, (0.8, 0.6, 1.75)),
-        _label("cyclist", -6.0, 33.0, 2.6, (1.8, 0.6, 1.7)),
-    ]
+    labels = _four_labels(cyclist_ry=2.6)
     H, W = 48, 160
     layout = HeadLayout(3)
     t = encode(labels, P_HALF, (H, W), CLASSES, DIM_MEANS)
@@ -193,16 +199,7 @@ def test_merged_flip_test_output_decodes_to_the_boxes() -> None:
         _fake_output(t, layout, H, W), _fake_output(t_mirror, layout, H, W), layout
     )
     dim_arr = np.array([DIM_MEANS[c] for c in CLASSES])
-    dec = decode(merged, P_HALF, layout, dim_arr, threshold=0.5)
-    assert len(dec) == 4
-    for lab in labels:
-        k = int(np.argmin(np.linalg.norm(dec.centre - np.array(lab.centre), axis=1)))
-        np.testing.assert_allclose(dec.centre[k], lab.centre, atol=1e-4)
-        np.testing.assert_allclose(dec.dims[k], lab.dims, rtol=1e-5)
-        assert abs(math.remainder(dec.ry[k] - lab.ry, 2 * math.pi)) < 1e-5
-        assert dec.axis_sigma[k] == pytest.approx(0.0, abs=1e-3)
-        assert dec.side_margin[k] == pytest.approx(1.0, rel=1e-6)  # (sin, cos) alpha kept whole
-        assert CLASSES[dec.cls[k]] == lab.cls
+    _assert_decodes_to(decode(merged, P_HALF, layout, dim_arr, threshold=0.5), labels)
 
 
 def test_merge_flipped_averages_log_depth_and_heatmap_probabilities() -> None:
