@@ -1,4 +1,4 @@
-"""Speed of the monocular detector on one core, at the deployed input size and two baselines.
+"""Speed of the monocular detector on one core: the deployed input, the flip test, baselines.
 
 One fixed rendered KITTI-geometry frame (1242 x 375, ``P2``) is detected end to end with
 :meth:`fusionmot.camera.MonoDetector.detect` (resize + normalise, network, decode, ego
@@ -47,8 +47,8 @@ from fusionmot.camera.detector import prepare_image  # noqa: E402
 
 
 def _time(fn, repeats: int) -> tuple[float, float, float]:
-    # warm-up: at least 3 calls and 1 s (with 2 calls, the first row measured 20-45 % slower
-    # than the same network timed again later in the run)
+    # warm-up: at least 3 calls and 1 s (with 2 calls, the first row, the deployed network,
+    # measured 28-29 ms in two of three runs where the slower unfused one measured 22-23 ms)
     t_end, n = time.perf_counter() + 1.0, 0
     while n < 3 or time.perf_counter() < t_end:
         fn()

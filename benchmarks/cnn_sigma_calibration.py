@@ -54,14 +54,17 @@ def main() -> None:
     parser.add_argument("--weights", help="checkpoint (default: the shipped weights)")
     parser.add_argument("--gate", type=float, default=2.0, help="matching gate [m]")
     parser.add_argument("--flip-test", action="store_true",
-                        help="detect with DetectorConfig(flip_test=True) (demo.cnn_flip_test)")
+                        help="detect with DetectorConfig(flip_test=True) (default: the "
+                             "scenario's demo.cnn_flip_test)")
     args = parser.parse_args()
 
     data = _load_sections(scenario_path(args.scenario))
     scen = Scenario.from_mapping(data, seed=args.seed)
     demo_cfg = from_dict(DemoConfig, data.get("demo") or {}, "demo")
     calib = camera_preset(demo_cfg.cnn_camera)
-    det_cfg = DetectorConfig(flip_test=args.flip_test)
+    # the demo's own setting, so that its factors are measured on the detections it will scale
+    flip_test = args.flip_test or demo_cfg.cnn_flip_test
+    det_cfg = DetectorConfig(flip_test=flip_test)
     det = (MonoDetector.from_checkpoint(args.weights, det_cfg) if args.weights
            else MonoDetector.pretrained(det_cfg))
     rng = np.random.default_rng([args.seed, 3])
@@ -117,7 +120,8 @@ def main() -> None:
     all_d2 = np.concatenate([np.asarray(v) for v in d2.values()])
     all_z = np.concatenate([np.asarray(v) for v in zpsi.values()])
     out = {
-        "scenario": args.scenario, "seed": args.seed, "matched": int(len(all_d2)),
+        "scenario": args.scenario, "seed": args.seed, "flip_test": flip_test,
+        "matched": int(len(all_d2)),
         "k_pos": float(np.sqrt(all_d2.mean() / 2.0)),
         "k_psi": float(np.sqrt(np.mean(all_z**2))),
         "psi_robust_std": float(1.4826 * np.median(np.abs(all_z))),

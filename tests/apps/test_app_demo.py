@@ -61,7 +61,12 @@ def test_demo_config_and_arguments_are_validated(tmp_path: Path) -> None:
 
 
 def test_cnn_flip_test_reaches_the_detector() -> None:
+    pytest.importorskip("torch")
     from fusionmot.apps.demo import _make_camera_detector
+    from fusionmot.camera.detector import WEIGHTS_PATH
+
+    if not WEIGHTS_PATH.is_file():
+        pytest.skip("shipped detector weights not built")
 
     for flip in (False, True):
         det, kind = _make_camera_detector("cnn", flip)

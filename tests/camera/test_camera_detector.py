@@ -11,9 +11,9 @@ import torch
 
 from fusionmot.camera import CameraDetector, DetectorConfig, MonoDetector
 from fusionmot.camera.data import KittiObjectFolder, box_from_label, kitti_p2_calib, render_sample
-from fusionmot.camera.detector import WEIGHTS_PATH
+from fusionmot.camera.detector import WEIGHTS_PATH, prepare_image
 from fusionmot.camera.model import ModelConfig, MonoNet
-from fusionmot.camera.targets import affine_projection, merge_flipped
+from fusionmot.camera.targets import affine_projection, decode, mirror_output, ray_channels
 from fusionmot.camera.train import TrainConfig, train
 from fusionmot.geometry import Box3D, CameraCalib
 from fusionmot.sim.render import render_image
@@ -147,39 +147,54 @@ def test_shipped_weights_detect_the_cars_in_a_fixed_frame() -> None:
 
 
 @pytest.mark.skipif(not WEIGHTS_PATH.is_file(), reason="shipped weights not built yet")
-def test_flip_test_is_mirror_symmetric_and_finds_the_same_cars() -> None:
-    """With flip_test, the output for an image is exactly the mirror of the output for the
-    mirror image (the two passes swap), whatever the weights; and on a fixed frame it finds the
-    cars the single pass finds, at most 0.5 m and 3 deg from them."""
-    det = MonoDetector.pretrained(DetectorConfig(flip_test=True))
+def test_flip_test_maps_the_mirror_pass_back_and_finds_the_same_cars() -> None:
+    """The mirror pass, mapped back by mirror_output and decoded through the image's P, gives
+    the boxes that decoding it in the mirrored world and mirroring them back (x -> -x,
+    ry -> pi - ry, as flip_label) gives; and the flip test finds the three cars. The frame is
+    1242 px wide: 621 px at the network scale, padded to 640, so the mirrored pass has the
+    padding on its left."""
     calib = kitti_p2_calib()
-    # 1280 px at f_net / f_x = 0.5 is 640, a multiple of 32: no padding to break the symmetry
-    rng = np.random.default_rng(4)
-    image = rng.integers(0, 256, size=(384, 1280, 3), dtype=np.uint8)
-    out, _ = det.forward(image, calib.P)
-    P_mirror = affine_projection(calib.P, flip_width=1280.0)
-    out_mirror, _ = det.forward(np.ascontiguousarray(image[:, ::-1]), P_mirror)
-    layout = det.model.layout
-    # merge_flipped(out, out_mirror) = out exactly when out_mirror maps back onto out
-    assert torch.allclose(merge_flipped(out, out_mirror, layout), out, atol=1e-4)
-    assert not torch.allclose(out, torch.flip(out_mirror, dims=(2,)), atol=1e-2)
-    with pytest.raises(ValueError, match="flip_test must be a bool"):
-        DetectorConfig(flip_test="yes")  # type: ignore[arg-type]
-
     cars = [
         SceneObject(1, "car", Box3D(12.0, 3.2, 0.78, 4.3, 1.8, 1.56, 0.05), (0.7, 0.1, 0.1), True),
         SceneObject(
             2, "car", Box3D(24.0, -3.5, 0.75, 4.0, 1.75, 1.5, math.pi), (0.1, 0.2, 0.6), True
         ),
+        SceneObject(3, "car", Box3D(17.0, -6.5, 0.76, 4.4, 1.8, 1.5, 1.2), (0.2, 0.6, 0.2), True),
     ]
     frame = render_image(World(0.0, tuple(cars)), calib, rng=0)
-    single = [m for m in MonoDetector.pretrained().detect(frame, calib) if m.cls == "car"]
-    both = [m for m in det.detect(frame, calib) if m.cls == "car"]
-    assert len(both) == len(single) == 2
-    for m in single:
-        k = int(np.argmin([math.hypot(n.x - m.x, n.y - m.y) for n in both]))
-        assert math.hypot(both[k].x - m.x, both[k].y - m.y) < 0.5
-        assert abs(math.remainder(both[k].psi - m.psi, 2 * math.pi)) < math.radians(3)
+    single_det = MonoDetector.pretrained()
+    layout = single_det.model.layout
+    chw, P_net = prepare_image(frame, calib.P, single_det.f_net)
+    assert chw.shape[2] == 640  # padded: the case the symmetry does not hide
+    P_mirror = affine_projection(P_net, flip_width=float(chw.shape[2]))
+    rays = ray_channels(P_mirror, chw.shape[1] // 4, chw.shape[2] // 4)
+    with torch.inference_mode():
+        raw = single_det.model(torch.from_numpy(chw[:, :, ::-1].copy())[None],
+                               torch.from_numpy(rays)[None])[0]  # fmt: skip
+    dims = single_det._dim_array
+    in_mirror = decode(raw, P_mirror, layout, dims, threshold=0.3)
+    mapped = decode(mirror_output(raw, layout), P_net, layout, dims, threshold=0.3)
+    assert len(mapped) == len(in_mirror) >= 3
+    order_a, order_b = np.argsort(-in_mirror.score), np.argsort(-mapped.score)
+    centre_back = in_mirror.centre[order_a] * np.array([-1.0, 1.0, 1.0])
+    np.testing.assert_allclose(mapped.centre[order_b], centre_back, atol=1e-6)
+    np.testing.assert_allclose(
+        np.cos(mapped.ry[order_b] - (np.pi - in_mirror.ry[order_a])), 1.0, atol=1e-9
+    )
+    np.testing.assert_allclose(mapped.dims[order_b], in_mirror.dims[order_a], rtol=1e-9)
+    with pytest.raises(ValueError, match="flip_test must be a bool"):
+        DetectorConfig(flip_test="yes")  # type: ignore[arg-type]
+
+    found = [m for m in MonoDetector.pretrained(DetectorConfig(flip_test=True)).detect(
+        frame, calib) if m.cls == "car"]  # fmt: skip
+    assert len(found) == 3
+    for car in cars:  # the bounds of test_shipped_weights_detect_the_cars_in_a_fixed_frame
+        b = car.box
+        d = [math.hypot(m.x - b.x, m.y - b.y) for m in found]
+        k = int(np.argmin(d))
+        assert d[k] < 0.05 * b.x + 0.5, f"car at x={b.x}: nearest detection {d[k]:.2f} m away"
+        err = abs(math.remainder(found[k].psi - b.psi, 2 * math.pi))
+        assert err < math.radians(20), f"car at x={b.x}: heading off by {math.degrees(err)}"
 
 
 @pytest.mark.slow

@@ -112,10 +112,11 @@ class DetectorConfig:
     flip_test : bool
         Also run the network on the mirror image and average the two outputs
         (:func:`~fusionmot.camera.targets.merge_flipped`; one batch of two). Off by default:
-        it costs 1.6-2.2 times the inference time (``benchmarks/bench_camera.py``). On the 300
+        it costs 1.5-2.2 times the inference time (``benchmarks/bench_camera.py``). On the 300
         held-out renders of ``eval-detector`` it lowers the median car heading error (flips
         excluded) from 5.1 to 4.1 deg and the pedestrians' from 7.5 to 6.7 deg; car recall
-        does not change (see ``camera/weights/README.md``).
+        within 40 m is 0.909 instead of 0.896 there, and unchanged over three such sets
+        (see ``camera/weights/README.md``).
     """
 
     threshold: float = 0.3

@@ -416,6 +416,8 @@ def run(args: argparse.Namespace) -> int:
     except ImportError:  # pragma: no cover
         pass
     rep = evaluate(det, frames, cfg)
+    rep["detector"] = {"weights": args.weights or "shipped", "threshold": dcfg.threshold,
+                       "flip_test": dcfg.flip_test}  # fmt: skip
     print(format_report(rep))
     if args.real:
         real = describe_real(det, args.real)

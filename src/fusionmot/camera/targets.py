@@ -52,6 +52,7 @@ __all__ = [
     "encode",
     "Decoded",
     "decode",
+    "mirror_output",
     "merge_flipped",
 ]
 
@@ -290,32 +291,50 @@ def encode(
     return t
 
 
-def merge_flipped(output: torch.Tensor, flipped: torch.Tensor, layout: HeadLayout) -> torch.Tensor:
-    """Average the raw output of an image with that of its mirror image (flip test).
+def mirror_output(flipped: torch.Tensor, layout: HeadLayout) -> torch.Tensor:
+    """Map the raw output of a mirror image back onto the image (the flip test's second pass).
 
     ``flipped`` is the output ``(C_total, H, W)`` for the network input mirrored about its
     vertical centre line (the *padded* input, so that output cell ``j`` of one is cell
     ``W - 1 - j`` of the other; the cell centres ``s (j + 0.5)`` are symmetric), with the ray
     channels of the mirrored world (``affine_projection(P, flip_width=W_input)``). Mirroring
     maps ``alpha -> pi - alpha`` (see :func:`flip_label`) and the sub-pixel offset ``o_u`` to
-    ``1 - o_u``; depth, its scale and the dims do not change. The mirrored output is mapped
-    back accordingly and averaged with ``output``: the heatmap as probabilities (returned as
-    logits again, so :func:`decode` takes the result unchanged), the rest as raw values.
-
-    Both passes see the same object through a differently mirrored receptive field, so their
-    errors are partly independent: on 300 held-out renders the car heading error (median,
-    flips excluded) falls from 5.1 to 4.1 deg (see ``DetectorConfig.flip_test``).
+    ``1 - o_u``; the vertical offset, depth, its scale and the dims do not change. Decoding
+    the result through the image's ``P`` gives the boxes that decoding ``flipped`` through
+    the mirrored world's ``P`` and mirroring them back (``x -> -x``, ``ry -> pi - ry``) gives.
     """
-    if output.shape != flipped.shape or output.ndim != 3 or output.shape[0] != layout.total:
+    if flipped.ndim != 3 or flipped.shape[0] != layout.total:
         raise ValueError(
-            f"output and flipped must both have shape ({layout.total}, H, W), got "
-            f"{tuple(output.shape)} and {tuple(flipped.shape)}"
+            f"flipped must have shape ({layout.total}, H, W), got {tuple(flipped.shape)}"
         )
     back = torch.flip(flipped, dims=(2,)).clone()
     off_u = layout.offset.start
     back[off_u] = 1.0 - back[off_u]
     back[layout.rot.start + 1] = -back[layout.rot.start + 1]  # cos(pi - a) = -cos a
     back[layout.rot2.start] = -back[layout.rot2.start]  # sin(2 pi - 2 a) = -sin 2a
+    return back
+
+
+def merge_flipped(output: torch.Tensor, flipped: torch.Tensor, layout: HeadLayout) -> torch.Tensor:
+    """Average the raw output of an image with that of its mirror image (flip test).
+
+    ``flipped`` is mapped back by :func:`mirror_output` and averaged with ``output``: the
+    heatmap as probabilities (returned as logits again, so :func:`decode` takes the result
+    unchanged), the rest as raw values.
+
+    Both passes see the same object through a differently mirrored receptive field, so their
+    errors are partly independent: on 300 held-out renders the car heading error (median,
+    flips excluded) falls from 5.1 to 4.1 deg (see ``DetectorConfig.flip_test``). The mirrored
+    pass sees the input's zero padding on the left, which training never shows: near the right
+    image edge it finds fewer cars (in a review, 37 cars within 80 px of that edge: recall
+    0.95 for the single pass, 0.89 for the flip test).
+    """
+    if output.shape != flipped.shape or output.ndim != 3 or output.shape[0] != layout.total:
+        raise ValueError(
+            f"output and flipped must both have shape ({layout.total}, H, W), got "
+            f"{tuple(output.shape)} and {tuple(flipped.shape)}"
+        )
+    back = mirror_output(flipped, layout)
     merged = 0.5 * (output + back)
     prob = 0.5 * (torch.sigmoid(output[layout.heatmap]) + torch.sigmoid(back[layout.heatmap]))
     merged[layout.heatmap] = torch.logit(prob, eps=1e-7)
