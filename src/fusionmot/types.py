@@ -228,7 +228,9 @@ class Track:
         ``(x, y, psi, v, omega)``: relative position [m] and heading [rad] in the ego frame,
         absolute speed [m/s] and yaw rate [rad/s]. Read-only once returned by
         :meth:`fusionmot.Tracker.step` (copy it to modify it; the tracker reads the track's
-        attributes back on the next step, so do not reassign them either).
+        attributes back on the next step, so do not reassign them either: the next step
+        refuses, with a ValueError naming the track and attribute, one it cannot read back,
+        such as an unknown class or a NaN state).
     covariance : ndarray, shape (5, 5)
         State covariance, in the units of ``state`` squared; read-only like ``state``.
     age : int

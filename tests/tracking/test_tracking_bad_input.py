@@ -297,7 +297,7 @@ def test_a_tiny_or_huge_but_valid_lidar_covariance_is_accepted(scale):
 def test_returned_track_arrays_are_read_only():
     """A caller writing NaN into a returned track's state used to poison the tracker: every
     later frame was refused ("the track states overflow"). In-place writes are refused now;
-    reassigning the attribute is not guarded (the Track docstring says not to)."""
+    a reassigned attribute is refused by the next step (the test below)."""
     tracker = Tracker(TrackerConfig(mode="lidar"))
     (trk,) = tracker.step(0.0, EGO, lidar=[LidarMeasurement(x=20.0, y=1.0)],
                           include_tentative=True)
@@ -310,6 +310,45 @@ def test_returned_track_arrays_are_read_only():
     (trk,) = tracker.step(0.1, EGO, lidar=[LidarMeasurement(x=19.6, y=1.0)],
                           include_tentative=True)
     assert np.all(np.isfinite(trk.state)) and abs(trk.state[0] - 19.6) < 0.5
+
+
+@pytest.mark.parametrize(
+    ("name", "value", "message"),
+    [
+        ("cls", "truck", r"cls = 'truck' is not one of the configured classes"),
+        ("state", np.zeros(3), r"state = array\(\[0., 0., 0.\]\) is not an array of shape"),
+        ("state", np.full(5, np.nan), r"state = .* is not finite"),
+        ("covariance", None, r"covariance = None is not an array of shape \(5, 5\)"),
+        ("covariance", np.full((5, 5), np.inf), r"covariance = [\s\S]* is not finite"),
+        ("status", "confirmed", r"status = 'confirmed' is not a TrackStatus"),
+        ("history", None, r"history = None is not a non-empty list"),
+        ("hits", -1, r"hits = -1 is not an int >= 0"),
+        ("flip_streak", "x", r"flip_streak = 'x' is not an int >= 0"),
+        ("class_votes", None, r"class_votes = None is not a dict"),
+        ("dims", (1.0, 2.0), r"dims = \(1.0, 2.0\) is not None or three positive"),
+        ("z", math.inf, r"z = inf is not None or a finite number"),
+        ("score", 2.0, r"score = 2.0 is not a number in \[0, 1\]"),
+    ],
+)
+def test_a_reassigned_track_attribute_is_refused_before_anything_changes(
+    tracker: Tracker, name: str, value: object, message: str
+) -> None:
+    """Rebinding an attribute of a returned track crashed the next step deep inside numpy
+    (KeyError 'truck', IndexError, a matmul error), or half-way through its commit (history
+    None: AttributeError after the states were written), passed a NaN state to the filter
+    (then reported as an overflow of t or ego), or silently broke the status tests (a str
+    status). Each is a ValueError naming the track and the attribute now, and the tracker is
+    left as it was; mark_seen checks the tracks it is asked to change."""
+    (trk,) = tracker.tracks
+    setattr(trk, name, value)
+    snap = (tracker.time, len(tracker.tracks), trk.age, list(trk.history) if name != "history"
+            else None)  # fmt: skip
+    with pytest.raises(ValueError, match=rf"track {trk.id}: {message}"):
+        tracker.step(0.4, EGO, *_good_frame(4))
+    assert (tracker.time, len(tracker.tracks), trk.age,
+            list(trk.history) if name != "history" else None) == snap  # fmt: skip
+    with pytest.raises(ValueError, match=rf"track {trk.id}: {message}"):
+        tracker.mark_seen([trk.id])
 
 
 def test_numpy_numbers_are_accepted_in_class_params():

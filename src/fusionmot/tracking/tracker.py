@@ -53,7 +53,11 @@ shape, non-finite, asymmetric or not positive definite; a measurement position f
 :data:`MAX_POSITION` (100 km) from the ego along x or y (finite, but no sensor sees it, and its
 range-dependent ``R`` or the ego-turn terms of ``Q`` would overflow to inf, leaving a track that
 breaks every later frame); a camera class not in the config; a ``t`` / ``ego`` so extreme that the
-prediction overflows (the frame is rejected after the predict, before anything is committed).
+prediction overflows (the frame is rejected after the predict, before anything is committed);
+a returned track whose attribute the caller rebound to something the tracker cannot read back
+(an unknown class, a NaN or misshapen state or covariance, a status that is not a
+:class:`TrackStatus`, ...; also refused by :meth:`Tracker.mark_seen`; every frame is refused
+until the attribute is restored or :meth:`Tracker.reset` is called).
 **Rule for one bad measurement in a frame: the whole frame is rejected** (the caller may drop it
 and call again with the same ``t``), so no track state can ever become NaN. The measurement
 dataclasses already refuse non-finite values when built; the tracker checks again because
@@ -368,13 +372,7 @@ class Tracker:
             _check_sequence(camera, CameraMeasurement, "camera")
 
         n = len(self._tracks)
-        if n:
-            X = np.array([trk.state for trk in self._tracks], dtype=float)
-            P = np.array([trk.covariance for trk in self._tracks], dtype=float)
-        else:
-            X = np.zeros((0, STATE_DIM))
-            P = np.zeros((0, STATE_DIM, STATE_DIM))
-        tcls = np.array([self._class_index[trk.cls] for trk in self._tracks], dtype=int)
+        X, P, tcls = self._stack_tracks()
         # per-track run of flipped camera headings and count of agreeing ones, updated by
         # _flip, written back by _manage
         self._streak = np.array([trk.flip_streak for trk in self._tracks], dtype=int)
@@ -450,6 +448,12 @@ class Tracker:
                 raise ValueError(f"mark_seen ids must be ints, got {tid!r}")
             if int(tid) not in self._before and int(tid) not in alive_now:
                 raise ValueError(f"mark_seen: no track with id {tid!r} in the last frame")
+            if int(tid) in self._before:
+                trk = self._before[int(tid)][0]
+                _check_track(trk, self._class_index)
+                for name in ("state", "covariance"):
+                    if not np.isfinite(getattr(trk, name)).all():
+                        _refuse_track(trk, name, "finite")
         changed: list[Track] = []
         for tid in dict.fromkeys(int(t) for t in wanted):
             if tid not in self._before:
@@ -472,6 +476,30 @@ class Tracker:
         return changed
 
     # ------------------------------------------------------------------ validation
+    def _stack_tracks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(X, P, class index)`` of the live tracks, stacked, after checking the attributes
+        the tracker reads back from them.
+
+        The tracks handed out are the tracker's own objects; their arrays are read-only, but a
+        caller can still rebind an attribute. Such a track would crash deep inside numpy or
+        half-way through the commit (leaving the tracker half-updated), or pass a NaN state
+        to the filter, so it is refused here, before anything changes, with the track and the
+        attribute named.
+        """
+        for trk in self._tracks:
+            _check_track(trk, self._class_index)
+        if not self._tracks:
+            return np.zeros((0, STATE_DIM)), np.zeros((0, STATE_DIM, STATE_DIM)), np.zeros(0, int)
+        X = np.array([trk.state for trk in self._tracks], dtype=float)
+        P = np.array([trk.covariance for trk in self._tracks], dtype=float)
+        finite = np.isfinite(X).all(axis=1) & np.isfinite(P).all(axis=(1, 2))
+        if not finite.all():
+            trk = self._tracks[int(np.argmin(finite))]
+            name = "state" if not np.isfinite(trk.state).all() else "covariance"
+            _refuse_track(trk, name, "finite")
+        tcls = np.array([self._class_index[trk.cls] for trk in self._tracks], dtype=int)
+        return X, P, tcls
+
     def _check_time(self, t: object) -> tuple[float, float]:
         if isinstance(t, bool) or not isinstance(t, (int, float, np.integer, np.floating)):
             raise ValueError(f"t must be a real number [s], got {t!r} ({type(t).__name__})")
@@ -1129,6 +1157,59 @@ class Tracker:
 
 
 # ---------------------------------------------------------------------- helpers
+def _refuse_track(trk: Track, name: str, want: str) -> None:
+    raise ValueError(
+        f"track {trk.id!r}: {name} = {getattr(trk, name)!r} is not {want}; the tracks returned "
+        "by step() belong to the tracker and are read back on the next step: copy one "
+        "(dataclasses.replace, or copy its arrays) to change it"
+    )
+
+
+_STATE_SHAPE, _COV_SHAPE = (STATE_DIM,), (STATE_DIM, STATE_DIM)
+
+
+def _check_track(trk: Track, class_index: dict[str, int]) -> None:
+    """Refuse a track whose attributes the tracker cannot read back (finiteness of the state
+    and covariance is checked on the stacked arrays, see :meth:`Tracker._stack_tracks`).
+
+    Plain tests, for speed (about a microsecond a track): ``type(x) is int`` first, and
+    chained comparisons, which are False for NaN and raise TypeError for a non-number."""
+    state, cov = trk.state, trk.covariance
+    if not (isinstance(state, np.ndarray) and state.shape == _STATE_SHAPE):
+        _refuse_track(trk, "state", f"an array of shape {_STATE_SHAPE}")
+    if not (isinstance(cov, np.ndarray) and cov.shape == _COV_SHAPE):
+        _refuse_track(trk, "covariance", f"an array of shape {_COV_SHAPE}")
+    if type(trk.cls) is not str or trk.cls not in class_index:
+        _refuse_track(trk, "cls", f"one of the configured classes {sorted(class_index)}")
+    if type(trk.status) is not TrackStatus:
+        _refuse_track(trk, "status", "a TrackStatus")
+    if type(trk.history) is not list or not trk.history:
+        _refuse_track(trk, "history", "a non-empty list of bool")
+    if type(trk.class_votes) is not dict:
+        _refuse_track(trk, "class_votes", "a dict of class name to score sum")
+    for name in ("age", "hits", "flip_streak", "heading_agree"):
+        value = getattr(trk, name)
+        if type(value) is not int and not isinstance(value, np.integer) or value < 0:
+            _refuse_track(trk, name, "an int >= 0")
+    dims, z, score = trk.dims, trk.z, trk.score
+    if dims is not None and not (
+        type(dims) is tuple and len(dims) == 3 and _positive(dims[0]) and _positive(dims[1])
+        and _positive(dims[2])
+    ):  # fmt: skip
+        _refuse_track(trk, "dims", "None or three positive finite numbers (l, w, h) [m]")
+    if z is not None and not (type(z) is float and -math.inf < z < math.inf
+                              or _is_finite_number(z)):  # fmt: skip
+        _refuse_track(trk, "z", "None or a finite number [m]")
+    if not (type(score) is float and 0.0 <= score <= 1.0
+            or _is_finite_number(score) and 0.0 <= score <= 1.0):  # fmt: skip
+        _refuse_track(trk, "score", "a number in [0, 1]")
+
+
+def _positive(d: object) -> bool:
+    """``d`` is a finite number > 0 (float first: what the tracker stores)."""
+    return type(d) is float and 0.0 < d < math.inf or _is_finite_number(d) and d > 0
+
+
 def _check_ego(ego: object) -> EgoMotion:
     if not isinstance(ego, EgoMotion):
         raise ValueError(f"ego must be an EgoMotion, got {ego!r} ({type(ego).__name__})")
