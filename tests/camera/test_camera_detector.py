@@ -104,6 +104,21 @@ def test_missing_or_foreign_checkpoint_says_how_to_train(tmp_path: Path) -> None
         DetectorConfig(threshold=1.5)
 
 
+def _nearest_within_bounds(found: list[CameraMeasurement], cars: list[SceneObject]) -> list[int]:
+    """Index in ``found`` of the detection nearest each car, asserting it lies within
+    5 % of the range + 0.5 m and 20 deg (front/back included) of the car."""
+    out = []
+    for car in cars:
+        b = car.box
+        d = [math.hypot(m.x - b.x, m.y - b.y) for m in found]
+        k = int(np.argmin(d))
+        assert d[k] < 0.05 * b.x + 0.5, f"car at x={b.x}: nearest detection {d[k]:.2f} m away"
+        err = abs(math.remainder(found[k].psi - b.psi, 2 * math.pi))
+        assert err < math.radians(20), f"car at x={b.x}: heading off by {math.degrees(err)}"
+        out.append(k)
+    return out
+
+
 @pytest.mark.skipif(not WEIGHTS_PATH.is_file(), reason="shipped weights not built yet")
 def test_shipped_weights_detect_the_cars_in_a_fixed_frame() -> None:
     calib = kitti_p2_calib()
@@ -121,16 +136,11 @@ def test_shipped_weights_detect_the_cars_in_a_fixed_frame() -> None:
     meas = det.detect(image, calib)
     assert all(isinstance(m, CameraMeasurement) for m in meas)
     found = [m for m in meas if m.cls == "car"]
-    for car in cars:
+    # full heading, front/back included: the car at 24 m faces the camera, the others face
+    # away (the weights flip about 11 % of car headings on held-out renders, none of these
+    # three; errors measured 7, 1 and 7 deg)
+    for car, k in zip(cars, _nearest_within_bounds(found, cars), strict=True):
         b = car.box
-        d = [math.hypot(m.x - b.x, m.y - b.y) for m in found]
-        k = int(np.argmin(d))
-        assert d[k] < 0.05 * b.x + 0.5, f"car at x={b.x}: nearest detection {d[k]:.2f} m away"
-        # full heading, front/back included: the car at 24 m faces the camera, the others
-        # face away (the weights flip about 11 % of car headings on held-out renders, none of
-        # these three; errors measured 7, 1 and 7 deg)
-        err = abs(math.remainder(found[k].psi - b.psi, 2 * math.pi))
-        assert err < math.radians(20), f"car at x={b.x}: heading off by {math.degrees(err)}"
         np.testing.assert_allclose(found[k].dims, (b.l, b.w, b.h), rtol=0.2)
         assert np.all(np.linalg.eigvalsh(found[k].covariance) > 0)
     assert len(found) == 3, f"expected exactly the 3 cars, got {[(m.x, m.y) for m in found]}"
@@ -188,13 +198,7 @@ def test_flip_test_maps_the_mirror_pass_back_and_finds_the_same_cars() -> None:
     found = [m for m in MonoDetector.pretrained(DetectorConfig(flip_test=True)).detect(
         frame, calib) if m.cls == "car"]  # fmt: skip
     assert len(found) == 3
-    for car in cars:  # the bounds of test_shipped_weights_detect_the_cars_in_a_fixed_frame
-        b = car.box
-        d = [math.hypot(m.x - b.x, m.y - b.y) for m in found]
-        k = int(np.argmin(d))
-        assert d[k] < 0.05 * b.x + 0.5, f"car at x={b.x}: nearest detection {d[k]:.2f} m away"
-        err = abs(math.remainder(found[k].psi - b.psi, 2 * math.pi))
-        assert err < math.radians(20), f"car at x={b.x}: heading off by {math.degrees(err)}"
+    _nearest_within_bounds(found, cars)
 
 
 @pytest.mark.slow
