@@ -351,6 +351,20 @@ def test_a_reassigned_track_attribute_is_refused_before_anything_changes(
         tracker.mark_seen([trk.id])
 
 
+def test_tracks_built_from_numpy_strings_and_numbers_are_not_taken_for_tampered_ones():
+    """The read-back check must accept what the tracker itself stores: a class given as a
+    numpy str, numpy floats for score and z."""
+    tracker = Tracker()
+    for k in range(6):
+        lidar, _ = _good_frame(k)
+        # born a car; then the cyclist votes (numpy str) outweigh it and become the class
+        cls, score = ("car", 0.4) if k < 2 else (np.str_("cyclist"), np.float32(0.9))
+        cam = [CameraMeasurement(10.1 - 0.5 * k, 1.0, 0.0, cls, score, dims=(1.8, 0.6, 1.7),
+                                 z=np.float64(0.8))]  # fmt: skip
+        out = tracker.step(0.1 * k, EGO, lidar, cam)
+    assert len(out) == 1 and out[0].cls == "cyclist" and type(out[0].cls) is np.str_
+
+
 def test_numpy_numbers_are_accepted_in_class_params():
     params = ClassParams(confirm_hits=np.int64(2), heading_vote_max_std=np.float32(0.6))
     assert type(params.confirm_hits) is int and params.confirm_hits == 2

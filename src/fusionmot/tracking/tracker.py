@@ -1179,7 +1179,7 @@ def _check_track(trk: Track, class_index: dict[str, int]) -> None:
         _refuse_track(trk, "state", f"an array of shape {_STATE_SHAPE}")
     if not (isinstance(cov, np.ndarray) and cov.shape == _COV_SHAPE):
         _refuse_track(trk, "covariance", f"an array of shape {_COV_SHAPE}")
-    if type(trk.cls) is not str or trk.cls not in class_index:
+    if not isinstance(trk.cls, str) or trk.cls not in class_index:
         _refuse_track(trk, "cls", f"one of the configured classes {sorted(class_index)}")
     if type(trk.status) is not TrackStatus:
         _refuse_track(trk, "status", "a TrackStatus")
