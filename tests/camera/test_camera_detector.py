@@ -157,7 +157,7 @@ def test_shipped_weights_detect_the_cars_in_a_fixed_frame() -> None:
 
 
 @pytest.mark.skipif(not WEIGHTS_PATH.is_file(), reason="shipped weights not built yet")
-def test_flip_test_maps_the_mirror_pass_back_and_finds_the_same_cars() -> None:
+def test_flip_test_maps_the_mirror_pass_back_and_finds_the_cars() -> None:
     """The mirror pass, mapped back by mirror_output and decoded through the image's P, gives
     the boxes that decoding it in the mirrored world and mirroring them back (x -> -x,
     ry -> pi - ry, as flip_label) gives; and the flip test finds the three cars. The frame is
