@@ -29,6 +29,14 @@ def finite_float(name: str, value: Any) -> float:
     return out
 
 
+def bool_flag(name: str, value: Any) -> bool:
+    """Return ``value`` if it is a bool (``True``/``False``, not ``1`` or ``"yes"``), else raise
+    ``ValueError``."""
+    if not isinstance(value, bool):
+        raise ValueError(f"{name} must be a bool, got {value!r}")
+    return value
+
+
 def positive_float(name: str, value: Any) -> float:
     """Return ``value`` as a float > 0 or raise ``ValueError``."""
     out = finite_float(name, value)

@@ -56,7 +56,7 @@ def test_demo_config_and_arguments_are_validated(tmp_path: Path) -> None:
         run_demo(scenario=bad, out=tmp_path)
     with pytest.raises(ValueError, match="unknown class 'truck'"):
         DemoConfig(cnn_sigma_scale={"truck": (1.0, 1.0)})
-    with pytest.raises(ValueError, match="demo.cnn_flip_test must be true or false, got 'yes'"):
+    with pytest.raises(ValueError, match="demo.cnn_flip_test must be a bool, got 'yes'"):
         DemoConfig(cnn_flip_test="yes")  # type: ignore[arg-type]
 
 

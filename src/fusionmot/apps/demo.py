@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validate import positive_float, prob_float
+from .._validate import bool_flag, positive_float, prob_float
 from ..config import from_dict, load_yaml
 
 __all__ = ["DemoConfig", "DemoResult", "add_arguments", "run", "run_demo"]
@@ -108,10 +108,7 @@ class DemoConfig:
                     f"demo.{name} must be one of {CAMERA_PRESETS}, got {getattr(self, name)!r}"
                 )
         positive_float("demo.match_gate", self.match_gate)
-        if not isinstance(self.cnn_flip_test, bool):
-            raise ValueError(
-                f"demo.cnn_flip_test must be true or false, got {self.cnn_flip_test!r}"
-            )
+        bool_flag("demo.cnn_flip_test", self.cnn_flip_test)
         for cls, pair in self.cnn_sigma_scale.items():
             if cls not in self.max_range:
                 raise ValueError(f"demo.cnn_sigma_scale: unknown class {cls!r}")

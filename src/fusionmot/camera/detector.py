@@ -32,7 +32,7 @@ import cv2
 import numpy as np
 import torch
 
-from .._validate import positive_float, prob_float
+from .._validate import bool_flag, positive_float, prob_float
 from ..geometry import Box3D, CameraCalib
 from ..types import CameraMeasurement
 from .model import ModelConfig, MonoNet
@@ -129,8 +129,7 @@ class DetectorConfig:
 
     def __post_init__(self) -> None:
         prob_float("DetectorConfig.threshold", self.threshold)
-        if not isinstance(self.flip_test, bool):
-            raise ValueError(f"DetectorConfig.flip_test must be a bool, got {self.flip_test!r}")
+        bool_flag("DetectorConfig.flip_test", self.flip_test)
         if isinstance(self.top_k, bool) or not isinstance(self.top_k, int) or self.top_k < 1:
             raise ValueError(f"DetectorConfig.top_k must be a positive int, got {self.top_k!r}")
         positive_float("DetectorConfig.max_range", self.max_range)

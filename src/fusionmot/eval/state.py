@@ -43,7 +43,7 @@ from typing import Any, Protocol
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from .._validate import positive_float
+from .._validate import bool_flag, positive_float
 from ..geometry import wrap_angle
 
 __all__ = [
@@ -264,11 +264,7 @@ class StateEvaluator:
 
     def __init__(self, gate: float = 2.0, score_invisible: bool = False) -> None:
         self.gate = positive_float("StateEvaluator.gate", gate)
-        if not isinstance(score_invisible, bool):
-            raise ValueError(
-                f"StateEvaluator.score_invisible must be a bool, got {score_invisible!r}"
-            )
-        self.score_invisible = score_invisible
+        self.score_invisible = bool_flag("StateEvaluator.score_invisible", score_invisible)
         self._times: list[float] = []
         self._classes: dict[str, str] = {}
         self._last_id: dict[str, int] = {}

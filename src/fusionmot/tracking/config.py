@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validate import finite_float, nonneg_float, positive_float, prob_float
+from .._validate import bool_flag, finite_float, nonneg_float, positive_float, prob_float
 from ..config import from_dict, load_yaml, to_dict
 from .measurement import UNKNOWN_HEADING_STD
 
@@ -331,8 +331,7 @@ class ClassParams:
                 f"(N_e={self.delete_window})"
             )
         for name in ("heading_flip", "lidar_face_anchor"):
-            if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"{w}.{name} must be a bool, got {getattr(self, name)!r}")
+            bool_flag(f"{w}.{name}", getattr(self, name))
         thr = finite_float(f"{w}.heading_flip_threshold", self.heading_flip_threshold)
         if not 0.0 < thr <= math.pi:
             raise ValueError(f"{w}.heading_flip_threshold must be in (0, pi], got {thr!r}")
@@ -511,15 +510,8 @@ class TrackerConfig:
             "lidar_origin",
             tuple(finite_float(f"{w}.lidar_origin[{i}]", v) for i, v in enumerate(origin)),
         )
-        if not isinstance(self.lidar_mode_surface_correction, bool):
-            raise ValueError(
-                f"{w}.lidar_mode_surface_correction must be a bool, "
-                f"got {self.lidar_mode_surface_correction!r}"
-            )
-        if not isinstance(self.class_aware_association, bool):
-            raise ValueError(
-                f"{w}.class_aware_association must be a bool, got {self.class_aware_association!r}"
-            )
+        bool_flag(f"{w}.lidar_mode_surface_correction", self.lidar_mode_surface_correction)
+        bool_flag(f"{w}.class_aware_association", self.class_aware_association)
 
     def params(self, cls: str) -> ClassParams:
         """The :class:`ClassParams` of class ``cls`` (ValueError if unknown)."""
