@@ -451,9 +451,7 @@ class Tracker:
             if int(tid) in self._before:
                 trk = self._before[int(tid)][0]
                 _check_track(trk, self._class_index)
-                for name in ("state", "covariance"):
-                    if not np.isfinite(getattr(trk, name)).all():
-                        _refuse_track(trk, name, "finite")
+                _check_track_finite(trk)
         changed: list[Track] = []
         for tid in dict.fromkeys(int(t) for t in wanted):
             if tid not in self._before:
@@ -494,9 +492,7 @@ class Tracker:
         P = np.array([trk.covariance for trk in self._tracks], dtype=float)
         finite = np.isfinite(X).all(axis=1) & np.isfinite(P).all(axis=(1, 2))
         if not finite.all():
-            trk = self._tracks[int(np.argmin(finite))]
-            name = "state" if not np.isfinite(trk.state).all() else "covariance"
-            _refuse_track(trk, name, "finite")
+            _check_track_finite(self._tracks[int(np.argmin(finite))])
         tcls = np.array([self._class_index[trk.cls] for trk in self._tracks], dtype=int)
         return X, P, tcls
 
@@ -1203,6 +1199,14 @@ def _check_track(trk: Track, class_index: dict[str, int]) -> None:
     if not (type(score) is float and 0.0 <= score <= 1.0
             or _is_finite_number(score) and 0.0 <= score <= 1.0):  # fmt: skip
         _refuse_track(trk, "score", "a number in [0, 1]")
+
+
+def _check_track_finite(trk: Track) -> None:
+    """Refuse a track (of the shapes :func:`_check_track` checks) with a non-finite state or
+    covariance."""
+    for name in ("state", "covariance"):
+        if not np.isfinite(getattr(trk, name)).all():
+            _refuse_track(trk, name, "finite")
 
 
 def _positive(d: object) -> bool:
