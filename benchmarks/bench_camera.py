@@ -13,7 +13,10 @@ conversion). Rows (same weights, same process, same core):
     inference_copy`, BatchNorm folded, channels-last), which rows (a)-(c) and (e) use;
 (e) ``flip test``: the deployed input with ``DetectorConfig(flip_test=True)``, the image and
     its mirror image in one batch of two, outputs averaged (:func:`fusionmot.camera.targets.
-    merge_flipped`).
+    merge_flipped`);
+(f) ``bf16`` and (g) ``flip bf16``: rows (a) and (e) with ``DetectorConfig(precision=
+    "bfloat16")``, the backbone and neck in bfloat16 (fast only on a CPU with AMX or
+    AVX512-BF16; the header says whether this one has them).
 
 (b) and (c) only time the network at other input sizes (their detections are meaningless: the
 weights were trained at ``f_net``). ``torch.set_num_threads(1)``, every BLAS/OpenMP pool is
@@ -43,7 +46,7 @@ import torch  # noqa: E402
 
 from fusionmot.camera import MonoDetector  # noqa: E402
 from fusionmot.camera.data import kitti_p2_calib, render_sample  # noqa: E402
-from fusionmot.camera.detector import prepare_image  # noqa: E402
+from fusionmot.camera.detector import native_bfloat16, prepare_image  # noqa: E402
 
 
 def _time(fn, repeats: int) -> tuple[float, float, float]:
@@ -83,15 +86,20 @@ def main() -> None:
     fused = det._net
     plain = det.model.eval()
     config = det.config
-    for name, f, net, flip in (
-        ("deployed", f_deployed, fused, False),
-        ("1/3 res", calib.K[0, 0] / 3, fused, False),
-        ("full res", calib.K[0, 0], fused, False),
-        ("unfused", f_deployed, lambda image_t, rays: plain(image_t.contiguous(), rays), False),
-        ("flip test", f_deployed, fused, True),
+    bf16 = dataclasses.replace(config, precision="bfloat16")
+    fused_bf16 = det.model.inference_copy(torch.bfloat16)
+    for name, f, net, cfg in (
+        ("deployed", f_deployed, fused, config),
+        ("1/3 res", calib.K[0, 0] / 3, fused, config),
+        ("full res", calib.K[0, 0], fused, config),
+        ("unfused", f_deployed, lambda image_t, rays: plain(image_t.contiguous(), rays), config),
+        ("flip test", f_deployed, fused, dataclasses.replace(config, flip_test=True)),
+        ("bf16", f_deployed, fused_bf16, bf16),
+        ("flip bf16", f_deployed, fused_bf16, dataclasses.replace(bf16, flip_test=True)),
     ):
-        det.f_net, det._net = f, net
-        det.config = dataclasses.replace(config, flip_test=flip)
+        # swapped in place (one detector, one set of weights); _net_precision follows the
+        # config so that the detector does not rebuild the swapped-in network
+        det.f_net, det._net, det.config, det._net_precision = f, net, cfg, cfg.precision
         chw, _ = prepare_image(image, calib.P, f)
         best, med, cpu = _time(lambda: det.detect(image, calib), args.repeats)
         rows.append(
@@ -99,11 +107,13 @@ def main() -> None:
              "median_ms": med, "cpu_ms": cpu}
         )  # fmt: skip
     det.f_net, det._net, det.config = f_deployed, fused, config
+    det._net_precision = config.precision
     n = len(det.detect(image, calib))
     base = rows[0]["min_ms"]
     print(
         f"torch {torch.__version__}, torch.get_num_threads() = {torch.get_num_threads()}, "
-        f"pinned to 1 CPU; {args.repeats} runs each; frame 1242x375 ({n} detections)"
+        f"pinned to 1 CPU; {args.repeats} runs each; frame 1242x375 ({n} detections); "
+        f"native bfloat16 (AMX / AVX512-BF16): {'yes' if native_bfloat16() else 'no'}"
     )
     print(
         f"{'input':<10}{'net size':>10}{'min ms':>10}{'median ms':>11}{'CPU ms':>9}"
@@ -116,7 +126,8 @@ def main() -> None:
         )
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"threads": torch.get_num_threads(), "rows": rows}, fh, indent=2)
+            json.dump({"threads": torch.get_num_threads(), "native_bfloat16": native_bfloat16(),
+                       "rows": rows}, fh, indent=2)
 
 
 if __name__ == "__main__":

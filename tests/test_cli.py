@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import types
+from pathlib import Path
 
 import pytest
 
@@ -91,3 +93,16 @@ def test_eval_detector_refuses_zero_threads(capsys: pytest.CaptureFixture[str]) 
     assert cli.main(["eval-detector", "--threads", "0", "--frames", "1"]) == 2
     err = capsys.readouterr().err
     assert err == "fusionmot eval-detector: error: --threads must be >= 1, got 0\n"
+
+
+def test_eval_detector_records_its_precision_and_refuses_an_unknown_one(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "rep.json"
+    args = ["eval-detector", "--frames", "1", "--precision", "bfloat16", "--json", str(out)]
+    assert cli.main(args) == 0
+    assert json.loads(out.read_text())["detector"]["precision"] == "bfloat16"
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["eval-detector", "--frames", "1", "--precision", "float16"])
+    assert exc.value.code == 2
+    assert "invalid choice: 'float16'" in capsys.readouterr().err

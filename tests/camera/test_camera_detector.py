@@ -12,7 +12,7 @@ import torch
 from fusionmot.camera import CameraDetector, DetectorConfig, MonoDetector
 from fusionmot.camera.data import KittiObjectFolder, box_from_label, kitti_p2_calib, render_sample
 from fusionmot.camera.detector import WEIGHTS_PATH, prepare_image
-from fusionmot.camera.model import ModelConfig, MonoNet
+from fusionmot.camera.model import FEATURE_MODULES, ModelConfig, MonoNet
 from fusionmot.camera.targets import affine_projection, decode, mirror_output, ray_channels
 from fusionmot.camera.train import TrainConfig, train
 from fusionmot.geometry import Box3D, CameraCalib
@@ -89,6 +89,29 @@ def test_inference_copy_folds_batchnorm_without_changing_outputs() -> None:
     assert torch.allclose(got, want, rtol=1e-4, atol=1e-4), (got - want).abs().max()
 
 
+def test_bfloat16_inference_copy_runs_the_features_in_bfloat16_and_the_head_in_float32() -> None:
+    torch.manual_seed(4)
+    model = MonoNet(ModelConfig((8, 16, 16, 16), 8, 8, separate_rot=True)).eval()
+    children = {name for name, _ in model.named_children()}
+    # every module is either a feature module or part of the head: none is left behind
+    assert set(FEATURE_MODULES) | {"head", "out", "rot_head"} == children
+    low = model.inference_copy(torch.bfloat16)
+    for name, mod in low.named_children():
+        want = torch.bfloat16 if name in FEATURE_MODULES else torch.float32
+        assert {p.dtype for p in mod.parameters()} == {want}, name
+    assert {p.dtype for p in model.parameters()} == {torch.float32}  # untouched
+    x, rays = torch.randn(2, 3, 64, 128), torch.randn(2, 2, 16, 32)
+    with torch.no_grad():
+        want = model.inference_copy()(x.contiguous(memory_format=torch.channels_last), rays)
+        got = low(x.contiguous(memory_format=torch.channels_last), rays)
+    assert got.dtype == torch.float32
+    err = float((got - want).abs().max() / want.abs().max())
+    assert 0.0 < err < 0.03, err  # bfloat16 has 8 significant bits (0.4 %): not exact, close
+    with pytest.raises(ValueError, match=r"dtype must be torch.float32 or torch.bfloat16, got "
+                       r"torch.float16"):  # fmt: skip
+        model.inference_copy(torch.float16)
+
+
 def test_missing_or_foreign_checkpoint_says_how_to_train(tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError, match="fusionmot train-detector"):
         MonoDetector.from_checkpoint(tmp_path / "nope.pt")
@@ -119,19 +142,23 @@ def _nearest_within_bounds(found: list[CameraMeasurement], cars: list[SceneObjec
     return out
 
 
+#: The fixed frame's three cars: 12 m ahead facing away, 24 m facing the camera, 35 m away.
+_FIXED_CARS = (
+    SceneObject(1, "car", Box3D(12.0, 3.2, 0.78, 4.3, 1.8, 1.56, 0.05), (0.7, 0.1, 0.1), True),
+    SceneObject(2, "car", Box3D(24.0, -3.5, 0.75, 4.0, 1.75, 1.5, math.pi), (0.1, 0.2, 0.6), True),
+    SceneObject(3, "car", Box3D(35.0, 1.0, 0.76, 4.5, 1.85, 1.52, 0.3), (0.85, 0.85, 0.85), True),
+)
+
+
+def _three_cars_frame() -> tuple[np.ndarray, CameraCalib]:
+    calib = kitti_p2_calib()
+    return render_image(World(0.0, _FIXED_CARS), calib, rng=0), calib
+
+
 @pytest.mark.skipif(not WEIGHTS_PATH.is_file(), reason="shipped weights not built yet")
 def test_shipped_weights_detect_the_cars_in_a_fixed_frame() -> None:
-    calib = kitti_p2_calib()
-    cars = [
-        SceneObject(1, "car", Box3D(12.0, 3.2, 0.78, 4.3, 1.8, 1.56, 0.05), (0.7, 0.1, 0.1), True),
-        SceneObject(
-            2, "car", Box3D(24.0, -3.5, 0.75, 4.0, 1.75, 1.5, math.pi), (0.1, 0.2, 0.6), True
-        ),
-        SceneObject(
-            3, "car", Box3D(35.0, 1.0, 0.76, 4.5, 1.85, 1.52, 0.3), (0.85, 0.85, 0.85), True
-        ),
-    ]
-    image = render_image(World(0.0, tuple(cars)), calib, rng=0)
+    cars = list(_FIXED_CARS)
+    image, calib = _three_cars_frame()
     det = MonoDetector.pretrained()
     meas = det.detect(image, calib)
     assert all(isinstance(m, CameraMeasurement) for m in meas)
@@ -199,6 +226,40 @@ def test_flip_test_maps_the_mirror_pass_back_and_finds_the_cars() -> None:
         frame, calib) if m.cls == "car"]  # fmt: skip
     assert len(found) == 3
     _nearest_within_bounds(found, cars)
+
+
+@pytest.mark.skipif(not WEIGHTS_PATH.is_file(), reason="shipped weights not built yet")
+def test_bfloat16_precision_finds_what_float32_finds(
+    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    """The shipped weights with a bfloat16 backbone: the same detections as float32 on the
+    fixed frame to a few cm (measured 2-4 cm at 12-35 m, 0.001 rad), with and without the
+    flip test; a replaced config rebuilds the network; a CPU without native bfloat16 gets a
+    warning."""
+    frame, calib = _three_cars_frame()
+    for flip in (False, True):
+        ref = MonoDetector.pretrained(DetectorConfig(flip_test=flip)).detect(frame, calib)
+        low = MonoDetector.pretrained(DetectorConfig(flip_test=flip, precision="bfloat16"))
+        got = low.detect(frame, calib)
+        assert low._net.stem[0].weight.dtype == torch.bfloat16
+        assert len(got) == len(ref) >= 3
+        for m in ref:
+            n = min(got, key=lambda g: math.hypot(g.x - m.x, g.y - m.y))
+            assert (n.cls, n.dims == pytest.approx(m.dims, rel=0.02)) == (m.cls, True)
+            assert math.hypot(n.x - m.x, n.y - m.y) < 0.1
+            assert abs(math.remainder(n.psi - m.psi, 2 * math.pi)) < 0.01
+            assert n.score == pytest.approx(m.score, abs=0.02)
+    with pytest.raises(ValueError, match=r"precision must be one of \['bfloat16', 'float32'\], "
+                       r"got 'float16'"):  # fmt: skip
+        DetectorConfig(precision="float16")
+    det = MonoDetector.pretrained()
+    det.config = DetectorConfig(precision="bfloat16")
+    det.detect(frame, calib)
+    assert det._net.stem[0].weight.dtype == torch.bfloat16
+    monkeypatch.setattr("fusionmot.camera.detector.native_bfloat16", lambda: False)
+    with caplog.at_level("WARNING", logger="fusionmot.camera.detector"):
+        MonoDetector.pretrained(DetectorConfig(precision="bfloat16"))
+    assert "no native bfloat16" in caplog.text
 
 
 @pytest.mark.slow

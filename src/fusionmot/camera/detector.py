@@ -45,6 +45,7 @@ __all__ = [
     "WEIGHTS_PATH",
     "IMAGE_MEAN",
     "IMAGE_STD",
+    "native_bfloat16",
     "prepare_image",
 ]
 
@@ -79,6 +80,25 @@ class CameraDetector(Protocol):
 
 _FALLBACK_PSI_STD = 0.5
 """Heading std [rad] of a class that ``DetectorConfig.psi_std`` leaves out."""
+
+
+#: ``DetectorConfig.precision`` -> the torch type of the network's backbone and neck.
+_PRECISIONS = {"float32": torch.float32, "bfloat16": torch.bfloat16}
+
+
+def native_bfloat16() -> bool:
+    """Whether this CPU has native bfloat16 arithmetic (AMX or AVX512-BF16).
+
+    Asks torch (``torch.cpu._is_amx_tile_supported`` / ``_is_avx512_bf16_supported``,
+    private functions: ``False`` wherever they are missing or fail). oneDNN also runs
+    bfloat16 on plain AVX512 and on AVX2, emulated: measured on one core, the detector
+    took 48.6 ms (AVX512 without BF16) and 126.7 ms (AVX2) against 19.5 and 25.9 ms in
+    float32 (``ONEDNN_MAX_CPU_ISA`` limiting an AMX CPU).
+    """
+    try:
+        return bool(torch.cpu._is_amx_tile_supported() or torch.cpu._is_avx512_bf16_supported())
+    except (AttributeError, RuntimeError):
+        return False
 
 
 def _default_psi_std() -> dict[str, float]:
@@ -117,6 +137,18 @@ class DetectorConfig:
         excluded) from 5.1 to 4.1 deg and the pedestrians' from 7.5 to 6.7 deg; car recall
         within 40 m is 0.909 instead of 0.896 there, and unchanged over three such sets
         (see ``camera/weights/README.md``).
+    precision : {"float32", "bfloat16"}
+        Number type of the network's backbone and neck (:meth:`~fusionmot.camera.model.
+        MonoNet.inference_copy`; the head and the decoding stay float32). ``"bfloat16"``
+        is for CPUs with native bfloat16 (AMX or AVX512-BF16, see :func:`native_bfloat16`).
+        On such a core (``benchmarks/bench_camera.py``, minima of 30 runs, three runs) a
+        KITTI frame took 12.0-14.5 ms instead of 18.7-28.0 ms, and 18.5-20.5 ms instead of
+        31.7-32.7 ms with the flip test. On the three sets of 300 held-out renders of
+        ``eval-detector`` (seeds 1000 / 2000 / 3000) with the flip test, car recall within
+        40 m was 0.909 / 0.891 / 0.922 (float32: 0.909 / 0.891 / 0.920) and the median car
+        heading 4.04 / 4.27 / 4.40 deg (float32: 4.07 / 4.33 / 4.41). Off by default:
+        float32 results are the same on every CPU, bfloat16 ones only close, and without
+        native support bfloat16 is slower than float32 (a warning is logged).
     """
 
     threshold: float = 0.3
@@ -126,10 +158,16 @@ class DetectorConfig:
     min_depth_std: float = 0.1
     psi_std: dict[str, float] = field(default_factory=_default_psi_std)
     flip_test: bool = False
+    precision: str = "float32"
 
     def __post_init__(self) -> None:
         prob_float("DetectorConfig.threshold", self.threshold)
         bool_flag("DetectorConfig.flip_test", self.flip_test)
+        if not isinstance(self.precision, str) or self.precision not in _PRECISIONS:
+            raise ValueError(
+                f"DetectorConfig.precision must be one of {sorted(_PRECISIONS)}, "
+                f"got {self.precision!r}"
+            )
         if isinstance(self.top_k, bool) or not isinstance(self.top_k, int) or self.top_k < 1:
             raise ValueError(f"DetectorConfig.top_k must be a positive int, got {self.top_k!r}")
         positive_float("DetectorConfig.max_range", self.max_range)
@@ -238,7 +276,6 @@ class MonoDetector:
         info: Mapping[str, Any] | None = None,
     ) -> None:
         self.model = model.eval()
-        self._net = model.inference_copy()
         self.classes = tuple(classes)
         if len(self.classes) != model.layout.num_classes:
             raise ValueError(
@@ -263,6 +300,18 @@ class MonoDetector:
                 f"({self.classes})"
             )
         self.info = dict(info or {})
+        self._build_net()
+
+    def _build_net(self) -> None:
+        """The inference copy of ``self.model`` at ``self.config.precision``."""
+        precision = self.config.precision
+        self._net = self.model.inference_copy(_PRECISIONS[precision])
+        self._net_precision = precision
+        if precision == "bfloat16" and not native_bfloat16():
+            logger.warning(
+                "DetectorConfig.precision = 'bfloat16', but this CPU has no native bfloat16 "
+                "(AMX or AVX512-BF16): the network will run slower than with 'float32'"
+            )
 
     # ---------------------------------------------------------------- loading
 
@@ -351,6 +400,8 @@ class MonoDetector:
             P_flip = affine_projection(P_net, flip_width=float(chw.shape[2]))
             batch = np.stack([chw, chw[:, :, ::-1]])
             ray_batch = np.stack([rays, ray_channels(P_flip, h, w)])
+        if self._net_precision != self.config.precision:  # the config was replaced
+            self._build_net()
         with torch.inference_mode():
             image_t = torch.from_numpy(batch).contiguous(memory_format=torch.channels_last)
             out = self._net(image_t, torch.from_numpy(ray_batch))

@@ -389,6 +389,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--flip-test", action="store_true",
                         help="average each image's output with its mirror image's (slower)")
+    parser.add_argument("--precision", choices=("float32", "bfloat16"), default="float32",
+                        help="number type of the network's backbone (DetectorConfig.precision)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     parser.add_argument("--json", help="write the report as JSON here")
     parser.add_argument("--real", help="also run on real images under this folder and list them")
@@ -401,7 +403,9 @@ def run(args: argparse.Namespace) -> int:
     if args.threads < 1:
         raise ValueError(f"--threads must be >= 1, got {args.threads}")
     torch.set_num_threads(args.threads)
-    dcfg = DetectorConfig(threshold=args.threshold, flip_test=args.flip_test)
+    dcfg = DetectorConfig(
+        threshold=args.threshold, flip_test=args.flip_test, precision=args.precision
+    )
     det = (
         MonoDetector.from_checkpoint(args.weights, dcfg)
         if args.weights
@@ -417,7 +421,7 @@ def run(args: argparse.Namespace) -> int:
         pass
     rep = evaluate(det, frames, cfg)
     rep["detector"] = {"weights": args.weights or "shipped", "threshold": dcfg.threshold,
-                       "flip_test": dcfg.flip_test}  # fmt: skip
+                       "flip_test": dcfg.flip_test, "precision": dcfg.precision}  # fmt: skip
     print(format_report(rep))
     if args.real:
         real = describe_real(det, args.real)

@@ -44,6 +44,13 @@ __all__ = ["ModelConfig", "HeadLayout", "MonoNet"]
 #: Network output stride [px of the network input per output cell].
 STRIDE = 4
 
+#: The backbone and neck modules of :class:`MonoNet` (:meth:`MonoNet.features`): what a
+#: bfloat16 :meth:`MonoNet.inference_copy` runs in bfloat16.
+FEATURE_MODULES = (
+    "stem", "stage2", "stage3", "stage4", "stage5",
+    "lat5", "lat4", "lat3", "lat2", "reduce3", "smooth4", "smooth3", "smooth2",
+)  # fmt: skip
+
 
 @dataclass(frozen=True)
 class ModelConfig:
@@ -195,7 +202,7 @@ class MonoNet(nn.Module):
                 last.weight.mul_(0.1)
                 last.bias.copy_(torch.tensor([0.0, 1.0, 0.0, 1.0]))
 
-    def inference_copy(self) -> MonoNet:
+    def inference_copy(self, dtype: torch.dtype = torch.float32) -> MonoNet:
         """A copy for inference: BatchNorm folded into its convolution, channels-last memory.
 
         Each ``BatchNorm2d`` that follows a ``Conv2d`` becomes part of the convolution's
@@ -207,11 +214,33 @@ class MonoNet(nn.Module):
         ``image.contiguous(memory_format=torch.channels_last)``; the copy does not follow
         later changes of ``self``.
 
+        Parameters
+        ----------
+        dtype : torch.float32 or torch.bfloat16
+            Type of the backbone and neck (:data:`FEATURE_MODULES`). With ``torch.bfloat16``
+            they run in bfloat16: the network ran 2.1-2.2 times faster on one core with AMX
+            (through oneDNN, batches of 1 and 2), and is slower than float32 on a CPU
+            without native bfloat16. The image is cast on entry; the ray channels, the head
+            and the output stay float32. The head is kept in float32 because its outputs
+            need more than bfloat16's 8 significant bits: in bfloat16, log-depth steps by
+            2^-6, 1.6 % of the depth (on 300 held-out renders, a network wholly in
+            bfloat16 lost 1.1 points of car recall with the
+            flip test; this split lost none).
+
         Returns
         -------
         MonoNet
             A new network in eval mode; ``self`` (and its training mode) is left unchanged.
+
+        Raises
+        ------
+        ValueError
+            If ``dtype`` is neither ``torch.float32`` nor ``torch.bfloat16``.
         """
+        if dtype not in (torch.float32, torch.bfloat16):
+            raise ValueError(
+                f"inference_copy dtype must be torch.float32 or torch.bfloat16, got {dtype!r}"
+            )
         net = copy.deepcopy(self).eval()
         for mod in net.modules():
             if isinstance(mod, nn.Sequential) and len(mod) >= 2:
@@ -220,9 +249,12 @@ class MonoNet(nn.Module):
                     mod[0], mod[1] = fuse_conv_bn_eval(conv, bn), nn.Identity()
             elif isinstance(mod, _Residual):
                 mod.conv2, mod.bn2 = fuse_conv_bn_eval(mod.conv2, mod.bn2), nn.Identity()
+        for name in FEATURE_MODULES:
+            getattr(net, name).to(dtype)
         return net.to(memory_format=torch.channels_last)
 
-    def forward(self, image: torch.Tensor, rays: torch.Tensor) -> torch.Tensor:
+    def features(self, image: torch.Tensor) -> torch.Tensor:
+        """Backbone and neck: ``(B, 3, H, W)`` -> ``(B, head, H / 4, W / 4)``."""
         x2 = self.stage2(self.stem(image))
         x3 = self.stage3(x2)
         x4 = self.stage4(x3)
@@ -231,8 +263,13 @@ class MonoNet(nn.Module):
         p = self.smooth4(self.lat4(x4) + F.interpolate(p, scale_factor=2.0, mode="nearest"))
         p = self.smooth3(self.lat3(x3) + F.interpolate(p, scale_factor=2.0, mode="nearest"))
         p = F.interpolate(self.reduce3(p), scale_factor=2.0, mode="nearest")
-        p = self.smooth2(self.lat2(x2) + p)
-        x = torch.cat([p, rays], dim=1)
+        return self.smooth2(self.lat2(x2) + p)
+
+    def forward(self, image: torch.Tensor, rays: torch.Tensor) -> torch.Tensor:
+        # the casts are no-ops except in a bfloat16 inference copy, whose features run in
+        # bfloat16 while the rays and the head stay float32
+        p = self.features(image.to(self.stem[0].weight.dtype))
+        x = torch.cat([p.to(rays.dtype), rays], dim=1)
         out = self.out(F.relu(self.head(x)))
         if self.rot_head is not None:
             rot = self.rot_head(x)
