@@ -11,7 +11,7 @@ import torch
 
 from fusionmot.camera import CameraDetector, DetectorConfig, MonoDetector
 from fusionmot.camera.data import KittiObjectFolder, box_from_label, kitti_p2_calib, render_sample
-from fusionmot.camera.detector import WEIGHTS_PATH, prepare_image
+from fusionmot.camera.detector import IMAGE_MEAN, IMAGE_STD, WEIGHTS_PATH, prepare_image
 from fusionmot.camera.model import FEATURE_MODULES, ModelConfig, MonoNet
 from fusionmot.camera.targets import affine_projection, decode, mirror_output, ray_channels
 from fusionmot.camera.train import TrainConfig, train
@@ -110,6 +110,21 @@ def test_bfloat16_inference_copy_runs_the_features_in_bfloat16_and_the_head_in_f
     with pytest.raises(ValueError, match=r"dtype must be torch.float32 or torch.bfloat16, got "
                        r"torch.float16"):  # fmt: skip
         model.inference_copy(torch.float16)
+
+
+def test_prepare_image_normalises_exactly_and_pads_channels_last() -> None:
+    """Every value of every channel, against numpy's float32 (u - mean) / std."""
+    values = np.arange(256, dtype=np.uint8)
+    image = np.stack([values, values[::-1], np.roll(values, 77)], axis=-1)
+    image = np.broadcast_to(image[None], (37, 256, 3)).copy()  # 37 x 256: padded to 64 x 256
+    P = kitti_p2_calib().P
+    chw, P_net = prepare_image(image, P, f_net=float(P[0, 0]))  # no resize
+    assert chw.shape == (3, 64, 256) and chw.dtype == np.float32
+    want = ((image.astype(np.float32) - IMAGE_MEAN) / IMAGE_STD).transpose(2, 0, 1)
+    np.testing.assert_array_equal(chw[:, :37], want)
+    assert not chw[:, 37:].any()  # zero (= the mean) padding below
+    assert chw.transpose(1, 2, 0).flags.c_contiguous  # the layout the network reads
+    np.testing.assert_array_equal(P_net, P)
 
 
 def test_missing_or_foreign_checkpoint_says_how_to_train(tmp_path: Path) -> None:
