@@ -154,7 +154,7 @@ demo:
   camera: zed2i              # the paper's 120-deg camera, for the detection-noise model
   cnn_camera: kitti_p2       # the shipped CNN is trained at KITTI P2 geometry
   # The single CNN pass (the flip test missed 25 Table II cells instead of 30 on 20 seeds,
-  # within the seed-to-seed noise, at 1.5-2.2 times the inference time; its own calibration
+  # within the seed-to-seed noise, at about 1.7 times the inference time; its own calibration
   # would be car (3.92, 2.31), pedestrian (0.83, 0.93), cyclist (2.17, 1.10)).
   cnn_flip_test: false
   # Calibration of the CNN's own per-detection uncertainty, per class: (position, heading)

@@ -17,6 +17,7 @@ from fusionmot.camera.data import (
 )
 from fusionmot.camera.model import HeadLayout
 from fusionmot.camera.targets import (
+    MIRROR_EDGE_RAMP,
     STRIDE,
     affine_projection,
     alpha_to_ry,
@@ -221,6 +222,31 @@ def test_merge_flipped_averages_log_depth_and_heatmap_probabilities() -> None:
     assert float(out[layout.offset.start + 1, 0, 0]) == pytest.approx(0.5 * 0.25)
     with pytest.raises(ValueError, match="must both have shape"):
         merge_flipped(a, b[:, :, :4], layout)
+
+
+def test_merge_flipped_fades_the_mirror_pass_out_at_the_right_edge_of_the_content() -> None:
+    """With content_width, the mirror pass's weight falls from 1/2 to 0 over the last
+    MIRROR_EDGE_RAMP px before the content's right edge (and stays 0 in the padding)."""
+    layout = HeadLayout(3)
+    a = torch.zeros(layout.total, 4, 40)  # 160 px wide; the content is 150 px
+    b = torch.zeros(layout.total, 4, 40)
+    a[layout.log_depth.start] = math.log(10.0)
+    b[layout.log_depth.start] = math.log(40.0)  # the same in every column: mirroring is moot
+    a[0] = math.log(0.9 / 0.1)
+    out = merge_flipped(a, b, layout, content_width=150)
+    assert MIRROR_EDGE_RAMP == 64.0
+    # column j's centre is 4 j + 2 px: d = 150 - (4 j + 2) px from the edge
+    for j, w_mirror in ((0, 0.5), (20, 0.5), (29, 0.25), (33, 0.125), (37, 0.0), (39, 0.0)):
+        want_depth = math.exp(math.log(10.0) + w_mirror * math.log(4.0))
+        assert float(out[layout.log_depth.start, 2, j].exp()) == pytest.approx(want_depth), j
+        want_p = 0.9 + w_mirror * (0.5 - 0.9)
+        assert float(torch.sigmoid(out[0, 1, j])) == pytest.approx(want_p, rel=1e-5), j
+    # the whole width: no fade far from the edge, as without content_width
+    full = merge_flipped(a, b, layout, content_width=160.0)
+    torch.testing.assert_close(full[:, :, :20], merge_flipped(a, b, layout)[:, :, :20])
+    for bad in (0, 161, float("nan"), "150", True):
+        with pytest.raises(ValueError, match=r"content_width must be a number in \(0, 160\]"):
+            merge_flipped(a, b, layout, content_width=bad)  # type: ignore[arg-type]
 
 
 def test_gaussian_radius_grows_with_box_and_offsets_in_unit_square() -> None:

@@ -134,22 +134,24 @@ class DetectorConfig:
         :class:`MonoDetector`.
     flip_test : bool
         Also run the network on the mirror image and average the two outputs
-        (:func:`~fusionmot.camera.targets.merge_flipped`; one batch of two). Off by default:
-        it costs 1.5-2.2 times the inference time (``benchmarks/bench_camera.py``). On the 300
-        held-out renders of ``eval-detector`` it lowers the median car heading error (flips
-        excluded) from 5.1 to 4.1 deg and the pedestrians' from 7.5 to 6.7 deg; car recall
-        within 40 m is 0.909 instead of 0.896 there, and unchanged over three such sets
-        (see ``camera/weights/README.md``).
+        (:func:`~fusionmot.camera.targets.merge_flipped`; one batch of two; the mirror pass
+        fades out near the image's right edge, where it sees the padding). Off by default: it
+        costs about 1.7 times the inference time (``benchmarks/bench_camera.py``: 29.2-30.9
+        ms against 17.1-17.9 ms on one core). On the 300 held-out renders of
+        ``eval-detector`` it lowers the median car heading error (flips excluded) from 5.1 to
+        4.1 deg and the pedestrians' from 7.5 to 6.7 deg; car recall within 40 m is 0.911
+        instead of 0.896 there, and 0.908 instead of 0.906 pooled over three such sets (see
+        ``camera/weights/README.md``).
     precision : {"float32", "bfloat16"}
         Number type of the network's backbone and neck (:meth:`~fusionmot.camera.model.
         MonoNet.inference_copy`; the head and the decoding stay float32). ``"bfloat16"``
         is for CPUs with native bfloat16 (AMX or AVX512-BF16, see :func:`native_bfloat16`).
         On such a core (``benchmarks/bench_camera.py``, minima of 30 runs, three runs) a
-        KITTI frame took 12.0-14.5 ms instead of 18.7-28.0 ms, and 18.5-20.5 ms instead of
-        31.7-32.7 ms with the flip test. On the three sets of 300 held-out renders of
+        KITTI frame took 10.4-11.2 ms instead of 17.1-17.9 ms, and 16.9-18.4 ms instead of
+        29.2-30.9 ms with the flip test. On the three sets of 300 held-out renders of
         ``eval-detector`` (seeds 1000 / 2000 / 3000) with the flip test, car recall within
-        40 m was 0.909 / 0.891 / 0.922 (float32: 0.909 / 0.891 / 0.920) and the median car
-        heading 4.04 / 4.27 / 4.40 deg (float32: 4.07 / 4.33 / 4.41). Off by default:
+        40 m was 0.911 / 0.891 / 0.922 (float32: 0.911 / 0.891 / 0.920) and the median car
+        heading 4.04 / 4.27 / 4.39 deg (float32: 4.07 / 4.28 / 4.39). Off by default:
         float32 results are the same on every CPU, bfloat16 ones only close, and without
         native support bfloat16 is slower than float32 (a warning is logged).
     """
@@ -414,7 +416,11 @@ class MonoDetector:
         with torch.inference_mode():
             image_t = torch.from_numpy(np.ascontiguousarray(batch)).permute(0, 3, 1, 2)
             out = self._net(image_t, torch.from_numpy(ray_batch))
-            merged = merge_flipped(out[0], out[1], self.model.layout) if len(out) > 1 else out[0]
+            if len(out) == 1:
+                return out[0], P_net
+            # the content's width: prepare_image scaled P's first row with it
+            content = round(image.shape[1] * float(P_net[0, 0]) / float(P[0, 0]))
+            merged = merge_flipped(out[0], out[1], self.model.layout, content)
         return merged, P_net
 
     def detect_camera(self, image: np.ndarray, calib: CameraCalib) -> Decoded:

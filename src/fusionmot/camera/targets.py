@@ -27,6 +27,7 @@ of the dot product of ``(sin alpha_0, cos alpha_0)`` with the predicted ``alpha`
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -54,6 +55,7 @@ __all__ = [
     "decode",
     "mirror_output",
     "merge_flipped",
+    "MIRROR_EDGE_RAMP",
 ]
 
 
@@ -315,7 +317,17 @@ def mirror_output(flipped: torch.Tensor, layout: HeadLayout) -> torch.Tensor:
     return back
 
 
-def merge_flipped(output: torch.Tensor, flipped: torch.Tensor, layout: HeadLayout) -> torch.Tensor:
+#: Width [network-input px] over which :func:`merge_flipped` fades the mirror pass out
+#: towards the right edge of the image content (see there).
+MIRROR_EDGE_RAMP = 64.0
+
+
+def merge_flipped(
+    output: torch.Tensor,
+    flipped: torch.Tensor,
+    layout: HeadLayout,
+    content_width: float | None = None,
+) -> torch.Tensor:
     """Average the raw output of an image with that of its mirror image (flip test).
 
     ``flipped`` is mapped back by :func:`mirror_output` and averaged with ``output``: the
@@ -324,10 +336,28 @@ def merge_flipped(output: torch.Tensor, flipped: torch.Tensor, layout: HeadLayou
 
     Both passes see the same object through a differently mirrored receptive field, so their
     errors are partly independent: on 300 held-out renders the car heading error (median,
-    flips excluded) falls from 5.1 to 4.1 deg (see ``DetectorConfig.flip_test``). The mirrored
-    pass sees the input's zero padding on the left, which training never shows: near the right
-    image edge it finds fewer cars (in a review, 37 cars within 80 px of that edge: recall
-    0.95 for the single pass, 0.89 for the flip test).
+    flips excluded) falls from 5.1 to 4.1 deg (see ``DetectorConfig.flip_test``).
+
+    The mirrored pass sees the input's zero padding on its left, which training never
+    shows, and near the image's right edge it finds fewer objects. With ``content_width``
+    (the image's width before padding, network-input px), the weight of the mirror pass at
+    an output column whose centre lies ``d`` px left of that edge is
+    ``0.5 min(1, max(0, d) / MIRROR_EDGE_RAMP)``, and the image's own pass has the rest:
+    the mirror pass fades out over the last 64 px (128 px of a KITTI frame). Measured on the
+    300 held-out renders of seeds 1000 / 2000 / 3000, for the cars within 40 m whose centre
+    projects within 160 px of a KITTI frame's right edge: single pass 27/28, 21/24, 18/20;
+    plain average 26/28, 20/24, 18/20; with the fade 27/28, 20/24, 18/20. A small gain (all
+    cars within 40 m: 0.911 / 0.891 / 0.920 with the fade, 0.909 / 0.891 / 0.920 without;
+    median car heading 4.07 / 4.28 / 4.39 deg, without 4.07 / 4.33 / 4.41), and no loss.
+
+    Parameters
+    ----------
+    output, flipped : torch.Tensor, shape (layout.total, H, W)
+        Raw outputs of the image and of its mirror image (padded input mirrored whole).
+    layout : HeadLayout
+    content_width : float, optional
+        Width of the image content in the network input [px], ``<= W * STRIDE``; ``None``
+        averages every column equally.
     """
     if output.shape != flipped.shape or output.ndim != 3 or output.shape[0] != layout.total:
         raise ValueError(
@@ -335,9 +365,24 @@ def merge_flipped(output: torch.Tensor, flipped: torch.Tensor, layout: HeadLayou
             f"{tuple(output.shape)} and {tuple(flipped.shape)}"
         )
     back = mirror_output(flipped, layout)
-    merged = 0.5 * (output + back)
-    prob = 0.5 * (torch.sigmoid(output[layout.heatmap]) + torch.sigmoid(back[layout.heatmap]))
-    merged[layout.heatmap] = torch.logit(prob, eps=1e-7)
+    if content_width is None:
+        w_mirror: torch.Tensor | float = 0.5
+    else:
+        width = output.shape[2] * STRIDE
+        if (
+            isinstance(content_width, bool)
+            or not isinstance(content_width, numbers.Real)
+            or not 0 < content_width <= width  # False for NaN
+        ):
+            raise ValueError(
+                f"content_width must be a number in (0, {width}] (network-input px), got "
+                f"{content_width!r}"
+            )
+        u = (torch.arange(output.shape[2], dtype=output.dtype) + 0.5) * STRIDE
+        w_mirror = 0.5 * torch.clamp((content_width - u) / MIRROR_EDGE_RAMP, 0.0, 1.0)
+    merged = output + w_mirror * (back - output)
+    p_own, p_back = torch.sigmoid(output[layout.heatmap]), torch.sigmoid(back[layout.heatmap])
+    merged[layout.heatmap] = torch.logit(p_own + w_mirror * (p_back - p_own), eps=1e-7)
     return merged
 
 
