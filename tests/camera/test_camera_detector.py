@@ -112,6 +112,30 @@ def test_bfloat16_inference_copy_runs_the_features_in_bfloat16_and_the_head_in_f
         model.inference_copy(torch.float16)
 
 
+def test_under_autocast_the_features_run_in_bfloat16_and_the_head_in_float32() -> None:
+    """TrainConfig.precision = "bfloat16" trains under autocast: the head must stay float32
+    (log-depth in bfloat16 steps by 1.6 % of the depth)."""
+    torch.manual_seed(5)
+    model = MonoNet(ModelConfig((8, 16, 16, 16), 8, 8, separate_rot=True)).train()
+    seen: dict[str, torch.dtype] = {}
+    for name in ("stem", "smooth2", "head", "out", "rot_head"):
+        mod = getattr(model, name)
+        mod.register_forward_hook(
+            lambda m, args, out, name=name: seen.__setitem__(name, out.dtype)
+        )
+    x, rays = torch.randn(2, 3, 64, 128), torch.randn(2, 2, 16, 32)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        out = model(x, rays)
+    assert seen == {"stem": torch.bfloat16, "smooth2": torch.bfloat16, "head": torch.float32,
+                    "out": torch.float32, "rot_head": torch.float32}  # fmt: skip
+    assert out.dtype == torch.float32
+    out.square().mean().backward()  # gradients reach the bfloat16 part, in float32 weights
+    assert model.stem[0].weight.grad is not None
+    assert model.stem[0].weight.grad.dtype == torch.float32
+    with pytest.raises(ValueError, match="precision must be 'float32' or 'bfloat16', got 'fp16'"):
+        TrainConfig(precision="fp16")
+
+
 def test_prepare_image_normalises_exactly_and_pads_channels_last() -> None:
     """Every value of every channel, against numpy's float32 (u - mean) / std."""
     values = np.arange(256, dtype=np.uint8)
@@ -286,7 +310,7 @@ def test_tiny_overfit_on_rendered_frames_then_resume(tmp_path: Path) -> None:
         batch_size=2, lr=5e-3, flip=0.0, photometric=0.0, threads=1,
         model=ModelConfig((8, 16, 24, 24), 24, 16),
     )  # fmt: skip
-    train(cfg, tmp_path / "run", progress=False)
+    rep_fp32 = train(cfg, tmp_path / "run", progress=False)
     det = MonoDetector.from_checkpoint(tmp_path / "run" / "best.pt", DetectorConfig(threshold=0.2))
     folder = KittiObjectFolder(next((tmp_path / "cache").iterdir()))
     found = total = 0
@@ -310,10 +334,13 @@ def test_tiny_overfit_on_rendered_frames_then_resume(tmp_path: Path) -> None:
     assert found / total >= 0.8, f"overfit found {found}/{total} cars"
     # heading, front/back included (a flip is an error of ~180 deg)
     assert np.median(heading_err) < math.radians(20), np.degrees(heading_err)
-    # resume continues from last.pt for one more epoch
-    cfg2 = TrainConfig(**{**cfg.__dict__, "epochs": 301})
+    # resume continues from last.pt for one more epoch, here in bfloat16: its loss (one
+    # batch per epoch, at the end of the cosine schedule) is the float32 epoch's, closely
+    loss_fp32 = rep_fp32["train_loss"]["loss"]
+    cfg2 = TrainConfig(**{**cfg.__dict__, "epochs": 301, "precision": "bfloat16"})
     rep = train(cfg2, tmp_path / "run", resume=True, progress=False)
     assert rep["epoch"] == 301
+    assert rep["train_loss"]["loss"] == pytest.approx(loss_fp32, abs=0.05 * abs(loss_fp32) + 0.02)
 
 
 def test_render_sample_labels_are_consistent() -> None:

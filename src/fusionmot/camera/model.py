@@ -266,12 +266,13 @@ class MonoNet(nn.Module):
         return self.smooth2(self.lat2(x2) + p)
 
     def forward(self, image: torch.Tensor, rays: torch.Tensor) -> torch.Tensor:
-        # the casts are no-ops except in a bfloat16 inference copy, whose features run in
-        # bfloat16 while the rays and the head stay float32
+        # the casts are no-ops except in a bfloat16 inference copy (or under autocast), whose
+        # features run in bfloat16 while the rays and the head stay float32
         p = self.features(image.to(self.stem[0].weight.dtype))
-        x = torch.cat([p.to(rays.dtype), rays], dim=1)
-        out = self.out(F.relu(self.head(x)))
-        if self.rot_head is not None:
-            rot = self.rot_head(x)
-            out = torch.cat([out[:, : self.layout.rot.start], rot], dim=1)
+        with torch.autocast(device_type=image.device.type, enabled=False):
+            x = torch.cat([p.to(rays.dtype), rays], dim=1)
+            out = self.out(F.relu(self.head(x)))
+            if self.rot_head is not None:
+                rot = self.rot_head(x)
+                out = torch.cat([out[:, : self.layout.rot.start], rot], dim=1)
         return out

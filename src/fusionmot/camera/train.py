@@ -66,6 +66,7 @@ from .detector import (
     IMAGE_STD,
     DetectorConfig,
     MonoDetector,
+    native_bfloat16,
     save_weights,
 )
 from .model import STRIDE, ModelConfig, MonoNet
@@ -137,6 +138,18 @@ class TrainConfig:
         ``torch.set_num_threads`` for the run. 1 by default: on a shared or oversubscribed
         machine, two OpenMP threads measured 5-10x slower per step than one (busy-waiting
         barriers), on an idle one they gain little at these small tensor sizes.
+    precision : {"float32", "bfloat16"}
+        ``"bfloat16"`` runs the backbone and neck under ``torch.autocast`` in bfloat16; the
+        head, the loss and the weights stay float32 (see :meth:`MonoNet.forward
+        <fusionmot.camera.model.MonoNet.forward>`). For CPUs with native bfloat16 (AMX or
+        AVX512-BF16; :func:`fusionmot.camera.detector.native_bfloat16`); elsewhere it is
+        slower than float32 (a warning is logged). Measured on one AMX core, batches of 8
+        rendered 512 x 192 crops: a step (forward, loss, backward, AdamW) took 209 ms
+        instead of 363 ms; with the 118 ms of data loading per batch, an epoch runs about
+        1.5 times faster. Against float32 on the same batches: gradient cosine 0.9992,
+        0.9967, 0.9994 and 0.9332 on four batches, losses equal to 3 decimals; one epoch of
+        fine-tuning the shipped weights on 912 renders (lr 2e-4) ended at training loss
+        -0.785 (float32 -0.786) and validation score 0.737 (0.719, 48 frames).
     """
 
     sim_frames: int = 2400
@@ -161,8 +174,13 @@ class TrainConfig:
     model: ModelConfig = field(default_factory=ModelConfig)
     seed: int = 0
     threads: int = 1
+    precision: str = "float32"
 
     def __post_init__(self) -> None:
+        if self.precision not in ("float32", "bfloat16"):
+            raise ValueError(
+                f"TrainConfig.precision must be 'float32' or 'bfloat16', got {self.precision!r}"
+            )
         ints = ("sim_frames", "epochs", "batch_size", "threads", "crop_width", "canvas_height")
         for name in ints:
             value = getattr(self, name)
@@ -593,6 +611,12 @@ def train(
         start_epoch, best, step = int(ck["epoch"]) + 1, float(ck["best"]), int(ck["step"])
         logger.info("resumed from %s at epoch %d", last, start_epoch)
 
+    low_precision = cfg.precision == "bfloat16"
+    if low_precision and not native_bfloat16():
+        logger.warning(
+            "TrainConfig.precision = 'bfloat16', but this CPU has no native bfloat16 (AMX or "
+            "AVX512-BF16): training will run slower than with 'float32'"
+        )
     report: dict[str, Any] = {}
     for epoch in range(start_epoch, cfg.epochs):
         model.train()
@@ -612,7 +636,8 @@ def train(
         running: dict[str, float] = {}
         t0 = time.perf_counter()
         for batch in it:
-            out = model(batch["image"], batch["rays"])
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=low_precision):
+                out = model(batch["image"], batch["rays"])  # the head runs in float32
             loss, parts = detection_loss(out, batch, model.layout, cfg.loss_weights)
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -685,6 +710,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--crop-width", type=int, help=f"training crop width [px] (default {d.crop_width})"
     )
     parser.add_argument("--threads", type=int, help=f"torch threads (default {d.threads})")
+    parser.add_argument("--precision", choices=("float32", "bfloat16"),
+                        help=f"backbone number type in training (default {d.precision})")
     parser.add_argument("--seed", type=int, help=f"default {d.seed}")
     parser.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
     parser.add_argument("--init", help="start from these weights (fine-tuning)")
@@ -696,7 +723,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
     """Merge ``--config`` YAML and the command-line overrides into a :class:`TrainConfig`."""
     data: dict[str, Any] = load_yaml(args.config) if args.config else {}
     for key in ("sim_frames", "sim_seed", "cache", "epochs", "batch_size", "lr", "threads",
-                "seed", "crop_width"):  # fmt: skip
+                "seed", "crop_width", "precision"):  # fmt: skip
         value = getattr(args, key)
         if value is not None:
             data[key] = value
