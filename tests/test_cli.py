@@ -96,12 +96,25 @@ def test_eval_detector_refuses_zero_threads(capsys: pytest.CaptureFixture[str]) 
 
 
 def test_eval_detector_records_its_precision_and_refuses_an_unknown_one(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    from fusionmot.camera import MonoDetector
+
+    configs = []
+    real = MonoDetector.pretrained.__func__  # type: ignore[attr-defined]
+
+    def spy(cls, config=None):  # type: ignore[no-untyped-def]
+        configs.append(config)
+        return real(cls, config)
+
+    monkeypatch.setattr(MonoDetector, "pretrained", classmethod(spy))
     out = tmp_path / "rep.json"
     args = ["eval-detector", "--frames", "1", "--precision", "bfloat16", "--json", str(out)]
     assert cli.main(args) == 0
     assert json.loads(out.read_text())["detector"]["precision"] == "bfloat16"
+    assert configs[-1].precision == "bfloat16"  # the detector ran with it
+    assert cli.main(["eval-detector", "--frames", "1"]) == 0
+    assert configs[-1].precision == "float32"  # the default
     with pytest.raises(SystemExit) as exc:
         cli.main(["eval-detector", "--frames", "1", "--precision", "float16"])
     assert exc.value.code == 2

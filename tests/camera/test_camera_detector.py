@@ -5,13 +5,20 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 import torch
 
 from fusionmot.camera import CameraDetector, DetectorConfig, MonoDetector
 from fusionmot.camera.data import KittiObjectFolder, box_from_label, kitti_p2_calib, render_sample
-from fusionmot.camera.detector import IMAGE_MEAN, IMAGE_STD, WEIGHTS_PATH, prepare_image
+from fusionmot.camera.detector import (
+    IMAGE_MEAN,
+    IMAGE_STD,
+    WEIGHTS_PATH,
+    native_bfloat16,
+    prepare_image,
+)
 from fusionmot.camera.model import FEATURE_MODULES, ModelConfig, MonoNet
 from fusionmot.camera.targets import affine_projection, decode, mirror_output, ray_channels
 from fusionmot.camera.train import TrainConfig, train
@@ -137,18 +144,40 @@ def test_under_autocast_the_features_run_in_bfloat16_and_the_head_in_float32() -
 
 
 def test_prepare_image_normalises_exactly_and_pads_channels_last() -> None:
-    """Every value of every channel, against numpy's float32 (u - mean) / std."""
+    """Every value of every channel, against numpy's float32 (u - mean) / std, unresized and
+    resized (normalised after the resize), with padding below and to the right."""
     values = np.arange(256, dtype=np.uint8)
     image = np.stack([values, values[::-1], np.roll(values, 77)], axis=-1)
-    image = np.broadcast_to(image[None], (37, 256, 3)).copy()  # 37 x 256: padded to 64 x 256
+    image = np.concatenate([image, image[:-6]])  # 506 px wide: padded to 512
+    image = np.broadcast_to(image[None], (37, 506, 3)).copy()  # 37 rows: padded to 64
+
+    def numpy_formula(img: np.ndarray) -> np.ndarray:
+        return ((img.astype(np.float32) - IMAGE_MEAN) / IMAGE_STD).transpose(2, 0, 1)
+
     P = kitti_p2_calib().P
     chw, P_net = prepare_image(image, P, f_net=float(P[0, 0]))  # no resize
-    assert chw.shape == (3, 64, 256) and chw.dtype == np.float32
-    want = ((image.astype(np.float32) - IMAGE_MEAN) / IMAGE_STD).transpose(2, 0, 1)
-    np.testing.assert_array_equal(chw[:, :37], want)
-    assert not chw[:, 37:].any()  # zero (= the mean) padding below
+    assert chw.shape == (3, 64, 512) and chw.dtype == np.float32
+    np.testing.assert_array_equal(chw[:, :37, :506], numpy_formula(image))
+    assert not chw[:, 37:].any() and not chw[:, :, 506:].any()  # zero (= the mean) padding
     assert chw.transpose(1, 2, 0).flags.c_contiguous  # the layout the network reads
     np.testing.assert_array_equal(P_net, P)
+    half, P_half = prepare_image(image, P, f_net=float(P[0, 0]) / 2)  # 253 x 18 after resizing
+    small = cv2.resize(image, (253, 18), interpolation=cv2.INTER_AREA)
+    assert half.shape == (3, 32, 256)
+    np.testing.assert_array_equal(half[:, :18, :253], numpy_formula(small))
+    assert not half[:, 18:].any() and not half[:, :, 253:].any()
+    np.testing.assert_allclose(P_half[:2], P[:2] * np.array([[253 / 506], [18 / 37]]))
+
+
+def test_native_bfloat16_agrees_with_the_cpu_flags() -> None:
+    cpuinfo = Path("/proc/cpuinfo")
+    if not cpuinfo.is_file():
+        pytest.skip("no /proc/cpuinfo to compare with (not Linux)")
+    flags = set()
+    for line in cpuinfo.read_text().splitlines():
+        if line.startswith("flags"):
+            flags |= set(line.split(":", 1)[1].split())
+    assert native_bfloat16() == bool(flags & {"amx_bf16", "amx_tile", "avx512_bf16"})
 
 
 def test_missing_or_foreign_checkpoint_says_how_to_train(tmp_path: Path) -> None:
@@ -267,6 +296,31 @@ def test_flip_test_maps_the_mirror_pass_back_and_finds_the_cars() -> None:
     _nearest_within_bounds(found, cars)
 
 
+def test_flip_test_passes_the_content_width_of_the_resized_image(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """merge_flipped fades the mirror pass by the image's width before padding: 621 px for a
+    1242 px KITTI frame at f_net = fx / 2, and the full 640 px for a 1280 px one."""
+    import fusionmot.camera.detector as detector_module
+
+    seen: list[float | None] = []
+    real = detector_module.merge_flipped
+
+    def spy(output, flipped, layout, content_width=None):  # type: ignore[no-untyped-def]
+        seen.append(content_width)
+        return real(output, flipped, layout, content_width)
+
+    monkeypatch.setattr(detector_module, "merge_flipped", spy)
+    det = _tiny_detector()
+    det.config = DetectorConfig(flip_test=True)
+    kitti = kitti_p2_calib()
+    det.f_net = float(kitti.P[0, 0]) / 2
+    wide = CameraCalib(P=kitti.P, T_cam_ego=kitti.T_cam_ego, width=1280, height=375)
+    for calib in (kitti, wide):
+        det.detect(np.zeros((calib.height, calib.width, 3), dtype=np.uint8), calib)
+    assert seen == [621, 640]
+
+
 @pytest.mark.skipif(not WEIGHTS_PATH.is_file(), reason="shipped weights not built yet")
 def test_bfloat16_precision_finds_what_float32_finds(
     monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
@@ -295,6 +349,11 @@ def test_bfloat16_precision_finds_what_float32_finds(
     det.config = DetectorConfig(precision="bfloat16")
     det.detect(frame, calib)
     assert det._net.stem[0].weight.dtype == torch.bfloat16
+    det.config = DetectorConfig()  # and back
+    assert [(m.x, m.y, m.psi) for m in det.detect(frame, calib)] == [
+        (m.x, m.y, m.psi) for m in MonoDetector.pretrained().detect(frame, calib)
+    ]
+    assert det._net.stem[0].weight.dtype == torch.float32
     monkeypatch.setattr("fusionmot.camera.detector.native_bfloat16", lambda: False)
     with caplog.at_level("WARNING", logger="fusionmot.camera.detector"):
         MonoDetector.pretrained(DetectorConfig(precision="bfloat16"))

@@ -241,9 +241,10 @@ def test_merge_flipped_fades_the_mirror_pass_out_at_the_right_edge_of_the_conten
         assert float(out[layout.log_depth.start, 2, j].exp()) == pytest.approx(want_depth), j
         want_p = 0.9 + w_mirror * (0.5 - 0.9)
         assert float(torch.sigmoid(out[0, 1, j])) == pytest.approx(want_p, rel=1e-5), j
-    # the whole width: no fade far from the edge, as without content_width
+    # no padding (the content fills the width): no fade anywhere, as without content_width
     full = merge_flipped(a, b, layout, content_width=160.0)
-    torch.testing.assert_close(full[:, :, :20], merge_flipped(a, b, layout)[:, :, :20])
+    torch.testing.assert_close(full, merge_flipped(a, b, layout))
+    assert float(torch.sigmoid(full[0, 1, 39])) == pytest.approx(0.7, rel=1e-5)
     for bad in (0, 161, float("nan"), "150", True):
         with pytest.raises(ValueError, match=r"content_width must be a number in \(0, 160\]"):
             merge_flipped(a, b, layout, content_width=bad)  # type: ignore[arg-type]

@@ -152,8 +152,10 @@ class DetectorConfig:
         ``eval-detector`` (seeds 1000 / 2000 / 3000) with the flip test, car recall within
         40 m was 0.911 / 0.891 / 0.922 (float32: 0.911 / 0.891 / 0.920) and the median car
         heading 4.04 / 4.27 / 4.39 deg (float32: 4.07 / 4.28 / 4.39). Off by default:
-        float32 results are the same on every CPU, bfloat16 ones only close, and without
-        native support bfloat16 is slower than float32 (a warning is logged).
+        float32 is what every published figure was measured with and what the demo's
+        calibration assumes; bfloat16 detections differ from it (by 2-4 cm and 0.001 rad on
+        a test frame), and without native support bfloat16 is slower than float32 (a
+        warning is logged).
     """
 
     threshold: float = 0.3
@@ -230,9 +232,10 @@ def prepare_image(
     h, w = image.shape[:2]
     Hp, Wp = -(-h // multiple) * multiple, -(-w // multiple) * multiple
     out = np.zeros((Hp, Wp, 3), dtype=np.float32)
-    # OpenCV's per-channel scalar arithmetic runs in double and rounds once to float32, so
-    # this equals numpy's (image - IMAGE_MEAN) / IMAGE_STD in float32 bit for bit (checked
-    # for all 256 values of each channel) in a fifth of the time (0.3 vs 1.5 ms at KITTI/2)
+    # each of OpenCV's two per-channel scalar operations rounds its result to float32, as
+    # numpy's float32 operations do, so this equals numpy's (image - IMAGE_MEAN) / IMAGE_STD
+    # bit for bit (checked for all 256 values of each channel) in a fifth of the time (0.3
+    # vs 1.5 ms at KITTI/2)
     out[:h, :w] = cv2.divide(cv2.subtract(image.astype(np.float32), _MEAN4), _STD4)
     return out.transpose(2, 0, 1), P_net
 

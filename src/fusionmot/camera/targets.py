@@ -340,8 +340,9 @@ def merge_flipped(
 
     The mirrored pass sees the input's zero padding on its left, which training never
     shows, and near the image's right edge it finds fewer objects. With ``content_width``
-    (the image's width before padding, network-input px), the weight of the mirror pass at
-    an output column whose centre lies ``d`` px left of that edge is
+    (the image's width before padding, network-input px) less than the padded width, the
+    weight of the mirror pass at an output column whose centre lies ``d`` px left of that
+    edge is
     ``0.5 min(1, max(0, d) / MIRROR_EDGE_RAMP)``, and the image's own pass has the rest:
     the mirror pass fades out over the last 64 px (128 px of a KITTI frame). Measured on the
     300 held-out renders of seeds 1000 / 2000 / 3000, for the cars within 40 m whose centre
@@ -356,8 +357,9 @@ def merge_flipped(
         Raw outputs of the image and of its mirror image (padded input mirrored whole).
     layout : HeadLayout
     content_width : float, optional
-        Width of the image content in the network input [px], ``<= W * STRIDE``; ``None``
-        averages every column equally.
+        Width of the image content in the network input [px], ``<= W * STRIDE``. ``None``,
+        or the whole width (no padding, nothing unusual for the mirror pass to see), averages
+        every column equally.
     """
     if output.shape != flipped.shape or output.ndim != 3 or output.shape[0] != layout.total:
         raise ValueError(
@@ -365,19 +367,18 @@ def merge_flipped(
             f"{tuple(output.shape)} and {tuple(flipped.shape)}"
         )
     back = mirror_output(flipped, layout)
-    if content_width is None:
-        w_mirror: torch.Tensor | float = 0.5
-    else:
-        width = output.shape[2] * STRIDE
-        if (
-            isinstance(content_width, bool)
-            or not isinstance(content_width, numbers.Real)
-            or not 0 < content_width <= width  # False for NaN
-        ):
-            raise ValueError(
-                f"content_width must be a number in (0, {width}] (network-input px), got "
-                f"{content_width!r}"
-            )
+    width = output.shape[2] * STRIDE
+    if content_width is not None and (
+        isinstance(content_width, bool)
+        or not isinstance(content_width, numbers.Real)
+        or not 0 < content_width <= width  # False for NaN
+    ):
+        raise ValueError(
+            f"content_width must be a number in (0, {width}] (network-input px), got "
+            f"{content_width!r}"
+        )
+    w_mirror: torch.Tensor | float = 0.5
+    if content_width is not None and content_width < width:  # padded: fade the mirror out
         u = (torch.arange(output.shape[2], dtype=output.dtype) + 0.5) * STRIDE
         w_mirror = 0.5 * torch.clamp((content_width - u) / MIRROR_EDGE_RAMP, 0.0, 1.0)
     merged = output + w_mirror * (back - output)
