@@ -224,8 +224,8 @@ class MonoNet(nn.Module):
             and the output stay float32. The head is kept in float32 because its outputs
             need more than bfloat16's 8 significant bits: in bfloat16, log-depth steps by
             2^-6, 1.6 % of the depth (on 300 held-out renders, a network wholly in
-            bfloat16 lost 1.1 points of car recall with the
-            flip test; this split lost none).
+            bfloat16 lost 1.1 points of car recall with the flip test; this split lost
+            none).
 
         Returns
         -------
