@@ -85,7 +85,8 @@ _FALLBACK_PSI_STD = 0.5
 """Heading std [rad] of a class that ``DetectorConfig.psi_std`` leaves out."""
 
 
-#: ``DetectorConfig.precision`` -> the torch type of the network's backbone and neck.
+#: ``DetectorConfig.precision`` (and ``TrainConfig.precision``, the CLIs' ``--precision``) ->
+#: the torch type of the network's backbone and neck.
 _PRECISIONS = {"float32": torch.float32, "bfloat16": torch.bfloat16}
 
 

@@ -35,7 +35,7 @@ import numpy as np
 from ..geometry import CameraCalib, wrap_angle
 from ..types import CameraMeasurement
 from .data import CLASSES, ObjectLabel, box_from_label, kitti_p2_calib, render_sample
-from .detector import CameraDetector, DetectorConfig, MonoDetector
+from .detector import _PRECISIONS, CameraDetector, DetectorConfig, MonoDetector
 
 __all__ = ["greedy_match", "EvalConfig", "evaluate", "format_report", "add_arguments", "run"]
 
@@ -389,7 +389,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--flip-test", action="store_true",
                         help="average each image's output with its mirror image's (slower)")
-    parser.add_argument("--precision", choices=("float32", "bfloat16"), default="float32",
+    parser.add_argument("--precision", choices=tuple(_PRECISIONS), default="float32",
                         help="number type of the network's backbone (DetectorConfig.precision)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     parser.add_argument("--json", help="write the report as JSON here")

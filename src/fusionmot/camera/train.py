@@ -62,6 +62,7 @@ from ..geometry import wrap_angle
 from ..sim.render import RENDER_VERSION
 from .data import CLASSES, KittiObjectFolder, ObjectLabel, write_sim_dataset
 from .detector import (
+    _PRECISIONS,
     IMAGE_MEAN,
     IMAGE_STD,
     DetectorConfig,
@@ -177,7 +178,7 @@ class TrainConfig:
     precision: str = "float32"
 
     def __post_init__(self) -> None:
-        if self.precision not in ("float32", "bfloat16"):
+        if self.precision not in _PRECISIONS:
             raise ValueError(
                 f"TrainConfig.precision must be 'float32' or 'bfloat16', got {self.precision!r}"
             )
@@ -710,7 +711,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--crop-width", type=int, help=f"training crop width [px] (default {d.crop_width})"
     )
     parser.add_argument("--threads", type=int, help=f"torch threads (default {d.threads})")
-    parser.add_argument("--precision", choices=("float32", "bfloat16"),
+    parser.add_argument("--precision", choices=tuple(_PRECISIONS),
                         help=f"backbone number type in training (default {d.precision})")
     parser.add_argument("--seed", type=int, help=f"default {d.seed}")
     parser.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
