@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import shlex
 import sys
 from collections.abc import Sequence
 
@@ -21,6 +22,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "kitti": ("fusionmot.apps.kitti", "track KITTI published detections and evaluate HOTA"),
     "train-detector": ("fusionmot.camera.train", "train the monocular 3D detector"),
     "eval-detector": ("fusionmot.camera.evaluate", "evaluate the monocular 3D detector"),
+    "train-refiner": ("fusionmot.camera.train_refine", "train the detector's depth refiner"),
 }
 
 
@@ -48,6 +50,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     module.add_arguments(cmd_parser)
     args = cmd_parser.parse_args(argv[split + 1 :])
     args.verbose += head.verbose
+    args.command_line = "fusionmot " + " ".join(shlex.quote(a) for a in argv)  # for the record
     level = logging.WARNING - 10 * min(args.verbose, 2)
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     try:

@@ -5,11 +5,15 @@ The paper runs each frame through a CNN 3D detector and hands the tracker
 
 * :class:`MonoDetector`: a small single-stage CenterNet/SMOKE-style network (torch) with
   shipped weights trained on the simulator's renders (:meth:`MonoDetector.pretrained`);
+* :class:`DepthRefiner`: a second stage that corrects each detection's depth from a crop of
+  the image at its own resolution (``DetectorConfig(refine_depth=True)``; shipped weights,
+  ``fusionmot train-refiner``);
 * :class:`CameraDetector`: the protocol any detector implements
   (``detect(image, calib) -> list[CameraMeasurement]``), so other networks or KITTI
   detection files plug into the same pipeline;
-* ``fusionmot train-detector`` (:mod:`fusionmot.camera.train`) and
-  ``fusionmot eval-detector`` (:mod:`fusionmot.camera.evaluate`).
+* ``fusionmot train-detector`` (:mod:`fusionmot.camera.train`), ``fusionmot train-refiner``
+  (:mod:`fusionmot.camera.train_refine`) and ``fusionmot eval-detector``
+  (:mod:`fusionmot.camera.evaluate`).
 
 Example::
 
@@ -19,5 +23,6 @@ Example::
 """
 
 from .detector import CameraDetector, DetectorConfig, MonoDetector
+from .refine import DepthRefiner
 
-__all__ = ["CameraDetector", "DetectorConfig", "MonoDetector"]
+__all__ = ["CameraDetector", "DepthRefiner", "DetectorConfig", "MonoDetector"]

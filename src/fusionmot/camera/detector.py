@@ -17,6 +17,10 @@ Pipeline of :meth:`MonoDetector.detect`:
    and ``sigma_psi^2 = psi_std[class]^2 + axis_sigma^2``: a per-class floor plus the spread
    of the detection's regressed heading axis (its length shrinks where the network hedges;
    see :class:`~fusionmot.camera.targets.Decoded`).
+
+With ``DetectorConfig.refine_depth``, a second stage (:class:`~fusionmot.camera.refine.
+DepthRefiner`) corrects each detection's depth from a crop of the image at its own resolution
+between steps 2 and 3.
 """
 
 from __future__ import annotations
@@ -26,7 +30,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import cv2
 import numpy as np
@@ -37,6 +41,9 @@ from ..geometry import Box3D, CameraCalib
 from ..types import CameraMeasurement
 from .model import ModelConfig, MonoNet
 from .targets import STRIDE, Decoded, affine_projection, decode, merge_flipped, ray_channels
+
+if TYPE_CHECKING:  # refine imports this module's normalisation constants
+    from .refine import DepthRefiner
 
 __all__ = [
     "CameraDetector",
@@ -157,6 +164,20 @@ class DetectorConfig:
         calibration assumes; bfloat16 detections differ from it (by 2-4 cm and 0.001 rad on
         a test frame), and without native support bfloat16 is slower than float32 (a
         warning is logged).
+    refine_depth : bool
+        Correct each detection's depth with the second stage, :class:`~fusionmot.camera.
+        refine.DepthRefiner`, which looks at a crop of the image at its own resolution (the
+        first stage sees a KITTI frame at half resolution); the ray, class, size and heading
+        are kept, and the depth standard deviation becomes the refiner's. Needs a refiner
+        (:meth:`MonoDetector.pretrained` loads the shipped one). On the three sets of 300
+        held-out renders of ``eval-detector`` (seeds 1000 / 2000 / 3000), car recall within
+        40 m was 0.911 / 0.921 / 0.946 instead of 0.896 / 0.893 / 0.926, the median
+        position error 0.85-0.90 % of range instead of 1.67-1.78 %, and car precision
+        0.67-0.72 instead of 0.63-0.68. It costs about 0.7 ms per detection
+        (``benchmarks/bench_camera.py``, one core: 25.7 ms instead of 18.3 ms for a frame
+        with 10 detections). Off by default: the demo's calibration
+        (``demo.cnn_sigma_scale``) and every earlier figure were measured without it (see
+        ``camera/weights/README.md``).
     """
 
     threshold: float = 0.3
@@ -167,10 +188,12 @@ class DetectorConfig:
     psi_std: dict[str, float] = field(default_factory=_default_psi_std)
     flip_test: bool = False
     precision: str = "float32"
+    refine_depth: bool = False
 
     def __post_init__(self) -> None:
         prob_float("DetectorConfig.threshold", self.threshold)
         bool_flag("DetectorConfig.flip_test", self.flip_test)
+        bool_flag("DetectorConfig.refine_depth", self.refine_depth)
         if not isinstance(self.precision, str) or self.precision not in _PRECISIONS:
             raise ValueError(
                 f"DetectorConfig.precision must be one of {sorted(_PRECISIONS)}, "
@@ -288,6 +311,7 @@ class MonoDetector:
         f_net: float,
         config: DetectorConfig | None = None,
         info: Mapping[str, Any] | None = None,
+        refiner: DepthRefiner | None = None,
     ) -> None:
         self.model = model.eval()
         self.classes = tuple(classes)
@@ -314,7 +338,22 @@ class MonoDetector:
                 f"({self.classes})"
             )
         self.info = dict(info or {})
+        if refiner is not None and tuple(refiner.classes) != self.classes:
+            raise ValueError(
+                f"the depth refiner's classes {tuple(refiner.classes)} differ from the "
+                f"detector's {self.classes}"
+            )
+        self.refiner = refiner
+        self._check_refiner()
         self._build_net()
+
+    def _check_refiner(self) -> None:
+        if self.config.refine_depth and self.refiner is None:
+            raise ValueError(
+                "DetectorConfig.refine_depth = True needs a depth refiner: pass "
+                "refiner=DepthRefiner.from_file(path) (MonoDetector.pretrained() loads the "
+                "shipped one)"
+            )
 
     def _build_net(self) -> None:
         """The inference copy of ``self.model`` at ``self.config.precision``."""
@@ -331,7 +370,10 @@ class MonoDetector:
 
     @classmethod
     def from_checkpoint(
-        cls, path: str | Path, config: DetectorConfig | None = None
+        cls,
+        path: str | Path,
+        config: DetectorConfig | None = None,
+        refiner: DepthRefiner | None = None,
     ) -> MonoDetector:
         """Load a weights file written by ``fusionmot train-detector`` (``best.pt``/``last.pt``).
 
@@ -372,17 +414,22 @@ class MonoDetector:
             f_net=float(payload["f_net"]),
             config=config,
             info=info,
+            refiner=refiner,
         )
 
     @classmethod
     def pretrained(cls, config: DetectorConfig | None = None) -> MonoDetector:
-        """The weights shipped with the package (trained on rendered scenes only)."""
+        """The weights shipped with the package (trained on rendered scenes only), with the
+        shipped depth refiner (:meth:`DepthRefiner.pretrained
+        <fusionmot.camera.refine.DepthRefiner.pretrained>`)."""
+        from .refine import DepthRefiner
+
         if not WEIGHTS_PATH.is_file():
             raise FileNotFoundError(
                 f"the shipped detector weights are missing ({WEIGHTS_PATH}); reinstall "
                 f"fusionmot or {_HOW_TO_TRAIN}"
             )
-        return cls.from_checkpoint(WEIGHTS_PATH, config)
+        return cls.from_checkpoint(WEIGHTS_PATH, config, DepthRefiner.pretrained())
 
     # ---------------------------------------------------------------- inference
 
@@ -430,9 +477,13 @@ class MonoDetector:
     def detect_camera(self, image: np.ndarray, calib: CameraCalib) -> Decoded:
         """Detections in the camera frame (see :class:`~fusionmot.camera.targets.Decoded`)."""
         self._check(image, calib)
+        self._check_refiner()  # the config may have been replaced
         out, P_net = self.forward(image, calib.P)
         cfg = self.config
-        return decode(out, P_net, self.model.layout, self._dim_array, cfg.threshold, cfg.top_k)
+        dec = decode(out, P_net, self.model.layout, self._dim_array, cfg.threshold, cfg.top_k)
+        if cfg.refine_depth and self.refiner is not None:  # _check_refiner: not None
+            dec = self.refiner.refine(dec, image, calib)
+        return dec
 
     def detect(self, image: np.ndarray, calib: CameraCalib) -> list[CameraMeasurement]:
         """Detect cars, pedestrians and cyclists in an (H, W, 3) uint8 RGB image.

@@ -736,7 +736,9 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
 def run(args: argparse.Namespace) -> int:
     """Entry point of ``fusionmot train-detector``."""
     cfg = config_from_args(args)
-    command = "fusionmot train-detector " + " ".join(shlex.quote(a) for a in sys.argv[2:])
+    command = getattr(args, "command_line", None) or "fusionmot train-detector " + " ".join(
+        shlex.quote(a) for a in sys.argv[1:]
+    )
     report = train(
         cfg, args.out, resume=args.resume, progress=not args.no_progress, command=command,
         max_steps=args.max_steps, init=args.init,

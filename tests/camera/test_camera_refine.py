@@ -1,0 +1,285 @@
+"""The depth refiner: crop geometry against hand-computed maps, the refinement's arithmetic,
+file and config errors, training, and the shipped weights on rendered frames."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from fusionmot.camera import DetectorConfig, MonoDetector
+from fusionmot.camera.data import CLASSES, kitti_p2_calib, render_sample
+from fusionmot.camera.model import ModelConfig, MonoNet
+from fusionmot.camera.refine import (
+    CROP_SHAPE,
+    REFINER_PATH,
+    WINDOW,
+    DepthRefiner,
+    RefineConfig,
+    RefineNet,
+    crop_transform,
+    extract_crops,
+    save_refiner,
+)
+from fusionmot.camera.targets import Decoded, project_centre
+from fusionmot.camera.train_refine import RefineTrainConfig, make_samples, train_refiner
+from fusionmot.geometry import CameraCalib, make_transform
+
+
+def test_crop_transform_centres_the_window_and_spans_its_metric_size() -> None:
+    P = kitti_p2_calib().P
+    M = crop_transform(P, 600.3, 190.7, 30.0)
+    h, w = CROP_SHAPE
+    np.testing.assert_allclose(M @ [(w - 1) / 2, (h - 1) / 2, 1.0], [600.3, 190.7])
+    # pixel centres 0 and w - 1 are w - 1 crop px apart; w crop px span f W / z image px
+    assert (M @ [w, 0, 1.0] - M @ [0, 0, 1.0])[0] == pytest.approx(P[0, 0] * WINDOW[0] / 30.0)
+    assert (M @ [0, h, 1.0] - M @ [0, 0, 1.0])[1] == pytest.approx(P[1, 1] * WINDOW[1] / 30.0)
+
+
+def _ramp_image() -> np.ndarray:
+    """Channel 0 = column / 2, channel 1 = row / 2 (exact under bilinear sampling and,
+    away from the borders, under the pyramid's symmetric blur)."""
+    v, u = np.mgrid[0:375, 0:500]
+    img = np.zeros((375, 500, 3), dtype=np.uint8)
+    img[..., 0] = u // 2
+    img[..., 1] = v // 2
+    return img
+
+
+@pytest.mark.parametrize("z", [40.0, 12.0, 4.0])  # pyramid levels 0, 1 and 2
+def test_crops_sample_the_image_where_the_transform_says(z: float) -> None:
+    calib = CameraCalib(
+        P=kitti_p2_calib().P, T_cam_ego=CameraCalib.level_extrinsics(1.65), width=500,
+        height=375,
+    )  # fmt: skip
+    u, v = 251.3, 180.6
+    crops, _ = extract_crops(_ramp_image(), calib, np.array([[u, v]]), np.array([z]))
+    M = crop_transform(calib.P, u, v, z)
+    h, w = CROP_SHAPE
+    r, c = np.mgrid[0:h, 0:w]
+    want_u = M[0, 0] * c + M[0, 2]
+    want_v = M[1, 1] * r + M[1, 2]
+    inside = (want_u > 20) & (want_u < 480) & (want_v > 20) & (want_v < 355)
+    assert inside.sum() > 200
+    # a ramp of u // 2 is u / 2 - 0.25 on average, plus uint8 rounding
+    np.testing.assert_allclose(crops[0, ..., 0][inside], want_u[inside] / 2 - 0.25, atol=1.0)
+    np.testing.assert_allclose(crops[0, ..., 1][inside], want_v[inside] / 2 - 0.25, atol=1.0)
+    # zeros outside the image (a pyramid level's pixel spans 2^level image px)
+    far = (want_u < -16) | (want_u > 516) | (want_v < -16) | (want_v > 391)
+    assert far.any() == (z < 10) and (crops[0][far] == 0).all()
+
+
+def test_extract_crops_refuses_bad_centres_and_depths() -> None:
+    calib = kitti_p2_calib()
+    image = np.zeros((375, 1242, 3), np.uint8)
+    with pytest.raises(ValueError, match=r"uv must be \(N, 2\) and z \(N,\)"):
+        extract_crops(image, calib, np.zeros((2, 3)), np.ones(2))
+    for uv, z in (([[np.nan, 3.0]], [10.0]), ([[1.0, 3.0]], [0.0]), ([[1.0, 3.0]], [np.inf])):
+        with pytest.raises(ValueError, match="z finite and > 0"):
+            extract_crops(image, calib, np.array(uv), np.array(z))
+    crops, heights = extract_crops(image, calib, np.zeros((0, 2)), np.zeros(0))
+    assert crops.shape == (0, *CROP_SHAPE, 3) and heights.shape == (0, CROP_SHAPE[0])
+
+
+@pytest.mark.parametrize("pitch", [0.0, 0.05])
+def test_row_heights_are_zero_where_the_ground_at_that_depth_projects(pitch: float) -> None:
+    # camera 1.65 m up, pitched down by `pitch` rad: hand-built extrinsics
+    c, s = math.cos(pitch), math.sin(pitch)
+    R_cam_ego = np.array([[0.0, -1.0, 0.0], [s, 0.0, -c], [c, 0.0, s]])
+    T = make_transform(R_cam_ego, -R_cam_ego @ np.array([0.0, 0.0, 1.65]))
+    calib = CameraCalib(P=kitti_p2_calib().P, T_cam_ego=T, width=1242, height=375)
+    for x, y, up in [(25.0, 1.0, 0.0), (25.0, 1.0, 0.7), (9.0, -2.0, 0.0)]:
+        centre = calib.ego_to_cam(np.array([[x, y, up]]))[0]
+        uv = np.array(project_centre(calib.P, centre))
+        crops, heights = extract_crops(
+            np.zeros((375, 1242, 3), np.uint8), calib, uv[None], np.array([centre[2]])
+        )
+        M = crop_transform(calib.P, uv[0], uv[1], centre[2])
+        row = (uv[1] - M[1, 2]) / M[1, 1]  # the centre's crop row: the point's own height
+        assert np.interp(row, np.arange(CROP_SHAPE[0]), heights[0]) == pytest.approx(up, abs=0.02)
+        assert np.all(np.diff(heights[0]) < 0)  # rows further down are lower
+
+
+def _decoded(centre: np.ndarray) -> Decoded:
+    n = len(centre)
+    return Decoded(
+        cls=np.zeros(n, np.int64), score=np.full(n, 0.9), centre=centre,
+        depth_sigma=np.full(n, 0.5), dims=np.tile([4.0, 1.8, 1.5], (n, 1)),
+        alpha=np.zeros(n), ry=np.zeros(n), uv=np.zeros((n, 2)), axis_sigma=np.zeros(n),
+        side_margin=np.ones(n),
+    )  # fmt: skip
+
+
+def _constant_refiner(mu: float, log_b: float) -> DepthRefiner:
+    net = RefineNet()
+    with torch.no_grad():
+        net.fc[-1].bias.copy_(torch.tensor([mu, log_b]))
+    return DepthRefiner(net, CLASSES)
+
+
+def test_refine_moves_each_centre_along_its_ray_by_the_predicted_factor() -> None:
+    calib = kitti_p2_calib()
+    image = np.zeros((375, 1242, 3), np.uint8)
+    centre = np.array([[2.0, 0.8, 20.0], [-5.0, 0.9, 35.0], [np.nan, 0.0, 10.0], [1.0, 0.5, -3.0]])
+    dec = _decoded(centre.copy())
+    out = _constant_refiner(math.log(1.1), math.log(0.02)).refine(dec, image, calib)
+    np.testing.assert_array_equal(dec.centre, centre, strict=False)  # the input is not changed
+    for k in (0, 1):
+        assert out.centre[k, 2] == pytest.approx(1.1 * centre[k, 2])
+        np.testing.assert_allclose(
+            project_centre(calib.P, out.centre[k]), project_centre(calib.P, centre[k]), atol=1e-9
+        )
+        assert out.depth_sigma[k] == pytest.approx(math.sqrt(2) * 0.02 * out.centre[k, 2])
+    # a non-finite centre and one behind the camera are left alone
+    np.testing.assert_array_equal(out.centre[2:], centre[2:])
+    np.testing.assert_array_equal(out.depth_sigma[2:], [0.5, 0.5])
+    for f in ("cls", "score", "dims", "ry", "uv"):
+        np.testing.assert_array_equal(getattr(out, f), getattr(dec, f))
+    empty = _decoded(np.zeros((0, 3)))
+    assert _constant_refiner(0.1, 0.0).refine(empty, image, calib) is empty
+
+
+def test_a_refiner_with_another_crop_geometry_cuts_and_reads_its_own_crops(tmp_path: Path) -> None:
+    cfg = RefineConfig(crop_shape=(32, 64), window=(8.0, 4.0))
+    path = save_refiner(tmp_path / "r.pt", RefineNet(cfg), CLASSES, {})
+    refiner = DepthRefiner.from_file(path)
+    assert refiner.net.config == cfg
+    calib = kitti_p2_calib()
+    mu, b = refiner.predict(np.zeros((375, 1242, 3), np.uint8), calib, np.array([[600.0, 190.0]]),
+                            np.array([20.0]), np.array([0]))  # fmt: skip
+    assert mu.shape == b.shape == (1,)
+    M = crop_transform(calib.P, 600.0, 190.0, 20.0, (32, 64), (8.0, 4.0))
+    assert 64 * M[0, 0] == pytest.approx(calib.P[0, 0] * 8.0 / 20.0)
+    for bad in ({"crop_shape": (30, 64)}, {"crop_shape": (32,)}, {"window": (8.0, 0.0)},
+                {"channels": (8, 8)}):  # fmt: skip
+        with pytest.raises(ValueError, match="RefineConfig"):
+            RefineConfig(**bad)  # type: ignore[arg-type]
+
+
+def test_inference_copy_matches_the_eval_network() -> None:
+    torch.manual_seed(1)
+    net = RefineNet()
+    for p in net.parameters():
+        p.data.normal_(0.0, 0.1)
+    net.train()
+    x = torch.randn(16, 4, *CROP_SHAPE)
+    cls, logz = torch.randint(0, 3, (16,)), torch.full((16,), 3.2)
+    net(x, cls, logz)  # move the BatchNorm statistics away from their start
+    net.eval()
+    with torch.no_grad():
+        np.testing.assert_allclose(net.inference_copy()(x, cls, logz), net(x, cls, logz),
+                                   rtol=1e-4, atol=1e-5)  # fmt: skip
+
+
+def test_refiner_files_and_configs_fail_clearly(tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError, match="train-refiner"):
+        DepthRefiner.from_file(tmp_path / "none.pt")
+    (tmp_path / "junk.pt").write_bytes(b"not torch")
+    with pytest.raises(ValueError, match="not a readable torch file"):
+        DepthRefiner.from_file(tmp_path / "junk.pt")
+    torch.save({"format": "something-else"}, tmp_path / "other.pt")
+    with pytest.raises(ValueError, match="not a fusionmot depth refiner"):
+        DepthRefiner.from_file(tmp_path / "other.pt")
+    net = RefineNet()
+    path = save_refiner(tmp_path / "r.pt", net, CLASSES, {"note": "x"})
+    loaded = DepthRefiner.from_file(path)
+    assert loaded.classes == CLASSES and loaded.info["note"] == "x"
+    with pytest.raises(ValueError, match="do not match"):
+        DepthRefiner(net, ("car", "pedestrian"))
+    with pytest.raises(ValueError, match="ground_z"):
+        DepthRefiner(net, CLASSES, ground_z=float("nan"))
+
+    means = {"car": (4.2, 1.8, 1.55), "pedestrian": (0.75, 0.6, 1.72), "cyclist": (1.7, 0.6, 1.7)}
+    model = MonoNet(ModelConfig((8, 8, 8, 8), 8, 8))
+    with pytest.raises(ValueError, match="refine_depth = True needs a depth refiner"):
+        MonoDetector(model, CLASSES, means, 360.0, DetectorConfig(refine_depth=True))
+    det = MonoDetector(model, CLASSES, means, 360.0)
+    det.config = DetectorConfig(refine_depth=True)  # replaced after construction
+    calib = kitti_p2_calib()
+    with pytest.raises(ValueError, match="needs a depth refiner"):
+        det.detect(np.zeros((375, 1242, 3), np.uint8), calib)
+    swapped = DepthRefiner(RefineNet(), ("pedestrian", "car", "cyclist"))
+    with pytest.raises(ValueError, match="differ from the detector's"):
+        MonoDetector(model, CLASSES, means, 360.0, refiner=swapped)
+    with pytest.raises(ValueError, match="refine_depth must be a bool"):
+        DetectorConfig(refine_depth="yes")  # type: ignore[arg-type]
+
+
+def test_training_samples_are_consistent_and_do_not_depend_on_workers() -> None:
+    cfg = RefineTrainConfig(sim_frames=2, val_frames=1, hypotheses=2)
+    one = make_samples(cfg, "train")
+    two = make_samples(dataclasses.replace(cfg, workers=2), "train")
+    for key, value in one.items():
+        np.testing.assert_array_equal(value, two[key])
+    n = len(one["cls"])
+    assert n >= 4 and one["crops"].shape == (n, *CROP_SHAPE, 3)
+    # the target is log(z / z_p) of the hypothesis the crop was cut at
+    np.testing.assert_allclose(np.exp(one["log_zp"] + one["target"]), one["z"], rtol=1e-5)
+    assert np.abs(one["target"]).max() <= cfg.wide_range + 1e-6
+    val = make_samples(cfg, "val")
+    assert not np.array_equal(val["z"][:4], one["z"][:4])  # another seed
+    with pytest.raises(ValueError, match="split"):
+        make_samples(cfg, "test")
+    with pytest.raises(ValueError, match="depth_range"):
+        RefineTrainConfig(depth_range=(5.0, 2.0))
+    with pytest.raises(ValueError, match="hypotheses"):
+        RefineTrainConfig(hypotheses=0)
+
+
+def test_training_writes_loadable_weights_and_resumes(tmp_path: Path) -> None:
+    cfg = RefineTrainConfig(sim_frames=4, val_frames=2, epochs=2, batch_size=16, lr=1e-3)
+    rep = train_refiner(cfg, tmp_path, progress=False, command="test", max_steps=1)
+    assert rep["epoch"] == 0 and (tmp_path / "best.pt").is_file()
+    refiner = DepthRefiner.from_file(tmp_path / "best.pt")
+    assert refiner.info["train_command"] == "test"
+    with pytest.raises(ValueError, match=r"other values of \['lr'\]"):
+        train_refiner(dataclasses.replace(cfg, lr=2e-3), tmp_path, resume=True, progress=False)
+    rep2 = train_refiner(cfg, tmp_path, resume=True, progress=False)
+    assert rep2["epoch"] == 1  # continued from the first epoch, with the cached samples
+    assert rep2["samples"] == rep["samples"]
+    assert DepthRefiner.from_file(tmp_path / "last.pt").classes == CLASSES
+
+
+def test_the_cli_trains_and_records_its_own_command_line(tmp_path: Path) -> None:
+    from fusionmot.cli import main
+
+    (tmp_path / "c.yaml").write_text("batch_size: 16\nhypotheses: 2\n")
+    argv = ["-v", "train-refiner", "--out", str(tmp_path / "r"), "--config",
+            str(tmp_path / "c.yaml"), "--sim-frames", "3", "--val-frames", "1", "--epochs", "1",
+            "--no-progress"]  # fmt: skip
+    assert main(argv) == 0
+    info = DepthRefiner.from_file(tmp_path / "r" / "best.pt").info
+    assert info["train_command"] == "fusionmot " + " ".join(argv)
+    assert '"batch_size": 16' in info["train_config"]
+    (tmp_path / "bad.yaml").write_text("batch_size: 16\nnot_a_field: 1\n")
+    assert main(["train-refiner", "--out", str(tmp_path / "x"), "--config",
+                 str(tmp_path / "bad.yaml")]) != 0  # fmt: skip
+
+
+@pytest.mark.skipif(not REFINER_PATH.is_file(), reason="shipped refiner weights not built yet")
+def test_shipped_refiner_reduces_the_depth_error_of_far_objects() -> None:
+    """On held-out renders, the first stage's depth of the cars 20-45 m away (matched by
+    direction) against the refined depth."""
+    calib = kitti_p2_calib()
+    det = MonoDetector.pretrained()
+    refiner = DepthRefiner.pretrained()
+    before, after = [], []
+    for i in range(12):
+        image, labels, _ = render_sample(calib, np.random.default_rng([1000, i]))
+        dec = det.detect_camera(image, calib)
+        ref = refiner.refine(dec, image, calib)
+        for lab in labels:
+            z = lab.centre[2]
+            if lab.cls != "car" or lab.occluded > 1 or not 20 <= z <= 45 or len(dec) == 0:
+                continue
+            bearing = np.arctan2(dec.centre[:, 0], dec.centre[:, 2])
+            k = int(np.argmin(np.abs(bearing - math.atan2(lab.centre[0], z))))
+            if abs(dec.centre[k, 2] - z) < 8:
+                before.append(abs(dec.centre[k, 2] / z - 1))
+                after.append(abs(ref.centre[k, 2] / z - 1))
+    assert len(before) >= 15
+    assert np.median(after) < 0.75 * np.median(before), (np.median(before), np.median(after))
