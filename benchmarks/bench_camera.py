@@ -16,7 +16,11 @@ conversion). Rows (same weights, same process, same core):
     merge_flipped`);
 (f) ``bf16`` and (g) ``flip bf16``: rows (a) and (e) with ``DetectorConfig(precision=
     "bfloat16")``, the backbone and neck in bfloat16 (fast only on a CPU with AMX or
-    AVX512-BF16; the header says whether this one has them).
+    AVX512-BF16; the header says whether this one has them);
+(h) ``refined`` and (i) ``flip bf16 r``: rows (a) and (g) with ``DetectorConfig(refine_depth=
+    True)``, the second stage (:class:`fusionmot.camera.refine.DepthRefiner`, float32) on a crop
+    of the full-resolution frame for each detection (its cost grows with their number, given
+    in the header).
 
 (b) and (c) only time the network at other input sizes (their detections are meaningless: the
 weights were trained at ``f_net``). ``torch.set_num_threads(1)``, every BLAS/OpenMP pool is
@@ -47,6 +51,7 @@ import torch  # noqa: E402
 from fusionmot.camera import MonoDetector  # noqa: E402
 from fusionmot.camera.data import kitti_p2_calib, render_sample  # noqa: E402
 from fusionmot.camera.detector import native_bfloat16, prepare_image  # noqa: E402
+from fusionmot.camera.refine import DepthRefiner  # noqa: E402
 
 
 def _time(fn, repeats: int) -> tuple[float, float, float]:
@@ -76,7 +81,7 @@ def main() -> None:
     torch.set_num_threads(1)
 
     if args.weights:
-        det = MonoDetector.from_checkpoint(args.weights)
+        det = MonoDetector.from_checkpoint(args.weights, refiner=DepthRefiner.pretrained())
     else:
         det = MonoDetector.pretrained()
     calib = kitti_p2_calib()
@@ -96,6 +101,9 @@ def main() -> None:
         ("flip test", f_deployed, fused, dataclasses.replace(config, flip_test=True)),
         ("bf16", f_deployed, fused_bf16, bf16),
         ("flip bf16", f_deployed, fused_bf16, dataclasses.replace(bf16, flip_test=True)),
+        ("refined", f_deployed, fused, dataclasses.replace(config, refine_depth=True)),
+        ("flip bf16 r", f_deployed, fused_bf16,
+         dataclasses.replace(bf16, flip_test=True, refine_depth=True)),
     ):
         # swapped in place (one detector, one set of weights); _net_precision follows the
         # config so that the detector does not rebuild the swapped-in network
@@ -116,12 +124,12 @@ def main() -> None:
         f"native bfloat16 (AMX / AVX512-BF16): {'yes' if native_bfloat16() else 'no'}"
     )
     print(
-        f"{'input':<10}{'net size':>10}{'min ms':>10}{'median ms':>11}{'CPU ms':>9}"
+        f"{'input':<12}{'net size':>10}{'min ms':>10}{'median ms':>11}{'CPU ms':>9}"
         f"{'x deployed':>12}"
     )
     for r in rows:
         print(
-            f"{r['input']:<10}{r['size']:>10}{r['min_ms']:>10.1f}{r['median_ms']:>11.1f}"
+            f"{r['input']:<12}{r['size']:>10}{r['min_ms']:>10.1f}{r['median_ms']:>11.1f}"
             f"{r['cpu_ms']:>9.1f}{r['min_ms'] / base:>12.2f}"
         )
     if args.json:

@@ -28,6 +28,7 @@ The printed ``cnn_sigma_scale`` (per class, correlation included) is what the de
 Run (about a minute)::
 
     .venv/bin/python benchmarks/cnn_sigma_calibration.py [--seed 1] [--weights PATH] [--flip-test]
+        [--refine-depth]
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ import numpy as np
 from fusionmot.apps.demo import DemoConfig, _load_sections
 from fusionmot.camera import DetectorConfig, MonoDetector
 from fusionmot.camera.evaluate import greedy_match
+from fusionmot.camera.refine import DepthRefiner
 from fusionmot.config import from_dict
 from fusionmot.geometry import wrap_angle
 from fusionmot.sim.camera import camera_preset
@@ -56,6 +58,9 @@ def main() -> None:
     parser.add_argument("--flip-test", action="store_true",
                         help="detect with DetectorConfig(flip_test=True) (default: the "
                              "scenario's demo.cnn_flip_test)")
+    parser.add_argument("--refine-depth", action="store_true",
+                        help="detect with DetectorConfig(refine_depth=True) (default: the "
+                             "scenario's demo.cnn_refine_depth)")
     args = parser.parse_args()
 
     data = _load_sections(scenario_path(args.scenario))
@@ -64,9 +69,10 @@ def main() -> None:
     calib = camera_preset(demo_cfg.cnn_camera)
     # the demo's own setting, so that its factors are measured on the detections it will scale
     flip_test = args.flip_test or demo_cfg.cnn_flip_test
-    det_cfg = DetectorConfig(flip_test=flip_test)
-    det = (MonoDetector.from_checkpoint(args.weights, det_cfg) if args.weights
-           else MonoDetector.pretrained(det_cfg))
+    refine_depth = args.refine_depth or demo_cfg.cnn_refine_depth
+    det_cfg = DetectorConfig(flip_test=flip_test, refine_depth=refine_depth)
+    det = (MonoDetector.from_checkpoint(args.weights, det_cfg, DepthRefiner.pretrained())
+           if args.weights else MonoDetector.pretrained(det_cfg))
     rng = np.random.default_rng([args.seed, 3])
 
     d2: dict[str, list[float]] = {}

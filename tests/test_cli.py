@@ -113,8 +113,13 @@ def test_eval_detector_records_its_precision_and_refuses_an_unknown_one(
     assert cli.main(args) == 0
     assert json.loads(out.read_text())["detector"]["precision"] == "bfloat16"
     assert configs[-1].precision == "bfloat16"  # the detector ran with it
-    assert cli.main(["eval-detector", "--frames", "1"]) == 0
+    assert cli.main(["eval-detector", "--frames", "1", "--json", str(out)]) == 0
     assert configs[-1].precision == "float32"  # the default
+    assert configs[-1].refine_depth is False
+    assert json.loads(out.read_text())["detector"]["refiner"] is None
+    assert cli.main(["eval-detector", "--frames", "1", "--refine-depth", "--json", str(out)]) == 0
+    assert configs[-1].refine_depth is True
+    assert json.loads(out.read_text())["detector"]["refiner"] == "shipped"
     with pytest.raises(SystemExit) as exc:
         cli.main(["eval-detector", "--frames", "1", "--precision", "float16"])
     assert exc.value.code == 2

@@ -58,9 +58,11 @@ def test_demo_config_and_arguments_are_validated(tmp_path: Path) -> None:
         DemoConfig(cnn_sigma_scale={"truck": (1.0, 1.0)})
     with pytest.raises(ValueError, match="demo.cnn_flip_test must be a bool, got 'yes'"):
         DemoConfig(cnn_flip_test="yes")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="demo.cnn_refine_depth must be a bool, got 1"):
+        DemoConfig(cnn_refine_depth=1)  # type: ignore[arg-type]
 
 
-def test_cnn_flip_test_reaches_the_detector() -> None:
+def test_cnn_flip_test_and_refine_depth_reach_the_detector() -> None:
     pytest.importorskip("torch")
     from fusionmot.apps.demo import _make_camera_detector
     from fusionmot.camera.detector import WEIGHTS_PATH
@@ -68,9 +70,10 @@ def test_cnn_flip_test_reaches_the_detector() -> None:
     if not WEIGHTS_PATH.is_file():
         pytest.skip("shipped detector weights not built")
 
-    for flip in (False, True):
-        det, kind = _make_camera_detector("cnn", flip)
+    for flip, refine in ((False, False), (True, False), (False, True)):
+        det, kind = _make_camera_detector("cnn", flip, refine)
         assert kind == "cnn" and det.config.flip_test is flip
+        assert det.config.refine_depth is refine and det.refiner is not None
     assert _make_camera_detector("noise", True) == (None, "noise")
 
 

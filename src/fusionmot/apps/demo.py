@@ -64,6 +64,10 @@ class DemoConfig:
     cnn_flip_test : bool
         Run the CNN with ``DetectorConfig(flip_test=True)`` (the image and its mirror image,
         outputs averaged). ``cnn_sigma_scale`` must be measured with the same setting.
+    cnn_refine_depth : bool
+        Run the CNN with ``DetectorConfig(refine_depth=True)`` (the second-stage depth
+        refiner, :class:`fusionmot.camera.refine.DepthRefiner`). ``cnn_sigma_scale`` must be
+        measured with the same setting.
     match_gate : float
         Track-truth matching gate [m].
     min_lidar_points, min_camera_visible : int, float
@@ -84,6 +88,7 @@ class DemoConfig:
     cnn_camera: str = "kitti_p2"
     cnn_sigma_scale: dict[str, tuple[float, float]] = field(default_factory=dict)
     cnn_flip_test: bool = False
+    cnn_refine_depth: bool = False
     match_gate: float = 2.0
     min_lidar_points: int = 10
     min_camera_visible: float = 0.3
@@ -109,6 +114,7 @@ class DemoConfig:
                 )
         positive_float("demo.match_gate", self.match_gate)
         bool_flag("demo.cnn_flip_test", self.cnn_flip_test)
+        bool_flag("demo.cnn_refine_depth", self.cnn_refine_depth)
         for cls, pair in self.cnn_sigma_scale.items():
             if cls not in self.max_range:
                 raise ValueError(f"demo.cnn_sigma_scale: unknown class {cls!r}")
@@ -175,14 +181,17 @@ def _load_sections(path: Path) -> dict[str, Any]:
     return data
 
 
-def _make_camera_detector(kind: str, flip_test: bool = False) -> tuple[Any, str]:
+def _make_camera_detector(
+    kind: str, flip_test: bool = False, refine_depth: bool = False
+) -> tuple[Any, str]:
     """The CNN detector, or ``None`` and ``"noise"`` with a logged reason when unavailable."""
     if kind == "noise":
         return None, "noise"
     try:
         from ..camera import DetectorConfig, MonoDetector
 
-        return MonoDetector.pretrained(DetectorConfig(flip_test=flip_test)), "cnn"
+        config = DetectorConfig(flip_test=flip_test, refine_depth=refine_depth)
+        return MonoDetector.pretrained(config), "cnn"
     except (ImportError, FileNotFoundError, ValueError, RuntimeError, OSError) as exc:
         logger.warning(
             "camera CNN unavailable (%s); falling back to the detection-noise model "
@@ -277,7 +286,9 @@ class DemoSensors:
 
             self._processor = LidarProcessor(from_dict(LidarConfig, data.get("lidar") or {},
                                                        "lidar"))
-        self._detector, self.camera_mode = _make_camera_detector(camera, demo_cfg.cnn_flip_test)
+        self._detector, self.camera_mode = _make_camera_detector(
+            camera, demo_cfg.cnn_flip_test, demo_cfg.cnn_refine_depth
+        )
         self.calib = preset_calib(
             demo_cfg.cnn_camera if self.camera_mode == "cnn" else demo_cfg.camera
         )

@@ -35,7 +35,8 @@ import numpy as np
 from ..geometry import CameraCalib, wrap_angle
 from ..types import CameraMeasurement
 from .data import CLASSES, ObjectLabel, box_from_label, kitti_p2_calib, render_sample
-from .detector import _PRECISIONS, CameraDetector, DetectorConfig, MonoDetector
+from .detector import _PRECISIONS, WEIGHTS_PATH, CameraDetector, DetectorConfig, MonoDetector
+from .refine import DepthRefiner
 
 __all__ = ["greedy_match", "EvalConfig", "evaluate", "format_report", "add_arguments", "run"]
 
@@ -389,6 +390,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--flip-test", action="store_true",
                         help="average each image's output with its mirror image's (slower)")
+    parser.add_argument("--refine-depth", action="store_true",
+                        help="correct depths with the second stage (DetectorConfig.refine_depth)")
+    parser.add_argument("--refiner", help="depth refiner weights (default: the shipped ones)")
     parser.add_argument("--precision", choices=tuple(_PRECISIONS), default="float32",
                         help="number type of the network's backbone (DetectorConfig.precision)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
@@ -404,13 +408,16 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--threads must be >= 1, got {args.threads}")
     torch.set_num_threads(args.threads)
     dcfg = DetectorConfig(
-        threshold=args.threshold, flip_test=args.flip_test, precision=args.precision
-    )
-    det = (
-        MonoDetector.from_checkpoint(args.weights, dcfg)
-        if args.weights
-        else MonoDetector.pretrained(dcfg)
-    )
+        threshold=args.threshold, flip_test=args.flip_test, precision=args.precision,
+        refine_depth=args.refine_depth,
+    )  # fmt: skip
+    if args.weights or args.refiner:
+        refiner = (
+            DepthRefiner.from_file(args.refiner) if args.refiner else DepthRefiner.pretrained()
+        )
+        det = MonoDetector.from_checkpoint(args.weights or WEIGHTS_PATH, dcfg, refiner)
+    else:
+        det = MonoDetector.pretrained(dcfg)
     cfg = EvalConfig(frames=args.frames, seed=args.seed, match_dist=args.match_dist)
     frames = sim_frames(cfg.frames, cfg.seed)
     try:
@@ -421,7 +428,10 @@ def run(args: argparse.Namespace) -> int:
         pass
     rep = evaluate(det, frames, cfg)
     rep["detector"] = {"weights": args.weights or "shipped", "threshold": dcfg.threshold,
-                       "flip_test": dcfg.flip_test, "precision": dcfg.precision}  # fmt: skip
+                       "flip_test": dcfg.flip_test, "precision": dcfg.precision,
+                       "refine_depth": dcfg.refine_depth,
+                       "refiner": args.refiner or "shipped" if dcfg.refine_depth else None,
+                       }  # fmt: skip
     print(format_report(rep))
     if args.real:
         real = describe_real(det, args.real)
