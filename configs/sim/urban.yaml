@@ -157,6 +157,12 @@ demo:
   # within the seed-to-seed noise, at about 1.7 times the inference time; its own calibration
   # would be car (3.92, 2.31), pedestrian (0.83, 0.93), cyclist (2.17, 1.10)).
   cnn_flip_test: false
+  # Without the depth refiner (DetectorConfig.refine_depth). With it, and these factors
+  # recalibrated for it (car (3.19, 2.82), pedestrian (0.89, 1.09), cyclist (2.12, 2.07)), seed 0
+  # tracked the cars more closely in camera-only mode (position RMSE 0.52 m instead of 0.84 m),
+  # but the fused tracker missed 4 Table II cells: pedestrian_1 (an id switch, heading RMSE
+  # 81 deg), and car_2 had an id switch too.
+  cnn_refine_depth: false
   # Calibration of the CNN's own per-detection uncertainty, per class: (position, heading)
   # factors on its standard deviations, measured on noise seed 1 (not the default seed 0) by
   # `python benchmarks/cnn_sigma_calibration.py`: moment matching, k_pos = sqrt(E[d_M^2] / 2)
