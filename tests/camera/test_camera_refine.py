@@ -16,6 +16,7 @@ from fusionmot.camera.data import CLASSES, kitti_p2_calib, render_sample
 from fusionmot.camera.model import ModelConfig, MonoNet
 from fusionmot.camera.refine import (
     CROP_SHAPE,
+    MAX_LOG_CORRECTION,
     REFINER_PATH,
     WINDOW,
     DepthRefiner,
@@ -139,6 +140,12 @@ def test_refine_moves_each_centre_along_its_ray_by_the_predicted_factor() -> Non
     np.testing.assert_array_equal(out.depth_sigma[2:], [0.5, 0.5])
     for f in ("cls", "score", "dims", "ry", "uv"):
         np.testing.assert_array_equal(getattr(out, f), getattr(dec, f))
+    # a correction beyond MAX_LOG_CORRECTION is clipped; a non-finite one changes nothing
+    far = _constant_refiner(3.0, 0.0).refine(_decoded(centre[:2].copy()), image, calib)
+    np.testing.assert_allclose(far.centre[:, 2], centre[:2, 2] * math.exp(MAX_LOG_CORRECTION))
+    broken = _constant_refiner(float("nan"), 0.0).refine(_decoded(centre[:2].copy()), image, calib)
+    np.testing.assert_array_equal(broken.centre, centre[:2])
+    np.testing.assert_array_equal(broken.depth_sigma, [0.5, 0.5])
     empty = _decoded(np.zeros((0, 3)))
     assert _constant_refiner(0.1, 0.0).refine(empty, image, calib) is empty
 
@@ -184,6 +191,9 @@ def test_refiner_files_and_configs_fail_clearly(tmp_path: Path) -> None:
     torch.save({"format": "something-else"}, tmp_path / "other.pt")
     with pytest.raises(ValueError, match="not a fusionmot depth refiner"):
         DepthRefiner.from_file(tmp_path / "other.pt")
+    torch.save({"format": "fusionmot-refine-v1", "classes": list(CLASSES)}, tmp_path / "half.pt")
+    with pytest.raises(ValueError, match="malformed depth refiner file"):
+        DepthRefiner.from_file(tmp_path / "half.pt")
     net = RefineNet()
     path = save_refiner(tmp_path / "r.pt", net, CLASSES, {"note": "x"})
     loaded = DepthRefiner.from_file(path)

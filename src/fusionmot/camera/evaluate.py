@@ -430,7 +430,7 @@ def run(args: argparse.Namespace) -> int:
     rep["detector"] = {"weights": args.weights or "shipped", "threshold": dcfg.threshold,
                        "flip_test": dcfg.flip_test, "precision": dcfg.precision,
                        "refine_depth": dcfg.refine_depth,
-                       "refiner": args.refiner or "shipped" if dcfg.refine_depth else None,
+                       "refiner": (args.refiner or "shipped") if dcfg.refine_depth else None,
                        }  # fmt: skip
     print(format_report(rep))
     if args.real:

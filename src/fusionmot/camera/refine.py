@@ -72,6 +72,8 @@ REFINER_PATH = Path(__file__).resolve().parent / "weights" / "refine_sim.pt"
 REFINER_FORMAT = "fusionmot-refine-v1"
 #: Clip of the predicted log Laplacian scale (as the first stage's decoder).
 LOG_SCALE_RANGE = (-7.0, 3.0)
+#: Largest correction of log-depth applied (a factor 0.61-1.65; training drew at most 0.3).
+MAX_LOG_CORRECTION = 0.5
 
 
 def crop_transform(
@@ -369,19 +371,23 @@ class DepthRefiner:
             payload = payload["weights"]  # a training checkpoint embeds the weights
         if not isinstance(payload, dict) or payload.get("format") != REFINER_FORMAT:
             raise ValueError(f"{path} is not a fusionmot depth refiner file ({REFINER_FORMAT})")
-        rc = payload["refine_config"]
-        net = RefineNet(
-            RefineConfig(
-                channels=tuple(int(c) for c in rc["channels"]),  # type: ignore[arg-type]
-                hidden=int(rc["hidden"]),
-                num_classes=int(rc["num_classes"]),
-                crop_shape=tuple(int(n) for n in rc["crop_shape"]),  # type: ignore[arg-type]
-                window=tuple(float(m) for m in rc["window"]),  # type: ignore[arg-type]
+        try:
+            rc = payload["refine_config"]
+            net = RefineNet(
+                RefineConfig(
+                    channels=tuple(int(c) for c in rc["channels"]),  # type: ignore[arg-type]
+                    hidden=int(rc["hidden"]),
+                    num_classes=int(rc["num_classes"]),
+                    crop_shape=tuple(int(n) for n in rc["crop_shape"]),  # type: ignore[arg-type]
+                    window=tuple(float(m) for m in rc["window"]),  # type: ignore[arg-type]
+                )
             )
-        )
-        net.load_state_dict(payload["state_dict"])
+            net.load_state_dict(payload["state_dict"])
+            classes = tuple(payload["classes"])
+        except (KeyError, TypeError, ValueError, RuntimeError) as err:
+            raise ValueError(f"{path}: malformed depth refiner file ({err!r})") from err
         info = {k: v for k, v in payload.items() if k not in ("state_dict", "refine_config")}
-        return cls(net, tuple(payload["classes"]), ground_z, info)
+        return cls(net, classes, ground_z, info)
 
     @classmethod
     def pretrained(cls) -> DepthRefiner:
@@ -420,7 +426,9 @@ class DepthRefiner:
 
         ``dec`` is in the camera frame of ``calib`` (as :meth:`MonoDetector.detect_camera`
         returns it); ``image`` is the image it was detected in. Detections behind the camera
-        or with a non-finite centre are left as they are.
+        or with a non-finite centre are left as they are, and so is a detection whose
+        prediction is not finite. A correction is clipped to ``|mu| <=``
+        :data:`MAX_LOG_CORRECTION`.
         """
         if len(dec) == 0:
             return dec
@@ -431,8 +439,11 @@ class DepthRefiner:
         uv = np.array([project_centre(calib.P, c) for c in centre[ok]])
         z = centre[ok, 2]
         mu, b = self.predict(image, calib, uv, z, dec.cls[ok])
-        z_new = z * np.exp(mu)
-        centre[ok] = backproject(calib.P, uv[:, 0], uv[:, 1], z_new)
+        good = np.isfinite(mu) & np.isfinite(b)
+        z_new = z * np.exp(np.clip(np.where(good, mu, 0.0), -MAX_LOG_CORRECTION,
+                                   MAX_LOG_CORRECTION))  # fmt: skip
+        idx = np.flatnonzero(ok)[good]
+        centre[idx] = backproject(calib.P, uv[good, 0], uv[good, 1], z_new[good])
         sigma = np.array(dec.depth_sigma, dtype=float)
-        sigma[ok] = math.sqrt(2.0) * b * z_new
+        sigma[idx] = math.sqrt(2.0) * b[good] * z_new[good]
         return replace(dec, centre=centre, depth_sigma=sigma)
