@@ -161,7 +161,11 @@ demo:
   # recalibrated for it (car (3.19, 2.82), pedestrian (0.89, 1.09), cyclist (2.12, 2.07)), seed 0
   # tracked the cars more closely in camera-only mode (position RMSE 0.52 m instead of 0.84 m),
   # but the fused tracker missed 4 Table II cells: pedestrian_1 (an id switch, heading RMSE
-  # 81 deg), and car_2 had an id switch too.
+  # 81 deg), and car_2 had an id switch too. Over 20 seeds (benchmarks/tracker_replay.py
+  # --scenario <this file with cnn_refine_depth: true and those factors> --camera cnn
+  # --seeds 0-19): 74 cells missed instead of 30, most of them pedestrian_1's (mean position
+  # RMSE 0.41 m instead of 0.08 m, heading 58-67 deg instead of 15), while car_2's heading
+  # RMSE fell from 5.4 to 0.6-1.2 deg.
   cnn_refine_depth: false
   # Calibration of the CNN's own per-detection uncertainty, per class: (position, heading)
   # factors on its standard deviations, measured on noise seed 1 (not the default seed 0) by

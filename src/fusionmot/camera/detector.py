@@ -175,9 +175,10 @@ class DetectorConfig:
         position error 0.85-0.90 % of range instead of 1.67-1.78 %, and car precision
         0.67-0.72 instead of 0.63-0.68. It costs about 0.7 ms per detection
         (``benchmarks/bench_camera.py``, one core: 25.7 ms instead of 18.3 ms for a frame
-        with 10 detections). Off by default: the demo's calibration
-        (``demo.cnn_sigma_scale``) and every earlier figure were measured without it (see
-        ``camera/weights/README.md``).
+        with 10 detections). Off by default: every earlier figure was measured without it,
+        and the demo's fused tracker did worse with it (``benchmarks/tracker_replay.py``, 20
+        CNN seeds of the urban scene: 74 Table II cells missed instead of 30, most of them
+        one pedestrian's; see ``configs/sim/urban.yaml`` and ``camera/weights/README.md``).
     """
 
     threshold: float = 0.3
