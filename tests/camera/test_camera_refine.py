@@ -248,7 +248,8 @@ def test_training_writes_loadable_weights_and_resumes(tmp_path: Path) -> None:
     assert refiner.info["train_command"] == "test"
     with pytest.raises(ValueError, match=r"other values of \['lr'\]"):
         train_refiner(dataclasses.replace(cfg, lr=2e-3), tmp_path, resume=True, progress=False)
-    rep2 = train_refiner(cfg, tmp_path, resume=True, progress=False)
+    rep2 = train_refiner(dataclasses.replace(cfg, workers=2), tmp_path, resume=True,
+                         progress=False)  # fmt: skip
     assert rep2["epoch"] == 1  # continued from the first epoch, with the cached samples
     assert rep2["samples"] == rep["samples"]
     assert DepthRefiner.from_file(tmp_path / "last.pt").classes == CLASSES

@@ -332,7 +332,10 @@ def train_refiner(
     if resume and (out / "last.pt").is_file():
         ck = torch.load(out / "last.pt", map_location="cpu", weights_only=True)
         before = json.loads(ck["weights"]["train_config"])
-        changed = sorted(k for k, v in json.loads(config_json).items() if before.get(k) != v)
+        changed = sorted(  # workers do not change the samples, threads only the rounding
+            k for k, v in json.loads(config_json).items()
+            if before.get(k) != v and k not in ("threads", "workers")
+        )  # fmt: skip
         if changed:
             raise ValueError(
                 f"--resume: {out / 'last.pt'} was trained with other values of {changed}; "
