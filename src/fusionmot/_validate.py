@@ -12,7 +12,9 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["finite_float", "positive_float", "nonneg_float", "finite_array", "prob_float"]
+__all__ = [
+    "finite_float", "positive_int", "positive_float", "nonneg_float", "finite_array", "prob_float",
+]
 
 
 def finite_float(name: str, value: Any) -> float:
@@ -34,6 +36,13 @@ def bool_flag(name: str, value: Any) -> bool:
     ``ValueError``."""
     if not isinstance(value, bool):
         raise ValueError(f"{name} must be a bool, got {value!r}")
+    return value
+
+
+def positive_int(name: str, value: Any) -> int:
+    """Return ``value`` if it is an int >= 1 (not a bool), else raise ``ValueError``."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"{name} must be an int >= 1, got {value!r}")
     return value
 
 

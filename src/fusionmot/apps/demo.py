@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validate import bool_flag, positive_float, prob_float
+from .._validate import bool_flag, positive_float, positive_int, prob_float
 from ..config import from_dict, load_yaml
 
 __all__ = ["DemoConfig", "DemoResult", "add_arguments", "run", "run_demo"]
@@ -125,9 +125,7 @@ class DemoConfig:
             for k in pair:
                 positive_float(f"demo.cnn_sigma_scale[{cls!r}]", k)
         for name in ("min_lidar_points", "gif_stride", "point_stride"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"demo.{name} must be an int >= 1, got {v!r}")
+            positive_int(f"demo.{name}", getattr(self, name))
         prob_float("demo.min_camera_visible", self.min_camera_visible)
         for cls in ("car", "pedestrian", "cyclist"):
             if cls not in self.max_range:

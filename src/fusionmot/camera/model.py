@@ -52,6 +52,17 @@ FEATURE_MODULES = (
 )  # fmt: skip
 
 
+def fold_batchnorm(net: nn.Module) -> None:
+    """Fold, in place, each ``BatchNorm2d`` that directly follows a ``Conv2d`` in an
+    ``nn.Sequential`` of ``net`` into that convolution (``fuse_conv_bn_eval``, eval-mode
+    statistics); the BatchNorm becomes an ``nn.Identity``."""
+    for mod in net.modules():
+        if isinstance(mod, nn.Sequential) and len(mod) >= 2:
+            conv, bn = mod[0], mod[1]
+            if isinstance(conv, nn.Conv2d) and isinstance(bn, nn.BatchNorm2d):
+                mod[0], mod[1] = fuse_conv_bn_eval(conv, bn), nn.Identity()
+
+
 @dataclass(frozen=True)
 class ModelConfig:
     """Width of the network.
@@ -242,12 +253,9 @@ class MonoNet(nn.Module):
                 f"inference_copy dtype must be torch.float32 or torch.bfloat16, got {dtype!r}"
             )
         net = copy.deepcopy(self).eval()
+        fold_batchnorm(net)
         for mod in net.modules():
-            if isinstance(mod, nn.Sequential) and len(mod) >= 2:
-                conv, bn = mod[0], mod[1]
-                if isinstance(conv, nn.Conv2d) and isinstance(bn, nn.BatchNorm2d):
-                    mod[0], mod[1] = fuse_conv_bn_eval(conv, bn), nn.Identity()
-            elif isinstance(mod, _Residual):
+            if isinstance(mod, _Residual):
                 mod.conv2, mod.bn2 = fuse_conv_bn_eval(mod.conv2, mod.bn2), nn.Identity()
         for name in FEATURE_MODULES:
             getattr(net, name).to(dtype)

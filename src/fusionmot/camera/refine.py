@@ -42,11 +42,11 @@ import cv2
 import numpy as np
 import torch
 from torch import nn
-from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 from .._validate import finite_float
 from ..geometry import CameraCalib
 from .detector import IMAGE_MEAN, IMAGE_STD
+from .model import fold_batchnorm
 from .targets import Decoded, backproject, project_centre
 
 __all__ = [
@@ -286,10 +286,7 @@ class RefineNet(nn.Module):
     def inference_copy(self) -> RefineNet:
         """An eval-mode copy with each BatchNorm folded into its convolution."""
         net = copy.deepcopy(self).eval()
-        for block in net.features:
-            if isinstance(block, nn.Sequential) and isinstance(block[1], nn.BatchNorm2d):
-                block[0] = fuse_conv_bn_eval(block[0], block[1])
-                block[1] = nn.Identity()
+        fold_batchnorm(net)
         return net
 
 

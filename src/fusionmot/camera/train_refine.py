@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from .._validate import positive_float, prob_float
+from .._validate import positive_float, positive_int, prob_float
 from ..config import from_dict, load_yaml
 from .data import CLASSES, kitti_p2_calib, render_sample
 from .refine import (
@@ -121,9 +121,7 @@ class RefineTrainConfig:
     def __post_init__(self) -> None:
         for name in ("sim_frames", "val_frames", "hypotheses", "epochs", "batch_size",
                      "threads", "workers"):  # fmt: skip
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"RefineTrainConfig.{name} must be an int >= 1, got {value!r}")
+            positive_int(f"RefineTrainConfig.{name}", getattr(self, name))
         positive_float("RefineTrainConfig.narrow_std", self.narrow_std)
         prob_float("RefineTrainConfig.wide_fraction", self.wide_fraction)
         positive_float("RefineTrainConfig.wide_range", self.wide_range)
