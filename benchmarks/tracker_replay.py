@@ -14,7 +14,8 @@ keys for nested entries (values are YAML)::
         --variant "per_class.car.lidar_axis_sigma=0.02" --variant "class_mismatch_cost=0"
 
 It prints, per variant, the Table II cells missed (fused RMSE not below the paper's) per seed
-and in total, and the mean fused RMSE (pos / psi / v / omega) of each agent over the seeds.
+and in total, and the mean fused RMSE (pos / psi / v / omega) of each agent over the seeds
+(``--cells`` adds the misses of each agent and quantity).
 
 The cache (``--cache``, default ``runs/replay_cache``) holds the sensor data only, keyed by
 scenario, camera and seed: rebuild it (``--rebuild``) after changing the sensor models, the
@@ -109,6 +110,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="comma-separated key=value overrides of the tracker section")
     parser.add_argument("--cache", default="runs/replay_cache")
     parser.add_argument("--rebuild", action="store_true", help="re-simulate cached seeds")
+    parser.add_argument("--cells", action="store_true",
+                        help="also print, per variant, the misses of each agent and quantity")
     args = parser.parse_args(argv)
 
     seeds = parse_seeds(args.seeds)
@@ -119,13 +122,19 @@ def main(argv: list[str] | None = None) -> int:
     print(f"tracker replay: scenario {args.scenario}, camera {args.camera}, seeds {args.seeds}")
     print("| variant | misses per seed | total | " + " | ".join(agents) + " |")
     print("|---|---|---|" + "---|" * len(agents))
+    cell_rows: list[tuple[str, dict[str, dict[str, int]]]] = []
     for spec in ["", *args.variant]:
         cfg = TrackerConfig.from_mapping({"tracker": apply_overrides(section, spec)})
         misses, rmse = [], {a: [] for a in agents}
+        cell_misses = {a: dict.fromkeys(QUANTITIES, 0) for a in agents}
         for s in seeds:
             frames, _, gate = data[s]
             res = replay(frames, cfg, gate)
-            misses.append(sum(not ok for v in beats_paper(res).values() for ok in v.values()))
+            beats = beats_paper(res)
+            misses.append(sum(not ok for v in beats.values() for ok in v.values()))
+            for a, row in beats.items():
+                for q, ok in row.items():
+                    cell_misses[a][q] += not ok
             for a in agents:
                 st = res.agents[a].stats if a in res.agents else None
                 rmse[a].append([st[q].rmse if st else np.nan for q in QUANTITIES])
@@ -134,8 +143,14 @@ def main(argv: list[str] | None = None) -> int:
         )
         print(f"| {spec or 'baseline'} | {' '.join(map(str, misses))} | {sum(misses)} | "
               f"{cells} |", flush=True)
+        if args.cells:
+            cell_rows.append((spec or "baseline", cell_misses))
     print("agent cells: mean fused RMSE over the seeds, pos [m] / psi [deg] / v [m/s] / "
           "omega [deg/s]")
+    for spec, cell_misses in cell_rows:
+        print(f"misses per agent over {len(seeds)} seeds, {spec} (pos / psi / v / omega): "
+              + ", ".join(f"{a} {'/'.join(str(cell_misses[a][q]) for q in QUANTITIES)}"
+                          for a in agents if any(cell_misses[a].values())))
     return 0
 
 
