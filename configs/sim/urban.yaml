@@ -165,7 +165,10 @@ demo:
   # --scenario <this file with cnn_refine_depth: true and those factors> --camera cnn
   # --seeds 0-19): 74 cells missed instead of 30, most of them pedestrian_1's (mean position
   # RMSE 0.41 m instead of 0.08 m, heading 58-67 deg instead of 15), while car_2's heading
-  # RMSE fell from 5.4 to 0.6-1.2 deg.
+  # RMSE fell from 5.4 to 0.6-1.2 deg. The cause: refined depths pair pedestrian_1's
+  # detections with its cluster already at 45-50 m, where the CNN often calls it a cyclist,
+  # and its track then gets a cyclist's box (see the cyclist's birth_min_score below). With
+  # that threshold: 66 misses with the refiner against 17 without.
   cnn_refine_depth: false
   # Calibration of the CNN's own per-detection uncertainty, per class: (position, heading)
   # factors on its standard deviations, measured on noise seed 1 (not the default seed 0) by
@@ -228,6 +231,13 @@ tracker:
     cyclist:
       confirm_hits: 3
       confirm_window: 3
+      # The CNN labels a pedestrian at 30-50 m a cyclist now and then, mostly weakly (score
+      # median 0.37, 5 % at 0.7 or more; its cyclist detections of the cyclist: median 0.75-0.82,
+      # 72-89 % at 0.7 or more; 20 seeds). Such a track gets a cyclist's 1.8 m box, and the LiDAR
+      # surface correction puts it up to 0.9 m behind the pedestrian's points. A cyclist birth
+      # (and a vote for the class) needs 0.7: 20 CNN seeds, 17 Table II misses instead of 30
+      # (noise camera 16 either way).
+      birth_min_score: 0.7
       birth_min_extent: 0.3
       camera_max_distance: 5.0
       lidar_surface_sigma: 0.05

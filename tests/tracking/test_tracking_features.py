@@ -272,6 +272,29 @@ def test_class_follows_the_score_weighted_vote():
     assert trk.dims == pytest.approx((0.6, 0.6, 1.7))  # kept from the detection that had dims
 
 
+def test_detections_below_their_birth_score_do_not_vote_for_a_class():
+    """A detection too weak to start a track of its class cannot change a track's class."""
+    import dataclasses
+
+    base = TrackerConfig()
+    cfg = base.replace(per_class={**base.per_class, "cyclist": dataclasses.replace(
+        base.per_class["cyclist"], birth_min_score=0.7)})
+    tracker = Tracker(cfg)
+    tracker.step(0.0, EGO0, lidar=[LidarMeasurement(10.0, 2.0)],
+                 camera=[CameraMeasurement(10.0, 2.0, 0.0, "pedestrian", 0.4)])
+    trk = tracker.tracks[0]
+    for k, score in enumerate([0.65, 0.69, 0.68]):  # each outweighs 0.4, none reaches 0.7
+        tracker.step(0.1 * (k + 1), EGO0, lidar=[LidarMeasurement(10.0, 2.0)],
+                     camera=[CameraMeasurement(10.0, 2.0, 0.0, "cyclist", score)])
+        assert trk.last_update == "fused"  # still used for the state
+    assert trk.cls == "pedestrian"
+    assert trk.class_votes == pytest.approx({"pedestrian": 0.4})
+    tracker.step(0.4, EGO0, lidar=[LidarMeasurement(10.0, 2.0)],
+                 camera=[CameraMeasurement(10.0, 2.0, 0.0, "cyclist", 0.75)])
+    assert trk.cls == "cyclist"
+    assert trk.class_votes == pytest.approx({"pedestrian": 0.4, "cyclist": 0.75})
+
+
 def test_yaw_rate_is_bounded_per_class():
     import dataclasses
 

@@ -127,7 +127,12 @@ class ClassParams:
         ``M_e`` and ``N_e``: a confirmed track is deleted when it has fewer than ``M_e`` hits in
         its last ``N_e`` frames.
     birth_min_score : float
-        Camera detections below this score never start a track (they may still update one).
+        Camera detections of this class below this score never start a track, and never vote
+        for this class in a track's class (they still update its state). Cross-class
+        confusions of a CNN are mostly weak detections, so a weak one must not relabel a
+        track either: a pedestrian's track relabelled as a cyclist gets a cyclist's box, and
+        the LiDAR surface correction then puts its centre up to ``l / 2`` (0.9 m) behind the
+        pedestrian's points.
     birth_min_extent : float
         A camera-LiDAR pair starts a track only if the cluster, where it carries its points,
         extends over at least this fraction of the detection's smaller horizontal dimension

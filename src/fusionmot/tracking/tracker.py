@@ -1133,11 +1133,12 @@ class Tracker:
         """Keep the detection's class vote, smoothed dims / z / score and its 2D box."""
         a = 1.0 if first else self.config.attribute_smoothing
         votes = trk.class_votes
-        votes[z.cls] = votes.get(z.cls, 0.0) + max(z.score, 1e-6)
-        # cls is the class with the most votes; only the class voted for can overtake it
-        if z.cls != trk.cls and self.config.mode != "lidar":
-            if votes[z.cls] > votes.get(trk.cls, 0.0):
-                trk.cls = z.cls
+        if first or z.score >= self._birth_min_score[self._class_index[z.cls]]:
+            votes[z.cls] = votes.get(z.cls, 0.0) + max(z.score, 1e-6)
+            # cls is the class with the most votes; only the class voted for can overtake it
+            if z.cls != trk.cls and self.config.mode != "lidar":
+                if votes[z.cls] > votes.get(trk.cls, 0.0):
+                    trk.cls = z.cls
         trk.score = z.score if first else (1 - a) * trk.score + a * z.score
         if z.dims is not None:
             if trk.dims is None or first:
