@@ -289,12 +289,13 @@ def test_calib_refuses_a_matrix_that_is_not_a_rotation(training: Path, tmp_path:
     src = training / "calib" / "0000.txt"
     lines = src.read_text().splitlines()
     zero = _copy_with(src, tmp_path / "zero.txt", 5, "R_rect " + " ".join(["0"] * 9))
-    with pytest.raises(ValueError, match=r"zero\.txt.*KittiCalib\.R_rect is not a rotation"):
+    with pytest.raises(ValueError,
+                       match=r"zero\.txt.*KittiCalib\.R_rect must be a rigid transform"):
         K.read_calib(zero)
     name, *vals = lines[5].split()
     big = " ".join([name] + [f"{1000 * float(v):.9e}" for v in vals])
     scaled = _copy_with(src, tmp_path / "scaled.txt", 6, big)
-    with pytest.raises(ValueError, match=r"KittiCalib\.Tr_velo_cam is not a rotation"):
+    with pytest.raises(ValueError, match=r"KittiCalib\.Tr_velo_cam must be a rigid transform"):
         K.read_calib(scaled)
 
 

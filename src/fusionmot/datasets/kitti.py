@@ -55,7 +55,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ..geometry import Box3D, CameraCalib, invert_transform, make_transform, wrap_angle
+from ..geometry import (
+    Box3D,
+    CameraCalib,
+    check_rigid,
+    invert_transform,
+    make_transform,
+    wrap_angle,
+)
 from ..types import EgoMotion
 
 __all__ = [
@@ -234,7 +241,7 @@ class KittiCalib:
                 raise ValueError(f"KittiCalib.{name} must be a finite {shape} array, got {arr!r}")
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
-        # The files store rotations to ~1e-7: each must be a rotation to _ROTATION_TOLERANCE,
+        # The files store rotations to ~1e-7: each must be a rotation to RIGID_TOLERANCE,
         # and is then re-orthonormalised (SVD) so that the exact rigid inverse holds; the
         # change is below 1e-6 everywhere on KITTI's files.
         _rigid(np.column_stack([self.R_rect, np.zeros(3)]), "R_rect")
@@ -268,26 +275,11 @@ class KittiCalib:
         return out.astype(pts.dtype, copy=False)
 
 
-_ROTATION_TOLERANCE = 5e-3
-"""Largest ``|singular value - 1|`` of a stored calibration rotation (KITTI's: below 5e-8;
-one written to three decimals: about 2e-4)."""
-
-
 def _rigid(Tr: np.ndarray, name: str) -> np.ndarray:
-    """A (3, 4) ``[R | t]`` as a 4x4 rigid transform, with R projected onto SO(3) by SVD.
-
-    The projection only removes rounding: a matrix whose singular values are more than
-    ``_ROTATION_TOLERANCE`` from 1 (zero, scaled or rank-deficient) is not a rotation, and the
-    SVD would silently replace it by one, so it is refused.
-    """
-    U, sv, Vt = np.linalg.svd(Tr[:, :3])
-    R = U @ Vt
-    if np.max(np.abs(sv - 1.0)) > _ROTATION_TOLERANCE or np.linalg.det(R) < 0:
-        raise ValueError(
-            f"KittiCalib.{name} is not a rotation (singular values {np.round(sv, 6).tolist()}, "
-            f"det {np.linalg.det(Tr[:, :3]):.3g}): {Tr[:, :3].tolist()!r}"
-        )
-    return make_transform(R, Tr[:, 3])
+    """A (3, 4) ``[R | t]`` as a 4x4 rigid transform (:func:`~fusionmot.geometry.check_rigid`:
+    R is projected onto SO(3) to remove rounding, and a matrix that is not a rotation, such as
+    an all-zero or a scaled one, which the projection would silently replace, is refused)."""
+    return check_rigid(f"KittiCalib.{name}", make_transform(Tr[:, :3], Tr[:, 3]))
 
 
 _CALIB_KEYS = {"P0": 12, "P1": 12, "P2": 12, "P3": 12, "R_rect": 9, "Tr_velo_cam": 12,
