@@ -41,7 +41,7 @@ from fusionmot.config import load_yaml
 from fusionmot.eval.state import PAPER_TABLE_II, QUANTITIES, StateEvaluator, beats_paper
 from fusionmot.sim.scenario import scenario_path
 
-CACHE_VERSION = 1
+CACHE_VERSION = 2  # 2: CNN detections carry other_scores (co-located peaks of other classes)
 
 
 def parse_seeds(text: str) -> list[int]:

@@ -64,6 +64,24 @@ def test_camera_measurement_checks():
         CameraMeasurement(1, 1, 0, 3)  # type: ignore[arg-type]
 
 
+def test_camera_measurement_other_scores():
+    z = CameraMeasurement(1, 1, 0, "pedestrian", 0.4, other_scores=[["cyclist", 0.7]])
+    assert z.other_scores == (("cyclist", 0.7),)  # a tuple of pairs: hashable, frozen
+    assert CameraMeasurement(1, 1, 0, "car").other_scores == ()
+    bad = [
+        ((("pedestrian", 0.5),), r"other_scores\[0\] class must be .* other than cls"),
+        ((("cyclist", 0.5), ("cyclist", 0.6)), r"other_scores\[1\] class .* not repeated"),
+        ((("", 0.5),), r"other_scores\[0\] class must be a non-empty str"),
+        ((("cyclist", 1.5),), r"other_scores\[0\] score must be in \[0, 1\]"),
+        ((("cyclist", math.nan),), r"other_scores\[0\] score"),
+        (("cyclist", 0.5), r"other_scores must be \(class, score\) pairs"),
+        (5, r"other_scores must be \(class, score\) pairs"),
+    ]
+    for value, msg in bad:
+        with pytest.raises(ValueError, match=msg):
+            CameraMeasurement(1, 1, 0, "pedestrian", other_scores=value)
+
+
 def test_track_defaults():
     trk = Track(id=3, cls="car", state=np.zeros(5), covariance=np.eye(5))
     assert trk.status is TrackStatus.TENTATIVE and not trk.is_confirmed

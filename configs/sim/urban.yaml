@@ -236,7 +236,8 @@ tracker:
       # 72-89 % at 0.7 or more; 20 seeds). Such a track gets a cyclist's 1.8 m box, and the LiDAR
       # surface correction puts it up to 0.9 m behind the pedestrian's points. A cyclist birth
       # (and a vote for the class) needs 0.7: 20 CNN seeds, 17 Table II misses instead of 30
-      # (noise camera 16 either way).
+      # (noise camera 16 either way); 14 once a detection also votes for the classes that
+      # peaked at its heatmap cell (CameraMeasurement.other_scores).
       birth_min_score: 0.7
       birth_min_extent: 0.3
       camera_max_distance: 5.0

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import Enum
+from typing import Any
 
 import numpy as np
 
@@ -135,6 +136,24 @@ def check_points_xy(name: str, value: object) -> np.ndarray:
     return pts
 
 
+def _other_scores(value: Any, cls: str) -> tuple[tuple[str, float], ...]:
+    """Validate ``CameraMeasurement.other_scores`` as a tuple of ``(class, score)`` pairs."""
+    name = "CameraMeasurement.other_scores"
+    try:
+        pairs = [(c, s) for c, s in value]
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be (class, score) pairs, got {value!r}") from exc
+    out: list[tuple[str, float]] = []
+    for i, (c, s) in enumerate(pairs):
+        if not isinstance(c, str) or not c or c == cls or c in (o for o, _ in out):
+            raise ValueError(
+                f"{name}[{i}] class must be a non-empty str other than cls {cls!r} and not "
+                f"repeated, got {c!r}"
+            )
+        out.append((c, prob_float(f"{name}[{i}] score", s)))
+    return tuple(out)
+
+
 @dataclass(frozen=True)
 class CameraMeasurement:
     """A monocular 3D detection ``z_cam = (x, y, psi, class)``.
@@ -159,6 +178,12 @@ class CameraMeasurement:
         uncertainty); ``None`` means the tracker's configured camera ``R``.
     box2d : tuple of float, optional
         Image box ``(x1, y1, x2, y2)`` [px], kept for 2D outputs such as KITTI results.
+    other_scores : tuple of (str, float)
+        Scores of other classes the detector found at the same place, e.g.
+        ``(("cyclist", 0.43),)`` for a pedestrian detection whose image position also peaked
+        in the cyclist heatmap (:class:`fusionmot.camera.MonoDetector` keeps both detections,
+        and each names the other here). The tracker counts them in a track's class vote. Each
+        class at most once, none equal to ``cls``, scores in [0, 1].
     """
 
     x: float
@@ -170,6 +195,7 @@ class CameraMeasurement:
     z: float | None = None
     covariance: np.ndarray | None = field(default=None, compare=False)
     box2d: tuple[float, float, float, float] | None = None
+    other_scores: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self) -> None:
         for name in ("x", "y", "psi"):
@@ -197,6 +223,7 @@ class CameraMeasurement:
         object.__setattr__(
             self, "covariance", _optional_cov("CameraMeasurement.covariance", self.covariance, 3)
         )
+        object.__setattr__(self, "other_scores", _other_scores(self.other_scores, self.cls))
 
     @property
     def position(self) -> np.ndarray:

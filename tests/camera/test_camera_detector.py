@@ -488,3 +488,42 @@ def test_crop_truncates_the_objects_it_cuts_like_the_image_border() -> None:
     assert inside.truncated == pytest.approx(0.2)
     gone = _crop_label(lab, 300.0, 256.0)
     assert gone.truncated == pytest.approx(1.0)
+
+
+def test_peaks_of_two_classes_at_one_cell_name_each_other() -> None:
+    """The per-class peak search can find one object as a pedestrian and a cyclist at the same
+    heatmap cell; both read that cell's regression (same uv), and each lists the other."""
+    from fusionmot.camera.detector import co_located_scores
+    from fusionmot.camera.targets import HeadLayout
+
+    det = _tiny_detector()
+    layout = HeadLayout(3)
+    H, W = 48, 160
+    out = torch.zeros(layout.total, H, W)
+    out[layout.heatmap] = -10.0
+    out[layout.log_depth.start] = math.log(20.0)
+    out[1, 20, 80] = 0.0  # pedestrian 0.5
+    out[2, 20, 80] = 1.0  # cyclist 0.73, same cell
+    out[0, 30, 20] = 2.0  # a car elsewhere
+    out[2, 30, 22] = 0.5  # a cyclist two cells from the car: another object
+    P = np.array([[360.0, 0, 320, 0], [0, 360.0, 96, 0], [0, 0, 1, 0]])
+    dec = decode(out, P, layout, det._dim_array, threshold=0.3)
+    assert len(dec) == 4
+    names = [det.classes[int(c)] for c in dec.cls]
+    others = dict(zip(names, co_located_scores(dec, det.classes), strict=True))
+    sig = 1 / (1 + math.exp(-1.0))
+    assert others["pedestrian"] == (("cyclist", pytest.approx(sig)),)
+    assert others["car"] == ()
+    k_ped, k_cyc = names.index("pedestrian"), [i for i, n in enumerate(names) if n == "cyclist"]
+    at_cell = [k for k in k_cyc if np.allclose(dec.uv[k], dec.uv[k_ped])]
+    assert len(at_cell) == 1 and co_located_scores(dec, det.classes)[at_cell[0]] == (
+        ("pedestrian", pytest.approx(0.5)),)
+    other_cyc = [k for k in k_cyc if k != at_cell[0]][0]
+    assert co_located_scores(dec, det.classes)[other_cyc] == ()
+    # and the measurements carry them
+    calib = kitti_p2_calib()
+    meas = det.to_measurements(dec, calib)
+    by_score = {round(m.score, 3): m for m in meas}
+    assert by_score[0.5].cls == "pedestrian"
+    assert by_score[0.5].other_scores == (("cyclist", pytest.approx(sig)),)
+    assert by_score[round(sig, 3)].other_scores == (("pedestrian", pytest.approx(0.5)),)

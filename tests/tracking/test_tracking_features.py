@@ -295,6 +295,32 @@ def test_detections_below_their_birth_score_do_not_vote_for_a_class():
     assert trk.class_votes == pytest.approx({"pedestrian": 0.4, "cyclist": 0.75})
 
 
+def test_other_scores_vote_for_their_classes():
+    """A pedestrian detection that also peaked as a cyclist votes for both (where the score
+    reaches that class's birth_min_score): the track turns cyclist on the co-located votes."""
+    tracker = Tracker()
+    lidar = [LidarMeasurement(10.0, 2.0)]
+    tracker.step(0.0, EGO0, lidar=lidar,
+                 camera=[CameraMeasurement(10.0, 2.0, 0.0, "pedestrian", 0.5)])
+    trk = tracker.tracks[0]
+    z = CameraMeasurement(10.0, 2.0, 0.0, "pedestrian", 0.35, other_scores=(("cyclist", 0.6),))
+    tracker.step(0.1, EGO0, lidar=lidar, camera=[z])
+    assert trk.class_votes == pytest.approx({"pedestrian": 0.85, "cyclist": 0.6})
+    assert trk.cls == "pedestrian"
+    tracker.step(0.2, EGO0, lidar=lidar, camera=[z])
+    assert trk.class_votes == pytest.approx({"pedestrian": 1.2, "cyclist": 1.2})
+    assert trk.cls == "pedestrian"  # a tie keeps the class
+    tracker.step(0.3, EGO0, lidar=lidar, camera=[z])
+    assert trk.cls == "cyclist"  # 1.8 > 1.55
+    weak = CameraMeasurement(10.0, 2.0, 0.0, "cyclist", 0.9, other_scores=(("pedestrian", 0.1),))
+    tracker.step(0.4, EGO0, lidar=lidar, camera=[weak])  # 0.1 < birth_min_score 0.3: no vote
+    assert trk.class_votes["pedestrian"] == pytest.approx(1.55)
+    with pytest.raises(ValueError, match=r"camera\[0\]\.other_scores class 'truck' is not a "
+                                         r"configured class"):
+        tracker.step(0.5, EGO0, camera=[CameraMeasurement(10.0, 2.0, 0.0, "car", 0.9,
+                                                          other_scores=(("truck", 0.5),))])
+
+
 def test_yaw_rate_is_bounded_per_class():
     import dataclasses
 

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
@@ -281,6 +281,47 @@ def save_weights(path: str | Path, model: MonoNet, meta: Mapping[str, Any]) -> P
     return path
 
 
+def co_located_scores(
+    dec: Decoded, classes: Sequence[str]
+) -> list[tuple[tuple[str, float], ...]]:
+    """For each detection, the best score of every other class peaking at the same place.
+
+    The peak search runs per class (CenterNet's 3x3 max-pooling of each heatmap), so one
+    object can come out as, say, a cyclist and a pedestrian at the same heatmap cell. The two
+    read the same cell's regression, so they have the same image position ``uv``: they are
+    one object that the network could not classify, not two. Each detection keeps its own
+    class and score, and lists the others in
+    :attr:`~fusionmot.types.CameraMeasurement.other_scores`, so a track that takes either
+    one hears both classes. Of the shipped CNN's 10,681 detections in 10 seeds of the urban
+    demo, 560 (5.2 %) have such a twin: 280 pairs, all but one a pedestrian and a cyclist, at
+    35-44 m (10th to 90th percentile of range).
+
+    Parameters
+    ----------
+    dec : Decoded
+        Detections of one image.
+    classes : sequence of str
+        Class names in heatmap-channel order.
+
+    Returns
+    -------
+    list of tuple of (str, float)
+        Per detection, ``(class, score)`` of the other classes at its ``uv`` (to 1e-3 px).
+    """
+    out: list[tuple[tuple[str, float], ...]] = []
+    if len(dec) == 0:
+        return out
+    key = np.round(np.asarray(dec.uv, dtype=float), 3)
+    for k in range(len(dec)):
+        best: dict[str, float] = {}
+        same = np.flatnonzero(np.all(key == key[k], axis=1) & (dec.cls != dec.cls[k]))
+        for j in same:
+            name = classes[int(dec.cls[j])]
+            best[name] = max(best.get(name, 0.0), float(np.clip(dec.score[j], 0.0, 1.0)))
+        out.append(tuple(best.items()))
+    return out
+
+
 class MonoDetector:
     """The monocular 3D detector.
 
@@ -512,6 +553,7 @@ class MonoDetector:
         R = calib.T_ego_cam[:3, :3]
         centres = calib.cam_to_ego(dec.centre)
         cam_origin = calib.T_ego_cam[:3, 3]
+        others = co_located_scores(dec, self.classes)
         for k in range(len(dec)):
             x, y, z = centres[k]
             rng_xy = math.hypot(x - cam_origin[0], y - cam_origin[1])
@@ -547,6 +589,7 @@ class MonoDetector:
                     z=float(z),
                     covariance=cov,
                     box2d=None if b2 is None else tuple(float(b) for b in b2),
+                    other_scores=others[k],
                 )
             )
         return out

@@ -548,6 +548,12 @@ class Tracker:
                     f"{name}[{i}].cls {z.cls!r} is not a configured class {self.config.classes}"
                 )
             cls[i] = k
+            for c, _ in z.other_scores:
+                if c not in self._class_index:
+                    raise ValueError(
+                        f"{name}[{i}].other_scores class {c!r} is not a configured class "
+                        f"{self.config.classes}"
+                    )
         pos = vals[:, :2]
         R = camera_noise(
             pos, self._cam_depth[cls], self._cam_lateral[cls], self._cam_sigma_psi[cls]
@@ -1130,15 +1136,21 @@ class Tracker:
         return ekf.symmetrize(cov)
 
     def _absorb_camera(self, trk: Track, z: CameraMeasurement, first: bool) -> None:
-        """Keep the detection's class vote, smoothed dims / z / score and its 2D box."""
+        """Keep the detection's class votes, smoothed dims / z / score and its 2D box.
+
+        The detection votes for its class and for each class of its ``other_scores``, with
+        the score, where that reaches the class's ``birth_min_score`` (its own class always
+        at the birth). ``cls`` is the class with the most votes.
+        """
         a = 1.0 if first else self.config.attribute_smoothing
         votes = trk.class_votes
-        if first or z.score >= self._birth_min_score[self._class_index[z.cls]]:
-            votes[z.cls] = votes.get(z.cls, 0.0) + max(z.score, 1e-6)
-            # cls is the class with the most votes; only the class voted for can overtake it
-            if z.cls != trk.cls and self.config.mode != "lidar":
-                if votes[z.cls] > votes.get(trk.cls, 0.0):
-                    trk.cls = z.cls
+        for c, score in ((z.cls, z.score), *z.other_scores):
+            if (first and c == z.cls) or score >= self._birth_min_score[self._class_index[c]]:
+                votes[c] = votes.get(c, 0.0) + max(score, 1e-6)
+        if self.config.mode != "lidar" and votes:
+            best = max(votes, key=votes.__getitem__)
+            if votes[best] > votes.get(trk.cls, 0.0):
+                trk.cls = best
         trk.score = z.score if first else (1 - a) * trk.score + a * z.score
         if z.dims is not None:
             if trk.dims is None or first:
