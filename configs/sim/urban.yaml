@@ -168,7 +168,8 @@ demo:
   # RMSE fell from 5.4 to 0.6-1.2 deg. The cause: refined depths pair pedestrian_1's
   # detections with its cluster already at 45-50 m, where the CNN often calls it a cyclist,
   # and its track then gets a cyclist's box (see the cyclist's birth_min_score below). With
-  # that threshold: 66 misses with the refiner against 17 without.
+  # that threshold: 66 misses with the refiner against 17 without; with the votes of
+  # CameraMeasurement.other_scores as well, 57 against 14.
   cnn_refine_depth: false
   # Calibration of the CNN's own per-detection uncertainty, per class: (position, heading)
   # factors on its standard deviations, measured on noise seed 1 (not the default seed 0) by

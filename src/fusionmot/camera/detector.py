@@ -177,7 +177,7 @@ class DetectorConfig:
         (``benchmarks/bench_camera.py``, one core: 25.7 ms instead of 18.3 ms for a frame
         with 10 detections). Off by default: every earlier figure was measured without it,
         and the demo's fused tracker did worse with it (``benchmarks/tracker_replay.py``, 20
-        CNN seeds of the urban scene: 66 Table II cells missed instead of 17, most of them
+        CNN seeds of the urban scene: 57 Table II cells missed instead of 14, most of them
         one pedestrian's; see ``configs/sim/urban.yaml`` and ``camera/weights/README.md``).
     """
 

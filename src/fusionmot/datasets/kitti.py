@@ -241,9 +241,9 @@ class KittiCalib:
                 raise ValueError(f"KittiCalib.{name} must be a finite {shape} array, got {arr!r}")
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
-        # The files store rotations to ~1e-7: each must be a rotation to RIGID_TOLERANCE,
-        # and is then re-orthonormalised (SVD) so that the exact rigid inverse holds; the
-        # change is below 1e-6 everywhere on KITTI's files.
+        # The files store rotations to ~1e-7: each must be a rotation to
+        # geometry.RIGID_TOLERANCE, and is then re-orthonormalised (SVD) so that the exact
+        # rigid inverse holds; the change is below 1e-6 everywhere on KITTI's files.
         _rigid(np.column_stack([self.R_rect, np.zeros(3)]), "R_rect")
         _rigid(self.Tr_velo_cam, "Tr_velo_cam")
         T_cv = _rigid(self.R_rect @ self.Tr_velo_cam, "R_rect @ Tr_velo_cam")

@@ -129,11 +129,11 @@ class ClassParams:
     birth_min_score : float
         Camera detections of this class below this score never start a track, and never vote
         for this class in a track's class (they still update its state); the same holds for a
-        score of this class in a detection's ``other_scores``. Cross-class
-        confusions of a CNN are mostly weak detections, so a weak one must not relabel a
-        track either: a pedestrian's track relabelled as a cyclist gets a cyclist's box, and
-        the LiDAR surface correction then puts its centre up to ``l / 2`` (0.9 m) behind the
-        pedestrian's points.
+        score of this class in a detection's ``other_scores``. Cross-class confusions of a CNN
+        are mostly weak detections, so a weak one must not relabel a track either: a
+        pedestrian's track relabelled as a cyclist gets a cyclist's box, and the LiDAR surface
+        correction then puts its centre up to ``l / 2`` (0.9 m) behind the pedestrian's
+        points.
     birth_min_extent : float
         A camera-LiDAR pair starts a track only if the cluster, where it carries its points,
         extends over at least this fraction of the detection's smaller horizontal dimension
