@@ -85,3 +85,32 @@ def test_evaluate_counts_recall_precision_flips_and_confusion() -> None:
     near = rep["position"]["10-20"]
     assert near["n"] == 1 and near["median_err_m"] == pytest.approx(0.5, abs=1e-6)
     assert near["median_rel_err"] == pytest.approx(0.5 / 10.0, abs=1e-6)
+
+
+def test_evaluate_splits_recall_by_the_ground_height_under_each_object() -> None:
+    """Boxes standing 0.1, 0.3 and 0.8 m above or below the ego's ground plane."""
+    calib = kitti_p2_calib()
+    image = np.zeros((calib.height, calib.width, 3), dtype=np.uint8)
+    h = 1.5
+    boxes = [  # (ground height under the car, y); detected: the first two and the last
+        (0.1, -6.0), (-0.3, -2.0), (0.3, 2.0), (0.8, 6.0), (-0.8, 10.0)
+    ]
+    labels = [label_from_box("car", Box3D(25.0, y, g + h / 2, 4.0, 1.8, h, 0.0), calib)
+              for g, y in boxes]  # fmt: skip
+    assert all(lab is not None for lab in labels)
+    dets = [_meas(25.0, y, 0.0, "car", 0.9) for _, y in (boxes[0], boxes[1], boxes[4])]
+    rep = evaluate(_Scripted([dets]), [(image, calib, labels)], EvalConfig(frames=1))
+    car = rep["recall_by_ground"]["car"]
+    assert list(car) == ["0-0.2", "0.2-0.5", "0.5-inf"]
+    assert car["0-0.2"] == (1.0, 1)
+    assert car["0.2-0.5"] == (pytest.approx(0.5), 2)
+    assert car["0.5-inf"] == (pytest.approx(0.5), 2)
+    assert rep["recall_by_ground"]["pedestrian"]["0-0.2"][1] == 0
+
+
+@pytest.mark.parametrize("bad", [(0.5, 0.2), (0.2, 0.2), (0.0,), (math.inf,), (math.nan,)])
+def test_eval_config_refuses_ground_bins_that_are_not_increasing_and_positive(
+    bad: tuple[float, ...],
+) -> None:
+    with pytest.raises(ValueError, match=r"EvalConfig.ground_bins"):
+        EvalConfig(ground_bins=bad)

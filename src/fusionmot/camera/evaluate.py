@@ -99,6 +99,12 @@ class EvalConfig:
         Edges of the range bins [m].
     class_ranges : mapping of str to float
         The headline recall per class is taken within this range [m].
+    ground_bins : tuple of float
+        Edges [m] of the ``recall_by_ground`` bins of ``|z_bottom|``, the height of an
+        object's bottom in the ego frame. With the renders' calibration (ego origin on the
+        ground under the camera) it is how far the ground under the object rises or falls
+        from the plane the ego stands on: a monocular detector that reads depth from where an
+        object touches the ground is biased there.
     """
 
     frames: int = 300
@@ -110,6 +116,7 @@ class EvalConfig:
     class_ranges: dict[str, float] = field(
         default_factory=lambda: {"car": 40.0, "pedestrian": 25.0, "cyclist": 30.0}
     )
+    ground_bins: tuple[float, ...] = (0.2, 0.5)
 
     def __post_init__(self) -> None:
         if self.frames < 1:
@@ -120,6 +127,12 @@ class EvalConfig:
             )
         if list(self.range_bins) != sorted(self.range_bins) or len(self.range_bins) < 2:
             raise ValueError(f"EvalConfig.range_bins must be increasing, got {self.range_bins}")
+        g = list(self.ground_bins)
+        if g != sorted(set(g)) or not all(math.isfinite(v) and v > 0 for v in g):
+            raise ValueError(
+                f"EvalConfig.ground_bins must be increasing, finite and > 0 [m], "
+                f"got {self.ground_bins}"
+            )
 
 
 def _is_scored(lab: ObjectLabel, cfg: EvalConfig) -> bool:
@@ -140,9 +153,11 @@ def evaluate(
     Returns
     -------
     dict
-        ``recall`` / ``precision`` per class, ``recall_by_range``, ``position`` (per range bin:
-        n, median absolute and relative error), ``heading`` (cars and cyclists: median error
-        without flips, flip rate), ``confusion``, ``ms_per_frame``, and the counts.
+        ``recall`` / ``precision`` per class, ``recall_by_range``, ``recall_by_ground``
+        (within the class range, by ``|z_bottom|`` bin: see :class:`EvalConfig`), ``position``
+        (per range bin: n, median absolute and relative error), ``heading`` (cars and
+        cyclists: median error without flips, flip rate), ``confusion``, ``ms_per_frame``, and
+        the counts.
     """
     cfg = EvalConfig() if config is None else config
     bins = np.asarray(cfg.range_bins)
@@ -150,7 +165,8 @@ def evaluate(
     confusion = {g: {d: 0 for d in [*names, "missed"]} for g in names}
     fp = dict.fromkeys(names, 0)
     matched: list[dict[str, Any]] = []
-    gts_all: list[tuple[str, float, bool]] = []  # (cls, range, detected with right class)
+    # (cls, range, |z_bottom|, detected with the right class)
+    gts_all: list[tuple[str, float, float, bool]] = []
     times = []
     n_frames = 0
     for image, calib, labels in frames:
@@ -177,6 +193,7 @@ def evaluate(
         for g_local, i in enumerate(scored):
             lab, box = labels[i], boxes[i]
             rng_gt = float(np.hypot(box.x - origin[0], box.y - origin[1]))
+            dz = abs(box.z - box.h / 2)
             if g_local in hit:
                 m = dets[hit[g_local]]
                 confusion[lab.cls][m.cls if m.cls in names else "missed"] += 1
@@ -186,13 +203,17 @@ def evaluate(
                     {"cls": lab.cls, "det_cls": m.cls, "range": rng_gt, "err": err,
                      "heading": head}
                 )  # fmt: skip
-                gts_all.append((lab.cls, rng_gt, m.cls == lab.cls))
+                gts_all.append((lab.cls, rng_gt, dz, m.cls == lab.cls))
             else:
                 confusion[lab.cls]["missed"] += 1
-                gts_all.append((lab.cls, rng_gt, False))
+                gts_all.append((lab.cls, rng_gt, dz, False))
 
-    def recall(cls: str, lo: float, hi: float) -> tuple[float, int]:
-        sel = [ok for c, r, ok in gts_all if c == cls and lo <= r < hi]
+    def recall(
+        cls: str, lo: float, hi: float, dz_lo: float = 0.0, dz_hi: float = math.inf
+    ) -> tuple[float, int]:
+        sel = [
+            ok for c, r, dz, ok in gts_all if c == cls and lo <= r < hi and dz_lo <= dz < dz_hi
+        ]
         return (float(np.mean(sel)) if sel else float("nan")), len(sel)
 
     report: dict[str, Any] = {"frames": n_frames, "match_dist_m": cfg.match_dist}
@@ -202,6 +223,14 @@ def evaluate(
         report["recall"][c] = {"within_m": cfg.class_ranges.get(c, bins[-1]), "recall": r, "n": n}
     report["recall_by_range"] = {
         c: {f"{lo:g}-{hi:g}": recall(c, lo, hi) for lo, hi in zip(bins[:-1], bins[1:], strict=True)}
+        for c in names
+    }
+    edges = [0.0, *cfg.ground_bins, math.inf]
+    report["recall_by_ground"] = {
+        c: {
+            f"{lo:g}-{hi:g}": recall(c, 0.0, cfg.class_ranges.get(c, bins[-1]), lo, hi)
+            for lo, hi in zip(edges[:-1], edges[1:], strict=True)
+        }
         for c in names
     }
     report["precision"] = {}
@@ -278,6 +307,10 @@ def format_report(rep: dict[str, Any]) -> str:
         lines.append(f"  {c:<10} within {r['within_m']:>4g} m: {r['recall']:.3f}  (n={r['n']})")
     lines.append("recall by range:")
     for c, bins in rep["recall_by_range"].items():
+        cells = "  ".join(f"{k}: {v[0]:.2f} ({v[1]})" for k, v in bins.items())
+        lines.append(f"  {c:<10} {cells}")
+    lines.append("recall within the class range by |ground height| under the object [m]:")
+    for c, bins in rep["recall_by_ground"].items():
         cells = "  ".join(f"{k}: {v[0]:.2f} ({v[1]})" for k, v in bins.items())
         lines.append(f"  {c:<10} {cells}")
     lines.append("precision:")
