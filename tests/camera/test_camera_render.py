@@ -131,3 +131,47 @@ def test_front_and_back_of_road_users_look_different(calib: CameraCalib, kind: s
         red = (0.80, 0.05, 0.05)
         assert _colour_pixels(back, red) > {"car": 250, "cyclist": 20}[kind]
         assert _colour_pixels(front, red) < 0.2 * _colour_pixels(back, red)
+
+
+def test_culling_objects_out_of_view_changes_no_pixel(calib: CameraCalib) -> None:
+    """Objects behind the camera, beside the image and straddling its edges: the same image,
+    ids and depth with and without :func:`_outside_view`'s culling."""
+    from unittest import mock
+
+    from fusionmot.sim import render as render_mod
+
+    objs = (
+        _car(1, 15.0, 0.0), _car(2, -10.0, 0.0),          # ahead / behind
+        _car(3, 12.0, 20.0), _car(4, 12.0, -20.0),        # beside the 65 deg field of view
+        _car(5, 12.0, 7.6, 0.4), _car(6, 30.0, -19.0),    # straddling the left / right edge
+        _car(7, 0.5, 1.0),                                # round the camera, partly behind
+        SceneObject(8, "wall", Box3D(25.0, 0.0, 14.0, 1.0, 30.0, 28.0, 0.0), (0.5, 0.5, 0.5),
+                    False),                               # over the top edge
+    )  # fmt: skip
+    world = World(0.0, objs, Ground(breaks=(8.0,), grades=(0.0, 0.03)))
+    culled = [o.id for o in objs
+              if render_mod._outside_view(calib, render_mod._part_box(
+                  o.box, render_mod._ENVELOPES[o.kind])[0], render_mod._NEAR)]  # fmt: skip
+    assert culled == [2, 3, 4]
+    a = render(world, calib, rng=5)
+    with mock.patch.object(render_mod, "_outside_view", lambda *args, **kw: False):
+        b = render(world, calib, rng=5)
+    for name in ("image", "object_ids", "depth"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    assert {5, 6, 7, 8} <= set(np.unique(a.object_ids).tolist())  # the straddlers are drawn
+
+
+def test_camera_rays_are_cached_per_calibration_and_read_only(calib: CameraCalib) -> None:
+    from fusionmot.sim import render as render_mod
+
+    centre, rays, norm = render_mod._camera_rays(calib)
+    assert render_mod._camera_rays(calib)[1] is rays
+    assert not rays.flags.writeable and not norm.flags.writeable
+    # pixel (u, v) centre ray: K^-1 [u + 0.5, v + 0.5, 1] in the camera frame
+    d_cam = np.array([(10.5 - CX) / F, (20.5 - CY) / F, 1.0])
+    np.testing.assert_allclose(rays[20, 10], calib.T_ego_cam[:3, :3] @ d_cam, rtol=1e-6)
+    np.testing.assert_allclose(norm[20, 10], np.linalg.norm(d_cam), rtol=1e-6)
+    np.testing.assert_allclose(centre, [0.0, 0.0, H_CAM], atol=1e-12)
+    other = CameraCalib(P=calib.P, T_cam_ego=CameraCalib.level_extrinsics(1.2), width=640,
+                        height=240)  # fmt: skip
+    assert render_mod._camera_rays(other)[0][2] == pytest.approx(1.2)

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import cv2
 import numpy as np
@@ -298,18 +299,73 @@ class Rendering:
         return int(np.count_nonzero(self.object_ids == object_id))
 
 
-def _camera_rays(calib: CameraCalib) -> tuple[np.ndarray, np.ndarray]:
-    """Camera centre (3,) and per-pixel ray directions (H, W, 3) in the ego frame.
+#: Per-pixel rays of the last few calibrations (a scene renders hundreds of frames through
+#: one camera; building the rays of a 1242 x 375 image took a tenth of the frame's time).
+_RAY_CACHE: dict[tuple[Any, ...], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+_RAY_CACHE_SIZE = 4
 
-    ``d = R_ego_cam K^-1 [u, v, 1]``, so the ray parameter equals camera depth.
+
+def _camera_rays(calib: CameraCalib) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Camera centre (3,), per-pixel ray directions (H, W, 3) in the ego frame and their norms
+    (H, W).
+
+    ``d = R_ego_cam K^-1 [u, v, 1]``, so the ray parameter equals camera depth. The arrays are
+    cached per calibration (its size, ``P`` and ``T_ego_cam``) and read-only.
     """
+    key = (calib.width, calib.height, np.asarray(calib.P, dtype=float).tobytes(),
+           np.asarray(calib.T_ego_cam, dtype=float).tobytes())  # fmt: skip
+    hit = _RAY_CACHE.get(key)
+    if hit is not None:
+        return hit
     centre = camera_centre(calib)
     u = np.arange(calib.width, dtype=float) + 0.5
     v = np.arange(calib.height, dtype=float) + 0.5
     uu, vv = np.meshgrid(u, v)
     pix = np.stack([uu, vv, np.ones_like(uu)], axis=-1)
     M = calib.T_ego_cam[:3, :3] @ np.linalg.inv(calib.K)
-    return centre, (pix @ M.T).astype(np.float32)
+    rays = (pix @ M.T).astype(np.float32)
+    norm = np.sqrt(np.einsum("hwc,hwc->hw", rays, rays))
+    for a in (centre, rays, norm):
+        a.flags.writeable = False
+    if len(_RAY_CACHE) >= _RAY_CACHE_SIZE:
+        _RAY_CACHE.pop(next(iter(_RAY_CACHE)))
+    _RAY_CACHE[key] = (centre, rays, norm)
+    return centre, rays, norm
+
+
+def _envelope(parts: tuple[Part, ...]) -> Part:
+    """One part that holds all ``parts`` (an object's extent, lamps included)."""
+    return Part(
+        (min(p.along[0] for p in parts), max(p.along[1] for p in parts)),
+        (min(p.across[0] for p in parts), max(p.across[1] for p in parts)),
+        (min(p.up[0] for p in parts), max(p.up[1] for p in parts)),
+    )
+
+
+_ENVELOPES: Mapping[str, Part] = {kind: _envelope(parts) for kind, parts in PARTS.items()}
+
+#: Near clipping plane of the rasteriser [m of camera depth].
+_NEAR = 0.1
+
+
+def _outside_view(calib: CameraCalib, corners: np.ndarray, near: float, margin: float = 2.0
+                  ) -> bool:
+    """Whether the convex hull of ego-frame ``corners`` (N, 3) draws no pixel.
+
+    True when all corners lie behind the near plane, or all beyond one side of the image
+    grown by ``margin`` px. Each test is a half-space of camera coordinates, so the hull
+    (and every face of the object in it, clipped at ``near``) is outside too, and the
+    rasteriser would have drawn nothing: culling changes no pixel.
+    """
+    cam = calib.ego_to_cam(corners)
+    if np.all(cam[:, 2] < near):
+        return True
+    uvw = cam @ calib.K.T + calib.P[:, 3]
+    u, v, w = uvw[:, 0], uvw[:, 1], uvw[:, 2]
+    return bool(
+        np.all(u < -margin * w) or np.all(u > (calib.width + margin) * w)
+        or np.all(v < -margin * w) or np.all(v > (calib.height + margin) * w)
+    )  # fmt: skip
 
 
 def _ground_depth(world: World, centre: np.ndarray, rays: np.ndarray) -> np.ndarray:
@@ -343,11 +399,15 @@ def _value_noise(x: np.ndarray, y: np.ndarray, scale: float) -> np.ndarray:
 def _shade_ground(
     world: World, cfg: RenderConfig, centre: np.ndarray, rays: np.ndarray, depth: np.ndarray
 ) -> np.ndarray:
-    """RGB in [0, 1] of the ground at every pixel where ``depth`` is finite, shape (H, W, 3)."""
+    """RGB in [0, 1] of the ground at every pixel where ``depth`` is finite, shape (H, W, 3).
+
+    Pixels where the ground is not hit are 0: they end up sky or under an object, so their
+    ground colour would never be seen (and is not computed).
+    """
     hit = np.isfinite(depth)
-    t = np.where(hit, depth, 0.0)
-    x = centre[0] + t * rays[..., 0]
-    y = centre[1] + t * rays[..., 1]
+    t = depth[hit]
+    x = centre[0] + t * rays[..., 0][hit]
+    y = centre[1] + t * rays[..., 1][hit]
     ay = np.abs(y)
     road = ay < cfg.road_half_width
     color = np.where(
@@ -373,7 +433,9 @@ def _shade_ground(
     else:
         lam = np.clip(g.normal(x, y) @ sun, 0.0, 1.0).astype(np.float32)
     gain = (1.0 + cfg.texture * tex) * (amb + (1.0 - amb) * lam)
-    return color * gain[..., None].astype(np.float32)
+    out = np.zeros((*depth.shape, 3), dtype=np.float32)
+    out[hit] = color * gain[..., None].astype(np.float32)
+    return out
 
 
 def _clip_near(poly: np.ndarray, near: float) -> np.ndarray:
@@ -429,7 +491,7 @@ def _raster_object(
     zbuf: np.ndarray,
     ids: np.ndarray,
     colour: np.ndarray,
-    near: float = 0.1,
+    near: float = _NEAR,
 ) -> None:
     """Z-buffer the camera-facing faces of one part box into ``zbuf``/``ids``/``colour``."""
     H, W = zbuf.shape
@@ -503,7 +565,7 @@ def render(
     cfg = RenderConfig() if config is None else config
     rng = np.random.default_rng(rng)
     light = cfg.lighting
-    centre, rays = _camera_rays(calib)
+    centre, rays, ray_norm = _camera_rays(calib)
     H, W = calib.height, calib.width
 
     zbuf = _ground_depth(world, centre, rays)
@@ -530,6 +592,9 @@ def render(
         world.objects, key=lambda o: -float(np.hypot(o.box.x - centre[0], o.box.y - centre[1]))
     )
     for obj in order:
+        corners, _ = _part_box(obj.box, _ENVELOPES[obj.kind])
+        if _outside_view(calib, corners, _NEAR):
+            continue
         base = np.asarray(obj.color, dtype=float).reshape(3)
         for part in PARTS[obj.kind]:
             rgb = np.asarray(part.color, dtype=float) if part.color else base * part.tint
@@ -538,7 +603,6 @@ def render(
 
     # sky gradient where nothing was hit, fog elsewhere
     sky = ids == -1
-    ray_norm = np.sqrt(np.einsum("hwc,hwc->hw", rays, rays))
     horizon = np.asarray(light.sky_horizon, dtype=np.float32)
     dist = np.where(sky, 0.0, zbuf * ray_norm).astype(np.float32)
     fog = (1.0 - np.exp(-dist / np.float32(light.fog_distance)))[..., None]
