@@ -240,6 +240,24 @@ def test_training_samples_are_consistent_and_do_not_depend_on_workers() -> None:
         RefineTrainConfig(hypotheses=0)
 
 
+def test_the_scene_generator_is_an_option_of_the_samples() -> None:
+    """``scene: {hilly: 1}`` renders other frames (and another cache); the default keeps the
+    key of caches made before the field existed."""
+    from fusionmot.camera.data import SceneGenConfig
+    from fusionmot.config import from_dict
+
+    cfg = RefineTrainConfig(sim_frames=2, val_frames=1, hypotheses=1)
+    hilly = from_dict(RefineTrainConfig, {"sim_frames": 2, "val_frames": 1, "hypotheses": 1,
+                                          "scene": {"hilly": 1.0}})  # fmt: skip
+    assert hilly.scene == SceneGenConfig(hilly=1.0)
+    assert '"scene"' not in cfg.sample_key("train")
+    assert '"hilly": 1.0' in hilly.sample_key("train")
+    flat, hills = make_samples(cfg, "train"), make_samples(hilly, "train")
+    assert not (len(flat["z"]) == len(hills["z"]) and np.array_equal(flat["crops"], hills["crops"]))
+    with pytest.raises(ValueError, match=r"RefineTrainConfig.scene: unknown key"):
+        from_dict(RefineTrainConfig, {"scene": {"hily": 1.0}})
+
+
 def test_training_writes_loadable_weights_and_resumes(tmp_path: Path) -> None:
     cfg = RefineTrainConfig(sim_frames=4, val_frames=2, epochs=2, batch_size=16, lr=1e-3)
     rep = train_refiner(cfg, tmp_path, progress=False, command="test", max_steps=1)

@@ -45,7 +45,7 @@ import torch
 
 from .._validate import positive_float, positive_int, prob_float
 from ..config import from_dict, load_yaml
-from .data import CLASSES, kitti_p2_calib, render_sample
+from .data import CLASSES, SceneGenConfig, kitti_p2_calib, render_sample
 from .refine import (
     LOG_SCALE_RANGE,
     RefineConfig,
@@ -95,6 +95,9 @@ class RefineTrainConfig:
     workers : int
         Processes that render the frames.
     model : RefineConfig
+    scene : SceneGenConfig
+        The random scenes rendered for the crops, e.g. ``{hilly: 0.7}`` for more frames with
+        grade changes (the first stage and the evaluation use the default, 0.3).
     """
 
     sim_frames: int = 4800
@@ -117,6 +120,7 @@ class RefineTrainConfig:
     threads: int = 1
     workers: int = 1
     model: RefineConfig = RefineConfig()
+    scene: SceneGenConfig = SceneGenConfig()
 
     def __post_init__(self) -> None:
         for name in ("sim_frames", "val_frames", "hypotheses", "epochs", "batch_size",
@@ -148,12 +152,14 @@ class RefineTrainConfig:
         train = split == "train"
         key["frames"] = self.sim_frames if train else self.val_frames
         key["seed"] = self.sim_seed if train else self.val_seed
+        if self.scene != SceneGenConfig():  # the default keeps the key of older caches
+            key["scene"] = asdict(self.scene)
         return json.dumps(key, sort_keys=True, default=list)
 
 
 def _frame_samples(cfg: RefineTrainConfig, seed: int, i: int) -> dict[str, list[Any]]:
     calib = kitti_p2_calib()
-    image, labels, _ = render_sample(calib, np.random.default_rng([seed, i]))
+    image, labels, _ = render_sample(calib, np.random.default_rng([seed, i]), cfg.scene)
     rng = np.random.default_rng([seed, i, 1])
     pyr = image_pyramid(image, 4)
     out: dict[str, list[Any]] = {k: [] for k in _SAMPLE_KEYS}
