@@ -161,9 +161,14 @@ def test_a_refiner_with_another_crop_geometry_cuts_and_reads_its_own_crops(tmp_p
     assert mu.shape == b.shape == (1,)
     M = crop_transform(calib.P, 600.0, 190.0, 20.0, (32, 64), (8.0, 4.0))
     assert 64 * M[0, 0] == pytest.approx(calib.P[0, 0] * 8.0 / 20.0)
-    for bad in ({"crop_shape": (30, 64)}, {"crop_shape": (32,)}, {"window": (8.0, 0.0)},
-                {"channels": (8, 8)}):  # fmt: skip
+    for bad in ({"crop_shape": (30, 64)}, {"crop_shape": (32,)}, {"crop_shape": (32.5, 64)},
+                {"window": (8.0, 0.0)}, {"channels": (8, 8)}):  # fmt: skip
         with pytest.raises(ValueError, match="RefineConfig"):
+            RefineConfig(**bad)  # type: ignore[arg-type]
+    # each field is named, with the value (int(2.5) used to pass as 2, int("x") to crash)
+    for bad, field in (({"channels": (8, 2.5, 8)}, r"channels\[1\]"), ({"hidden": 0}, "hidden"),
+                       ({"hidden": "64"}, "hidden"), ({"num_classes": True}, "num_classes")):
+        with pytest.raises(ValueError, match=rf"RefineConfig.{field} must be an int >= 1"):
             RefineConfig(**bad)  # type: ignore[arg-type]
 
 

@@ -43,7 +43,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from .._validate import finite_float
+from .._validate import finite_float, positive_int
 from ..geometry import CameraCalib
 from .detector import IMAGE_MEAN, IMAGE_STD
 from .model import fold_batchnorm
@@ -231,13 +231,19 @@ class RefineConfig:
     window: tuple[float, float] = WINDOW
 
     def __post_init__(self) -> None:
-        if len(self.channels) != 3 or any(int(c) < 1 for c in self.channels):
+        if len(self.channels) != 3:
             raise ValueError(f"RefineConfig.channels must be 3 positive ints, got {self.channels}")
-        if int(self.hidden) < 1 or int(self.num_classes) < 1:
-            raise ValueError(f"RefineConfig.hidden and num_classes must be >= 1, got {self}")
-        if len(self.crop_shape) != 2 or any(int(n) < 8 or int(n) % 8 for n in self.crop_shape):
+        for i, c in enumerate(self.channels):
+            positive_int(f"RefineConfig.channels[{i}]", c)
+        positive_int("RefineConfig.hidden", self.hidden)
+        positive_int("RefineConfig.num_classes", self.num_classes)
+        if len(self.crop_shape) != 2 or any(
+            isinstance(n, bool) or not isinstance(n, int) or n < 8 or n % 8
+            for n in self.crop_shape
+        ):
             raise ValueError(
-                f"RefineConfig.crop_shape must be (h, w), multiples of 8, got {self.crop_shape}"
+                f"RefineConfig.crop_shape must be (h, w), ints that are multiples of 8, "
+                f"got {self.crop_shape}"
             )
         if len(self.window) != 2 or not all(math.isfinite(m) and m > 0 for m in self.window):
             raise ValueError(f"RefineConfig.window must be 2 sizes > 0 [m], got {self.window}")
