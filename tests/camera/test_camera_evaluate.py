@@ -108,9 +108,30 @@ def test_evaluate_splits_recall_by_the_ground_height_under_each_object() -> None
     assert rep["recall_by_ground"]["pedestrian"]["0-0.2"][1] == 0
 
 
-@pytest.mark.parametrize("bad", [(0.5, 0.2), (0.2, 0.2), (0.0,), (math.inf,), (math.nan,)])
+@pytest.mark.parametrize(
+    "bad", [(0.5, 0.2), (0.2, 0.2), (0.0,), (math.inf,), (math.nan,), 0.2, ("a",)]
+)
 def test_eval_config_refuses_ground_bins_that_are_not_increasing_and_positive(
     bad: tuple[float, ...],
 ) -> None:
     with pytest.raises(ValueError, match=r"EvalConfig.ground_bins"):
         EvalConfig(ground_bins=bad)
+
+
+def test_a_frame_with_a_ground_model_hands_it_to_the_detector() -> None:
+    calib = kitti_p2_calib()
+    image = np.zeros((calib.height, calib.width, 3), dtype=np.uint8)
+    seen: list[object] = []
+
+    class _Recording:
+        def detect(self, image: np.ndarray, calib: CameraCalib, ground: object = None
+                   ) -> list[CameraMeasurement]:
+            seen.append(ground)
+            return []
+
+    def ground(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        return np.zeros_like(x)
+
+    rep = evaluate(_Recording(), [(image, calib, []), (image, calib, [], ground)],
+                   EvalConfig(frames=2))  # fmt: skip
+    assert seen == [None, ground] and rep["frames"] == 2

@@ -105,6 +105,54 @@ def test_row_heights_are_zero_where_the_ground_at_that_depth_projects(pitch: flo
         assert np.all(np.diff(heights[0]) < 0)  # rows further down are lower
 
 
+def test_row_heights_are_taken_above_a_given_ground() -> None:
+    """A level camera: each crop row's point at camera depth z lies at ego x = z + t_x, so a
+    ground ``0.3 + 0.04 x`` lowers every row's height by exactly that."""
+    calib = kitti_p2_calib()
+    image = np.zeros((375, 1242, 3), np.uint8)
+    uv, z = np.array([[640.0, 190.0], [300.0, 200.0]]), np.array([22.0, 31.0])
+    _, flat = extract_crops(image, calib, uv, z)
+    _, zero = extract_crops(image, calib, uv, z, ground=lambda x, y: np.zeros_like(x))
+    np.testing.assert_allclose(zero, flat, atol=1e-5)
+    _, hill = extract_crops(image, calib, uv, z, ground=lambda x, y: 0.3 + 0.04 * x)
+    x_rows = z + calib.T_ego_cam[0, 3]
+    np.testing.assert_allclose(flat - hill, np.broadcast_to((0.3 + 0.04 * x_rows)[:, None],
+                                                            flat.shape), atol=1e-4)  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("ground", "match"),
+    [
+        (0.5, "ground must be a callable"),
+        (lambda x, y: 0.0, r"ground\(x, y\) must return finite heights \[m\] of shape"),
+        (lambda x, y: np.full_like(x, np.nan), "must return finite heights"),
+        (lambda x, y: x[:, None] + y, "must return finite heights"),
+        (lambda x: x, r"ground\(x, y\) failed"),
+    ],
+)
+def test_a_bad_ground_model_is_refused_by_name(ground: object, match: str) -> None:
+    calib = kitti_p2_calib()
+    with pytest.raises(ValueError, match=match):
+        extract_crops(np.zeros((375, 1242, 3), np.uint8), calib, np.array([[640.0, 190.0]]),
+                      np.array([20.0]), ground=ground)  # type: ignore[arg-type]  # fmt: skip
+
+
+@pytest.mark.skipif(not REFINER_PATH.is_file(), reason="shipped refiner weights not built yet")
+def test_the_detector_hands_a_known_ground_to_the_refiner_only() -> None:
+    calib = kitti_p2_calib()
+    image, _, _ = render_sample(calib, np.random.default_rng([1000, 26]))
+    refined = MonoDetector.pretrained(DetectorConfig(refine_depth=True))
+    flat = refined.detect(image, calib)
+    assert len(flat) >= 3
+    same = refined.detect(image, calib, ground=lambda x, y: np.zeros_like(x))
+    assert [(m.x, m.y) for m in same] == [(m.x, m.y) for m in flat]
+    raised = refined.detect(image, calib, ground=lambda x, y: np.full_like(x, 0.5))
+    assert max(abs(a.x - b.x) for a, b in zip(raised, flat, strict=True)) > 0.5
+    single = MonoDetector.pretrained()  # no refiner step: the ground changes nothing
+    assert [(m.x, m.y) for m in single.detect(image, calib, ground=lambda x, y: x * 0 + 0.5)] \
+        == [(m.x, m.y) for m in single.detect(image, calib)]
+
+
 def _decoded(centre: np.ndarray) -> Decoded:
     n = len(centre)
     return Decoded(
@@ -246,8 +294,7 @@ def test_training_samples_are_consistent_and_do_not_depend_on_workers() -> None:
 
 
 def test_the_scene_generator_is_an_option_of_the_samples() -> None:
-    """``scene: {hilly: 1}`` renders other frames (and another cache); the default keeps the
-    key of caches made before the field existed."""
+    """``scene: {hilly: 1}`` renders other frames, and the scene is part of the cache key."""
     from fusionmot.camera.data import SceneGenConfig
     from fusionmot.config import from_dict
 
@@ -255,7 +302,7 @@ def test_the_scene_generator_is_an_option_of_the_samples() -> None:
     hilly = from_dict(RefineTrainConfig, {"sim_frames": 2, "val_frames": 1, "hypotheses": 1,
                                           "scene": {"hilly": 1.0}})  # fmt: skip
     assert hilly.scene == SceneGenConfig(hilly=1.0)
-    assert '"scene"' not in cfg.sample_key("train")
+    assert '"hilly": 0.3' in cfg.sample_key("train")
     assert '"hilly": 1.0' in hilly.sample_key("train")
     flat, hills = make_samples(cfg, "train"), make_samples(hilly, "train")
     assert not (len(flat["z"]) == len(hills["z"]) and np.array_equal(flat["crops"], hills["crops"]))
@@ -276,6 +323,23 @@ def test_training_writes_loadable_weights_and_resumes(tmp_path: Path) -> None:
     assert rep2["epoch"] == 1  # continued from the first epoch, with the cached samples
     assert rep2["samples"] == rep["samples"]
     assert DepthRefiner.from_file(tmp_path / "last.pt").classes == CLASSES
+
+
+def test_resuming_a_checkpoint_written_before_a_config_field_existed(tmp_path: Path) -> None:
+    """A field added later (here ``scene``) reads as its default in an older checkpoint."""
+    import json
+
+    cfg = RefineTrainConfig(sim_frames=2, val_frames=1, epochs=2, batch_size=8, hypotheses=1)
+    train_refiner(cfg, tmp_path, progress=False, max_steps=1)
+    ck = torch.load(tmp_path / "last.pt", map_location="cpu", weights_only=True)
+    old = json.loads(ck["weights"]["train_config"])
+    del old["scene"]
+    ck["weights"]["train_config"] = json.dumps(old)
+    torch.save(ck, tmp_path / "last.pt")
+    assert train_refiner(cfg, tmp_path, resume=True, progress=False)["epoch"] == 1
+    with pytest.raises(ValueError, match=r"other values of \['scene'\]"):
+        train_refiner(dataclasses.replace(cfg, scene=dataclasses.replace(cfg.scene, hilly=0.9)),
+                      tmp_path, resume=True, progress=False)  # fmt: skip
 
 
 def test_the_cli_trains_and_records_its_own_command_line(tmp_path: Path) -> None:

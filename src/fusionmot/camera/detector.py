@@ -43,7 +43,7 @@ from .model import ModelConfig, MonoNet
 from .targets import STRIDE, Decoded, affine_projection, decode, merge_flipped, ray_channels
 
 if TYPE_CHECKING:  # refine imports this module's normalisation constants
-    from .refine import DepthRefiner
+    from .refine import DepthRefiner, GroundModel
 
 __all__ = [
     "CameraDetector",
@@ -516,19 +516,35 @@ class MonoDetector:
             merged = merge_flipped(out[0], out[1], self.model.layout, content)
         return merged, P_net
 
-    def detect_camera(self, image: np.ndarray, calib: CameraCalib) -> Decoded:
-        """Detections in the camera frame (see :class:`~fusionmot.camera.targets.Decoded`)."""
+    def detect_camera(
+        self, image: np.ndarray, calib: CameraCalib, ground: GroundModel | None = None
+    ) -> Decoded:
+        """Detections in the camera frame (see :class:`~fusionmot.camera.targets.Decoded`);
+        ``ground`` as for :meth:`detect`."""
         self._check(image, calib)
         self._check_refiner()  # the config may have been replaced
         out, P_net = self.forward(image, calib.P)
         cfg = self.config
         dec = decode(out, P_net, self.model.layout, self._dim_array, cfg.threshold, cfg.top_k)
         if cfg.refine_depth and self.refiner is not None:  # _check_refiner: not None
-            dec = self.refiner.refine(dec, image, calib)
+            dec = self.refiner.refine(dec, image, calib, ground=ground)
         return dec
 
-    def detect(self, image: np.ndarray, calib: CameraCalib) -> list[CameraMeasurement]:
+    def detect(
+        self, image: np.ndarray, calib: CameraCalib, ground: GroundModel | None = None
+    ) -> list[CameraMeasurement]:
         """Detect cars, pedestrians and cyclists in an (H, W, 3) uint8 RGB image.
+
+        Parameters
+        ----------
+        image : ndarray, shape (H, W, 3), uint8
+        calib : CameraCalib
+        ground : callable, optional
+            ``ground(x, y) -> z``: the ground's height [m] at ego-frame points, if known (a
+            map, the LiDAR's ground fit). Only the depth refiner uses it
+            (``DetectorConfig.refine_depth``), in place of a flat ground: on a rise or dip
+            the flat ground misplaces the row where an object touches the road, and with it
+            the depth (:func:`fusionmot.camera.refine.extract_crops`).
 
         Returns
         -------
@@ -541,7 +557,7 @@ class MonoDetector:
         ValueError
             If ``image`` is not (H, W, 3) uint8 of ``calib``'s size.
         """
-        dec = self.detect_camera(image, calib)
+        dec = self.detect_camera(image, calib, ground)
         return self.to_measurements(dec, calib)
 
     def to_measurements(self, dec: Decoded, calib: CameraCalib) -> list[CameraMeasurement]:

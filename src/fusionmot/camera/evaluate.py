@@ -25,7 +25,7 @@ import argparse
 import json
 import math
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -127,7 +127,10 @@ class EvalConfig:
             )
         if list(self.range_bins) != sorted(self.range_bins) or len(self.range_bins) < 2:
             raise ValueError(f"EvalConfig.range_bins must be increasing, got {self.range_bins}")
-        g = list(self.ground_bins)
+        try:
+            g = [float(v) for v in self.ground_bins]
+        except (TypeError, ValueError):
+            g = [math.nan]
         if g != sorted(set(g)) or not all(math.isfinite(v) and v > 0 for v in g):
             raise ValueError(
                 f"EvalConfig.ground_bins must be increasing, finite and > 0 [m], "
@@ -145,10 +148,14 @@ def _is_scored(lab: ObjectLabel, cfg: EvalConfig) -> bool:
 
 def evaluate(
     detector: CameraDetector,
-    frames: Iterable[tuple[np.ndarray, CameraCalib, Sequence[ObjectLabel]]],
+    frames: Iterable[tuple[Any, ...]],
     config: EvalConfig | None = None,
 ) -> dict[str, Any]:
     """Score ``detector`` on frames of ``(image, calib, camera-frame labels)``.
+
+    A frame may carry a fourth item, a ground model ``ground(x, y) -> z`` (see
+    :meth:`MonoDetector.detect <fusionmot.camera.detector.MonoDetector.detect>`), which is
+    then passed to ``detector.detect`` as ``ground=``.
 
     Returns
     -------
@@ -169,10 +176,15 @@ def evaluate(
     gts_all: list[tuple[str, float, float, bool]] = []
     times = []
     n_frames = 0
-    for image, calib, labels in frames:
+    for frame in frames:
+        image, calib, labels = frame[:3]
+        ground = frame[3] if len(frame) > 3 else None
         n_frames += 1
         t0 = time.perf_counter()
-        dets: list[CameraMeasurement] = detector.detect(image, calib)
+        dets: list[CameraMeasurement] = (
+            detector.detect(image, calib) if ground is None
+            else detector.detect(image, calib, ground=ground)  # type: ignore[call-arg]
+        )  # fmt: skip
         times.append(time.perf_counter() - t0)
         dets = sorted(dets, key=lambda m: -m.score)
         boxes = [box_from_label(lab, calib) for lab in labels]
@@ -290,13 +302,20 @@ def evaluate(
 
 
 def sim_frames(
-    n: int, seed: int, calib: CameraCalib | None = None
-) -> Iterable[tuple[np.ndarray, CameraCalib, list[ObjectLabel]]]:
-    """Held-out rendered frames ``(image, calib, labels)`` (frame ``i`` seeded by ``(seed, i)``)."""
+    n: int, seed: int, calib: CameraCalib | None = None, known_ground: bool = False
+) -> Iterable[tuple[Any, ...]]:
+    """Held-out rendered frames ``(image, calib, labels)`` (frame ``i`` seeded by ``(seed, i)``).
+
+    With ``known_ground``, each frame also carries its scene's true ground model
+    (:meth:`fusionmot.sim.world.Ground.height`), as a map or the LiDAR's ground fit would
+    give it: what the detector gains when the ground is known.
+    """
     calib = kitti_p2_calib() if calib is None else calib
     for i in range(n):
-        image, labels, _ = render_sample(calib, np.random.default_rng([seed, i]))
-        yield image, calib, labels
+        image, labels, world = render_sample(calib, np.random.default_rng([seed, i]))
+        yield (image, calib, labels, world.ground.height) if known_ground else (
+            image, calib, labels
+        )
 
 
 def format_report(rep: dict[str, Any]) -> str:
@@ -426,6 +445,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--refine-depth", action="store_true",
                         help="correct depths with the second stage (DetectorConfig.refine_depth)")
     parser.add_argument("--refiner", help="depth refiner weights (default: the shipped ones)")
+    parser.add_argument("--known-ground", action="store_true",
+                        help="give the refiner each frame's true ground, as a map or the LiDAR "
+                             "would (needs --refine-depth); not a camera-only figure")
     parser.add_argument("--precision", choices=tuple(_PRECISIONS), default="float32",
                         help="number type of the network's backbone (DetectorConfig.precision)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
@@ -439,6 +461,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.threads < 1:
         raise ValueError(f"--threads must be >= 1, got {args.threads}")
+    if args.known_ground and not args.refine_depth:
+        raise ValueError("--known-ground needs --refine-depth: only the depth refiner uses it")
     torch.set_num_threads(args.threads)
     dcfg = DetectorConfig(
         threshold=args.threshold, flip_test=args.flip_test, precision=args.precision,
@@ -452,7 +476,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         det = MonoDetector.pretrained(dcfg)
     cfg = EvalConfig(frames=args.frames, seed=args.seed, match_dist=args.match_dist)
-    frames = sim_frames(cfg.frames, cfg.seed)
+    frames = sim_frames(cfg.frames, cfg.seed, known_ground=args.known_ground)
     try:
         from tqdm import tqdm
 
@@ -464,6 +488,7 @@ def run(args: argparse.Namespace) -> int:
                        "flip_test": dcfg.flip_test, "precision": dcfg.precision,
                        "refine_depth": dcfg.refine_depth,
                        "refiner": (args.refiner or "shipped") if dcfg.refine_depth else None,
+                       "known_ground": bool(args.known_ground),
                        }  # fmt: skip
     print(format_report(rep))
     if args.real:

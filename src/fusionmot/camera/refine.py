@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import copy
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -49,7 +49,13 @@ from .detector import IMAGE_MEAN, IMAGE_STD
 from .model import fold_batchnorm
 from .targets import Decoded, backproject, project_centre
 
+#: A ground model: ``ground(x, y) -> z``, the ground height [m] at ego-frame points ``x, y``
+#: (arrays of one shape, the result of that shape). A map's, the LiDAR's ground fit, or
+#: :meth:`fusionmot.sim.world.Ground.height`.
+GroundModel = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
 __all__ = [
+    "GroundModel",
     "WINDOW",
     "CROP_SHAPE",
     "REFINER_PATH",
@@ -124,6 +130,7 @@ def extract_crops(
     shape: tuple[int, int] = CROP_SHAPE,
     window: tuple[float, float] = WINDOW,
     pyramid: Sequence[np.ndarray] | None = None,
+    ground: GroundModel | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Crops of ``image`` around detections, and the height above the ground of their rows.
 
@@ -144,6 +151,11 @@ def extract_crops(
         Metric ``(width, height)`` [m] a crop covers at its depth (:func:`crop_transform`).
     pyramid : sequence of ndarray, optional
         :func:`image_pyramid` of ``image``, if the caller has it.
+    ground : GroundModel, optional
+        The ground's height under each row's point, instead of the flat ``ground_z``. On a
+        rise or dip the flat ground puts the row where a car touches the road at the wrong
+        depth, and the refiner, which reads depth mostly from that row, with it (see the
+        model card); a known ground (a map, the LiDAR's ground fit) removes that error.
 
     Returns
     -------
@@ -164,6 +176,8 @@ def extract_crops(
         raise ValueError(f"uv must be (N, 2) and z (N,), got {uv.shape} and {z.shape}")
     if not (np.all(np.isfinite(uv)) and np.all(np.isfinite(z)) and np.all(z > 0)):
         raise ValueError(f"uv must be finite and z finite and > 0 [m], got uv {uv}, z {z}")
+    if ground is not None and not callable(ground):
+        raise ValueError(f"ground must be a callable ground(x, y) -> z, got {ground!r}")
     crops = np.zeros((n, h, w, 3), dtype=np.uint8)
     heights = np.zeros((n, h), dtype=np.float32)
     if n == 0:
@@ -187,8 +201,28 @@ def extract_crops(
         )  # fmt: skip
         v_rows = M[1, 1] * rows + M[1, 2]
         pts = backproject(P, np.full(h, float(uv[k, 0])), v_rows, np.full(h, float(z[k])))
-        heights[k] = (pts @ up + calib.T_ego_cam[2, 3] - ground_z).astype(np.float32)
+        if ground is None:
+            heights[k] = (pts @ up + calib.T_ego_cam[2, 3] - ground_z).astype(np.float32)
+        else:
+            ego = calib.cam_to_ego(pts)
+            heights[k] = (ego[:, 2] - _ground_heights(ground, ego[:, 0], ego[:, 1])).astype(
+                np.float32
+            )
     return crops, heights
+
+
+def _ground_heights(ground: GroundModel, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``ground(x, y)``, checked: finite heights [m] of ``x``'s shape."""
+    try:
+        out = np.asarray(ground(x, y), dtype=float)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"ground(x, y) failed on ego-frame points: {err!r}") from err
+    if out.shape != x.shape or not np.all(np.isfinite(out)):
+        raise ValueError(
+            f"ground(x, y) must return finite heights [m] of shape {x.shape}, got shape "
+            f"{out.shape} with values {out.ravel()[:4]}"
+        )
+    return out
 
 
 def crops_to_tensor(crops: np.ndarray, heights: np.ndarray) -> torch.Tensor:
@@ -405,15 +439,17 @@ class DepthRefiner:
         z: np.ndarray,
         cls: np.ndarray,
         pyramid: Sequence[np.ndarray] | None = None,
+        ground: GroundModel | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """``(mu, b)``, each ``(N,)``: Laplacian of ``log(z_true / z)`` for each detection.
 
         ``uv`` ``(N, 2)`` are the projected centres in ``image`` pixels, ``z`` ``(N,)`` the
-        camera depths [m] and ``cls`` ``(N,)`` the class ids.
+        camera depths [m] and ``cls`` ``(N,)`` the class ids; ``ground`` as for
+        :func:`extract_crops` (default: flat, at ``ground_z``).
         """
         rc = self.net.config
         crops, heights = extract_crops(
-            image, calib, uv, z, self.ground_z, rc.crop_shape, rc.window, pyramid
+            image, calib, uv, z, self.ground_z, rc.crop_shape, rc.window, pyramid, ground
         )
         with torch.inference_mode():
             out = self._net(
@@ -423,9 +459,21 @@ class DepthRefiner:
             ).double().numpy()
         return out[:, 0], np.exp(np.clip(out[:, 1], *LOG_SCALE_RANGE))
 
-    def refine(self, dec: Decoded, image: np.ndarray, calib: CameraCalib) -> Decoded:
+    def refine(
+        self,
+        dec: Decoded,
+        image: np.ndarray,
+        calib: CameraCalib,
+        ground: GroundModel | None = None,
+    ) -> Decoded:
         """A copy of ``dec`` with refined depths (``centre`` moved along its ray) and
         ``depth_sigma`` (``sqrt(2) b z``).
+
+        ``ground`` is the ground's height under the crops (see :func:`extract_crops`); the
+        default is a flat ground at ``ground_z``. The shipped refiner was trained on flat
+        row heights, also in its hilly training scenes, and still gains from a true ground:
+        on two held-out sets, car recall within 40 m rose from 0.911 / 0.921 to 0.942 /
+        0.945 with each frame's true ground (model card).
 
         ``dec`` is in the camera frame of ``calib`` (as :meth:`MonoDetector.detect_camera`
         returns it); ``image`` is the image it was detected in. Detections behind the camera
@@ -441,7 +489,7 @@ class DepthRefiner:
             return dec
         uv = np.array([project_centre(calib.P, c) for c in centre[ok]])
         z = centre[ok, 2]
-        mu, b = self.predict(image, calib, uv, z, dec.cls[ok])
+        mu, b = self.predict(image, calib, uv, z, dec.cls[ok], ground=ground)
         good = np.isfinite(mu) & np.isfinite(b)
         z_new = z * np.exp(np.clip(np.where(good, mu, 0.0), -MAX_LOG_CORRECTION,
                                    MAX_LOG_CORRECTION))  # fmt: skip

@@ -97,7 +97,8 @@ class RefineTrainConfig:
     model : RefineConfig
     scene : SceneGenConfig
         The random scenes rendered for the crops, e.g. ``{hilly: 0.7}`` for more frames with
-        grade changes (the first stage and the evaluation use the default, 0.3).
+        grade changes (the first stage and the evaluation use the default, 0.3). Part of the
+        samples' cache key, so caches made before the field existed are rendered again.
     """
 
     sim_frames: int = 4800
@@ -152,8 +153,7 @@ class RefineTrainConfig:
         train = split == "train"
         key["frames"] = self.sim_frames if train else self.val_frames
         key["seed"] = self.sim_seed if train else self.val_seed
-        if self.scene != SceneGenConfig():  # the default keeps the key of older caches
-            key["scene"] = asdict(self.scene)
+        key["scene"] = asdict(self.scene)
         return json.dumps(key, sort_keys=True, default=list)
 
 
@@ -336,6 +336,10 @@ def train_refiner(
     if resume and (out / "last.pt").is_file():
         ck = torch.load(out / "last.pt", map_location="cpu", weights_only=True)
         before = json.loads(ck["weights"]["train_config"])
+        # fields added since that checkpoint was written had their default then
+        defaults = json.loads(json.dumps(asdict(RefineTrainConfig()), default=list))
+        for name, value in defaults.items():
+            before.setdefault(name, value)
         changed = sorted(  # workers do not change the samples, threads only the rounding
             k for k, v in json.loads(config_json).items()
             if before.get(k) != v and k not in ("threads", "workers")
