@@ -175,3 +175,49 @@ def test_camera_rays_are_cached_per_calibration_and_read_only(calib: CameraCalib
     other = CameraCalib(P=calib.P, T_cam_ego=CameraCalib.level_extrinsics(1.2), width=640,
                         height=240)  # fmt: skip
     assert render_mod._camera_rays(other)[0][2] == pytest.approx(1.2)
+
+
+def test_culled_objects_would_have_drawn_no_pixel_through_kitti_p2() -> None:
+    """Random cars around a KITTI P2 camera (whose ``P`` has a translation column): every one
+    :func:`_outside_view` culls draws nothing when rasterised part by part anyway, and the
+    culled ones never reach the rasteriser in :func:`render`."""
+    from unittest import mock
+
+    from fusionmot.sim import render as render_mod
+    from fusionmot.sim.camera import kitti_p2_calib
+
+    calib = kitti_p2_calib()
+    assert np.any(calib.P[:, 3] != 0)
+    rng = np.random.default_rng(7)
+    cfg = RenderConfig()
+    centre, rays, _ = render_mod._camera_rays(calib)
+    culled_ids, kept = [], 0
+    objs = []
+    for oid in range(1, 301):
+        box = Box3D(float(rng.uniform(-8, 40)), float(rng.uniform(-40, 40)), 0.75, 4.0, 1.8, 1.5,
+                    float(rng.uniform(-np.pi, np.pi)))  # fmt: skip
+        objs.append(SceneObject(oid, "car", box, (0.5, 0.5, 0.5), True))
+        corners, _ = render_mod._part_box(box, render_mod._ENVELOPES["car"])
+        if not render_mod._outside_view(calib, corners, render_mod._NEAR):
+            kept += 1
+            continue
+        culled_ids.append(oid)
+        zbuf = np.full((calib.height, calib.width), np.inf)
+        ids = np.full(zbuf.shape, -1, dtype=np.int32)
+        colour = np.zeros((*zbuf.shape, 3), dtype=np.float32)
+        for part in render_mod.PARTS["car"]:
+            pc, axes = render_mod._part_box(box, part)
+            render_mod._raster_object(pc, axes, np.ones(3), oid, calib, centre, rays, cfg, zbuf,
+                                      ids, colour)  # fmt: skip
+        assert np.all(ids == -1), f"culled car {oid} at {box} draws pixels"
+    assert len(culled_ids) > 100 and kept > 50
+    drawn: set[int] = set()
+    real = render_mod._raster_object
+
+    def spy(*args: object, **kw: object) -> None:
+        drawn.add(int(args[3]))  # type: ignore[call-overload]
+        real(*args, **kw)  # type: ignore[arg-type]
+
+    with mock.patch.object(render_mod, "_raster_object", spy):
+        render(World(0.0, tuple(objs[:60])), calib, rng=0)
+    assert drawn and not drawn & set(culled_ids)

@@ -30,6 +30,7 @@ camera detector's training generator (:mod:`fusionmot.camera.data`) samples rand
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -193,6 +194,13 @@ class Part:
     color: RGB | None = None
     tint: float = 1.0
 
+    def __post_init__(self) -> None:
+        for name in ("along", "across", "up"):
+            lo, hi = getattr(self, name)
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+                raise ValueError(f"Part.{name} must be (start, end) with start < end, "
+                                 f"got {getattr(self, name)}")  # fmt: skip
+
 
 _GLASS = (0.12, 0.15, 0.20)
 _TYRE = (0.06, 0.06, 0.06)
@@ -355,7 +363,10 @@ def _outside_view(calib: CameraCalib, corners: np.ndarray, near: float, margin: 
     True when all corners lie behind the near plane, or all beyond one side of the image
     grown by ``margin`` px. Each test is a half-space of camera coordinates, so the hull
     (and every face of the object in it, clipped at ``near``) is outside too, and the
-    rasteriser would have drawn nothing: culling changes no pixel.
+    rasteriser would have drawn nothing: culling changes no pixel. Like
+    :func:`_clipped_pixels`, this takes the projective depth ``w = (P X)_3`` to be positive
+    wherever the camera depth is at least ``near`` (``P``'s third row ``(0, 0, 1, t)`` with
+    ``t > -near``; KITTI's ``t`` is 0.003 m).
     """
     cam = calib.ego_to_cam(corners)
     if np.all(cam[:, 2] < near):
