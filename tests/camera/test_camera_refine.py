@@ -310,6 +310,21 @@ def test_the_scene_generator_is_an_option_of_the_samples() -> None:
         from_dict(RefineTrainConfig, {"scene": {"hily": 1.0}})
 
 
+def test_true_ground_rows_change_only_the_row_heights_of_hilly_frames() -> None:
+    from fusionmot.camera.data import SceneGenConfig
+
+    cfg = RefineTrainConfig(sim_frames=3, val_frames=1, hypotheses=1,
+                            scene=SceneGenConfig(hilly=1.0))  # fmt: skip
+    true = dataclasses.replace(cfg, true_ground_rows=True)
+    assert cfg.sample_key("train") != true.sample_key("train")
+    a, b = make_samples(cfg, "train"), make_samples(true, "train")
+    np.testing.assert_array_equal(a["crops"], b["crops"])
+    np.testing.assert_array_equal(a["target"], b["target"])
+    assert np.abs(a["heights"] - b["heights"]).max() > 0.05  # the hills show in the rows
+    with pytest.raises(ValueError, match="true_ground_rows must be true or false"):
+        RefineTrainConfig(true_ground_rows=1)  # type: ignore[arg-type]
+
+
 def test_training_writes_loadable_weights_and_resumes(tmp_path: Path) -> None:
     cfg = RefineTrainConfig(sim_frames=4, val_frames=2, epochs=2, batch_size=16, lr=1e-3)
     rep = train_refiner(cfg, tmp_path, progress=False, command="test", max_steps=1)

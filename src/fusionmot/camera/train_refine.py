@@ -99,6 +99,10 @@ class RefineTrainConfig:
         The random scenes rendered for the crops, e.g. ``{hilly: 0.7}`` for more frames with
         grade changes (the first stage and the evaluation use the default, 0.3). Part of the
         samples' cache key, so caches made before the field existed are rendered again.
+    true_ground_rows : bool
+        Give the crops' row heights above each scene's true ground (as
+        ``MonoDetector.detect(..., ground=)`` does at run time) instead of above a flat one.
+        For a refiner that will be given the ground; the shipped one was trained without.
     """
 
     sim_frames: int = 4800
@@ -122,11 +126,17 @@ class RefineTrainConfig:
     workers: int = 1
     model: RefineConfig = RefineConfig()
     scene: SceneGenConfig = SceneGenConfig()
+    true_ground_rows: bool = False
 
     def __post_init__(self) -> None:
         for name in ("sim_frames", "val_frames", "hypotheses", "epochs", "batch_size",
                      "threads", "workers"):  # fmt: skip
             positive_int(f"RefineTrainConfig.{name}", getattr(self, name))
+        if not isinstance(self.true_ground_rows, bool):
+            raise ValueError(
+                f"RefineTrainConfig.true_ground_rows must be true or false, "
+                f"got {self.true_ground_rows!r}"
+            )
         positive_float("RefineTrainConfig.narrow_std", self.narrow_std)
         prob_float("RefineTrainConfig.wide_fraction", self.wide_fraction)
         positive_float("RefineTrainConfig.wide_range", self.wide_range)
@@ -147,7 +157,8 @@ class RefineTrainConfig:
     def sample_key(self, split: str) -> str:
         """What the ``split`` samples depend on (a cache made with other options is redone)."""
         fields = ("hypotheses", "narrow_std", "wide_fraction", "wide_range", "uv_jitter",
-                  "max_occlusion", "max_truncation", "depth_range")  # fmt: skip
+                  "max_occlusion", "max_truncation", "depth_range",
+                  "true_ground_rows")  # fmt: skip
         key: dict[str, Any] = {f: getattr(self, f) for f in fields}
         key["crop_shape"], key["window"] = self.model.crop_shape, self.model.window
         train = split == "train"
@@ -159,7 +170,8 @@ class RefineTrainConfig:
 
 def _frame_samples(cfg: RefineTrainConfig, seed: int, i: int) -> dict[str, list[Any]]:
     calib = kitti_p2_calib()
-    image, labels, _ = render_sample(calib, np.random.default_rng([seed, i]), cfg.scene)
+    image, labels, world = render_sample(calib, np.random.default_rng([seed, i]), cfg.scene)
+    ground = world.ground.height if cfg.true_ground_rows else None
     rng = np.random.default_rng([seed, i, 1])
     pyr = image_pyramid(image, 4)
     out: dict[str, list[Any]] = {k: [] for k in _SAMPLE_KEYS}
@@ -181,7 +193,8 @@ def _frame_samples(cfg: RefineTrainConfig, seed: int, i: int) -> dict[str, list[
             zp = z * math.exp(-e)
             crops, heights = extract_crops(image, calib, uv, np.array([zp]),
                                            shape=cfg.model.crop_shape,
-                                           window=cfg.model.window, pyramid=pyr)  # fmt: skip
+                                           window=cfg.model.window, pyramid=pyr,
+                                           ground=ground)  # fmt: skip
             for key, val in zip(
                 _SAMPLE_KEYS,
                 (crops[0], heights[0], CLASSES.index(lab.cls), math.log(zp), e, z),
