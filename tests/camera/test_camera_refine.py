@@ -396,3 +396,46 @@ def test_shipped_refiner_reduces_the_depth_error_of_far_objects() -> None:
                 after.append(abs(ref.centre[k, 2] / z - 1))
     assert len(before) >= 15
     assert np.median(after) < 0.75 * np.median(before), (np.median(before), np.median(after))
+
+
+@pytest.mark.skipif(not REFINER_PATH.is_file(), reason="shipped refiner weights not built yet")
+def test_the_ground_refiner_places_cars_on_hills_better_given_the_ground(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    """Held-out hilly renders, cars 20-45 m away on ground >= 0.2 m off the ego's plane: the
+    refiner trained on true-ground rows, given the true ground, against the default one on a
+    flat ground (what a camera alone has)."""
+    import logging
+
+    calib = kitti_p2_calib()
+    flat = MonoDetector.pretrained(DetectorConfig(refine_depth=True))
+    grounded = MonoDetector.pretrained(DetectorConfig(refine_depth=True), ground_rows=True)
+    assert grounded.refiner is not None and grounded.refiner.trained_on_ground
+    assert flat.refiner is not None and not flat.refiner.trained_on_ground
+    err_flat, err_ground = [], []
+    for i in range(60):
+        image, labels, world = render_sample(calib, np.random.default_rng([1000, i]))
+        cars = [lab for lab in labels if lab.cls == "car" and lab.occluded <= 1
+                and 20 <= lab.centre[2] <= 45]  # fmt: skip
+        ego = [calib.cam_to_ego(np.array([lab.centre]))[0] for lab in cars]
+        hill = [(lab, e) for lab, e in zip(cars, ego, strict=True)
+                if abs(float(world.ground.height(e[0], e[1]))) >= 0.2]  # fmt: skip
+        if not hill:
+            continue
+        a = flat.detect_camera(image, calib)
+        b = grounded.detect_camera(image, calib, ground=world.ground.height)
+        for lab, _ in hill:
+            bearing = math.atan2(lab.centre[0], lab.centre[2])
+            for dec, out in ((a, err_flat), (b, err_ground)):
+                if len(dec):
+                    k = int(np.argmin(np.abs(np.arctan2(dec.centre[:, 0], dec.centre[:, 2])
+                                             - bearing)))  # fmt: skip
+                    out.append(abs(dec.centre[k, 2] / lab.centre[2] - 1))
+    assert len(err_flat) >= 8
+    assert np.median(err_ground) < 0.5 * np.median(err_flat), (
+        len(err_flat), np.median(err_flat), np.median(err_ground))
+    with caplog.at_level(logging.WARNING, logger="fusionmot.camera.refine"):
+        grounded.detect(image, calib)
+        grounded.detect(image, calib)
+    assert sum("trained on row heights above the true ground" in r.message
+               for r in caplog.records) == 1  # fmt: skip

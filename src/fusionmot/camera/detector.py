@@ -460,10 +460,13 @@ class MonoDetector:
         )
 
     @classmethod
-    def pretrained(cls, config: DetectorConfig | None = None) -> MonoDetector:
+    def pretrained(
+        cls, config: DetectorConfig | None = None, ground_rows: bool = False
+    ) -> MonoDetector:
         """The weights shipped with the package (trained on rendered scenes only), with the
         shipped depth refiner (:meth:`DepthRefiner.pretrained
-        <fusionmot.camera.refine.DepthRefiner.pretrained>`)."""
+        <fusionmot.camera.refine.DepthRefiner.pretrained>`; ``ground_rows=True``: the one
+        trained for a known ground, to be used with ``detect(..., ground=)``)."""
         from .refine import DepthRefiner
 
         if not WEIGHTS_PATH.is_file():
@@ -471,7 +474,7 @@ class MonoDetector:
                 f"the shipped detector weights are missing ({WEIGHTS_PATH}); reinstall "
                 f"fusionmot or {_HOW_TO_TRAIN}"
             )
-        return cls.from_checkpoint(WEIGHTS_PATH, config, DepthRefiner.pretrained())
+        return cls.from_checkpoint(WEIGHTS_PATH, config, DepthRefiner.pretrained(ground_rows))
 
     # ---------------------------------------------------------------- inference
 

@@ -32,6 +32,8 @@ of ``(u, v)``.
 from __future__ import annotations
 
 import copy
+import json
+import logging
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, replace
@@ -49,6 +51,8 @@ from .detector import IMAGE_MEAN, IMAGE_STD
 from .model import fold_batchnorm
 from .targets import Decoded, backproject, project_centre
 
+logger = logging.getLogger(__name__)
+
 #: A ground model: ``ground(x, y) -> z``, the ground height [m] at ego-frame points ``x, y``
 #: (arrays of one shape, the result of that shape). A map's, the LiDAR's ground fit, or
 #: :meth:`fusionmot.sim.world.Ground.height`.
@@ -59,6 +63,7 @@ __all__ = [
     "WINDOW",
     "CROP_SHAPE",
     "REFINER_PATH",
+    "GROUND_REFINER_PATH",
     "crop_transform",
     "image_pyramid",
     "extract_crops",
@@ -75,6 +80,9 @@ WINDOW = (6.0, 3.0)
 CROP_SHAPE = (48, 96)
 #: The shipped refiner weights.
 REFINER_PATH = Path(__file__).resolve().parent / "weights" / "refine_sim.pt"
+#: The refiner trained on row heights above each scene's true ground
+#: (``RefineTrainConfig.true_ground_rows``), for a detector that is given the ground.
+GROUND_REFINER_PATH = Path(__file__).resolve().parent / "weights" / "refine_ground_sim.pt"
 REFINER_FORMAT = "fusionmot-refine-v1"
 #: Clip of the predicted log Laplacian scale (as the first stage's decoder).
 LOG_SCALE_RANGE = (-7.0, 3.0)
@@ -382,6 +390,7 @@ class DepthRefiner:
         self._net = net.inference_copy().to(memory_format=torch.channels_last)
         self.ground_z = finite_float("ground_z", ground_z)
         self.info = dict(info or {})
+        self._warned_flat = False
 
     @classmethod
     def from_file(cls, path: str | Path, ground_z: float = 0.0) -> DepthRefiner:
@@ -427,9 +436,26 @@ class DepthRefiner:
         return cls(net, classes, ground_z, info)
 
     @classmethod
-    def pretrained(cls) -> DepthRefiner:
-        """The weights shipped with the package (trained on rendered scenes only)."""
-        return cls.from_file(REFINER_PATH)
+    def pretrained(cls, ground_rows: bool = False) -> DepthRefiner:
+        """The weights shipped with the package (trained on rendered scenes only).
+
+        ``ground_rows=True`` loads the refiner trained on row heights above each scene's
+        true ground, for use with a known ground (``MonoDetector.detect(..., ground=)``):
+        car recall within 40 m 0.952 / 0.956 / 0.968 on three held-out sets with each
+        frame's true ground, against 0.942 / 0.945 / 0.956 for the default refiner given the
+        same ground. Without a ground it is far worse on a rise or dip (0.888 / 0.888 / 0.922;
+        model card).
+        """
+        return cls.from_file(GROUND_REFINER_PATH if ground_rows else REFINER_PATH)
+
+    @property
+    def trained_on_ground(self) -> bool:
+        """Whether these weights were trained on true-ground row heights (they then expect
+        ``ground=``)."""
+        try:
+            return bool(json.loads(self.info.get("train_config", "{}")).get("true_ground_rows"))
+        except (TypeError, ValueError):
+            return False
 
     def predict(
         self,
@@ -483,6 +509,13 @@ class DepthRefiner:
         """
         if len(dec) == 0:
             return dec
+        if ground is None and self.trained_on_ground and not self._warned_flat:
+            self._warned_flat = True
+            logger.warning(
+                "this depth refiner was trained on row heights above the true ground "
+                "(true_ground_rows); without ground= it reads a flat ground, and its depths "
+                "on a rise or dip are far off"
+            )
         centre = np.array(dec.centre, dtype=float)
         ok = np.all(np.isfinite(centre), axis=1) & (centre[:, 2] > 0.1)
         if not ok.any():
