@@ -391,6 +391,13 @@ class DepthRefiner:
         self.ground_z = finite_float("ground_z", ground_z)
         self.info = dict(info or {})
         self._warned_flat = False
+        try:
+            recorded = json.loads(self.info.get("train_config", "{}"))
+        except (TypeError, ValueError):
+            recorded = {}
+        self._trained_on_ground = isinstance(recorded, dict) and bool(
+            recorded.get("true_ground_rows")
+        )
 
     @classmethod
     def from_file(cls, path: str | Path, ground_z: float = 0.0) -> DepthRefiner:
@@ -451,11 +458,8 @@ class DepthRefiner:
     @property
     def trained_on_ground(self) -> bool:
         """Whether these weights were trained on true-ground row heights (they then expect
-        ``ground=``)."""
-        try:
-            return bool(json.loads(self.info.get("train_config", "{}")).get("true_ground_rows"))
-        except (TypeError, ValueError):
-            return False
+        ``ground=``), as their recorded ``train_config`` says."""
+        return self._trained_on_ground
 
     def predict(
         self,
