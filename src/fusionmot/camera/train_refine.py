@@ -102,7 +102,8 @@ class RefineTrainConfig:
     true_ground_rows : bool
         Give the crops' row heights above each scene's true ground (as
         ``MonoDetector.detect(..., ground=)`` does at run time) instead of above a flat one.
-        For a refiner that will be given the ground; the shipped one was trained without.
+        For a refiner that will be given the ground: the shipped ``refine_ground_sim.pt`` was
+        trained with it, the default ``refine_sim.pt`` without.
     """
 
     sim_frames: int = 4800
