@@ -313,9 +313,8 @@ def sim_frames(
     calib = kitti_p2_calib() if calib is None else calib
     for i in range(n):
         image, labels, world = render_sample(calib, np.random.default_rng([seed, i]))
-        yield (image, calib, labels, world.ground.height) if known_ground else (
-            image, calib, labels
-        )
+        frame = (image, calib, labels)
+        yield (*frame, world.ground.height) if known_ground else frame
 
 
 def format_report(rep: dict[str, Any]) -> str:
@@ -324,14 +323,15 @@ def format_report(rep: dict[str, Any]) -> str:
     lines.append("recall (right class, scored objects):")
     for c, r in rep["recall"].items():
         lines.append(f"  {c:<10} within {r['within_m']:>4g} m: {r['recall']:.3f}  (n={r['n']})")
-    lines.append("recall by range:")
-    for c, bins in rep["recall_by_range"].items():
-        cells = "  ".join(f"{k}: {v[0]:.2f} ({v[1]})" for k, v in bins.items())
-        lines.append(f"  {c:<10} {cells}")
-    lines.append("recall within the class range by |ground height| under the object [m]:")
-    for c, bins in rep["recall_by_ground"].items():
-        cells = "  ".join(f"{k}: {v[0]:.2f} ({v[1]})" for k, v in bins.items())
-        lines.append(f"  {c:<10} {cells}")
+    for key, title in (
+        ("recall_by_range", "recall by range:"),
+        ("recall_by_ground", "recall within the class range by |ground height| under the "
+                             "object [m]:"),
+    ):  # fmt: skip
+        lines.append(title)
+        for c, bins in rep[key].items():
+            cells = "  ".join(f"{k}: {v[0]:.2f} ({v[1]})" for k, v in bins.items())
+            lines.append(f"  {c:<10} {cells}")
     lines.append("precision:")
     for c, p in rep["precision"].items():
         lines.append(
