@@ -362,11 +362,17 @@ def test_bfloat16_precision_finds_what_float32_finds(
 
 @pytest.mark.slow
 def test_tiny_overfit_on_rendered_frames_then_resume(tmp_path: Path) -> None:
-    """Training end to end (render cache, dataset, loss, checkpoint, detector) on 2 frames."""
+    """Training end to end (render cache, dataset, loss, checkpoint, detector) on 2 frames.
+
+    ``lr`` was 5e-3 until a session on an AMD EPYC CPU, where 300 epochs left 2 of the 7 cars
+    without a heatmap peak (final loss -3.60; it had passed on the Intel CPUs of earlier
+    sessions: other kernels round differently, and the trajectory follows). With 8e-3 the
+    same machine found all 7 (final loss -5.33).
+    """
     cfg = TrainConfig(
         sim_frames=2, sim_seed=7, cache=str(tmp_path / "cache"), val_fraction=0.0,
         f_net=721.5377 / 4, cache_scale=0.25, crop_width=0, canvas_height=96, epochs=300,
-        batch_size=2, lr=5e-3, flip=0.0, photometric=0.0, threads=1,
+        batch_size=2, lr=8e-3, flip=0.0, photometric=0.0, threads=1,
         model=ModelConfig((8, 16, 24, 24), 24, 16),
     )  # fmt: skip
     rep_fp32 = train(cfg, tmp_path / "run", progress=False)
