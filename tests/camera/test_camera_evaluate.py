@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from fusionmot.camera.data import kitti_p2_calib, label_from_box
-from fusionmot.camera.evaluate import EvalConfig, evaluate, greedy_match
+from fusionmot.camera.evaluate import EvalConfig, evaluate, greedy_match, sim_frames
 from fusionmot.geometry import Box3D, CameraCalib
 from fusionmot.types import CameraMeasurement
 
@@ -135,3 +135,23 @@ def test_a_frame_with_a_ground_model_hands_it_to_the_detector() -> None:
     rep = evaluate(_Recording(), [(image, calib, []), (image, calib, [], ground)],
                    EvalConfig(frames=2))  # fmt: skip
     assert seen == [None, ground] and rep["frames"] == 2
+
+
+def test_frames_can_carry_the_ground_a_simulated_lidar_measures() -> None:
+    from fusionmot.lidar.surface import GroundSurface
+
+    frames = list(sim_frames(2, 1000, lidar_ground="HDL-64E-fast"))
+    assert all(len(f) == 4 and isinstance(f[3], GroundSurface) for f in frames)
+    truth = list(sim_frames(2, 1000, known_ground=True))
+    x, y = np.array([10.0, 25.0]), np.array([0.0, 2.0])
+    for got, want in zip(frames, truth, strict=True):
+        np.testing.assert_array_equal(got[0], want[0])  # the same scene and render
+        np.testing.assert_allclose(got[3](x, y), want[3](x, y), atol=0.05)
+    with pytest.raises(ValueError, match="exclude each other"):
+        next(iter(sim_frames(1, 1000, known_ground=True, lidar_ground="HDL-64E")))
+
+
+def test_eval_detector_refuses_a_lidar_ground_without_the_refiner() -> None:
+    from fusionmot.cli import main
+
+    assert main(["eval-detector", "--frames", "1", "--lidar-ground"]) != 0

@@ -302,19 +302,45 @@ def evaluate(
 
 
 def sim_frames(
-    n: int, seed: int, calib: CameraCalib | None = None, known_ground: bool = False
+    n: int,
+    seed: int,
+    calib: CameraCalib | None = None,
+    known_ground: bool = False,
+    lidar_ground: str | None = None,
 ) -> Iterable[tuple[Any, ...]]:
     """Held-out rendered frames ``(image, calib, labels)`` (frame ``i`` seeded by ``(seed, i)``).
 
     With ``known_ground``, each frame also carries its scene's true ground model
-    (:meth:`fusionmot.sim.world.Ground.height`), as a map or the LiDAR's ground fit would
-    give it: what the detector gains when the ground is known.
+    (:meth:`fusionmot.sim.world.Ground.height`), as a map would give it: what the detector
+    gains when the ground is known. With ``lidar_ground`` (a LiDAR preset of
+    :mod:`fusionmot.sim.lidar`, e.g. ``"HDL-64E"``, KITTI's), it carries the ground that
+    LiDAR measures instead: the scene is scanned (noise seeded by ``(seed, i, 2)``), ground
+    removal (:meth:`fusionmot.lidar.LidarProcessor.ground_mask`, default config) splits
+    ground from the rest, and :class:`fusionmot.lidar.surface.GroundSurface` interpolates the
+    ground points (the rest as its ``obstacles``).
     """
+    if known_ground and lidar_ground is not None:
+        raise ValueError("sim_frames: known_ground and lidar_ground exclude each other")
     calib = kitti_p2_calib() if calib is None else calib
+    scanner = processor = None
+    if lidar_ground is not None:
+        from ..lidar import LidarProcessor
+        from ..sim.lidar import LidarSimulator
+
+        scanner, processor = LidarSimulator(lidar_ground), LidarProcessor()
     for i in range(n):
         image, labels, world = render_sample(calib, np.random.default_rng([seed, i]))
         frame = (image, calib, labels)
-        yield (*frame, world.ground.height) if known_ground else frame
+        if known_ground:
+            yield (*frame, world.ground.height)
+        elif scanner is not None and processor is not None:
+            from ..lidar.surface import GroundSurface
+
+            points = scanner.scan(world, rng=[seed, i, 2]).points
+            mask = processor.ground_mask(points)
+            yield (*frame, GroundSurface.from_points(points[mask], obstacles=points[~mask]))
+        else:
+            yield frame
 
 
 def format_report(rep: dict[str, Any]) -> str:
@@ -448,6 +474,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--known-ground", action="store_true",
                         help="give the refiner each frame's true ground, as a map or the LiDAR "
                              "would (needs --refine-depth); not a camera-only figure")
+    parser.add_argument("--lidar-ground", nargs="?", const="HDL-64E", metavar="PRESET",
+                        help="give the refiner the ground that a simulated LiDAR (default "
+                             "HDL-64E, KITTI's) measures in each scene (needs --refine-depth)")
     parser.add_argument("--precision", choices=tuple(_PRECISIONS), default="float32",
                         help="number type of the network's backbone (DetectorConfig.precision)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
@@ -463,6 +492,10 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--threads must be >= 1, got {args.threads}")
     if args.known_ground and not args.refine_depth:
         raise ValueError("--known-ground needs --refine-depth: only the depth refiner uses it")
+    if args.lidar_ground and not args.refine_depth:
+        raise ValueError("--lidar-ground needs --refine-depth: only the depth refiner uses it")
+    if args.lidar_ground and args.known_ground:
+        raise ValueError("--lidar-ground and --known-ground exclude each other")
     torch.set_num_threads(args.threads)
     dcfg = DetectorConfig(
         threshold=args.threshold, flip_test=args.flip_test, precision=args.precision,
@@ -476,7 +509,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         det = MonoDetector.pretrained(dcfg)
     cfg = EvalConfig(frames=args.frames, seed=args.seed, match_dist=args.match_dist)
-    frames = sim_frames(cfg.frames, cfg.seed, known_ground=args.known_ground)
+    frames = sim_frames(cfg.frames, cfg.seed, known_ground=args.known_ground,
+                        lidar_ground=args.lidar_ground)  # fmt: skip
     try:
         from tqdm import tqdm
 
@@ -489,6 +523,7 @@ def run(args: argparse.Namespace) -> int:
                        "refine_depth": dcfg.refine_depth,
                        "refiner": (args.refiner or "shipped") if dcfg.refine_depth else None,
                        "known_ground": bool(args.known_ground),
+                       "lidar_ground": args.lidar_ground,
                        }  # fmt: skip
     print(format_report(rep))
     if args.real:
