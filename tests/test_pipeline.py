@@ -106,3 +106,72 @@ def test_real_processor_and_tracker_on_a_simulated_car() -> None:
     # the centroid of the visible (rear, nearer) surface lies between the rear face and centre
     assert 9.9 < biggest.x < 12.0
     assert any(np.hypot(*(trk.position - biggest.position)) < 0.5 for trk in tracks)
+
+
+class _GroundProc(_Proc):
+    """Ground is every point whose fourth column is 0 (NaN rows are left out, as by
+    LidarProcessor)."""
+
+    def process(self, points: np.ndarray) -> list[_Cluster]:
+        return super().process(points[np.all(np.isfinite(points), axis=1)])
+
+    def ground_mask(self, points: np.ndarray) -> np.ndarray:
+        return np.asarray(points)[:, 3] == 0.0
+
+
+class _GroundDet:
+    def __init__(self) -> None:
+        self.grounds: list[object] = []
+
+    def detect(self, image: np.ndarray, calib: object, ground: object = None) -> list:
+        self.grounds.append(ground)
+        return []
+
+
+def _sloped_scan() -> np.ndarray:
+    """A road rising 5 % along x (points every 0.5 m) and two points of an object."""
+    x, y = np.meshgrid(np.arange(2.0, 40.0, 0.5), np.arange(-6.0, 6.0, 0.5))
+    road = np.column_stack([x.ravel(), y.ravel(), 0.05 * x.ravel(), np.zeros(x.size)])
+    car = np.array([[20.0, 0.0, 2.0, 0.5], [20.5, 0.5, 2.2, 0.5]])
+    return np.vstack([road, car])
+
+
+def test_the_lidar_ground_reaches_the_camera_only_when_asked() -> None:
+    from fusionmot.lidar.surface import GroundSurface
+
+    pts = _sloped_scan()
+    pts[0, :3] = np.nan  # a bad row is neither ground nor obstacle
+    det = _GroundDet()
+    pipe = Pipeline(_GroundProc(), det, _RecordingTracker(), lidar_ground=True)
+    image = np.zeros((4, 4, 3), np.uint8)
+    pipe.step(0.0, EgoMotion(0.0, 0.0), points=pts, image=image, calib=zed2i_calib())
+    ground = det.grounds[-1]
+    assert isinstance(ground, GroundSurface) and pipe.last.ground is ground
+    x = np.array([10.0, 30.0])
+    # within the low quantile's bias on a grade (GroundSurface: up to 5 % x 2 m / 2 = 5 cm)
+    np.testing.assert_allclose(ground(x, np.array([0.0, 3.0])), 0.05 * x, atol=0.05)
+    pipe.step(0.1, EgoMotion(0.0, 0.0), image=image, calib=zed2i_calib())  # no scan: no ground
+    assert det.grounds[-1] is None and pipe.last.ground is None
+    plain = Pipeline(_GroundProc(), det, _RecordingTracker())
+    plain.step(0.2, EgoMotion(0.0, 0.0), points=pts, image=image, calib=zed2i_calib())
+    assert det.grounds[-1] is None
+
+
+def test_a_scan_without_ground_falls_back_to_no_ground(caplog: pytest.LogCaptureFixture) -> None:
+    det = _GroundDet()
+    pipe = Pipeline(_GroundProc(), det, _RecordingTracker(), lidar_ground=True)
+    walls = np.array([[10.0, 0.0, 1.0, 0.2], [10.0, 1.0, 2.0, 0.2]])
+    with caplog.at_level("WARNING", logger="fusionmot.pipeline"):
+        pipe.step(0.0, EgoMotion(0.0, 0.0), points=walls, image=np.zeros((4, 4, 3), np.uint8),
+                  calib=zed2i_calib())  # fmt: skip
+    assert det.grounds == [None]
+    assert "no LiDAR ground" in caplog.text
+
+
+def test_lidar_ground_needs_a_ground_mask_and_a_detector_that_takes_it() -> None:
+    with pytest.raises(ValueError, match="ground_mask"):
+        Pipeline(_Proc(), _GroundDet(), _RecordingTracker(), lidar_ground=True)
+    with pytest.raises(ValueError, match="takes ground="):
+        Pipeline(_GroundProc(), _Det(), _RecordingTracker(), lidar_ground=True)
+    with pytest.raises(ValueError, match="lidar_ground must be True or False"):
+        Pipeline(_GroundProc(), _GroundDet(), _RecordingTracker(), lidar_ground=1)  # type: ignore[arg-type]

@@ -15,10 +15,22 @@ injected instead of raw data (``lidar=[...]`` / ``camera=[...]``), e.g. from the
 detection-noise model or from a KITTI detection file. :meth:`Pipeline.measure` runs only the
 sensor processing, so the same measurements can be fed to several trackers (as the demo does
 for the camera-only, LiDAR-only and fused modes).
+
+With ``lidar_ground=True``, a frame that has both a scan and an image hands the camera the
+ground the LiDAR measured: the processor's ground mask
+(:meth:`fusionmot.lidar.LidarProcessor.ground_mask`) and
+:class:`fusionmot.lidar.surface.GroundSurface` give ``ground(x, y) -> z``, passed as
+``detect(image, calib, ground=...)``. A monocular detector reads depth from where an object
+touches the road, so on a rise or dip this is what keeps its depth right (with the depth
+refiner trained for a known ground, ``MonoDetector.pretrained(DetectorConfig(
+refine_depth=True), ground_rows=True)``; see ``camera/weights/README.md``). The scan and the
+image must be of the same instant, both in the ego frame.
 """
 
 from __future__ import annotations
 
+import inspect
+import logging
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
@@ -29,6 +41,8 @@ from .geometry import CameraCalib
 from .types import CameraMeasurement, EgoMotion, LidarMeasurement, Track
 
 __all__ = ["CameraDetectorLike", "LidarProcessorLike", "Measurements", "Pipeline"]
+
+logger = logging.getLogger(__name__)
 
 
 @runtime_checkable
@@ -58,11 +72,14 @@ class Measurements:
     clusters : list
         The LiDAR processor's cluster objects (for visualisation), empty when the LiDAR
         measurements were injected.
+    ground : callable or None
+        The ground model handed to the camera (``Pipeline(lidar_ground=True)``), else None.
     """
 
     lidar: list[LidarMeasurement] = field(default_factory=list)
     camera: list[CameraMeasurement] = field(default_factory=list)
     clusters: list[Any] = field(default_factory=list)
+    ground: Any = None
 
 
 class Pipeline:
@@ -76,6 +93,9 @@ class Pipeline:
         ``detect(image, calib) -> list[CameraMeasurement]``.
     tracker : fusionmot.Tracker
         Anything with ``step(t, ego, lidar=..., camera=...) -> list[Track]``.
+    lidar_ground : bool
+        Give the camera detector the LiDAR's ground (module docstring). Needs a processor
+        with ``ground_mask(points)`` and a detector whose ``detect`` takes ``ground=``.
     """
 
     def __init__(
@@ -83,6 +103,7 @@ class Pipeline:
         lidar_processor: LidarProcessorLike | None,
         camera_detector: CameraDetectorLike | None,
         tracker: Any,
+        lidar_ground: bool = False,
     ) -> None:
         if lidar_processor is not None and not callable(getattr(lidar_processor, "process", None)):
             raise ValueError(
@@ -95,6 +116,22 @@ class Pipeline:
             )
         if not callable(getattr(tracker, "step", None)):
             raise ValueError(f"tracker must have step(t, ego, ...), got {type(tracker).__name__}")
+        if not isinstance(lidar_ground, bool):
+            raise ValueError(f"lidar_ground must be True or False, got {lidar_ground!r}")
+        if lidar_ground:
+            if not callable(getattr(lidar_processor, "ground_mask", None)):
+                raise ValueError(
+                    "lidar_ground=True needs a lidar_processor with ground_mask(points), got "
+                    f"{type(lidar_processor).__name__}"
+                )
+            detect = getattr(camera_detector, "detect", None)
+            params = inspect.signature(detect).parameters if callable(detect) else {}
+            if "ground" not in params:
+                raise ValueError(
+                    "lidar_ground=True needs a camera_detector whose detect() takes ground= "
+                    f"(e.g. MonoDetector), got {type(camera_detector).__name__}"
+                )
+        self.lidar_ground = lidar_ground
         self.lidar_processor = lidar_processor
         self.camera_detector = camera_detector
         self.tracker = tracker
@@ -132,10 +169,29 @@ class Pipeline:
                 raise ValueError("image given but the pipeline has no camera_detector")
             if not isinstance(calib, CameraCalib):
                 raise ValueError(f"an image needs its CameraCalib, got calib={calib!r}")
-            out.camera = list(self.camera_detector.detect(image, calib))
+            if self.lidar_ground and points is not None:
+                out.ground = self._ground(points)
+            if out.ground is None:
+                out.camera = list(self.camera_detector.detect(image, calib))
+            else:
+                detect = self.camera_detector.detect
+                out.camera = list(detect(image, calib, ground=out.ground))  # type: ignore[call-arg]
         elif camera is not None:
             out.camera = list(camera)
         return out
+
+    def _ground(self, points: np.ndarray) -> Any:
+        """The LiDAR's ground model of ``points``, or None (logged) if it has no ground."""
+        from .lidar.surface import GroundSurface
+
+        xyz = np.asarray(points, dtype=float)
+        mask = self.lidar_processor.ground_mask(points)  # type: ignore[union-attr]
+        finite = np.all(np.isfinite(xyz[:, :3]), axis=1)  # rows that are neither
+        try:
+            return GroundSurface.from_points(xyz[mask & finite], obstacles=xyz[~mask & finite])
+        except ValueError as err:
+            logger.warning("no LiDAR ground for the camera this frame (%s): flat ground", err)
+            return None
 
     def step(
         self,
