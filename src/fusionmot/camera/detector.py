@@ -544,10 +544,11 @@ class MonoDetector:
         calib : CameraCalib
         ground : callable, optional
             ``ground(x, y) -> z``: the ground's height [m] at ego-frame points, if known (a
-            map, the LiDAR's ground fit). Only the depth refiner uses it
-            (``DetectorConfig.refine_depth``), in place of a flat ground: on a rise or dip
-            the flat ground misplaces the row where an object touches the road, and with it
-            the depth (:func:`fusionmot.camera.refine.extract_crops`).
+            map, or the LiDAR's: :class:`fusionmot.lidar.surface.GroundSurface`). Only the
+            depth refiner uses it (``DetectorConfig.refine_depth``), in place of a flat
+            ground: on a rise or dip the flat ground misplaces the row where an object
+            touches the road, and with it the depth
+            (:func:`fusionmot.camera.refine.extract_crops`).
 
         Returns
         -------

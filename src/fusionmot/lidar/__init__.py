@@ -9,10 +9,12 @@
 Modules: :mod:`~fusionmot.lidar.config` (``LidarConfig``), :mod:`~fusionmot.lidar.ground`
 (local-plane polar-grid ground removal; Patchwork++ and RANSAC baselines),
 :mod:`~fusionmot.lidar.cluster` (exact grid-accelerated Euclidean clustering; open3d DBSCAN
-baseline; convex hull and L-shape fit), :mod:`~fusionmot.lidar.processor` (the pipeline) and
-:mod:`~fusionmot.lidar.io` (KITTI ``.bin``, ``.pcd``/``.ply``). open3d and pypatchworkpp are
-imported only when a function that needs them is called; numba only when the processor is
-first used (so ``fusionmot.lidar.io`` and ``LidarConfig`` need neither).
+baseline; convex hull and L-shape fit), :mod:`~fusionmot.lidar.processor` (the pipeline),
+:mod:`~fusionmot.lidar.io` (KITTI ``.bin``, ``.pcd``/``.ply``) and
+:mod:`~fusionmot.lidar.surface` (``GroundSurface``: the ground height ``z(x, y)`` from ground
+points, for the camera). open3d and pypatchworkpp are imported only when a function that needs
+them is called; numba only when the processor is first used (so ``fusionmot.lidar.io`` and
+``LidarConfig`` need neither).
 """
 
 from __future__ import annotations
