@@ -24,7 +24,9 @@ ground the LiDAR measured: the processor's ground mask
 touches the road, so on a rise or dip this is what keeps its depth right (with the depth
 refiner trained for a known ground, ``MonoDetector.pretrained(DetectorConfig(
 refine_depth=True), ground_rows=True)``; see ``camera/weights/README.md``). The scan and the
-image must be of the same instant, both in the ego frame.
+image must be of the same instant, both in the ego frame. It costs a second ground removal
+(``ground_mask``; ``process`` does not return its mask) and the surface (41 ms on one core for
+a KITTI scan, ``benchmarks/bench_ground_surface.py``).
 """
 
 from __future__ import annotations
@@ -125,7 +127,10 @@ class Pipeline:
                     f"{type(lidar_processor).__name__}"
                 )
             detect = getattr(camera_detector, "detect", None)
-            params = inspect.signature(detect).parameters if callable(detect) else {}
+            try:
+                params = inspect.signature(detect).parameters if callable(detect) else {}
+            except (TypeError, ValueError):  # a callable without a signature
+                params = {}
             if "ground" not in params:
                 raise ValueError(
                     "lidar_ground=True needs a camera_detector whose detect() takes ground= "
@@ -186,7 +191,7 @@ class Pipeline:
 
         xyz = np.asarray(points, dtype=float)
         mask = self.lidar_processor.ground_mask(points)  # type: ignore[union-attr]
-        finite = np.all(np.isfinite(xyz[:, :3]), axis=1)  # rows that are neither
+        finite = np.all(np.isfinite(xyz[:, :3]), axis=1)  # NaN rows: neither ground nor obstacle
         try:
             return GroundSurface.from_points(xyz[mask & finite], obstacles=xyz[~mask & finite])
         except ValueError as err:

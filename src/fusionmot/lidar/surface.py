@@ -16,10 +16,12 @@ How
    (``quantile``, default the 20th percentile) of their ``z``.
 2. Nodes that stand more than ``max_rise`` above the plane fitted (least squares) to the
    other nodes within ``radius`` are dropped, twice over. Ground removal lets through some
-   low points of cars (their sills and bumpers are within its height band): on held-out
-   KITTI-like scenes (HDL-64E, default :class:`~fusionmot.lidar.LidarConfig`) 0.2-1.6 % of the
-   ground mask, and a cell-wise median then stood up to 0.2 m above the road next to 30 % of
-   the cars (median 6 cm), enough to move the camera's refined depth of those cars by metres.
+   low points of cars (their sills and bumpers are within its height band): in three of the
+   camera's held-out scenes scanned by a simulated HDL-64E (default
+   :class:`~fusionmot.lidar.LidarConfig`), 0.2-1.8 % of the ground mask. With a cell-wise
+   median the surface stood more than 0.1 m above the road at the footprint of 30 % of the
+   cars (40 scenes, 124 cars at 5-45 m; median 6 cm, 90th percentile 0.2 m), enough to move
+   the camera's refined depth of those cars by metres.
    Such points only ever lie *above* the road, so the low quantile and the one-sided test
    remove them. The price: on a grade the low quantile sits below the cell's mean point, by
    up to ``grade x cell / 2`` (4 cm on a 4 % grade with 2 m cells; about 2 cm with dense
