@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -180,33 +179,18 @@ def test_lidar_ground_needs_a_ground_mask_and_a_detector_that_takes_it() -> None
 
 @pytest.mark.slow  # renders a frame, scans it and runs the shipped detector and refiners
 def test_the_lidar_ground_places_the_camera_s_cars_on_a_hill() -> None:
-    """Three cars 22-38 m ahead on a 4 % rise that starts at 10 m (0.5-1.1 m above the ego's
-    plane). Camera-only (default refiner, flat ground) against the pipeline that hands the
-    refiner trained for a known ground the LiDAR's ground of the same instant."""
-    from fusionmot.camera import DetectorConfig, MonoDetector
-    from fusionmot.camera.data import kitti_p2_calib
-    from fusionmot.lidar import LidarProcessor
-    from fusionmot.sim.render import render
-    from fusionmot.sim.world import Ground
+    """``examples/camera_lidar_ground.py``: three cars 22-38 m ahead on a 4 % rise that starts
+    at 10 m (0.5-1.1 m above the ego's plane). Camera-only (default refiner, flat ground)
+    against the pipeline that hands the refiner trained for a known ground the LiDAR's ground
+    of the same instant."""
+    import importlib.util
+    from pathlib import Path
 
-    hill = Ground(breaks=(10.0,), grades=(0.0, 0.04))
-    cars = tuple(
-        SceneObject(k + 1, "car", Box3D(x, y, float(hill.height(x, y)) + 0.78, 4.2, 1.8, 1.56,
-                                        psi), (0.7, 0.1, 0.1), True, f"car_{k + 1}")
-        for k, (x, y, psi) in enumerate([(22.0, -2.0, 0.1), (32.0, 2.5, 3.0), (38.0, -9.0, 0.3)])
-    )  # fmt: skip
-    world = World(0.0, cars, hill)
-    calib = kitti_p2_calib()
-    image = render(world, calib, rng=0).image
-    points = LidarSimulator("HDL-64E-fast").scan(world, rng=0).points
-    refine = DetectorConfig(refine_depth=True)
-    camera_only = Pipeline(LidarProcessor(), MonoDetector.pretrained(refine), _RecordingTracker())
-    grounded = Pipeline(LidarProcessor(), MonoDetector.pretrained(refine, ground_rows=True),
-                        _RecordingTracker(), lidar_ground=True)  # fmt: skip
-    errors = {}
-    for name, pipe in (("camera only", camera_only), ("lidar ground", grounded)):
-        meas = pipe.measure(points, image, calib).camera
-        errors[name] = [min((math.hypot(m.x - c.box.x, m.y - c.box.y) for m in meas
-                             if m.cls == "car"), default=math.inf) for c in cars]  # fmt: skip
-    assert max(errors["lidar ground"]) < 0.75, errors
-    assert sum(errors["lidar ground"]) < 0.5 * sum(errors["camera only"]), errors
+    path = Path(__file__).resolve().parents[1] / "examples" / "camera_lidar_ground.py"
+    spec = importlib.util.spec_from_file_location("camera_lidar_ground", path)
+    assert spec is not None and spec.loader is not None
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    _, errors = example.hill_errors()
+    assert max(errors["LiDAR ground"]) < 0.75, errors
+    assert sum(errors["LiDAR ground"]) < 0.5 * sum(errors["camera only"]), errors
