@@ -157,6 +157,29 @@ def test_the_lidar_ground_reaches_the_camera_only_when_asked() -> None:
     assert det.grounds[-1] is None
 
 
+def test_the_pipeline_reuses_the_mask_that_process_left() -> None:
+    """A processor that keeps ``last_ground_mask`` is not asked for a second ground removal."""
+
+    class _Keeping(_GroundProc):
+        def __init__(self) -> None:
+            super().__init__()
+            self.mask_calls = 0
+
+        def process(self, points: np.ndarray) -> list[_Cluster]:
+            self.last_ground_mask = super().ground_mask(points)
+            return super().process(points)
+
+        def ground_mask(self, points: np.ndarray) -> np.ndarray:
+            self.mask_calls += 1
+            return super().ground_mask(points)
+
+    proc, det = _Keeping(), _GroundDet()
+    pipe = Pipeline(proc, det, _RecordingTracker(), lidar_ground=True)
+    pipe.step(0.0, EgoMotion(0.0, 0.0), points=_sloped_scan(), image=np.zeros((4, 4, 3), np.uint8),
+              calib=zed2i_calib())  # fmt: skip
+    assert proc.mask_calls == 0 and det.grounds[-1] is not None
+
+
 def test_a_scan_without_ground_falls_back_to_no_ground(caplog: pytest.LogCaptureFixture) -> None:
     det = _GroundDet()
     pipe = Pipeline(_GroundProc(), det, _RecordingTracker(), lidar_ground=True)

@@ -24,9 +24,10 @@ ground the LiDAR measured: the processor's ground mask
 touches the road, so on a rise or dip this is what keeps its depth right (with the depth
 refiner trained for a known ground, ``MonoDetector.pretrained(DetectorConfig(
 refine_depth=True), ground_rows=True)``; see ``camera/weights/README.md``). The scan and the
-image must be of the same instant, both in the ego frame. It costs a second ground removal
-(``ground_mask``; ``process`` does not return its mask) and the surface (41 ms on one core for
-a KITTI scan, ``benchmarks/bench_ground_surface.py``).
+image must be of the same instant, both in the ego frame. It costs the surface (41 ms on one
+core for a KITTI scan, ``benchmarks/bench_ground_surface.py``); the ground mask is the one
+``process`` left in ``last_ground_mask`` (:class:`~fusionmot.lidar.LidarProcessor`), or a
+second ground removal (``ground_mask``) for a processor that keeps none.
 """
 
 from __future__ import annotations
@@ -190,7 +191,11 @@ class Pipeline:
         from .lidar.surface import GroundSurface
 
         xyz = np.asarray(points, dtype=float)
-        mask = self.lidar_processor.ground_mask(points)  # type: ignore[union-attr]
+        # process() ran on these points just before: reuse its mask where it keeps one
+        mask = getattr(self.lidar_processor, "last_ground_mask", None)
+        fresh = isinstance(mask, np.ndarray) and mask.dtype == bool and mask.shape == (len(xyz),)
+        if not fresh:
+            mask = self.lidar_processor.ground_mask(points)  # type: ignore[union-attr]
         finite = np.all(np.isfinite(xyz[:, :3]), axis=1)  # NaN rows: neither ground nor obstacle
         try:
             return GroundSurface.from_points(xyz[mask & finite], obstacles=xyz[~mask & finite])

@@ -160,6 +160,11 @@ def test_nonfinite_points_dropped_counted_logged(caplog: pytest.LogCaptureFixtur
     in_clean = np.concatenate([c.indices for c in clean])
     should = np.intersect1d(np.setdiff1d(bad_intensity, bad_rows), in_clean)
     assert should.size and np.isin(should, kept).all()
+    # process keeps the ground mask of the rows it was given, as ground_mask computes it
+    assert proc.last_ground_mask.shape == (len(dirty),)
+    assert not proc.last_ground_mask[bad_rows].any()
+    np.testing.assert_array_equal(proc.last_ground_mask, LidarProcessor().ground_mask(dirty))
+    assert proc.last_ground_mask.sum() > len(dirty) // 2
 
 
 def test_all_nonfinite() -> None:

@@ -221,6 +221,10 @@ class LidarProcessor:
         dropped for NaN/inf), ``n_ground``, ``n_candidates`` (non-ground points in the ROI),
         ``n_raw_clusters``, ``n_clusters``, ``t_ground_ms``, ``t_cluster_ms``,
         ``t_filter_ms``, ``t_total_ms``.
+    last_ground_mask : ndarray of bool, shape (N,)
+        The ground mask of the last :meth:`process` call's input rows (as
+        :meth:`ground_mask` returns it: False on NaN/inf rows), so that a caller who needs both
+        need not segment the scan twice (``Pipeline(lidar_ground=True)``).
 
     Examples
     --------
@@ -235,6 +239,7 @@ class LidarProcessor:
             raise ValueError(f"config must be a LidarConfig, got {type(self.config).__name__}")
         self.ground = make_ground(self.config)
         self.last_stats: dict[str, float] = {}
+        self.last_ground_mask = np.zeros(0, dtype=bool)
         self._warned_nonfinite = False
 
     # ------------------------------------------------------------------ helpers
@@ -327,6 +332,11 @@ class LidarProcessor:
         xyz, intensity, rows = self._finite(points)
         stats = self.last_stats
         ground = self._segment(xyz, intensity)
+        if rows is None:
+            self.last_ground_mask = ground.mask
+        else:
+            self.last_ground_mask = np.zeros(int(stats["n_input"]), dtype=bool)
+            self.last_ground_mask[rows] = ground.mask
         t1 = time.perf_counter()
 
         cand_idx, sub = _candidates(
