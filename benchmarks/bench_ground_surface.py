@@ -25,6 +25,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMB
     os.environ[_var] = "1"
 
 import argparse  # noqa: E402
+import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -35,8 +36,8 @@ from fusionmot.lidar import LidarProcessor  # noqa: E402
 from fusionmot.lidar.io import read_kitti_bin  # noqa: E402
 from fusionmot.lidar.surface import GroundSurface  # noqa: E402
 
-sys_path = Path(__file__).resolve().parent
-REPO = sys_path.parent
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
 
 
 def _min_ms(fn, repeats: int) -> float:
@@ -56,10 +57,8 @@ def main() -> int:
     args = parser.parse_args()
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
-    import sys
-
-    sys.path.insert(0, str(sys_path))
-    from bench_lidar import scan_paths
+    sys.path.insert(0, str(HERE))
+    from bench_lidar import scan_paths  # the same 7 scans
 
     proc = LidarProcessor()
     rng = np.random.default_rng(0)
@@ -68,7 +67,7 @@ def main() -> int:
     nodes, n_ground = [], []
     for path in scan_paths(args.data):
         pts = read_kitti_bin(path)
-        mask = proc.ground_mask(pts)
+        mask = proc.ground_mask(pts)  # KITTI .bin rows are finite
         ground, obstacles = pts[mask, :3].astype(float), pts[~mask, :3].astype(float)
         surface = GroundSurface.from_points(ground, obstacles=obstacles)
         nodes.append(len(surface))

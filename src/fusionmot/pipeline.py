@@ -190,15 +190,13 @@ class Pipeline:
         """The LiDAR's ground model of ``points``, or None (logged) if it has no ground."""
         from .lidar.surface import GroundSurface
 
-        xyz = np.asarray(points, dtype=float)
         # process() ran on these points just before: reuse its mask where it keeps one
         mask = getattr(self.lidar_processor, "last_ground_mask", None)
-        fresh = isinstance(mask, np.ndarray) and mask.dtype == bool and mask.shape == (len(xyz),)
+        fresh = isinstance(mask, np.ndarray) and mask.dtype == bool and mask.shape == (len(points),)
         if not fresh:
             mask = self.lidar_processor.ground_mask(points)  # type: ignore[union-attr]
-        finite = np.all(np.isfinite(xyz[:, :3]), axis=1)  # NaN rows: neither ground nor obstacle
         try:
-            return GroundSurface.from_points(xyz[mask & finite], obstacles=xyz[~mask & finite])
+            return GroundSurface.from_scan(points, mask)
         except ValueError as err:
             logger.warning("no LiDAR ground for the camera this frame (%s): flat ground", err)
             return None

@@ -72,6 +72,24 @@ def test_cells_that_only_see_a_car_s_sills_are_dropped() -> None:
     np.testing.assert_allclose(cleared(x, y), truth, atol=0.03)
 
 
+def test_from_scan_splits_a_scan_by_its_mask_and_skips_bad_rows() -> None:
+    road = _rings(Ground(), np.arange(3.0, 20.0, 0.5), n_az=720)
+    sills = np.array([[10.0, 0.0, 0.2], [10.1, 0.1, 0.25], [10.2, 0.0, 0.22]])
+    body = sills + [0.0, 0.0, 0.8]
+    bad = np.array([[np.nan, 0.0, 0.0], [5.0, np.inf, 0.0]])
+    scan = np.vstack([road, sills, body, bad])
+    mask = np.concatenate([np.ones(len(road) + 3, bool), np.zeros(3, bool), [True, False]])
+    got = GroundSurface.from_scan(scan, mask)
+    want = GroundSurface.from_points(np.vstack([road, sills]), obstacles=body)
+    np.testing.assert_array_equal(got.nodes, want.nodes)
+    with pytest.raises(ValueError, match=r"ground_mask must be a bool array of shape"):
+        GroundSurface.from_scan(scan, mask[:-1])
+    with pytest.raises(ValueError, match=r"ground_mask must be a bool array of shape"):
+        GroundSurface.from_scan(scan, mask.astype(int))
+    with pytest.raises(ValueError, match=r"scan points must have shape"):
+        GroundSurface.from_scan(scan[:, :2], mask)
+
+
 def test_outside_the_nodes_the_nearest_node_holds() -> None:
     pts = np.array([[x, y, z] for x, y, z in
                     [(1, 1, 0.0), (1, 9, 0.0), (9, 1, 1.0), (9, 9, 1.0)]

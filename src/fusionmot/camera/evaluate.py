@@ -325,6 +325,7 @@ def sim_frames(
     scanner = processor = None
     if lidar_ground is not None:
         from ..lidar import LidarProcessor
+        from ..lidar.surface import GroundSurface
         from ..sim.lidar import LidarSimulator
 
         scanner, processor = LidarSimulator(lidar_ground), LidarProcessor()
@@ -334,11 +335,8 @@ def sim_frames(
         if known_ground:
             yield (*frame, world.ground.height)
         elif scanner is not None and processor is not None:
-            from ..lidar.surface import GroundSurface
-
             points = scanner.scan(world, rng=[seed, i, 2]).points
-            mask = processor.ground_mask(points)
-            yield (*frame, GroundSurface.from_points(points[mask], obstacles=points[~mask]))
+            yield (*frame, GroundSurface.from_scan(points, processor.ground_mask(points)))
         else:
             yield frame
 

@@ -143,22 +143,49 @@ class GroundSurface:
         ij, xyz = ij[order], xyz[order]
         new = np.ones(len(ij), dtype=bool)
         new[1:] = np.any(ij[1:] != ij[:-1], axis=1)
-        start = np.flatnonzero(new)
-        count = np.diff(np.append(start, len(ij)))
+        first = np.flatnonzero(new)
+        count = np.diff(np.append(first, len(ij)))
         keep = count >= min_points
         if not keep.any():
             raise ValueError(
                 f"no ground cell of {cell} m has {min_points} or more of the {len(xyz)} "
                 "ground points: cannot model the ground"
             )
-        start, count = start[keep], count[keep]
-        mean_xy = np.add.reduceat(xyz[:, :2], np.flatnonzero(new), axis=0)[keep] / count[:, None]
+        mean_xy = np.add.reduceat(xyz[:, :2], first, axis=0)[keep] / count[keep, None]
+        start, count = first[keep], count[keep]
         pos = quantile * (count - 1)  # linear interpolation between order statistics
         lo = np.floor(pos).astype(np.int64)
         hi = np.minimum(lo + 1, count - 1)
         z_lo, z_hi = xyz[start + lo, 2], xyz[start + hi, 2]
         nodes = np.column_stack([mean_xy, z_lo + (pos - lo) * (z_hi - z_lo)])
         return cls(nodes[_not_raised(nodes, radius, max_rise)])
+
+    @classmethod
+    def from_scan(
+        cls, points: np.ndarray, ground_mask: np.ndarray, **options: float
+    ) -> GroundSurface:
+        """From a whole scan and its ground mask (e.g. :meth:`fusionmot.lidar.LidarProcessor.
+        ground_mask`): the masked points are the ground, the other finite points its
+        ``obstacles``; rows with NaN or inf are neither. ``options`` as for
+        :meth:`from_points`.
+
+        Raises
+        ------
+        ValueError
+            If ``points`` is not (N, 3) or (N, 4), ``ground_mask`` not (N,), or as for
+            :meth:`from_points`.
+        """
+        pts = np.asarray(points, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] not in (3, 4):
+            raise ValueError(f"scan points must have shape (N, 3) or (N, 4), got {pts.shape}")
+        mask = np.asarray(ground_mask)
+        if mask.dtype != bool or mask.shape != (len(pts),):
+            raise ValueError(
+                f"ground_mask must be a bool array of shape ({len(pts)},), got {mask.dtype} "
+                f"{mask.shape}"
+            )
+        finite = np.all(np.isfinite(pts[:, :3]), axis=1)
+        return cls.from_points(pts[mask & finite], obstacles=pts[~mask & finite], **options)
 
     def __call__(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Ground height [m] at ego-frame points ``(x, y)`` (arrays of one shape)."""
@@ -200,11 +227,11 @@ def _not_raised(
     i = np.repeat(np.arange(n), lens)
     j = np.fromiter((k for nb in lists for k in nb), dtype=np.int64, count=int(lens.sum()))
     dx, dy = nodes[j, 0] - nodes[i, 0], nodes[j, 1] - nodes[i, 1]
+    terms = (dx * dx, dx * dy, dx, dy * dy, dy, np.ones_like(dx))
+    zj = nodes[j, 2]
     for _ in range(passes):
         w = ((i != j) & keep[j]).astype(float)
-        terms = (dx * dx, dx * dy, dx, dy * dy, dy, np.ones_like(dx))
         sxx, sxy, sx, syy, sy, s1 = (np.bincount(i, weights=w * t, minlength=n) for t in terms)
-        zj = nodes[j, 2]
         rhs = np.stack(
             [np.bincount(i, weights=w * t * zj, minlength=n) for t in (dx, dy, terms[5])], axis=1
         )
