@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from fusionmot.lidar.surface import GroundSurface
+from fusionmot.lidar.surface import GroundSurface, _near_obstacles
 from fusionmot.sim.world import Ground
 
 HILL = Ground(breaks=(12.0, 30.0), grades=(0.0, 0.04, -0.02))
@@ -70,6 +70,26 @@ def test_cells_that_only_see_a_car_s_sills_are_dropped() -> None:
     body = np.column_stack([xy + rng.normal(0.0, 0.05, xy.shape), sills[:, 2] + 0.6])
     cleared = GroundSurface.from_points(points, max_rise=10.0, obstacles=body)
     np.testing.assert_allclose(cleared(x, y), truth, atol=0.03)
+
+
+@pytest.mark.parametrize("max_cells", [1 << 22, 50])
+def test_the_obstacle_clearance_matches_a_brute_force_distance_check(max_cells: int) -> None:
+    # clustered obstacles (cars) among spread ground points, some far outside the ground's
+    # extent; max_cells=50 forces raster cells much larger than the clearance
+    rng = np.random.default_rng(3)
+    ground = rng.uniform([-40.0, -30.0], [60.0, 30.0], size=(4000, 2))
+    centres = rng.uniform([-40.0, -30.0], [60.0, 30.0], size=(25, 2))
+    obstacles = np.vstack([
+        (centres[:, None, :] + rng.normal(0.0, 1.0, (25, 40, 2))).reshape(-1, 2),
+        [[500.0, 0.0], [-500.0, -500.0]],
+    ])
+    clearance = 0.8
+    dist = np.sqrt(((ground[:, None, :] - obstacles[None, :, :]) ** 2).sum(-1)).min(axis=1)
+    want = dist < clearance
+    assert 0.02 < want.mean() < 0.5  # both answers occur
+    got = _near_obstacles(ground, obstacles, clearance, max_cells=max_cells)
+    np.testing.assert_array_equal(got, want)
+    assert not _near_obstacles(ground, obstacles[-2:], clearance).any()
 
 
 def test_from_scan_splits_a_scan_by_its_mask_and_skips_bad_rows() -> None:
