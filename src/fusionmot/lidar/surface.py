@@ -75,6 +75,9 @@ class GroundSurface:
         if len(nodes) >= 3:
             try:
                 linear = LinearNDInterpolator(nodes[:, :2], nodes[:, 2])
+                # scipy computes the triangles' barycentric transforms on the first query
+                # (about 5 ms for 1000 nodes); do it here, so that building costs it
+                _ = linear.tri.transform
             except QhullError:  # all nodes on a line: no triangle, nearest only
                 linear = None
         object.__setattr__(self, "_linear", linear)
