@@ -24,10 +24,11 @@ ground the LiDAR measured: the processor's ground mask
 touches the road, so on a rise or dip this is what keeps its depth right (with the depth
 refiner trained for a known ground, ``MonoDetector.pretrained(DetectorConfig(
 refine_depth=True), ground_rows=True)``; see ``camera/weights/README.md``). The scan and the
-image must be of the same instant, both in the ego frame. It costs the surface (41 ms on one
-core for a KITTI scan, ``benchmarks/bench_ground_surface.py``); the ground mask is the one
+image must be of the same instant, both in the ego frame. It costs the surface (34-47 ms on
+one core for a KITTI scan, ``benchmarks/bench_ground_surface.py``); the ground mask is the one
 ``process`` left in ``last_ground_mask`` (:class:`~fusionmot.lidar.LidarProcessor`), or a
-second ground removal (``ground_mask``) for a processor that keeps none.
+second ground removal (``ground_mask``) for a processor that keeps none
+(:func:`lidar_ground_model`, which ``fusionmot demo`` uses too: ``demo.cnn_lidar_ground``).
 """
 
 from __future__ import annotations
@@ -43,7 +44,9 @@ import numpy as np
 from .geometry import CameraCalib
 from .types import CameraMeasurement, EgoMotion, LidarMeasurement, Track
 
-__all__ = ["CameraDetectorLike", "LidarProcessorLike", "Measurements", "Pipeline"]
+__all__ = [
+    "CameraDetectorLike", "LidarProcessorLike", "Measurements", "Pipeline", "lidar_ground_model"
+]
 
 logger = logging.getLogger(__name__)
 
@@ -176,7 +179,7 @@ class Pipeline:
             if not isinstance(calib, CameraCalib):
                 raise ValueError(f"an image needs its CameraCalib, got calib={calib!r}")
             if self.lidar_ground and points is not None:
-                out.ground = self._ground(points)
+                out.ground = lidar_ground_model(self.lidar_processor, points)
             if out.ground is None:
                 out.camera = list(self.camera_detector.detect(image, calib))
             else:
@@ -185,21 +188,6 @@ class Pipeline:
         elif camera is not None:
             out.camera = list(camera)
         return out
-
-    def _ground(self, points: np.ndarray) -> Any:
-        """The LiDAR's ground model of ``points``, or None (logged) if it has no ground."""
-        from .lidar.surface import GroundSurface
-
-        # process() ran on these points just before: reuse its mask where it keeps one
-        mask = getattr(self.lidar_processor, "last_ground_mask", None)
-        fresh = isinstance(mask, np.ndarray) and mask.dtype == bool and mask.shape == (len(points),)
-        if not fresh:
-            mask = self.lidar_processor.ground_mask(points)  # type: ignore[union-attr]
-        try:
-            return GroundSurface.from_scan(points, mask)
-        except ValueError as err:
-            logger.warning("no LiDAR ground for the camera this frame (%s): flat ground", err)
-            return None
 
     def step(
         self,
@@ -220,3 +208,24 @@ class Pipeline:
         tracks = self.tracker.step(t, ego, lidar=meas.lidar, camera=meas.camera)
         self.last = meas
         return tracks
+
+
+def lidar_ground_model(lidar_processor: Any, points: np.ndarray) -> Any:
+    """The ground the LiDAR measured in ``points``, for the camera: a
+    :class:`~fusionmot.lidar.surface.GroundSurface`, or None (logged) if the scan has no ground.
+
+    The ground mask is the one ``lidar_processor.process(points)`` left in
+    ``last_ground_mask`` if it matches ``points``, else ``lidar_processor.ground_mask(points)``
+    (a second ground removal).
+    """
+    from .lidar.surface import GroundSurface
+
+    mask = getattr(lidar_processor, "last_ground_mask", None)
+    fresh = isinstance(mask, np.ndarray) and mask.dtype == bool and mask.shape == (len(points),)
+    if not fresh:
+        mask = lidar_processor.ground_mask(points)
+    try:
+        return GroundSurface.from_scan(points, mask)
+    except ValueError as err:
+        logger.warning("no LiDAR ground for the camera this frame (%s): flat ground", err)
+        return None

@@ -60,6 +60,10 @@ def test_demo_config_and_arguments_are_validated(tmp_path: Path) -> None:
         DemoConfig(cnn_flip_test="yes")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="demo.cnn_refine_depth must be a bool, got 1"):
         DemoConfig(cnn_refine_depth=1)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="demo.cnn_lidar_ground must be a bool, got 'yes'"):
+        DemoConfig(cnn_refine_depth=True, cnn_lidar_ground="yes")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="demo.cnn_lidar_ground needs demo.cnn_refine_depth"):
+        DemoConfig(cnn_lidar_ground=True)
 
 
 def test_cnn_flip_test_and_refine_depth_reach_the_detector() -> None:
@@ -75,6 +79,48 @@ def test_cnn_flip_test_and_refine_depth_reach_the_detector() -> None:
         assert kind == "cnn" and det.config.flip_test is flip
         assert det.config.refine_depth is refine and det.refiner is not None
     assert _make_camera_detector("noise", True) == (None, "noise")
+    det, _ = _make_camera_detector("cnn", False, True, ground_rows=True)
+    assert det.refiner.trained_on_ground and det.config.refine_depth
+
+
+def _slope_with_lidar_ground(tmp_path: Path) -> Path:
+    from fusionmot.sim.scenario import scenario_path
+
+    path = tmp_path / "slope_lidar_ground.yaml"
+    path.write_text(scenario_path("slope").read_text()
+                    + "demo:\n  cnn_refine_depth: true\n  cnn_lidar_ground: true\n")
+    return path
+
+
+def test_cnn_lidar_ground_hands_the_detector_the_scanned_slope(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """With ``demo.cnn_lidar_ground`` the CNN gets each frame's LiDAR ground: on the slope
+    scenario (flat to x = 20 m, then a 6 % grade and a 2 % cross slope) it is the map's
+    ground in the ego frame, not the flat plane."""
+    import numpy as np
+
+    import fusionmot.apps.demo as demo
+
+    grounds: list = []
+
+    class Recorder:
+        def detect(self, image, calib, ground=None):  # noqa: ANN001, ANN202
+            grounds.append(ground)
+            return []
+
+    monkeypatch.setattr(demo, "_make_camera_detector", lambda *a, **k: (Recorder(), "cnn"))
+    sensors = demo.DemoSensors(_slope_with_lidar_ground(tmp_path), camera="cnn",
+                               lidar_sensor="RS-M1x2-fast")
+    frames = list(sensors.frames(2))
+    assert len(grounds) == 2 and all(g is not None for g in grounds)
+    x, y = np.array([10.0, 30.0, 40.0, 40.0]), np.array([0.0, 0.0, -2.0, 3.0])
+    for ground, sf in zip(grounds, frames, strict=True):
+        truth = sf.frame.world.ground.height(x, y)
+        assert truth[2] > 1.0  # the grade: 1.2 m above the ego's plane at 40 m
+        np.testing.assert_allclose(ground(x, y), truth, atol=0.05)
+    with pytest.raises(ValueError, match="cnn_lidar_ground needs the LiDAR processor"):
+        demo.DemoSensors(_slope_with_lidar_ground(tmp_path), camera="cnn", lidar_seg="labels")
 
 
 def test_cnn_sigma_scale_is_applied_per_class() -> None:

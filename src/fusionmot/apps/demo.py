@@ -34,6 +34,7 @@ import numpy as np
 
 from .._validate import bool_flag, positive_float, positive_int, prob_float
 from ..config import from_dict, load_yaml
+from ..pipeline import lidar_ground_model
 
 __all__ = ["DemoConfig", "DemoResult", "add_arguments", "run", "run_demo"]
 
@@ -68,6 +69,15 @@ class DemoConfig:
         Run the CNN with ``DetectorConfig(refine_depth=True)`` (the second-stage depth
         refiner, :class:`fusionmot.camera.refine.DepthRefiner`). ``cnn_sigma_scale`` must be
         measured with the same setting.
+    cnn_lidar_ground : bool
+        Give the refiner the ground the LiDAR measured in each frame
+        (:func:`fusionmot.pipeline.lidar_ground_model`: the LiDAR processor's ground mask and
+        :class:`~fusionmot.lidar.surface.GroundSurface`), and load the refiner trained for a
+        known ground (``refine_ground_sim.pt``). Needs ``cnn_refine_depth`` and the LiDAR
+        processor (``--lidar-seg processor``, the default). Not a camera-only figure: the
+        camera-only mode then uses the LiDAR's ground too. Off in both shipped scenes: on
+        the slope scene it helped the camera-only mode and hurt the fused one (README, the
+        demo section).
     match_gate : float
         Track-truth matching gate [m].
     min_lidar_points, min_camera_visible : int, float
@@ -89,6 +99,7 @@ class DemoConfig:
     cnn_sigma_scale: dict[str, tuple[float, float]] = field(default_factory=dict)
     cnn_flip_test: bool = False
     cnn_refine_depth: bool = False
+    cnn_lidar_ground: bool = False
     match_gate: float = 2.0
     min_lidar_points: int = 10
     min_camera_visible: float = 0.3
@@ -115,6 +126,12 @@ class DemoConfig:
         positive_float("demo.match_gate", self.match_gate)
         bool_flag("demo.cnn_flip_test", self.cnn_flip_test)
         bool_flag("demo.cnn_refine_depth", self.cnn_refine_depth)
+        bool_flag("demo.cnn_lidar_ground", self.cnn_lidar_ground)
+        if self.cnn_lidar_ground and not self.cnn_refine_depth:
+            raise ValueError(
+                "demo.cnn_lidar_ground needs demo.cnn_refine_depth: true (only the depth "
+                "refiner uses the ground)"
+            )
         for cls, pair in self.cnn_sigma_scale.items():
             if cls not in self.max_range:
                 raise ValueError(f"demo.cnn_sigma_scale: unknown class {cls!r}")
@@ -180,7 +197,7 @@ def _load_sections(path: Path) -> dict[str, Any]:
 
 
 def _make_camera_detector(
-    kind: str, flip_test: bool = False, refine_depth: bool = False
+    kind: str, flip_test: bool = False, refine_depth: bool = False, ground_rows: bool = False
 ) -> tuple[Any, str]:
     """The CNN detector, or ``None`` and ``"noise"`` with a logged reason when unavailable."""
     if kind == "noise":
@@ -189,7 +206,7 @@ def _make_camera_detector(
         from ..camera import DetectorConfig, MonoDetector
 
         config = DetectorConfig(flip_test=flip_test, refine_depth=refine_depth)
-        return MonoDetector.pretrained(config), "cnn"
+        return MonoDetector.pretrained(config, ground_rows=ground_rows), "cnn"
     except (ImportError, FileNotFoundError, ValueError, RuntimeError, OSError) as exc:
         logger.warning(
             "camera CNN unavailable (%s); falling back to the detection-noise model "
@@ -279,13 +296,19 @@ class DemoSensors:
         self.tracker_config = TrackerConfig.from_mapping({"tracker": data.get("tracker") or {}})
         self._lidar_sim = LidarSimulator(demo_cfg.lidar_sensor)
         self._processor = None
+        if demo_cfg.cnn_lidar_ground and lidar_seg != "processor":
+            raise ValueError(
+                "demo.cnn_lidar_ground needs the LiDAR processor's ground mask: use "
+                f"lidar_seg 'processor' (--lidar-seg processor), got {lidar_seg!r}"
+            )
         if lidar_seg == "processor":
             from ..lidar import LidarConfig, LidarProcessor
 
             self._processor = LidarProcessor(from_dict(LidarConfig, data.get("lidar") or {},
                                                        "lidar"))
         self._detector, self.camera_mode = _make_camera_detector(
-            camera, demo_cfg.cnn_flip_test, demo_cfg.cnn_refine_depth
+            camera, demo_cfg.cnn_flip_test, demo_cfg.cnn_refine_depth,
+            demo_cfg.cnn_lidar_ground,
         )
         self.calib = preset_calib(
             demo_cfg.cnn_camera if self.camera_mode == "cnn" else demo_cfg.camera
@@ -325,8 +348,12 @@ class DemoSensors:
             t2 = time.perf_counter()
             if self.camera_mode == "cnn":
                 image = render_image(f.world, self.calib, rng=self._render_rng)
-                cam = _scale_covariance(self._detector.detect(image, self.calib),
-                                        cfg.cnn_sigma_scale)
+                ground = None
+                if cfg.cnn_lidar_ground:
+                    ground = lidar_ground_model(self._processor, scan.points)
+                dets = (self._detector.detect(image, self.calib) if ground is None
+                        else self._detector.detect(image, self.calib, ground=ground))
+                cam = _scale_covariance(dets, cfg.cnn_sigma_scale)
                 vis_cam = self._noise.visibility(f.world)
             else:
                 cam = self._noise.detect_world(f.world)
