@@ -90,6 +90,10 @@ def test_the_obstacle_clearance_matches_a_brute_force_distance_check(max_cells: 
     got = _near_obstacles(ground, obstacles, clearance, max_cells=max_cells)
     np.testing.assert_array_equal(got, want)
     assert not _near_obstacles(ground, obstacles[-2:], clearance).any()
+    # no ground points at all, obstacles or not: the error says so (not numpy's)
+    for obs in (None, obstacles):
+        with pytest.raises(ValueError, match="of the 0 ground points: cannot model the ground"):
+            GroundSurface.from_points(np.zeros((0, 3)), obstacles=obs)
 
 
 def test_from_scan_splits_a_scan_by_its_mask_and_skips_bad_rows() -> None:

@@ -137,7 +137,7 @@ class GroundSurface:
                 raise ValueError(f"obstacles must have shape (M, 2+), got {obs.shape}")
             obs = finite_array("obstacles", obs[:, :2], (None, 2))
             clearance = positive_float("clearance", clearance)
-            if len(obs):
+            if len(obs) and len(xyz):
                 xyz = xyz[~_near_obstacles(xyz[:, :2], obs, clearance)]
         ij = np.floor(xyz[:, :2] / cell).astype(np.int64)
         # one sort by (cell, z): each cell's points are contiguous and ordered by height
