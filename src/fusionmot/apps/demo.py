@@ -348,12 +348,10 @@ class DemoSensors:
             t2 = time.perf_counter()
             if self.camera_mode == "cnn":
                 image = render_image(f.world, self.calib, rng=self._render_rng)
-                ground = None
-                if cfg.cnn_lidar_ground:
-                    ground = lidar_ground_model(self._processor, scan.points)
-                dets = (self._detector.detect(image, self.calib) if ground is None
-                        else self._detector.detect(image, self.calib, ground=ground))
-                cam = _scale_covariance(dets, cfg.cnn_sigma_scale)
+                ground = (lidar_ground_model(self._processor, scan.points)
+                          if cfg.cnn_lidar_ground else None)  # MonoDetector: None is flat
+                cam = _scale_covariance(self._detector.detect(image, self.calib, ground=ground),
+                                        cfg.cnn_sigma_scale)
                 vis_cam = self._noise.visibility(f.world)
             else:
                 cam = self._noise.detect_world(f.world)
