@@ -65,6 +65,10 @@ def _optional_cov(name: str, value: object, dim: int) -> np.ndarray | None:
     return cov
 
 
+#: What a :class:`LidarMeasurement` position refers to.
+LIDAR_REFERENCES = ("surface", "centre")
+
+
 @dataclass(frozen=True)
 class LidarMeasurement:
     """A LiDAR cluster centroid ``z_lidar = (x, y)``.
@@ -83,6 +87,11 @@ class LidarMeasurement:
         the tracker places a known box on the faces the points show
         (:func:`fusionmot.tracking.measurement.anchored_surface_offset`) instead of predicting
         the centroid's offset from the heading alone.
+    reference : {"surface", "centre"}
+        What ``(x, y)`` is. ``"surface"`` (the default): the centroid of the points a LiDAR
+        sees, which lie on the object's sensor-facing faces; the tracker moves it to the box
+        centre (the visible-surface correction). ``"centre"``: already a box centre, e.g.
+        from a LiDAR 3D detector; used as it is. ``"center"`` is accepted as ``"centre"``.
     """
 
     x: float
@@ -90,6 +99,7 @@ class LidarMeasurement:
     covariance: np.ndarray | None = field(default=None, compare=False)
     n_points: int | None = None
     points_xy: np.ndarray | None = field(default=None, compare=False, repr=False)
+    reference: str = "surface"
 
     def __post_init__(self) -> None:
         for name in ("x", "y"):
@@ -108,6 +118,13 @@ class LidarMeasurement:
             object.__setattr__(
                 self, "points_xy", check_points_xy("LidarMeasurement.points_xy", self.points_xy)
             )
+        ref = "centre" if self.reference == "center" else self.reference
+        if ref not in LIDAR_REFERENCES:
+            raise ValueError(
+                f"LidarMeasurement.reference must be one of {LIDAR_REFERENCES}, "
+                f"got {self.reference!r}"
+            )
+        object.__setattr__(self, "reference", ref)
 
     @property
     def position(self) -> np.ndarray:
@@ -239,9 +256,13 @@ class TrackStatus(str, Enum):
     DELETED = "deleted"
 
 
-@dataclass(eq=False)
+@dataclass(frozen=True, eq=False)
 class Track:
-    """One tracked object, owned and updated by :class:`fusionmot.Tracker`.
+    """A snapshot of one tracked object, as :class:`fusionmot.Tracker` returns it.
+
+    The tracker keeps its own state; what it hands out is a frozen copy with read-only
+    arrays, so nothing a caller does to it can reach the filter. The next step returns new
+    snapshots.
 
     Attributes
     ----------
@@ -253,13 +274,9 @@ class Track:
         Tentative, confirmed or deleted.
     state : ndarray, shape (5,)
         ``(x, y, psi, v, omega)``: relative position [m] and heading [rad] in the ego frame,
-        absolute speed [m/s] and yaw rate [rad/s]. Read-only once returned by
-        :meth:`fusionmot.Tracker.step` (copy it to modify it; the tracker reads the track's
-        attributes back on the next step, so do not reassign them either: the next step
-        refuses, with a ValueError naming the track and attribute, one it cannot read back,
-        such as an unknown class or a NaN state).
+        absolute speed [m/s] and yaw rate [rad/s] (read-only).
     covariance : ndarray, shape (5, 5)
-        State covariance, in the units of ``state`` squared; read-only like ``state``.
+        State covariance, in the units of ``state`` squared (read-only).
     age : int
         Frames since birth (0 on the birth frame).
     hits : int

@@ -117,7 +117,8 @@ def test_history_is_bounded_by_the_longest_mn_window():
     p = cfg.params("car")
     for k in range(40, 40 + p.delete_window - p.delete_hits):
         tracker.step(0.1 * k, EgoMotion(v=8.0, omega=0.0))
+        (trk,) = tracker.tracks
         assert len(trk.history) == tracker.history_length
         assert trk.status is TrackStatus.CONFIRMED
     tracker.step(0.1 * (40 + p.delete_window - p.delete_hits), EgoMotion(v=8.0, omega=0.0))
-    assert tracker.tracks == [] and trk.status is TrackStatus.DELETED
+    assert tracker.tracks == [] and tracker.last_report.deleted == [trk.id]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import math
 
 import numpy as np
@@ -282,7 +284,7 @@ def test_an_int_beyond_the_float_range_is_a_value_error(make, field):
 def test_a_tiny_or_huge_but_valid_lidar_covariance_is_accepted(scale):
     """The 2x2 determinant test underflowed to 0 for 1e-200 I (refused as not positive
     definite, though the measurement's own check had accepted it) and overflowed for 1e200 I."""
-    from fusionmot.tracking.tracker import _check_cov
+    from fusionmot.tracking.inputs import _check_cov
 
     cov = np.array([[1.0, 0.3], [0.3, 2.0]]) * scale
     tracker = Tracker(TrackerConfig(mode="lidar"))
@@ -313,42 +315,29 @@ def test_returned_track_arrays_are_read_only():
 
 
 @pytest.mark.parametrize(
-    ("name", "value", "message"),
-    [
-        ("cls", "truck", r"cls = 'truck' is not one of the configured classes"),
-        ("state", np.zeros(3), r"state = array\(\[0., 0., 0.\]\) is not an array of shape"),
-        ("state", np.full(5, np.nan), r"state = .* is not finite"),
-        ("covariance", None, r"covariance = None is not an array of shape \(5, 5\)"),
-        ("covariance", np.full((5, 5), np.inf), r"covariance = [\s\S]* is not finite"),
-        ("status", "confirmed", r"status = 'confirmed' is not a TrackStatus"),
-        ("history", None, r"history = None is not a non-empty list"),
-        ("hits", -1, r"hits = -1 is not an int >= 0"),
-        ("flip_streak", "x", r"flip_streak = 'x' is not an int >= 0"),
-        ("class_votes", None, r"class_votes = None is not a dict"),
-        ("dims", (1.0, 2.0), r"dims = \(1.0, 2.0\) is not None or three positive"),
-        ("z", math.inf, r"z = inf is not None or a finite number"),
-        ("score", 2.0, r"score = 2.0 is not a number in \[0, 1\]"),
-    ],
+    ("name", "value"),
+    [("cls", "truck"), ("state", np.full(5, np.nan)), ("covariance", None),
+     ("status", "confirmed"), ("history", None), ("hits", -1), ("class_votes", None),
+     ("dims", (1.0, 2.0)), ("z", math.inf), ("score", 2.0)],
 )
-def test_a_reassigned_track_attribute_is_refused_before_anything_changes(
-    tracker: Tracker, name: str, value: object, message: str
-) -> None:
-    """Rebinding an attribute of a returned track crashed the next step deep inside numpy
-    (KeyError 'truck', IndexError, a matmul error), or half-way through its commit (history
-    None: AttributeError after the states were written), passed a NaN state to the filter
-    (then reported as an overflow of t or ego), or silently broke the status tests (a str
-    status). Each is a ValueError naming the track and the attribute now, and the tracker is
-    left as it was; mark_seen checks the tracks it is asked to change."""
+def test_a_returned_track_is_a_frozen_snapshot(tracker: Tracker, name: str, value: object):
+    """Rebinding an attribute of a returned track used to crash the next step deep inside
+    numpy, or pass a NaN state to the filter. Returned tracks are frozen snapshots now: a
+    rebinding is refused where it is made, and the tracker goes on exactly like one whose
+    tracks nobody touched."""
+    twin = copy.deepcopy(tracker)
     (trk,) = tracker.tracks
-    setattr(trk, name, value)
-    snap = (tracker.time, len(tracker.tracks), trk.age, list(trk.history) if name != "history"
-            else None)  # fmt: skip
-    with pytest.raises(ValueError, match=rf"track {trk.id}: {message}"):
-        tracker.step(0.4, EGO, *_good_frame(4))
-    assert (tracker.time, len(tracker.tracks), trk.age,
-            list(trk.history) if name != "history" else None) == snap  # fmt: skip
-    with pytest.raises(ValueError, match=rf"track {trk.id}: {message}"):
-        tracker.mark_seen([trk.id])
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        setattr(trk, name, value)
+    if isinstance(getattr(trk, name), list):
+        getattr(trk, name).clear()  # a snapshot's list is its own copy
+    a = tracker.step(0.4, EGO, *_good_frame(4), include_tentative=True)
+    b = twin.step(0.4, EGO, *_good_frame(4), include_tentative=True)
+    assert [t.id for t in a] == [t.id for t in b]
+    for s, t in zip(a, b, strict=True):
+        np.testing.assert_array_equal(s.state, t.state)
+        np.testing.assert_array_equal(s.covariance, t.covariance)
+        assert s.history == t.history and s.status is t.status
 
 
 def test_tracks_built_from_numpy_strings_and_numbers_are_not_taken_for_tampered_ones():
@@ -362,7 +351,7 @@ def test_tracks_built_from_numpy_strings_and_numbers_are_not_taken_for_tampered_
         cam = [CameraMeasurement(10.1 - 0.5 * k, 1.0, 0.0, cls, score, dims=(1.8, 0.6, 1.7),
                                  z=np.float64(0.8))]  # fmt: skip
         out = tracker.step(0.1 * k, EGO, lidar, cam)
-    assert len(out) == 1 and out[0].cls == "cyclist" and type(out[0].cls) is np.str_
+    assert len(out) == 1 and out[0].cls == "cyclist" and type(out[0].cls) is str
 
 
 def test_numpy_numbers_are_accepted_in_class_params():

@@ -84,17 +84,18 @@ def test_mark_seen_turns_a_miss_into_a_hit_and_revives():
     for _ in range(6):
         tracker.step(0.1 * k, EGO0)
         k += 1
-    assert tracker.tracks == [trk]
+    assert [t.id for t in tracker.tracks] == [trk.id]
+    trk = tracker.tracks[0]
+    state, hits = trk.state.copy(), trk.hits
     tracker.step(0.1 * k, EGO0)
     assert tracker.tracks == [] and trk.id in tracker.last_report.deleted
-    state = trk.state.copy()
-    hits = trk.hits
-    changed = tracker.mark_seen([trk.id])
-    assert changed == [trk] and tracker.tracks == [trk]
-    assert trk.status is TrackStatus.CONFIRMED and trk.last_update == "seen"
-    assert trk.hits == hits + 1 and trk.history[-1] is True
-    np.testing.assert_array_equal(trk.state, state)
-    assert trk.id not in tracker.last_report.deleted
+    (seen,) = tracker.mark_seen([trk.id])
+    assert [t.id for t in tracker.tracks] == [trk.id]
+    assert seen.status is TrackStatus.CONFIRMED and seen.last_update == "seen"
+    assert seen.hits == hits + 1 and seen.history[-1] is True
+    np.testing.assert_array_equal(seen.state, tracker.tracks[0].state)
+    np.testing.assert_array_equal(seen.state, state)  # static scene: predicted, not updated
+    assert seen.id not in tracker.last_report.deleted
     assert tracker.mark_seen([trk.id]) == []  # idempotent within a frame
 
 
@@ -104,8 +105,8 @@ def test_mark_seen_confirms_a_tentative_track():
     tracker.step(0.1, EGO0)
     trk = tracker.tracks[0]
     assert trk.status is TrackStatus.TENTATIVE
-    tracker.mark_seen([trk.id])
-    assert trk.status is TrackStatus.CONFIRMED
+    (seen,) = tracker.mark_seen([trk.id])
+    assert seen.status is TrackStatus.CONFIRMED is tracker.tracks[0].status
 
 
 def test_mark_seen_bad_ids():
@@ -262,14 +263,14 @@ def test_class_follows_the_score_weighted_vote():
     tracker = Tracker()
     tracker.step(0.0, EGO0, lidar=[LidarMeasurement(10.0, 2.0)],
                  camera=[CameraMeasurement(10.0, 2.0, 0.0, "cyclist", 0.5, dims=(0.6, 0.6, 1.7))])
-    trk = tracker.tracks[0]
-    assert trk.cls == "cyclist"
+    assert tracker.tracks[0].cls == "cyclist"
     for k, score in enumerate([0.3, 0.3]):  # 0.6 pedestrian votes overtake 0.5 cyclist
         tracker.step(0.1 * (k + 1), EGO0, lidar=[LidarMeasurement(10.0, 2.0)],
                      camera=[CameraMeasurement(10.0, 2.0, 0.0, "pedestrian", score)])
-        assert trk.cls == ("cyclist" if k == 0 else "pedestrian")
-    assert trk.class_votes == pytest.approx({"cyclist": 0.5, "pedestrian": 0.6})
-    assert trk.dims == pytest.approx((0.6, 0.6, 1.7))  # kept from the detection that had dims
+        assert tracker.tracks[0].cls == ("cyclist" if k == 0 else "pedestrian")
+    assert tracker.tracks[0].class_votes == pytest.approx({"cyclist": 0.5, "pedestrian": 0.6})
+    # kept from the detection that had dims
+    assert tracker.tracks[0].dims == pytest.approx((0.6, 0.6, 1.7))
 
 
 def test_detections_below_their_birth_score_do_not_vote_for_a_class():
@@ -282,17 +283,16 @@ def test_detections_below_their_birth_score_do_not_vote_for_a_class():
     tracker = Tracker(cfg)
     tracker.step(0.0, EGO0, lidar=[LidarMeasurement(10.0, 2.0)],
                  camera=[CameraMeasurement(10.0, 2.0, 0.0, "pedestrian", 0.4)])
-    trk = tracker.tracks[0]
     for k, score in enumerate([0.65, 0.69, 0.68]):  # each outweighs 0.4, none reaches 0.7
         tracker.step(0.1 * (k + 1), EGO0, lidar=[LidarMeasurement(10.0, 2.0)],
                      camera=[CameraMeasurement(10.0, 2.0, 0.0, "cyclist", score)])
-        assert trk.last_update == "fused"  # still used for the state
-    assert trk.cls == "pedestrian"
-    assert trk.class_votes == pytest.approx({"pedestrian": 0.4})
+        assert tracker.tracks[0].last_update == "fused"  # still used for the state
+    assert tracker.tracks[0].cls == "pedestrian"
+    assert tracker.tracks[0].class_votes == pytest.approx({"pedestrian": 0.4})
     tracker.step(0.4, EGO0, lidar=[LidarMeasurement(10.0, 2.0)],
                  camera=[CameraMeasurement(10.0, 2.0, 0.0, "cyclist", 0.75)])
-    assert trk.cls == "cyclist"
-    assert trk.class_votes == pytest.approx({"pedestrian": 0.4, "cyclist": 0.75})
+    assert tracker.tracks[0].cls == "cyclist"
+    assert tracker.tracks[0].class_votes == pytest.approx({"pedestrian": 0.4, "cyclist": 0.75})
 
 
 def test_other_scores_vote_for_their_classes():
@@ -302,19 +302,18 @@ def test_other_scores_vote_for_their_classes():
     lidar = [LidarMeasurement(10.0, 2.0)]
     tracker.step(0.0, EGO0, lidar=lidar,
                  camera=[CameraMeasurement(10.0, 2.0, 0.0, "pedestrian", 0.5)])
-    trk = tracker.tracks[0]
     z = CameraMeasurement(10.0, 2.0, 0.0, "pedestrian", 0.35, other_scores=(("cyclist", 0.6),))
     tracker.step(0.1, EGO0, lidar=lidar, camera=[z])
-    assert trk.class_votes == pytest.approx({"pedestrian": 0.85, "cyclist": 0.6})
-    assert trk.cls == "pedestrian"
+    assert tracker.tracks[0].class_votes == pytest.approx({"pedestrian": 0.85, "cyclist": 0.6})
+    assert tracker.tracks[0].cls == "pedestrian"
     tracker.step(0.2, EGO0, lidar=lidar, camera=[z])
-    assert trk.class_votes == pytest.approx({"pedestrian": 1.2, "cyclist": 1.2})
-    assert trk.cls == "pedestrian"  # a tie keeps the class
+    assert tracker.tracks[0].class_votes == pytest.approx({"pedestrian": 1.2, "cyclist": 1.2})
+    assert tracker.tracks[0].cls == "pedestrian"  # a tie keeps the class
     tracker.step(0.3, EGO0, lidar=lidar, camera=[z])
-    assert trk.cls == "cyclist"  # 1.8 > 1.55
+    assert tracker.tracks[0].cls == "cyclist"  # 1.8 > 1.55
     weak = CameraMeasurement(10.0, 2.0, 0.0, "cyclist", 0.9, other_scores=(("pedestrian", 0.1),))
     tracker.step(0.4, EGO0, lidar=lidar, camera=[weak])  # 0.1 < birth_min_score 0.3: no vote
-    assert trk.class_votes["pedestrian"] == pytest.approx(1.55)
+    assert tracker.tracks[0].class_votes["pedestrian"] == pytest.approx(1.55)
     with pytest.raises(ValueError, match=r"camera\[0\]\.other_scores class 'truck' is not a "
                                          r"configured class"):
         tracker.step(0.5, EGO0, camera=[CameraMeasurement(10.0, 2.0, 0.0, "car", 0.9,

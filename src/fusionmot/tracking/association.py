@@ -39,6 +39,9 @@ __all__ = [
     "mahalanobis_sq",
     "squared_euclidean",
     "AssociationResult",
+    "TrackStages",
+    "track_stages",
+    "pair_stage",
     "three_stage_association",
 ]
 
@@ -176,6 +179,109 @@ class AssociationResult:
     extra_lidar: list[int] = field(default_factory=list)
 
 
+@dataclass(frozen=True)
+class TrackStages:
+    """Stages 1 and 2 done (:func:`track_stages`): the tracks' sets and what is left for stage 3.
+
+    Attributes
+    ----------
+    lidar_of, camera_of : ndarray of int, shape (N,)
+        The cluster / detection each track got, -1 for none.
+    free_lidar, free_camera : ndarray of int
+        Measurements no track took, in increasing order.
+    extra_lidar : list of int
+        Free clusters inside some track's gate (over-clustering fragments).
+    """
+
+    lidar_of: np.ndarray
+    camera_of: np.ndarray
+    free_lidar: np.ndarray
+    free_camera: np.ndarray
+    extra_lidar: list[int]
+
+
+def track_stages(
+    d_lidar_track: np.ndarray,
+    gate_lidar_track: float | np.ndarray,
+    d_camera_track: np.ndarray,
+    gate_camera_track: float | np.ndarray,
+) -> TrackStages:
+    """Stages 1 (LiDAR-track) and 2 (camera-track): two independent gated assignments.
+
+    Parameters
+    ----------
+    d_lidar_track : ndarray, shape (M, N)
+    gate_lidar_track : float or ndarray broadcastable to (M, N)
+    d_camera_track : ndarray, shape (W, N)
+    gate_camera_track : float or ndarray broadcastable to (W, N)
+    """
+    d_lt = np.asarray(d_lidar_track, dtype=float)
+    d_ct = np.asarray(d_camera_track, dtype=float)
+    n_lidar, n_tracks = d_lt.shape
+    n_cam = d_ct.shape[0]
+    if d_ct.shape[1] != n_tracks:
+        raise ValueError(
+            f"inconsistent distance matrices: lidar-track {d_lt.shape}, camera-track {d_ct.shape}"
+        )
+    li, lj = gated_assignment(d_lt, gate_lidar_track)
+    cw, cj = gated_assignment(d_ct, gate_camera_track)
+    lidar_of = np.full(n_tracks, -1)
+    lidar_of[lj] = li
+    camera_of = np.full(n_tracks, -1)
+    camera_of[cj] = cw
+    used_l = np.zeros(n_lidar, dtype=bool)
+    used_l[li] = True
+    used_c = np.zeros(n_cam, dtype=bool)
+    used_c[cw] = True
+    free_lidar = np.flatnonzero(~used_l)
+    extra: list[int] = []
+    if free_lidar.size and n_tracks:
+        with np.errstate(invalid="ignore"):
+            in_gate = (d_lt[free_lidar] <= np.broadcast_to(gate_lidar_track, d_lt.shape)[
+                free_lidar]).any(axis=1)
+        extra = free_lidar[in_gate].tolist()
+    return TrackStages(lidar_of, camera_of, free_lidar, np.flatnonzero(~used_c), extra)
+
+
+def pair_stage(
+    stages: TrackStages, d_lidar_camera: np.ndarray, gate_lidar_camera: float | np.ndarray
+) -> AssociationResult:
+    """Stage 3 (camera-LiDAR, among the measurements no track took) and the four sets.
+
+    Parameters
+    ----------
+    stages : TrackStages
+    d_lidar_camera : ndarray, shape (len(free_lidar), len(free_camera))
+        Distances between the free clusters and the free detections.
+    gate_lidar_camera : float or ndarray broadcastable to that shape
+    """
+    lidar_of, cam_of = stages.lidar_of, stages.camera_of
+    has_l, has_c = lidar_of >= 0, cam_of >= 0
+    out = AssociationResult()
+    both = np.flatnonzero(has_l & has_c)
+    only_l = np.flatnonzero(has_l & ~has_c)
+    only_c = np.flatnonzero(~has_l & has_c)
+    out.groups = list(
+        zip(lidar_of[both].tolist(), cam_of[both].tolist(), both.tolist(), strict=True)
+    )
+    out.lidar_track = _pairs(lidar_of[only_l], only_l)
+    out.camera_track = _pairs(cam_of[only_c], only_c)
+    out.unmatched_tracks = np.flatnonzero(~has_l & ~has_c).tolist()
+    free_lidar, free_cam = stages.free_lidar, stages.free_camera
+    paired_l = np.zeros(free_lidar.size, dtype=bool)
+    paired_c = np.zeros(free_cam.size, dtype=bool)
+    if free_lidar.size and free_cam.size:
+        r, c = gated_assignment(d_lidar_camera, gate_lidar_camera)
+        out.lidar_camera = _pairs(free_lidar[r], free_cam[c])
+        paired_l[r] = True
+        paired_c[c] = True
+    out.unmatched_lidar = free_lidar[~paired_l].tolist()
+    out.unmatched_camera = free_cam[~paired_c].tolist()
+    extra = set(stages.extra_lidar)
+    out.extra_lidar = [i for i in out.unmatched_lidar if i in extra]
+    return out
+
+
 def three_stage_association(
     d_lidar_track: np.ndarray,
     gate_lidar_track: float | np.ndarray,
@@ -189,9 +295,9 @@ def three_stage_association(
     1. LiDAR-track: ``d_lidar_track`` (M, N) against ``gate_lidar_track`` (broadcastable).
     2. Camera-track: ``d_camera_track`` (W, N) against ``gate_camera_track`` (e.g. (W, 1) for a
        gate chosen by each detection's class). Stages 1 and 2 see all tracks and all
-       measurements of their sensor, independently.
+       measurements of their sensor, independently (:func:`track_stages`).
     3. Camera-LiDAR: among measurements unused by stages 1 and 2, ``d_lidar_camera`` (M, W)
-       against ``gate_lidar_camera`` (e.g. (1, W)).
+       against ``gate_lidar_camera`` (e.g. (1, W)) (:func:`pair_stage`).
 
     A track matched in both stages 1 and 2 forms a group. Each track gets at most one LiDAR
     cluster (the assignment is one-to-one).
@@ -201,8 +307,7 @@ def three_stage_association(
     d_lidar_track, d_camera_track, d_lidar_camera : ndarray
         Distance matrices with shapes (M, N), (W, N), (M, W); any of M, W, N may be 0.
         ``d_lidar_camera`` may instead be a function ``(lidar_idx, camera_idx) -> (m, w)``
-        matrix, called only for the measurements left after stages 1 and 2 (saves computing
-        distances nobody needs).
+        matrix, called only for the measurements left after stages 1 and 2.
     gate_lidar_track, gate_camera_track, gate_lidar_camera : float or ndarray
         Gates broadcastable to the matching matrix.
 
@@ -211,59 +316,19 @@ def three_stage_association(
     AssociationResult
     """
     d_lt = np.asarray(d_lidar_track, dtype=float)
-    d_ct = np.asarray(d_camera_track, dtype=float)
-    n_lidar, n_tracks = d_lt.shape
-    n_cam = d_ct.shape[0]
-    if callable(d_lidar_camera):
-        lc_fun = d_lidar_camera
-        d_lc = np.zeros((n_lidar, n_cam))  # shape stand-in, never read
-    else:
+    n_lidar = d_lt.shape[0]
+    n_cam = np.shape(d_camera_track)[0]
+    if not callable(d_lidar_camera):
         d_lc = np.asarray(d_lidar_camera, dtype=float)
-
-        def lc_fun(rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-            return d_lc[np.ix_(rows, cols)]
-
-    if d_ct.shape[1] != n_tracks or d_lc.shape != (n_lidar, n_cam):
-        raise ValueError(
-            "inconsistent distance matrices: "
-            f"lidar-track {d_lt.shape}, camera-track {d_ct.shape}, lidar-camera {d_lc.shape}"
-        )
-    li, lj = gated_assignment(d_lt, gate_lidar_track)
-    cw, cj = gated_assignment(d_ct, gate_camera_track)
-    lidar_of = np.full(n_tracks, -1)
-    lidar_of[lj] = li
-    cam_of = np.full(n_tracks, -1)
-    cam_of[cj] = cw
-    has_l, has_c = lidar_of >= 0, cam_of >= 0
-
-    out = AssociationResult()
-    both = np.flatnonzero(has_l & has_c)
-    only_l = np.flatnonzero(has_l & ~has_c)
-    only_c = np.flatnonzero(~has_l & has_c)
-    out.groups = list(
-        zip(lidar_of[both].tolist(), cam_of[both].tolist(), both.tolist(), strict=True)
-    )
-    out.lidar_track = _pairs(lidar_of[only_l], only_l)
-    out.camera_track = _pairs(cam_of[only_c], only_c)
-    out.unmatched_tracks = np.flatnonzero(~has_l & ~has_c).tolist()
-
-    used_l = np.zeros(n_lidar, dtype=bool)
-    used_l[li] = True
-    used_c = np.zeros(n_cam, dtype=bool)
-    used_c[cw] = True
-    free_lidar = np.flatnonzero(~used_l)
-    free_cam = np.flatnonzero(~used_c)
-    if free_lidar.size and free_cam.size:
-        gate_lc = np.broadcast_to(np.asarray(gate_lidar_camera, dtype=float), d_lc.shape)
-        sub = np.asarray(lc_fun(free_lidar, free_cam), dtype=float)
-        r, c = gated_assignment(sub, gate_lc[np.ix_(free_lidar, free_cam)])
-        out.lidar_camera = _pairs(free_lidar[r], free_cam[c])
-        used_l[free_lidar[r]] = True
-        used_c[free_cam[c]] = True
-    out.unmatched_lidar = np.flatnonzero(~used_l).tolist()
-    out.unmatched_camera = np.flatnonzero(~used_c).tolist()
-    if out.unmatched_lidar and n_tracks:
-        with np.errstate(invalid="ignore"):
-            in_gate = (d_lt <= gate_lidar_track).any(axis=1)
-        out.extra_lidar = [i for i in out.unmatched_lidar if in_gate[i]]
-    return out
+        if d_lc.shape != (n_lidar, n_cam):
+            raise ValueError(
+                "inconsistent distance matrices: lidar-track "
+                f"{d_lt.shape}, camera-track {np.shape(d_camera_track)}, lidar-camera {d_lc.shape}"
+            )
+    stages = track_stages(d_lt, gate_lidar_track, d_camera_track, gate_camera_track)
+    rows, cols = stages.free_lidar, stages.free_camera
+    if not (rows.size and cols.size):
+        return pair_stage(stages, np.zeros((rows.size, cols.size)), 0.0)
+    sub = d_lidar_camera(rows, cols) if callable(d_lidar_camera) else d_lc[np.ix_(rows, cols)]
+    gate = np.broadcast_to(np.asarray(gate_lidar_camera, dtype=float), (n_lidar, n_cam))
+    return pair_stage(stages, np.asarray(sub, dtype=float), gate[np.ix_(rows, cols)])

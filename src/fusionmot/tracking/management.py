@@ -1,4 +1,5 @@
-"""Track life cycle (section II-E): M/N confirmation and deletion as pure functions.
+"""Track life cycle (section II-E): M/N confirmation and deletion, and the per-frame
+bookkeeping of hits, misses and attributes.
 
 A track's ``history`` is one bool per frame since its birth (the birth frame is ``True``: the
 birth measurement counts as its first hit), most recent last. The rules below read only its
@@ -21,9 +22,25 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from ..types import TrackStatus
+import numpy as np
 
-__all__ = ["should_confirm", "confirmation_failed", "should_delete", "next_status"]
+from ..types import TrackStatus
+from .association import AssociationResult
+from .attributes import absorb_detections
+from .classtable import ClassTable
+from .inputs import CameraBatch
+from .motion import IOMEGA
+from .trackset import CONFIRMED, DELETED, TENTATIVE, UPDATE_KINDS, TrackSet
+
+__all__ = [
+    "should_confirm",
+    "confirmation_failed",
+    "should_delete",
+    "next_status",
+    "initial_status",
+    "next_status_codes",
+    "apply_frame",
+]
 
 
 def should_confirm(history: Sequence[bool], m_c: int, n_c: int) -> bool:
@@ -72,3 +89,126 @@ def next_status(
     if status is TrackStatus.CONFIRMED:
         return TrackStatus.DELETED if should_delete(history, m_e, n_e) else TrackStatus.CONFIRMED
     return TrackStatus.DELETED
+
+
+# ---------------------------------------------------------------- vectorised over tracks
+def initial_status(cls: np.ndarray, table: ClassTable) -> np.ndarray:
+    """Status codes of tracks just born (history ``[True]``) with classes ``cls``:
+    :data:`.trackset.CONFIRMED` where ``M_c = 1``, else tentative (a single hit can never
+    fail a confirmation)."""
+    return np.where(table.mn[cls, 0] <= 1, CONFIRMED, TENTATIVE)
+
+
+def next_status_codes(
+    status: np.ndarray, history: np.ndarray, age: np.ndarray, cls: np.ndarray,
+    table: ClassTable,
+) -> np.ndarray:
+    """:func:`next_status` for every track at once.
+
+    Parameters
+    ----------
+    status : ndarray of int, shape (N,)
+        Status codes before this frame (:mod:`.trackset`).
+    history : ndarray of bool, shape (N, H)
+        Histories with this frame appended, right-aligned; ``min(age + 1, H)`` valid columns.
+    age : ndarray of int, shape (N,)
+        Ages after this frame.
+    cls : ndarray of int, shape (N,)
+    table : ClassTable
+
+    Returns
+    -------
+    ndarray of int, shape (N,)
+    """
+    n, h = history.shape
+    m_c, n_c, m_e, n_e = table.mn[cls].T
+    length = np.minimum(age + 1, h)
+    col = np.arange(h)[None, :]
+    start = (h - length)[:, None]
+    # confirmation reads the first N_c frames, deletion the last N_e (missing ones count as hits)
+    first = (col >= start) & (col < start + n_c[:, None])
+    hits_first = (history & first).sum(axis=1)
+    misses_first = first.sum(axis=1) - hits_first
+    last = col >= (h - np.minimum(n_e, length))[:, None]
+    hits_last = (history & last).sum(axis=1) + n_e - np.minimum(n_e, length)
+    tentative = np.where(
+        hits_first >= m_c, CONFIRMED, np.where(misses_first > n_c - m_c, DELETED, TENTATIVE)
+    )
+    confirmed = np.where(hits_last < m_e, DELETED, CONFIRMED)
+    return np.select([status == TENTATIVE, status == CONFIRMED], [tentative, confirmed], DELETED)
+
+
+def apply_frame(
+    tracks: TrackSet,
+    X: np.ndarray,
+    P: np.ndarray,
+    flip_streak: np.ndarray,
+    heading_agree: np.ndarray,
+    sets: AssociationResult,
+    cam: CameraBatch,
+    table: ClassTable,
+    smoothing: float,
+    vote_class: bool,
+) -> TrackSet:
+    """The tracks after one frame: updated states, hits and misses, detections' attributes and
+    the M/N status (deleted tracks are kept, with status :data:`.trackset.DELETED`).
+
+    A hit (any measurement in ``sets``) never deletes a confirmed track. A detection that
+    changes a track's class (:mod:`.attributes`) brings that class's yaw-rate bound and M/N
+    rules from this frame on.
+
+    Parameters
+    ----------
+    tracks : TrackSet
+        The tracks as they were before the frame.
+    X, P, flip_streak, heading_agree : ndarray
+        Their updated states, covariances and heading-vote counters.
+    sets : AssociationResult
+        This frame's association.
+    cam : CameraBatch
+        This frame's detections.
+    table, smoothing, vote_class
+        As for :func:`.attributes.absorb_detections`.
+    """
+    n = len(tracks)
+    lidar_of = np.full(n, -1)
+    camera_of = np.full(n, -1)
+    for i, j in sets.lidar_track:
+        lidar_of[j] = i
+    for w, j in sets.camera_track:
+        camera_of[j] = w
+    for i, w, j in sets.groups:
+        lidar_of[j] = i
+        camera_of[j] = w
+    has_l, has_c = lidar_of >= 0, camera_of >= 0
+    hit = has_l | has_c
+    age = tracks.age + 1
+    history = np.concatenate([tracks.history[:, 1:], hit[:, None]], axis=1)
+    last_update = np.select(
+        [has_l & has_c, has_l, has_c],
+        [UPDATE_KINDS.index("fused"), UPDATE_KINDS.index("lidar"), UPDATE_KINDS.index("camera")],
+        UPDATE_KINDS.index("none"),
+    )
+    cls, votes = tracks.cls.copy(), tracks.votes.copy()
+    dims, height, score, box2d = (
+        tracks.dims.copy(), tracks.z.copy(), tracks.score.copy(), tracks.box2d.copy()
+    )
+    rows = np.flatnonzero(has_c)
+    absorb_detections(
+        rows, camera_of[rows], cls, votes, dims, height, score, box2d, cam, table, smoothing,
+        vote_class,
+    )
+    changed = np.flatnonzero(cls != tracks.cls)
+    if changed.size:  # the new class's yaw-rate bound applies from now on
+        limit = table.max_yaw_rate[cls[changed]]
+        X[changed, IOMEGA] = np.clip(X[changed, IOMEGA], -limit, limit)
+    judged = ~(hit & (tracks.status == CONFIRMED))
+    status = np.where(
+        judged, next_status_codes(tracks.status, history, age, cls, table), tracks.status
+    )
+    return TrackSet(
+        ids=tracks.ids, cls=cls, X=X, P=P, status=status, age=age, hits=tracks.hits + hit,
+        history=history, dims=dims, z=height, score=score, box2d=box2d, votes=votes,
+        flip_streak=flip_streak, heading_agree=heading_agree, last_update=last_update,
+        lidar_index=lidar_of, camera_index=camera_of,
+    )

@@ -1,0 +1,155 @@
+"""The tracker's own state of all its tracks, one array per attribute (row ``j`` = track ``j``).
+
+A :class:`TrackSet` is immutable: every tracking step builds a new one from the previous, so
+a function's inputs are never changed behind its back, and a :class:`~fusionmot.types.Track`
+handed to a caller (:meth:`TrackSet.snapshot`) is a frozen copy that cannot reach the filter.
+Tracks are kept in birth order (increasing ids).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..types import Track, TrackStatus
+from .motion import STATE_DIM
+
+__all__ = ["TrackSet", "TENTATIVE", "CONFIRMED", "DELETED", "UPDATE_KINDS", "STATUSES"]
+
+#: Status codes of :attr:`TrackSet.status`.
+TENTATIVE, CONFIRMED, DELETED = 0, 1, 2
+STATUSES = (TrackStatus.TENTATIVE, TrackStatus.CONFIRMED, TrackStatus.DELETED)
+#: Codes of :attr:`TrackSet.last_update` (index into this tuple).
+UPDATE_KINDS = ("none", "lidar", "camera", "fused", "birth", "seen")
+
+
+@dataclass(frozen=True)
+class TrackSet:
+    """N tracks as arrays; every attribute has N rows.
+
+    Attributes
+    ----------
+    ids : ndarray of int, shape (N,)
+    cls : ndarray of int, shape (N,)
+        Class indices (:class:`~fusionmot.tracking.classtable.ClassTable` order).
+    X : ndarray, shape (N, 5)
+        States ``(x, y, psi, v, omega)``.
+    P : ndarray, shape (N, 5, 5)
+        State covariances.
+    status : ndarray of int, shape (N,)
+        :data:`TENTATIVE`, :data:`CONFIRMED` or :data:`DELETED`.
+    age, hits : ndarray of int, shape (N,)
+        Frames since birth; frames with a hit (birth included).
+    history : ndarray of bool, shape (N, H)
+        The last ``H`` hits/misses, most recent in the last column; only the last
+        ``min(age + 1, H)`` columns of a row are valid.
+    dims : ndarray, shape (N, 3)
+        Smoothed ``(l, w, h)`` [m] from detections; NaN rows where none was given yet.
+    z : ndarray, shape (N,)
+        Smoothed centre height [m]; NaN where none was given.
+    score : ndarray, shape (N,)
+        Smoothed detection score.
+    box2d : ndarray, shape (N, 4)
+        Last detection's image box; NaN rows where none.
+    votes : ndarray, shape (N, K)
+        Class votes: sum of the scores of the detections that voted for each class.
+    flip_streak, heading_agree : ndarray of int, shape (N,)
+        Heading-vote counters (:mod:`.heading`).
+    last_update : ndarray of int, shape (N,)
+        Index into :data:`UPDATE_KINDS`.
+    lidar_index, camera_index : ndarray of int, shape (N,)
+        This frame's measurement that updated or started the track, -1 for none.
+    """
+
+    ids: np.ndarray
+    cls: np.ndarray
+    X: np.ndarray
+    P: np.ndarray
+    status: np.ndarray
+    age: np.ndarray
+    hits: np.ndarray
+    history: np.ndarray
+    dims: np.ndarray
+    z: np.ndarray
+    score: np.ndarray
+    box2d: np.ndarray
+    votes: np.ndarray
+    flip_streak: np.ndarray
+    heading_agree: np.ndarray
+    last_update: np.ndarray
+    lidar_index: np.ndarray
+    camera_index: np.ndarray
+
+    @classmethod
+    def empty(cls, history_length: int, n_classes: int) -> TrackSet:
+        """No tracks, with room for ``history_length`` frames and ``n_classes`` votes."""
+        i = np.zeros(0, dtype=int)
+        return cls(
+            ids=i, cls=i, X=np.zeros((0, STATE_DIM)), P=np.zeros((0, STATE_DIM, STATE_DIM)),
+            status=i, age=i, hits=i, history=np.zeros((0, history_length), dtype=bool),
+            dims=np.zeros((0, 3)), z=np.zeros(0), score=np.zeros(0), box2d=np.zeros((0, 4)),
+            votes=np.zeros((0, n_classes)), flip_streak=i, heading_agree=i, last_update=i,
+            lidar_index=i, camera_index=i,
+        )
+
+    def __len__(self) -> int:
+        return self.ids.shape[0]
+
+    def replace(self, **columns: np.ndarray) -> TrackSet:
+        """A copy with some columns replaced."""
+        return dataclasses.replace(self, **columns)
+
+    def select(self, rows: np.ndarray) -> TrackSet:
+        """The tracks at ``rows`` (a bool mask or indices), in that order."""
+        return TrackSet(**{f.name: getattr(self, f.name)[rows] for f in _FIELDS})
+
+    def concat(self, other: TrackSet) -> TrackSet:
+        """These tracks followed by ``other``'s."""
+        if len(other) == 0:
+            return self
+        return TrackSet(
+            **{
+                f.name: np.concatenate([getattr(self, f.name), getattr(other, f.name)])
+                for f in _FIELDS
+            }
+        )
+
+    def freeze(self) -> TrackSet:
+        """Make every column read-only (snapshots share the state rows) and return self."""
+        for f in _FIELDS:
+            getattr(self, f.name).setflags(write=False)
+        return self
+
+    def snapshot(self, j: int, names: tuple[str, ...]) -> Track:
+        """Track ``j`` as a frozen :class:`~fusionmot.types.Track` (``names``: class names)."""
+        age = int(self.age[j])
+        length = min(age + 1, self.history.shape[1])
+        dims = self.dims[j]
+        box = self.box2d[j]
+        z = self.z[j]
+        votes = self.votes[j]
+        return Track(
+            id=int(self.ids[j]),
+            cls=names[self.cls[j]],
+            state=self.X[j],
+            covariance=self.P[j],
+            status=STATUSES[self.status[j]],
+            age=age,
+            hits=int(self.hits[j]),
+            history=self.history[j, self.history.shape[1] - length :].tolist(),
+            dims=None if np.isnan(dims[0]) else (float(dims[0]), float(dims[1]), float(dims[2])),
+            z=None if np.isnan(z) else float(z),
+            score=float(self.score[j]),
+            box2d=None if np.isnan(box[0]) else tuple(box.tolist()),
+            last_update=UPDATE_KINDS[self.last_update[j]],
+            camera_index=None if self.camera_index[j] < 0 else int(self.camera_index[j]),
+            lidar_index=None if self.lidar_index[j] < 0 else int(self.lidar_index[j]),
+            class_votes={names[k]: float(votes[k]) for k in np.flatnonzero(votes)},
+            flip_streak=int(self.flip_streak[j]),
+            heading_agree=int(self.heading_agree[j]),
+        )
+
+
+_FIELDS = dataclasses.fields(TrackSet)
