@@ -283,10 +283,12 @@ def new_tracks(
     table: ClassTable,
     smoothing: float,
     vote_class: bool,
+    fresh: bool = False,
 ) -> TrackSet:
     """Tentative tracks (ids from ``first_id``) from admitted births; a birth's detection
     gives the first class votes and attributes, and its heading counts as an agreeing vote if
-    it was precise enough (``heading_vote_max_std``)."""
+    it was precise enough (``heading_vote_max_std``). ``fresh``: born inside a management
+    cycle that is still open (the birth is that cycle's hit)."""
     n = len(births)
     tracks = TrackSet.empty(table.history_length, len(table.names))
     if n == 0:
@@ -327,4 +329,6 @@ def new_tracks(
         last_update=np.full(n, UPDATE_KINDS.index("birth")),
         lidar_index=np.array([b.lidar_index for b in births], dtype=int),
         camera_index=w,
+        cycle_hit=np.zeros(n, dtype=bool),
+        fresh=np.full(n, fresh),
     )

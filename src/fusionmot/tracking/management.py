@@ -39,7 +39,8 @@ __all__ = [
     "next_status",
     "initial_status",
     "next_status_codes",
-    "apply_frame",
+    "absorb_frame",
+    "close_cycle",
 ]
 
 
@@ -138,7 +139,7 @@ def next_status_codes(
     return np.select([status == TENTATIVE, status == CONFIRMED], [tentative, confirmed], DELETED)
 
 
-def apply_frame(
+def absorb_frame(
     tracks: TrackSet,
     X: np.ndarray,
     P: np.ndarray,
@@ -150,12 +151,11 @@ def apply_frame(
     smoothing: float,
     vote_class: bool,
 ) -> TrackSet:
-    """The tracks after one frame: updated states, hits and misses, detections' attributes and
-    the M/N status (deleted tracks are kept, with status :data:`.trackset.DELETED`).
+    """The tracks after one frame's update: new states, this frame's measurements, the
+    detections' attributes and class votes, and the hits of the open management cycle.
 
-    A hit (any measurement in ``sets``) never deletes a confirmed track. A detection that
-    changes a track's class (:mod:`.attributes`) brings that class's yaw-rate bound and M/N
-    rules from this frame on.
+    A detection that changes a track's class (:mod:`.attributes`) brings that class's
+    yaw-rate bound at once and its M/N rules at the next :func:`close_cycle`.
 
     Parameters
     ----------
@@ -181,9 +181,6 @@ def apply_frame(
         lidar_of[j] = i
         camera_of[j] = w
     has_l, has_c = lidar_of >= 0, camera_of >= 0
-    hit = has_l | has_c
-    age = tracks.age + 1
-    history = np.concatenate([tracks.history[:, 1:], hit[:, None]], axis=1)
     last_update = np.select(
         [has_l & has_c, has_l, has_c],
         [UPDATE_KINDS.index("fused"), UPDATE_KINDS.index("lidar"), UPDATE_KINDS.index("camera")],
@@ -202,13 +199,31 @@ def apply_frame(
     if changed.size:  # the new class's yaw-rate bound applies from now on
         limit = table.max_yaw_rate[cls[changed]]
         X[changed, IOMEGA] = np.clip(X[changed, IOMEGA], -limit, limit)
-    judged = ~(hit & (tracks.status == CONFIRMED))
-    status = np.where(
-        judged, next_status_codes(tracks.status, history, age, cls, table), tracks.status
-    )
-    return TrackSet(
-        ids=tracks.ids, cls=cls, X=X, P=P, status=status, age=age, hits=tracks.hits + hit,
-        history=history, dims=dims, z=height, score=score, box2d=box2d, votes=votes,
+    return tracks.replace(
+        cls=cls, X=X, P=P, dims=dims, z=height, score=score, box2d=box2d, votes=votes,
         flip_streak=flip_streak, heading_agree=heading_agree, last_update=last_update,
-        lidar_index=lidar_of, camera_index=camera_of,
+        lidar_index=lidar_of, camera_index=camera_of, cycle_hit=tracks.cycle_hit | has_l | has_c,
+    )
+
+
+def close_cycle(tracks: TrackSet, table: ClassTable) -> TrackSet:
+    """End a management cycle: append its hit or miss to every track's history and apply the
+    M/N rules (deleted tracks are kept, with status :data:`.trackset.DELETED`).
+
+    A hit never deletes a confirmed track. Tracks born in the cycle (``fresh``) are left as
+    they are: their birth is the cycle's hit. Every track starts the next cycle without a hit.
+    """
+    counted = ~tracks.fresh
+    hit = tracks.cycle_hit & counted
+    shifted = np.concatenate([tracks.history[:, 1:], hit[:, None]], axis=1)
+    history = np.where(counted[:, None], shifted, tracks.history)
+    age = tracks.age + counted
+    judged = counted & ~(hit & (tracks.status == CONFIRMED))
+    status = np.where(
+        judged, next_status_codes(tracks.status, history, age, tracks.cls, table), tracks.status
+    )
+    n = len(tracks)
+    return tracks.replace(
+        status=status, age=age, hits=tracks.hits + hit, history=history,
+        cycle_hit=np.zeros(n, dtype=bool), fresh=np.zeros(n, dtype=bool),
     )

@@ -37,7 +37,7 @@ import numpy as np
 from ..types import CameraMeasurement, EgoMotion, LidarMeasurement, Track
 from .anchor import LidarTrackNoise, track_dims, track_offsets
 from .association import AssociationResult
-from .births import BIRTHS, BirthContext, admit, new_tracks
+from .births import BIRTHS, Birth, BirthContext, admit, new_tracks
 from .classtable import ClassTable
 from .config import TrackerConfig
 from .gating import associate
@@ -53,7 +53,7 @@ from .inputs import (
     empty_lidar,
     lidar_batch,
 )
-from .management import apply_frame, next_status_codes
+from .management import absorb_frame, close_cycle, next_status_codes
 from .measurement import lidar_noise
 from .trackset import CONFIRMED, DELETED, UPDATE_KINDS, TrackSet
 from .updater import predict, update
@@ -218,22 +218,30 @@ class Tracker:
         ego = check_ego(ego)
         lid, cam = self.measurements(lidar, camera)
         before = self._tracks
-        tracks = self.advance(before, lid, cam, dt, ego, t)
-        report = FrameReport(
-            t, dt, tracks.association, [], [], tracks.flipped, before.ids.tolist(),
-            tracks.anchored,
-        )
+        frame = self.advance(before, lid, cam, dt, ego, t)
+        after = close_cycle(frame.after, self.table)
         births = admit(
-            self._births(lid, cam, tracks.association, tracks.camera_offset,
-                         tracks.camera_offset_cov, self._birth_context),
-            tracks.after.X[:, :2], self.table,
+            self._births(lid, cam, frame.association, frame.camera_offset,
+                         frame.camera_offset_cov, self._birth_context),
+            after.X[:, :2], self.table,
         )
+        born = self.born(births, cam)
+        deleted = after.ids[after.status == DELETED].tolist()
+        report = FrameReport(
+            t, dt, frame.association, born.ids.tolist(), deleted, frame.flipped,
+            before.ids.tolist(), frame.anchored,
+        )
+        self._commit(t, after, born, before.status, report)
+        return self._snapshots(include_tentative)
+
+    def born(self, births: list[Birth], cam: CameraBatch, fresh: bool = False) -> TrackSet:
+        """New tracks from admitted births, with the next free ids (:func:`.births.new_tracks`)."""
         born = new_tracks(
             births, self._next_id, cam, self.table, self.config.attribute_smoothing,
-            self.config.mode != "lidar",
+            self.config.mode != "lidar", fresh,
         )
-        self._commit(t, tracks.after, born, before.status, report)
-        return self._snapshots(include_tentative)
+        self._next_id += len(born)
+        return born
 
     def measurements(
         self, lidar: object, camera: object
@@ -259,8 +267,9 @@ class Tracker:
         ego: EgoMotion,
         t: float,
     ) -> FrameOutcome:
-        """Predict ``tracks`` over ``dt``, associate and update them with one frame, and apply
-        the M/N rules: everything of a step but the births and the commit (no state changes).
+        """Predict ``tracks`` over ``dt``, associate and update them with one frame, and fold
+        in the detections: a step without the M/N rules, the births and the commit (no state
+        of the tracker changes).
 
         Raises ValueError if the states overflow (an extreme ``dt`` or ``ego``).
         """
@@ -287,7 +296,7 @@ class Tracker:
                 f"frame rejected: the track states overflow when predicted over dt={dt!r} s "
                 f"(t={t!r}) with ego={ego!r}; t or ego is out of any physical range"
             )
-        after = apply_frame(
+        after = absorb_frame(
             tracks, upd.X, upd.P, upd.flip_streak, upd.heading_agree, frame.sets, cam, table,
             config.attribute_smoothing, config.mode != "lidar",
         )
@@ -362,9 +371,6 @@ class Tracker:
     ) -> None:
         """Make the frame's outcome the tracker's state."""
         full = after.concat(born)
-        self._next_id += len(born)
-        report.births = born.ids.tolist()
-        report.deleted = after.ids[after.status == DELETED].tolist()
         self._last = _LastFrame(full.freeze(), status_before, len(after), report)
         self._tracks = full.select(full.status != DELETED).freeze()
         self._t = t
@@ -386,8 +392,8 @@ class FrameOutcome:
     Attributes
     ----------
     after : TrackSet
-        Every track alive before the frame, updated, with its new status (deleted ones
-        included, with status ``DELETED``).
+        Every track alive before the frame, updated, its hits recorded in the open
+        management cycle (:func:`.management.close_cycle` has not run).
     association : AssociationResult
     camera_offset, camera_offset_cov : ndarray, shapes (W, 2), (W, 2, 2)
         The detections' expected LiDAR offsets (for fused births).

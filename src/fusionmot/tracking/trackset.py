@@ -61,6 +61,12 @@ class TrackSet:
         Index into :data:`UPDATE_KINDS`.
     lidar_index, camera_index : ndarray of int, shape (N,)
         This frame's measurement that updated or started the track, -1 for none.
+    cycle_hit : ndarray of bool, shape (N,)
+        Whether the track had a hit in the management cycle still open (a
+        :class:`~fusionmot.tracking.Tracker` closes one every step; a
+        :class:`~fusionmot.tracking.stream.StreamTracker` every ``cycle`` seconds).
+    fresh : ndarray of bool, shape (N,)
+        Born in the open cycle: its birth already counts as that cycle's hit.
     """
 
     ids: np.ndarray
@@ -81,6 +87,8 @@ class TrackSet:
     last_update: np.ndarray
     lidar_index: np.ndarray
     camera_index: np.ndarray
+    cycle_hit: np.ndarray
+    fresh: np.ndarray
 
     @classmethod
     def empty(cls, history_length: int, n_classes: int) -> TrackSet:
@@ -91,7 +99,8 @@ class TrackSet:
             status=i, age=i, hits=i, history=np.zeros((0, history_length), dtype=bool),
             dims=np.zeros((0, 3)), z=np.zeros(0), score=np.zeros(0), box2d=np.zeros((0, 4)),
             votes=np.zeros((0, n_classes)), flip_streak=i, heading_agree=i, last_update=i,
-            lidar_index=i, camera_index=i,
+            lidar_index=i, camera_index=i, cycle_hit=np.zeros(0, dtype=bool),
+            fresh=np.zeros(0, dtype=bool),
         )
 
     def __len__(self) -> int:
