@@ -7,7 +7,14 @@ from pathlib import Path
 
 import pytest
 
-from fusionmot.config import from_dict, load_yaml, to_dict
+from fusionmot.config import (
+    available_configs,
+    available_scenarios,
+    from_dict,
+    load_yaml,
+    packaged_config,
+    to_dict,
+)
 
 
 @dataclass(frozen=True)
@@ -81,3 +88,59 @@ def test_load_yaml_names_a_file_that_is_not_utf8(tmp_path: Path) -> None:
     path.write_bytes("tracker: {mode: 'fus\xe9'}\n".encode("latin-1"))
     with pytest.raises(ValueError, match=r"latin1\.yaml' is not UTF-8 text"):
         load_yaml(path)
+
+
+# ----------------------------------------------------------------------------- packaged configs
+
+REPO_CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+
+
+@pytest.mark.parametrize(
+    ("name", "repo_file"),
+    [("default", "default.yaml"), ("kitti.yaml", "kitti.yaml"), ("sim/urban", "sim/urban.yaml"),
+     ("camera_only", "camera_only.yaml")],
+)
+def test_packaged_config_by_name_is_the_shipped_file(name: str, repo_file: str) -> None:
+    path = packaged_config(name)
+    assert path.is_file() and path.read_bytes() == (REPO_CONFIGS / repo_file).read_bytes()
+
+
+def test_packaged_config_refuses_unknown_names_and_lists_the_known_ones() -> None:
+    with pytest.raises(ValueError, match=r"no packaged config 'defualt'.*'default\.yaml'"):
+        packaged_config("defualt")
+    with pytest.raises(ValueError, match="no packaged config"):
+        packaged_config("../../pyproject.toml")  # nothing outside the package
+    with pytest.raises(ValueError, match="must be a string"):
+        packaged_config(REPO_CONFIGS / "default.yaml")  # type: ignore[arg-type]
+
+
+def test_available_configs_and_scenarios_are_the_repository_files() -> None:
+    assert available_configs() == sorted(
+        p.relative_to(REPO_CONFIGS).as_posix() for p in REPO_CONFIGS.rglob("*.yaml"))
+    assert available_scenarios() == sorted(p.stem for p in (REPO_CONFIGS / "sim").glob("*.yaml"))
+    assert "urban" in available_scenarios()
+
+
+def test_packaged_configs_load_from_any_working_directory(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from fusionmot import TrackerConfig
+    from fusionmot.sim.scenario import Scenario, scenario_path
+
+    monkeypatch.chdir(tmp_path)
+    assert TrackerConfig.from_yaml(packaged_config("default")) == TrackerConfig()
+    assert scenario_path("urban") == packaged_config("sim/urban.yaml")
+    repo_urban = Scenario.from_yaml(REPO_CONFIGS / "sim" / "urban.yaml")
+    assert Scenario.load("urban").config == repo_urban.config
+    # a .yaml name is a path, relative to the working directory
+    (tmp_path / "mine.yaml").write_text((REPO_CONFIGS / "sim" / "slope.yaml").read_text())
+    assert scenario_path("mine.yaml") == Path("mine.yaml")
+    assert Scenario.load("mine.yaml").config == Scenario.load("slope").config
+
+
+def test_unknown_scenario_lists_the_packaged_names() -> None:
+    from fusionmot.sim.scenario import Scenario
+
+    with pytest.raises(ValueError, match=r"unknown scenario 'urbna'; packaged scenarios: \[.*"
+                                         r"'urban'.*\] \(or give the path of a \.yaml file\)"):
+        Scenario.load("urbna")

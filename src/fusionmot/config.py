@@ -3,6 +3,10 @@
 Each module defines its own frozen dataclass config (``TrackerConfig``, ``LidarConfig``,
 ...) and validates its values in ``__post_init__``. This module turns nested mappings
 into those dataclasses, refusing unknown keys with a message that lists the valid ones.
+
+The default configs ship inside the package (``fusionmot/configs/``, read through
+:mod:`importlib.resources`), so an installed wheel finds them from any working directory;
+the repository's top-level ``configs/`` is a byte-identical copy to read and edit.
 """
 
 from __future__ import annotations
@@ -10,17 +14,69 @@ from __future__ import annotations
 import dataclasses
 import types
 import typing
+from importlib import resources
 from pathlib import Path
 from typing import Any, TypeVar
 
 import yaml
 
-__all__ = ["from_dict", "load_yaml", "to_dict", "CONFIG_DIR"]
+__all__ = [
+    "from_dict",
+    "load_yaml",
+    "to_dict",
+    "CONFIG_DIR",
+    "packaged_config",
+    "available_configs",
+    "available_scenarios",
+]
 
 T = TypeVar("T")
 
-#: The repository's ``configs/`` folder (present in a source checkout / editable install).
-CONFIG_DIR = Path(__file__).resolve().parents[2] / "configs"
+_CONFIGS = resources.files(__package__).joinpath("configs")
+
+#: The folder of the configs shipped in the package (``default.yaml``, ``kitti.yaml``,
+#: ``sim/<scenario>.yaml``, ...), wherever fusionmot is installed. pip always installs onto
+#: the file system, so this is a real folder.
+CONFIG_DIR = Path(str(_CONFIGS))
+
+
+def available_configs() -> list[str]:
+    """Names of the packaged configs, relative to :data:`CONFIG_DIR` (``"sim/urban.yaml"``)."""
+    names: list[str] = []
+    stack: list[tuple[str, Any]] = [("", _CONFIGS)]
+    while stack:
+        prefix, folder = stack.pop()
+        for entry in folder.iterdir():
+            if entry.is_dir():
+                stack.append((f"{prefix}{entry.name}/", entry))
+            elif entry.name.endswith(".yaml"):
+                names.append(prefix + entry.name)
+    return sorted(names)
+
+
+def available_scenarios() -> list[str]:
+    """Names of the packaged simulation scenarios (``sim/<name>.yaml``), e.g. ``["urban"]``."""
+    return sorted(n[len("sim/") : -len(".yaml")] for n in available_configs()
+                  if n.startswith("sim/") and n.count("/") == 1)
+
+
+def packaged_config(name: str) -> Path:
+    """The file of a packaged config, by name: ``"default"``, ``"kitti.yaml"``, ``"sim/urban"``.
+
+    Use it where a path is wanted, e.g. ``TrackerConfig.from_yaml(packaged_config("default"))``.
+
+    Raises
+    ------
+    ValueError
+        If no packaged config has that name; the message lists the ones there are.
+    """
+    if not isinstance(name, str):
+        raise ValueError(f"config name must be a string, got {name!r}")
+    key = name if name.endswith(".yaml") else f"{name}.yaml"
+    available = available_configs()
+    if key not in available:
+        raise ValueError(f"no packaged config {name!r}; packaged configs: {available}")
+    return CONFIG_DIR / key
 
 
 def _is_dataclass_type(tp: Any) -> bool:

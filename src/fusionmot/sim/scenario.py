@@ -49,7 +49,7 @@ from typing import Any
 import numpy as np
 
 from .._validate import finite_float, nonneg_float, positive_float
-from ..config import CONFIG_DIR, from_dict, load_yaml
+from ..config import available_scenarios, from_dict, load_yaml, packaged_config
 from ..geometry import Box3D, wrap_angle
 from ..types import EgoMotion
 from .world import OBJECT_KINDS, Ground, SceneObject, World
@@ -446,15 +446,29 @@ def integrate_path(
 
 
 def scenario_path(name: str | Path) -> Path:
-    """Resolve a scenario name (``urban``) to ``configs/sim/<name>.yaml``, or pass a path."""
+    """The YAML file of a scenario: a packaged scenario's name (``urban``) or a path.
+
+    Anything ending in ``.yaml`` / ``.yml`` is taken as a path (relative to the working
+    directory), everything else as the name of a scenario shipped in the package
+    (``fusionmot/configs/sim/<name>.yaml``, the same files as the repository's
+    ``configs/sim/``), so ``Scenario.load("urban")`` works from any directory.
+
+    Raises
+    ------
+    ValueError
+        If ``name`` is not a path and no packaged scenario has that name; the message lists
+        the packaged names.
+    """
     p = Path(name)
     if p.suffix in (".yaml", ".yml"):
         return p
-    path = CONFIG_DIR / "sim" / f"{name}.yaml"
-    if not path.is_file():
-        avail = sorted(q.stem for q in (CONFIG_DIR / "sim").glob("*.yaml"))
-        raise ValueError(f"unknown scenario {str(name)!r}; available: {avail}")
-    return path
+    available = available_scenarios()
+    if str(name) not in available:
+        raise ValueError(
+            f"unknown scenario {str(name)!r}; packaged scenarios: {available} "
+            "(or give the path of a .yaml file)"
+        )
+    return packaged_config(f"sim/{name}.yaml")
 
 
 class Scenario:
@@ -511,7 +525,7 @@ class Scenario:
 
     @classmethod
     def load(cls, name: str | Path, seed: int | None = None) -> Scenario:
-        """Load ``configs/sim/<name>.yaml`` (or a path)."""
+        """Load a packaged scenario by name (``"urban"``) or a scenario file by path."""
         return cls.from_yaml(scenario_path(name), seed=seed)
 
     def _place_clutter(self) -> list[tuple[str, float, float, float, tuple[float, float, float]]]:
