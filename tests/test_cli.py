@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 import types
 from pathlib import Path
@@ -124,3 +125,95 @@ def test_eval_detector_records_its_precision_and_refuses_an_unknown_one(
         cli.main(["eval-detector", "--frames", "1", "--precision", "float16"])
     assert exc.value.code == 2
     assert "invalid choice: 'float16'" in capsys.readouterr().err
+
+
+def test_version_prints_the_package_version(capsys: pytest.CaptureFixture[str]) -> None:
+    import fusionmot
+
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out == f"fusionmot {fusionmot.__version__}\n"
+
+
+def _option_entries(help_text: str) -> dict[str, str]:
+    """Option string -> its whole help entry (wrapped lines joined, whitespace collapsed)."""
+    entries: dict[str, str] = {}
+    keys: list[str] = []
+    lines: list[str] = []
+
+    def flush() -> None:
+        for key in keys:
+            entries[key] = " ".join(" ".join(lines).split())
+
+    for line in help_text.splitlines():
+        if line.startswith("  -"):
+            flush()
+            invocation = re.split(r"\s{2,}", line.strip())[0]  # "-v, --verbose" / "--n N"
+            keys = [tok.rstrip(",") for tok in invocation.split() if tok.startswith("-")]
+            lines = [line]
+        elif line.startswith("   ") and keys:
+            lines.append(line)
+        else:
+            flush()
+            keys, lines = [], []
+    flush()
+    return entries
+
+
+def test_help_formatter_appends_only_informative_defaults() -> None:
+    parser = argparse.ArgumentParser(formatter_class=cli.HelpFormatter)
+    parser.add_argument("--n", type=int, default=3, help="a count")
+    parser.add_argument("--name", default=None, help="a name; none when not given")
+    parser.add_argument("--flag", action="store_true", help="a switch")
+    parser.add_argument("--said", default=5, help="already says it (default 5)")
+    entries = _option_entries(parser.format_help())
+    assert entries["--n"].endswith("a count (default: 3)")
+    assert entries["--name"].endswith("a name; none when not given")
+    assert entries["--flag"].endswith("a switch")
+    assert entries["--said"].endswith("already says it (default 5)")
+
+
+@pytest.mark.parametrize("command", sorted(cli.COMMANDS))
+def test_every_command_help_shows_its_defaults(command: str) -> None:
+    """Every option whose default is a value (not None, not an off flag) states it."""
+    parser = cli.command_parser(command)
+    entries = _option_entries(parser.format_help())
+    for action in parser._actions:  # the parser's own list; there is no public one
+        if not action.option_strings or action.help == argparse.SUPPRESS:
+            continue
+        if action.default in (None, argparse.SUPPRESS) or action.default is False:
+            continue
+        entry = entries[action.option_strings[-1]]
+        assert "default" in entry.lower(), f"{command} {action.option_strings}: {entry!r}"
+
+
+def test_kitti_without_a_data_folder_names_the_flag_and_the_variable(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    monkeypatch.delenv("FUSIONMOT_KITTI_DATA", raising=False)
+    monkeypatch.chdir(tmp_path)  # the old default was a path relative to the working directory
+    assert cli.main(["kitti", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("fusionmot kitti: error: no KITTI data folder")
+    assert "--data" in err and "FUSIONMOT_KITTI_DATA" in err and err.count("\n") == 1
+    assert "FUSIONMOT_KITTI_DATA" in " ".join(cli.command_parser("kitti").format_help().split())
+
+
+def test_kitti_reads_the_data_folder_from_the_environment(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    """An empty folder from the variable gets as far as the missing split file; a folder that
+    does not exist is named with the variable it came from; --data wins over the variable."""
+    monkeypatch.setenv("FUSIONMOT_KITTI_DATA", str(tmp_path))
+    assert cli.main(["kitti", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert str(tmp_path / "seqmaps" / "train.seqmap") in err
+    monkeypatch.setenv("FUSIONMOT_KITTI_DATA", str(tmp_path / "nope"))
+    assert cli.main(["kitti", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "nope" in err and "does not exist" in err and "FUSIONMOT_KITTI_DATA" in err
+    other = tmp_path / "other"
+    other.mkdir()
+    assert cli.main(["kitti", "--data", str(other), "--out", str(tmp_path / "out")]) == 2
+    assert str(other / "seqmaps" / "train.seqmap") in capsys.readouterr().err

@@ -2,7 +2,9 @@
 
 Sub-commands are thin: each lives in its own module exposing
 ``add_arguments(parser)`` and ``run(args) -> int``, imported only when used so that
-``fusionmot --help`` stays fast and the core installs without the heavy extras.
+``fusionmot --help`` stays fast and the core installs without the heavy extras. Every
+command's ``--help`` shows the defaults (:class:`HelpFormatter`), so the modules only write
+what an option means.
 """
 
 from __future__ import annotations
@@ -14,7 +16,9 @@ import shlex
 import sys
 from collections.abc import Sequence
 
-__all__ = ["main"]
+from . import __version__
+
+__all__ = ["main", "HelpFormatter", "command_parser"]
 
 #: sub-command -> (module, help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -26,13 +30,44 @@ COMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Append ``(default: X)`` to an option's help unless there is nothing to show.
+
+    Nothing is added when the help already states its default (the word "default"), when the
+    default is ``None`` (the option is off or the value comes from elsewhere, which the help
+    says) or ``False`` (a flag).
+    """
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        if "default" in text.lower() or action.default is None or action.default is False:
+            return action.help
+        return super()._get_help_string(action)
+
+
+def command_parser(command: str) -> argparse.ArgumentParser:
+    """The argument parser of ``fusionmot COMMAND`` (imports the command's module)."""
+    module = importlib.import_module(COMMANDS[command][0])
+    parser = argparse.ArgumentParser(
+        prog=f"fusionmot {command}", description=COMMANDS[command][1],
+        formatter_class=HelpFormatter,
+    )
+    parser.add_argument("-v", "--verbose", action="count", default=0,
+                        help="more logging (-vv: debug, and tracebacks on errors)")
+    module.add_arguments(parser)
+    return parser
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``fusionmot`` command."""
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = argparse.ArgumentParser(
-        prog="fusionmot", description="Camera-LiDAR fusion multi-object tracking (Pieroni et al.)."
+        prog="fusionmot", description="Camera-LiDAR fusion multi-object tracking (Pieroni et al.).",
+        formatter_class=HelpFormatter,
     )
-    parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    parser.add_argument("-v", "--verbose", action="count", default=0,
+                        help="more logging (-vv: debug, and tracebacks on errors)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (_, help_text) in COMMANDS.items():
         sub.add_parser(name, help=help_text, add_help=False)
@@ -42,12 +77,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if head.command is None:
         parser.print_help()
         return 2
-    module = importlib.import_module(COMMANDS[head.command][0])
-    cmd_parser = argparse.ArgumentParser(
-        prog=f"fusionmot {head.command}", description=COMMANDS[head.command][1]
-    )
-    cmd_parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging")
-    module.add_arguments(cmd_parser)
+    cmd_parser = command_parser(head.command)
+    module = importlib.import_module(COMMANDS[head.command][0])  # loaded by command_parser
     args = cmd_parser.parse_args(argv[split + 1 :])
     args.verbose += head.verbose
     args.command_line = "fusionmot " + " ".join(shlex.quote(a) for a in argv)  # for the record

@@ -1,6 +1,6 @@
 """``fusionmot demo``: the whole pipeline on a simulated scenario, with the paper's tables.
 
-For every frame of the scenario (``configs/sim/<name>.yaml``):
+For every frame of the scenario (a packaged ``configs/sim/<name>.yaml`` or a file):
 
 1. the simulated LiDAR scan goes through :class:`fusionmot.lidar.LidarProcessor`;
 2. the camera image is rendered and run through the CNN (:class:`fusionmot.camera.MonoDetector`),
@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from .._validate import bool_flag, positive_float, positive_int, prob_float
-from ..config import from_dict, load_yaml
+from ..config import available_scenarios, from_dict, load_yaml
 from ..pipeline import lidar_ground_model
 
 __all__ = ["DemoConfig", "DemoResult", "add_arguments", "run", "run_demo"]
@@ -164,23 +164,24 @@ class DemoResult:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Arguments of ``fusionmot demo``."""
+    """Arguments of ``fusionmot demo`` (the CLI's help formatter appends the defaults)."""
     parser.add_argument("--scenario", default="urban",
-                        help="scenario name in configs/sim/ or a YAML path (default: urban)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of all sensor noise (default 0)")
+                        help="a packaged scenario (" + ", ".join(available_scenarios())
+                        + ") or the path of a scenario YAML file")
+    parser.add_argument("--seed", type=int, default=0, help="seed of all sensor noise")
     parser.add_argument("--camera", choices=("cnn", "noise"), default="cnn",
-                        help="camera detections from the CNN on rendered images (default) or "
-                        "from the detection-noise model")
-    parser.add_argument("--out", default="runs/demo", help="report folder (default runs/demo)")
+                        help="camera detections from the CNN on rendered images (cnn) or "
+                        "from the detection-noise model (noise)")
+    parser.add_argument("--out", default="runs/demo", help="report folder")
     parser.add_argument("--frames", type=int, default=None,
-                        help="only the first N frames (quick runs)")
+                        help="only the first N frames (quick runs); all when not given")
     parser.add_argument("--lidar-sensor", default=None,
                         help="override the scenario's LiDAR preset (e.g. RS-M1x2-fast)")
     parser.add_argument("--camera-preset", default=None, choices=("kitti_p2", "zed2i"),
                         help="override the scenario's camera preset (both camera modes)")
     parser.add_argument("--lidar-seg", choices=("processor", "labels"), default="processor",
-                        help="LiDAR measurements from fusionmot.lidar (default) or from the "
-                        "simulator's labels (perfect segmentation, same centroid bias)")
+                        help="LiDAR measurements from fusionmot.lidar (processor) or from the "
+                        "simulator's labels (labels: perfect segmentation, same centroid bias)")
     parser.add_argument("--no-gif", action="store_true", help="skip the animated GIF")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 

@@ -47,6 +47,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import logging
+import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -55,7 +56,7 @@ from typing import Any
 
 import numpy as np
 
-from ..config import CONFIG_DIR, from_dict, load_yaml, to_dict
+from ..config import from_dict, load_yaml, packaged_config, to_dict
 from ..datasets.kitti import (
     DETECTORS,
     KITTI_DT,
@@ -87,13 +88,18 @@ __all__ = [
     "load_sequence",
     "track_sequence",
     "resolve_split",
+    "kitti_data_dir",
+    "KITTI_DATA_ENV",
     "add_arguments",
     "run",
 ]
 
 log = logging.getLogger(__name__)
 
-DEFAULT_CONFIG = CONFIG_DIR / "kitti.yaml"
+#: The packaged ``kitti.yaml`` (the same file as the repository's ``configs/kitti.yaml``).
+DEFAULT_CONFIG = packaged_config("kitti.yaml")
+#: Environment variable naming the KITTI folder when ``--data`` is not given.
+KITTI_DATA_ENV = "FUSIONMOT_KITTI_DATA"
 _SPLITS = ("train", "val", "all")
 _BOX2D_MODES = ("detection", "projection", "blend")
 _KITTI_TYPE = {"car": "Car", "pedestrian": "Pedestrian", "cyclist": "Cyclist"}
@@ -610,18 +616,46 @@ def resolve_split(data: str | Path, split: str) -> tuple[list[tuple[str, int]], 
     return read_seqmap(path), path.stem
 
 
+def kitti_data_dir(data: str | Path | None = None) -> Path:
+    """The KITTI folder: ``data`` when given, else the ``FUSIONMOT_KITTI_DATA`` variable.
+
+    There is no default location: a path relative to the working directory would only work
+    from one directory, so the folder is named explicitly, once per shell if preferred.
+
+    Raises
+    ------
+    ValueError
+        If neither is given (the message names both), or the folder does not exist.
+    """
+    source = "--data"
+    if data is None or str(data) == "":
+        data = os.environ.get(KITTI_DATA_ENV) or None
+        source = KITTI_DATA_ENV
+    if data is None:
+        raise ValueError(
+            f"no KITTI data folder: pass --data DIR or set the environment variable "
+            f"{KITTI_DATA_ENV}=DIR (DIR holds tracking/training, detections and seqmaps)"
+        )
+    path = Path(data).expanduser()
+    if not path.is_dir():
+        raise ValueError(f"KITTI data folder {str(path)!r} (from {source}) does not exist")
+    return path
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Define the ``fusionmot kitti`` options."""
-    parser.add_argument("--data", default="../shared/data/kitti",
-                        help="KITTI folder with tracking/training, detections and seqmaps")
+    """Define the ``fusionmot kitti`` options (the CLI's help formatter appends defaults)."""
+    parser.add_argument("--data", default=None,
+                        help="KITTI folder with tracking/training, detections and seqmaps "
+                             f"(default: the {KITTI_DATA_ENV} environment variable)")
     parser.add_argument("--detector", choices=sorted(DETECTORS), default="pointrcnn",
                         help="which published 3D detections to track")
     parser.add_argument("--split", default="train",
                         help="train, val, all or the path of a seqmap file")
     parser.add_argument("--out", default="runs/kitti",
                         help="output folder: OUT/data/SSSS.txt and OUT/metrics.json")
-    parser.add_argument("--config", default=str(DEFAULT_CONFIG),
-                        help="YAML with 'tracker:' and 'kitti:' sections")
+    parser.add_argument("--config", default=None,
+                        help="YAML with 'tracker:' and 'kitti:' sections (default: the packaged "
+                             "kitti.yaml, a copy of the repository's configs/kitti.yaml)")
     parser.add_argument("--use-2d", action="store_true",
                         help="also associate the RRC 2D detections in the image plane")
     parser.add_argument("--box2d", choices=_BOX2D_MODES, default=None,
@@ -648,6 +682,7 @@ def _run(args: argparse.Namespace) -> int:
 
     from ..eval.kitti import KITTI_CLASSES, evaluate_kitti, format_table, write_metrics
 
+    args.data = kitti_data_dir(args.data)
     tracker_cfg, run_cfg = load_config(args.config)
     if args.box2d is not None:
         run_cfg = dataclasses.replace(run_cfg, box2d=args.box2d)
