@@ -1,8 +1,8 @@
 """Hand the camera the ground the LiDAR measured: monocular depth on a hill.
 
-Run::
+Run (from any directory; it needs the ``camera`` and ``lidar`` extras)::
 
-    .venv/bin/python examples/camera_lidar_ground.py
+    python examples/camera_lidar_ground.py
 
 A monocular detector reads an object's depth mostly from where it touches the road. Here
 three cars stand 22-38 m ahead on a road that starts to climb 4 % at 10 m, so they are

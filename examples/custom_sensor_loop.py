@@ -1,8 +1,9 @@
 """Feed your own sensors into the tracker: the smallest complete loop.
 
-Run::
+Run (from any directory; the config is the one shipped in the package, the same as the
+repository's ``configs/default.yaml``)::
 
-    .venv/bin/python examples/custom_sensor_loop.py
+    python examples/custom_sensor_loop.py
 
 Replace ``read_sensors`` with your LiDAR clustering and camera detector. Everything is in the
 ego body frame (x forward, y left, z up, psi counter-clockwise from x), SI units, radians.
@@ -16,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from fusionmot import CameraMeasurement, EgoMotion, LidarMeasurement, Tracker, TrackerConfig
-from fusionmot.config import CONFIG_DIR
+from fusionmot.config import packaged_config
 from fusionmot.tracking.measurement import visible_surface_offset
 
 
@@ -62,7 +63,7 @@ def main() -> int:
         "pedestrian": {"state": [15.0, 8.0, -np.pi / 2, 1.3], "cls": "pedestrian",
                        "dims": (0.6, 0.6, 1.75)},
     }
-    tracker = Tracker(TrackerConfig.from_yaml(CONFIG_DIR / "default.yaml"))
+    tracker = Tracker(TrackerConfig.from_yaml(packaged_config("default.yaml")))
     for k in range(60):
         t, ego, lidar, camera = read_sensors(k, rng, world)
         tracks = tracker.step(t, ego, lidar=lidar, camera=camera)

@@ -3,9 +3,10 @@
 This is what ``fusionmot kitti`` does for every sequence, written out so you can change any
 step: read the calibration and the ego speeds, turn each 3D detection into a
 ``CameraMeasurement`` in the ego (IMU) frame, step a tracker per class, and write KITTI result
-rows. Run from the repository root::
+rows. Run from any directory, naming the KITTI folder (tracking/training and detections)
+with ``--data`` or the ``FUSIONMOT_KITTI_DATA`` environment variable, as for ``fusionmot kitti``::
 
-    .venv/bin/python examples/kitti_sequence.py --seq 0000
+    python examples/kitti_sequence.py --data /path/to/kitti --seq 0000
 
 and evaluate what it wrote with ``fusionmot.eval.kitti.evaluate_kitti``.
 """
@@ -17,7 +18,7 @@ import dataclasses
 from pathlib import Path
 
 from fusionmot import CameraMeasurement, Tracker
-from fusionmot.apps.kitti import load_config
+from fusionmot.apps.kitti import KITTI_DATA_ENV, kitti_data_dir, load_config
 from fusionmot.datasets.kitti import (
     KITTI_DT,
     KittiResult,
@@ -35,19 +36,24 @@ from fusionmot.geometry import Box3D
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", default="../shared/data/kitti")
-    parser.add_argument("--seq", default="0000")
-    parser.add_argument("--out", default="runs/example_kitti")
+    parser.add_argument("--data", help=f"KITTI folder (default: ${KITTI_DATA_ENV})")
+    parser.add_argument("--seq", default="0000", help="sequence (default: 0000)")
+    parser.add_argument("--out", default="runs/example_kitti",
+                        help="output folder (default: runs/example_kitti)")
     args = parser.parse_args()
+    try:
+        data = kitti_data_dir(args.data)
+    except ValueError as exc:
+        parser.error(str(exc))
 
-    data, seq, out = Path(args.data), args.seq, Path(args.out)
+    seq, out = args.seq, Path(args.out)
     root = data / "tracking" / "training"
     calib = read_calib(root / "calib" / f"{seq}.txt")  # camera-rect <-> velodyne <-> ego (IMU)
     camera = calib.camera_calib()  # P2 and T_cam_ego, for projecting boxes into image_02
     ego = read_oxts(root / "oxts" / f"{seq}.txt")  # EgoMotion(v=vf, vy=vl, omega=wu) per frame
     n_frames = len(ego)
 
-    tracker_cfg, run_cfg = load_config()  # configs/kitti.yaml
+    tracker_cfg, run_cfg = load_config()  # the packaged configs/kitti.yaml
     settings = run_cfg.detectors["pointrcnn"]
     rows: list[KittiResult] = []
     for cls in ("car", "pedestrian"):

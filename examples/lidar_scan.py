@@ -2,11 +2,12 @@
 
 The paper's Figure "Output example of the LiDAR processing module", for KITTI tracking
 sequence 0000 frame 0: ground points grey, each cluster a colour, cluster positions as black
-crosses, the frame-0 labelled boxes in red. Run::
+crosses, the frame-0 labelled boxes in red. Run from any directory; the KITTI folder comes
+from ``--data`` or the ``FUSIONMOT_KITTI_DATA`` environment variable (as for ``fusionmot kitti``)::
 
-    .venv/bin/python examples/lidar_scan.py                       # prints the clusters
-    .venv/bin/python examples/lidar_scan.py --plot lidar_scan.png # also draws a bird's-eye view
-    .venv/bin/python examples/lidar_scan.py --bin some.bin        # any .bin (Velodyne frame)
+    python examples/lidar_scan.py --data /path/to/kitti             # prints the clusters
+    python examples/lidar_scan.py --plot lidar_scan.png             # + a bird's-eye view PNG
+    python examples/lidar_scan.py --bin some.bin                    # any .bin (Velodyne frame)
 """
 
 from __future__ import annotations
@@ -16,16 +17,17 @@ from pathlib import Path
 
 import numpy as np
 
+from fusionmot.apps.kitti import KITTI_DATA_ENV, kitti_data_dir
 from fusionmot.lidar import LidarConfig, LidarProcessor
 from fusionmot.lidar.io import read_kitti_bin
-
-DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
-SEQ = DATA / "kitti" / "tracking" / "training"
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--bin", type=Path, default=None, help="a KITTI .bin (default: 0000/000000)")
+    ap.add_argument("--bin", type=Path, default=None,
+                    help="a KITTI .bin (default: DATA's sequence 0000, frame 0, with its labels)")
+    ap.add_argument("--data", default=None,
+                    help=f"KITTI folder with tracking/training (default: ${KITTI_DATA_ENV})")
     ap.add_argument("--config", type=Path, default=None, help="YAML with a lidar: section")
     ap.add_argument("--plot", type=Path, default=None, help="write a bird's-eye-view PNG here")
     ap.add_argument("--range", type=float, default=40.0, help="plot half-width [m]")
@@ -37,9 +39,13 @@ def main() -> int:
         # the default scan comes with calibration and labels: work in the ego (IMU) frame
         from fusionmot.datasets.kitti import read_calib, read_tracking_labels, read_velodyne
 
-        calib = read_calib(SEQ / "calib" / "0000.txt")
-        points = read_velodyne(SEQ / "velodyne" / "0000" / "000000.bin", calib)
-        labels = read_tracking_labels(SEQ / "label_02" / "0000.txt")
+        try:
+            seq = kitti_data_dir(args.data) / "tracking" / "training"
+        except ValueError as exc:
+            ap.error(f"{exc}, or give a scan with --bin")
+        calib = read_calib(seq / "calib" / "0000.txt")
+        points = read_velodyne(seq / "velodyne" / "0000" / "000000.bin", calib)
+        labels = read_tracking_labels(seq / "label_02" / "0000.txt")
         boxes = [(o.type, o.to_ego(calib)) for o in labels if o.frame == 0 and not o.is_dontcare]
     else:
         points = read_kitti_bin(args.bin)  # Velodyne frame (the method does not mind)

@@ -1,8 +1,9 @@
 """Simulate the urban scene, run LiDAR processing + a simulated camera + the tracker, score it.
 
-Run from the repository root::
+Run (from any directory: ``urban`` is the scenario shipped in the package, the same file as
+the repository's ``configs/sim/urban.yaml``)::
 
-    .venv/bin/python examples/simulation.py            # ~40 s on one core
+    python examples/simulation.py            # ~40 s on one core
 
 This is the demo's loop in 40 lines, for a user who wants to plug in their own detector or
 tracker settings. ``fusionmot demo`` does the same for three tracker modes and writes plots.
