@@ -49,9 +49,11 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from fusionmot.camera import MonoDetector  # noqa: E402
-from fusionmot.camera.data import kitti_p2_calib, render_sample  # noqa: E402
-from fusionmot.camera.detector import native_bfloat16, prepare_image  # noqa: E402
+from fusionmot.camera.detector import native_bfloat16  # noqa: E402
+from fusionmot.camera.preprocess import prepare_image  # noqa: E402
 from fusionmot.camera.refine import DepthRefiner  # noqa: E402
+from fusionmot.datasets.kitti import kitti_p2_calib  # noqa: E402
+from fusionmot.sim.scenes import render_sample  # noqa: E402
 
 
 def _time(fn, repeats: int) -> tuple[float, float, float]:

@@ -23,7 +23,7 @@ import math
 
 from fusionmot import Tracker
 from fusionmot.camera import DetectorConfig, MonoDetector
-from fusionmot.camera.data import kitti_p2_calib
+from fusionmot.datasets.kitti import kitti_p2_calib
 from fusionmot.geometry import Box3D
 from fusionmot.lidar import LidarProcessor
 from fusionmot.pipeline import Pipeline

@@ -20,9 +20,9 @@ __all__ = ["main"]
 COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("fusionmot.apps.demo", "run the full pipeline on a simulated scenario and report"),
     "kitti": ("fusionmot.apps.kitti", "track KITTI published detections and evaluate HOTA"),
-    "train-detector": ("fusionmot.camera.train", "train the monocular 3D detector"),
-    "eval-detector": ("fusionmot.camera.evaluate", "evaluate the monocular 3D detector"),
-    "train-refiner": ("fusionmot.camera.train_refine", "train the detector's depth refiner"),
+    "train-detector": ("fusionmot.apps.train_detector", "train the monocular 3D detector"),
+    "eval-detector": ("fusionmot.apps.eval_detector", "evaluate the monocular 3D detector"),
+    "train-refiner": ("fusionmot.apps.train_refiner", "train the detector's depth refiner"),
 }
 
 

@@ -26,6 +26,7 @@ __all__ = [
     "transform_points",
     "Box3D",
     "CameraCalib",
+    "scale_calib",
 ]
 
 TWO_PI = 2.0 * np.pi
@@ -303,3 +304,22 @@ class CameraCalib:
         if x2 - x1 < 1.0 or y2 - y1 < 1.0:
             return None
         return np.array([x1, y1, x2, y2])
+
+
+def scale_calib(calib: CameraCalib, scale: float) -> CameraCalib:
+    """The calibration of the same camera after resizing its image by ``scale``.
+
+    Pixel coordinates of the resized image are ``u' = s u`` (OpenCV's area/linear resize maps
+    pixel centres as ``u' + 0.5 = s (u + 0.5)``; the half-pixel term is below the label
+    precision and ignored), so the first two rows of ``P`` are multiplied by ``s``; the size
+    is rounded to whole pixels.
+    """
+    positive_float("scale", scale)
+    P = calib.P.copy()
+    P[:2] *= scale
+    return CameraCalib(
+        P=P,
+        T_cam_ego=calib.T_cam_ego,
+        width=max(1, round(calib.width * scale)),
+        height=max(1, round(calib.height * scale)),
+    )

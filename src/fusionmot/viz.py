@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from .classes import plot_colour
 from .geometry import rot2d
 
 __all__ = ["BevFrame", "plot_errors", "plot_bev_tracks", "animate_bev", "box_outline"]
@@ -163,9 +164,6 @@ class BevFrame:
     truth: list[tuple[str, float, float, float, float, float]] = field(default_factory=list)
 
 
-_CLS_COLOR = {"car": "tab:red", "pedestrian": "tab:blue", "cyclist": "tab:orange"}
-
-
 def animate_bev(
     frames: Sequence[BevFrame],
     path: str | Path,
@@ -232,21 +230,21 @@ def animate_bev(
         track_lc.set_segments(
             [box_outline(x, y, psi, l, w)[:, ::-1] for _i, x, y, psi, _v, l, w, _c in f.tracks]
         )
-        track_lc.set_color([_CLS_COLOR.get(c, "tab:purple") for *_, c in f.tracks])
+        track_lc.set_color([plot_colour(c) for *_, c in f.tracks])
         clus.set_data(f.clusters[:, 1], f.clusters[:, 0])
         if f.camera:
             cam = np.array([(y, x) for x, y, _p, _c in f.camera])
             cam_pts.set_offsets(cam)
-            cam_pts.set_color([_CLS_COLOR.get(c, "tab:purple") for *_, c in f.camera])
+            cam_pts.set_color([plot_colour(c) for *_, c in f.camera])
             cam_lc.set_segments(
                 [[(y, x), (y + 1.2 * math.sin(p), x + 1.2 * math.cos(p))]
                  for x, y, p, _ in f.camera]
             )
-            cam_lc.set_color([_CLS_COLOR.get(c, "tab:purple") for *_, c in f.camera])
+            cam_lc.set_color([plot_colour(c) for *_, c in f.camera])
         else:
             cam_pts.set_offsets(np.empty((0, 2)))
             cam_lc.set_segments([])
-        colors = [_CLS_COLOR.get(c, "tab:purple") for *_, c in f.tracks]
+        colors = [plot_colour(c) for *_, c in f.tracks]
         ends = [((y, x), (y + v * math.sin(p), x + v * math.cos(p)))
                 for _i, x, y, p, v, *_ in f.tracks]
         vel_lc.set_segments(ends)
@@ -256,7 +254,7 @@ def animate_bev(
         for tid, x, y, _p, _v, _l, _w, cls in f.tracks:
             if y0 < y < y1 and x0 < x < x1:
                 labels.append(ax.text(y + 0.8, x + 0.8, str(tid), fontsize=8, weight="bold",
-                                      color=_CLS_COLOR.get(cls, "tab:purple"), animated=True))
+                                      color=plot_colour(cls), animated=True))
         title.set_text(f"{title_text}  t = {f.t:5.1f} s")
         fig.canvas.restore_region(background)
         for artist in dynamic + labels:

@@ -11,19 +11,21 @@ import pytest
 import torch
 
 from fusionmot.camera import CameraDetector, DetectorConfig, MonoDetector
-from fusionmot.camera.data import KittiObjectFolder, box_from_label, kitti_p2_calib, render_sample
-from fusionmot.camera.detector import (
+from fusionmot.camera.detector import WEIGHTS_PATH, native_bfloat16
+from fusionmot.camera.model import FEATURE_MODULES, ModelConfig, MonoNet
+from fusionmot.camera.preprocess import (
     IMAGE_MEAN,
     IMAGE_STD,
-    WEIGHTS_PATH,
-    native_bfloat16,
+    normalise,
     prepare_image,
+    resize_to_focal,
 )
-from fusionmot.camera.model import FEATURE_MODULES, ModelConfig, MonoNet
 from fusionmot.camera.targets import affine_projection, decode, mirror_output, ray_channels
 from fusionmot.camera.train import TrainConfig, train
+from fusionmot.datasets.kitti import KittiObjectFolder, box_from_label, kitti_p2_calib
 from fusionmot.geometry import Box3D, CameraCalib
 from fusionmot.sim.render import render_image
+from fusionmot.sim.scenes import render_sample, training_renders
 from fusionmot.sim.world import SceneObject, World
 from fusionmot.types import CameraMeasurement
 
@@ -167,6 +169,38 @@ def test_prepare_image_normalises_exactly_and_pads_channels_last() -> None:
     np.testing.assert_array_equal(half[:, :18, :253], numpy_formula(small))
     assert not half[:, 18:].any() and not half[:, :, 253:].any()
     np.testing.assert_allclose(P_half[:2], P[:2] * np.array([[253 / 506], [18 / 37]]))
+
+
+def test_normalise_is_numpys_formula_on_stacks_of_any_real_values() -> None:
+    """The training canvases (augmented float images) and the refiner's crop stacks go
+    through the same normalisation as the detector's input, bit for bit numpy's."""
+    rng = np.random.default_rng(3)
+    stack = rng.uniform(-40.0, 300.0, (2, 5, 7, 3)).astype(np.float32)
+    got = normalise(stack)
+    assert got.shape == stack.shape and got.dtype == np.float32
+    np.testing.assert_array_equal(got, (stack - IMAGE_MEAN) / IMAGE_STD)
+    crops = rng.integers(0, 256, (4, 6, 8, 3), dtype=np.uint8)
+    np.testing.assert_array_equal(normalise(crops), (crops.astype(np.float32) - IMAGE_MEAN)
+                                  / IMAGE_STD)  # fmt: skip
+    np.testing.assert_array_equal(normalise(crops[:, :, ::-1]),  # a strided view
+                                  normalise(np.ascontiguousarray(crops[:, :, ::-1])))
+    with pytest.raises(ValueError, match=r"\(\.\.\., H, W, 3\)"):
+        normalise(np.zeros((4, 4)))
+
+
+def test_resize_to_focal_returns_the_actual_factors_and_refuses_absurd_focal_lengths() -> None:
+    image = np.random.default_rng(0).integers(0, 256, (37, 506, 3), dtype=np.uint8)
+    same, sx, sy = resize_to_focal(image, 720.0, 720.5)  # within 0.1 %: untouched
+    assert same is image and (sx, sy) == (1.0, 1.0)
+    half, sx, sy = resize_to_focal(image, 720.0, 360.0)
+    assert half.shape == (18, 253, 3) and (sx, sy) == (253 / 506, 18 / 37)
+    np.testing.assert_array_equal(half, cv2.resize(image, (253, 18), interpolation=cv2.INTER_AREA))
+    big, sx, _ = resize_to_focal(image, 100.0, 150.0, cv2.INTER_NEAREST)
+    assert big.shape == (56, 759, 3) and sx == 759 / 506
+    np.testing.assert_array_equal(big, cv2.resize(image, (759, 56),
+                                                  interpolation=cv2.INTER_NEAREST))  # fmt: skip
+    with pytest.raises(ValueError, match="check the calibration's units"):
+        resize_to_focal(image, 0.5, 360.0)
 
 
 def test_native_bfloat16_agrees_with_the_cpu_flags() -> None:
@@ -375,7 +409,8 @@ def test_tiny_overfit_on_rendered_frames_then_resume(tmp_path: Path) -> None:
         batch_size=2, lr=8e-3, flip=0.0, photometric=0.0, threads=1,
         model=ModelConfig((8, 16, 24, 24), 24, 16),
     )  # fmt: skip
-    rep_fp32 = train(cfg, tmp_path / "run", progress=False)
+    sim_root = training_renders(cfg.cache, cfg.sim_frames, cfg.sim_seed, cfg.cache_scale)
+    rep_fp32 = train(cfg, tmp_path / "run", sim_root, progress=False)
     det = MonoDetector.from_checkpoint(tmp_path / "run" / "best.pt", DetectorConfig(threshold=0.2))
     folder = KittiObjectFolder(next((tmp_path / "cache").iterdir()))
     found = total = 0
@@ -403,9 +438,40 @@ def test_tiny_overfit_on_rendered_frames_then_resume(tmp_path: Path) -> None:
     # batch per epoch, at the end of the cosine schedule) is the float32 epoch's, closely
     loss_fp32 = rep_fp32["train_loss"]["loss"]
     cfg2 = TrainConfig(**{**cfg.__dict__, "epochs": 301, "precision": "bfloat16"})
-    rep = train(cfg2, tmp_path / "run", resume=True, progress=False)
+    rep = train(cfg2, tmp_path / "run", sim_root, resume=True, progress=False)
     assert rep["epoch"] == 301
     assert rep["train_loss"]["loss"] == pytest.approx(loss_fp32, abs=0.05 * abs(loss_fp32) + 0.02)
+
+
+def test_detector_training_needs_its_renders_and_resumes_by_the_loops_rules(
+    tmp_path: Path,
+) -> None:
+    """The detector's resume follows :func:`fusionmot.camera.fit.fit` as the refiner's does:
+    a missing checkpoint and a changed config are refused, the step count and the epochs
+    run on, and a tie of the validation score goes to the later epoch."""
+    import dataclasses
+    import json
+
+    cfg = TrainConfig(
+        sim_frames=2, sim_seed=7, cache=str(tmp_path / "cache"), val_fraction=0.0,
+        f_net=721.5377 / 4, cache_scale=0.25, crop_width=0, canvas_height=96, epochs=2,
+        batch_size=2, flip=0.0, photometric=0.0, model=ModelConfig((8, 8, 8, 8), 8, 8),
+    )  # fmt: skip
+    run = tmp_path / "run"
+    with pytest.raises(ValueError, match="needs the folder of the rendered frames"):
+        train(cfg, run, progress=False)
+    root = training_renders(cfg.cache, cfg.sim_frames, cfg.sim_seed, cfg.cache_scale)
+    with pytest.raises(FileNotFoundError, match="--resume: no checkpoint"):
+        train(cfg, run, root, resume=True, progress=False)
+    assert train(cfg, run, root, progress=False, max_steps=1)["epoch"] == 1
+    with pytest.raises(ValueError, match=r"other values of \['lr'\]"):
+        train(dataclasses.replace(cfg, lr=1e-4), run, root, resume=True, progress=False)
+    rep = train(dataclasses.replace(cfg, epochs=3), run, root, resume=True, progress=False)
+    assert rep["epoch"] == 3
+    ck = torch.load(run / "last.pt", map_location="cpu", weights_only=True)
+    assert ck["epoch"] == 2 and ck["step"] == 3  # one batch per epoch
+    best = torch.load(run / "best.pt", map_location="cpu", weights_only=True)
+    assert json.loads(best["validation"])["epoch"] == 3  # every score is 0: the last wins
 
 
 def test_render_sample_labels_are_consistent() -> None:
@@ -481,8 +547,8 @@ def test_direction_loss_rewards_the_right_side_of_the_axis() -> None:
 
 
 def test_crop_truncates_the_objects_it_cuts_like_the_image_border() -> None:
-    from fusionmot.camera.data import ObjectLabel
     from fusionmot.camera.train import _crop_label
+    from fusionmot.datasets.kitti import ObjectLabel
 
     lab = ObjectLabel("car", (0.0, 1.0, 20.0), (4.0, 1.8, 1.5), 0.0, (100.0, 50.0, 200.0, 90.0),
                       truncated=0.2)

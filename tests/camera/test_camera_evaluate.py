@@ -1,4 +1,5 @@
-"""``fusionmot.camera.evaluate``: the detector metrics on scripted detections with known answers."""
+"""``fusionmot.camera.evaluate``: the detector metrics on scripted detections with known answers;
+the held-out frames of ``fusionmot eval-detector``."""
 
 from __future__ import annotations
 
@@ -7,8 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from fusionmot.camera.data import kitti_p2_calib, label_from_box
-from fusionmot.camera.evaluate import EvalConfig, evaluate, greedy_match, sim_frames
+from fusionmot.apps.eval_detector import sim_frames
+from fusionmot.camera.evaluate import EvalConfig, evaluate, greedy_match
+from fusionmot.datasets.kitti import kitti_p2_calib, label_from_box
 from fusionmot.geometry import Box3D, CameraCalib
 from fusionmot.types import CameraMeasurement
 

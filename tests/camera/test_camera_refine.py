@@ -12,7 +12,6 @@ import pytest
 import torch
 
 from fusionmot.camera import DetectorConfig, MonoDetector
-from fusionmot.camera.data import CLASSES, kitti_p2_calib, render_sample
 from fusionmot.camera.model import ModelConfig, MonoNet
 from fusionmot.camera.refine import (
     CROP_SHAPE,
@@ -28,7 +27,13 @@ from fusionmot.camera.refine import (
 )
 from fusionmot.camera.targets import Decoded, project_centre
 from fusionmot.camera.train_refine import RefineTrainConfig, make_samples, train_refiner
+from fusionmot.classes import CLASS_NAMES as CLASSES
+from fusionmot.datasets.kitti import kitti_p2_calib
 from fusionmot.geometry import CameraCalib, make_transform
+from fusionmot.sim.scenes import RenderedFrames, SceneGenConfig, render_sample
+
+#: The default frame source: renders of the default scenes.
+FRAMES = RenderedFrames()
 
 
 def test_crop_transform_centres_the_window_and_spans_its_metric_size() -> None:
@@ -274,8 +279,8 @@ def test_refiner_files_and_configs_fail_clearly(tmp_path: Path) -> None:
 
 def test_training_samples_are_consistent_and_do_not_depend_on_workers() -> None:
     cfg = RefineTrainConfig(sim_frames=2, val_frames=1, hypotheses=2)
-    one = make_samples(cfg, "train")
-    two = make_samples(dataclasses.replace(cfg, workers=2), "train")
+    one = make_samples(cfg, FRAMES, "train")
+    two = make_samples(dataclasses.replace(cfg, workers=2), FRAMES, "train")
     for key, value in one.items():
         np.testing.assert_array_equal(value, two[key])
     n = len(one["cls"])
@@ -283,10 +288,10 @@ def test_training_samples_are_consistent_and_do_not_depend_on_workers() -> None:
     # the target is log(z / z_p) of the hypothesis the crop was cut at
     np.testing.assert_allclose(np.exp(one["log_zp"] + one["target"]), one["z"], rtol=1e-5)
     assert np.abs(one["target"]).max() <= cfg.wide_range + 1e-6
-    val = make_samples(cfg, "val")
+    val = make_samples(cfg, FRAMES, "val")
     assert not np.array_equal(val["z"][:4], one["z"][:4])  # another seed
     with pytest.raises(ValueError, match="split"):
-        make_samples(cfg, "test")
+        make_samples(cfg, FRAMES, "test")
     with pytest.raises(ValueError, match="depth_range"):
         RefineTrainConfig(depth_range=(5.0, 2.0))
     with pytest.raises(ValueError, match="hypotheses"):
@@ -295,29 +300,31 @@ def test_training_samples_are_consistent_and_do_not_depend_on_workers() -> None:
 
 def test_the_scene_generator_is_an_option_of_the_samples() -> None:
     """``scene: {hilly: 1}`` renders other frames, and the scene is part of the cache key."""
-    from fusionmot.camera.data import SceneGenConfig
     from fusionmot.config import from_dict
 
     cfg = RefineTrainConfig(sim_frames=2, val_frames=1, hypotheses=1)
     hilly = from_dict(RefineTrainConfig, {"sim_frames": 2, "val_frames": 1, "hypotheses": 1,
                                           "scene": {"hilly": 1.0}})  # fmt: skip
-    assert hilly.scene == SceneGenConfig(hilly=1.0)
-    assert '"hilly": 0.3' in cfg.sample_key("train")
-    assert '"hilly": 1.0' in hilly.sample_key("train")
-    flat, hills = make_samples(cfg, "train"), make_samples(hilly, "train")
+    assert hilly.scene == {"hilly": 1.0}
+    hills_frames = RenderedFrames.from_overrides(hilly.scene)
+    assert hills_frames.scene == SceneGenConfig(hilly=1.0)
+    assert '"hilly": 0.3' in cfg.sample_key("train", FRAMES.describe())
+    assert '"hilly": 1.0' in hilly.sample_key("train", hills_frames.describe())
+    flat, hills = make_samples(cfg, FRAMES, "train"), make_samples(hilly, hills_frames, "train")
     assert not (len(flat["z"]) == len(hills["z"]) and np.array_equal(flat["crops"], hills["crops"]))
     with pytest.raises(ValueError, match=r"RefineTrainConfig.scene: unknown key"):
-        from_dict(RefineTrainConfig, {"scene": {"hily": 1.0}})
+        RenderedFrames.from_overrides({"hily": 1.0}, "RefineTrainConfig.scene")
+    with pytest.raises(ValueError, match=r"RefineTrainConfig.scene must be a mapping"):
+        RefineTrainConfig(scene=0.7)  # type: ignore[arg-type]
 
 
 def test_true_ground_rows_change_only_the_row_heights_of_hilly_frames() -> None:
-    from fusionmot.camera.data import SceneGenConfig
-
-    cfg = RefineTrainConfig(sim_frames=3, val_frames=1, hypotheses=1,
-                            scene=SceneGenConfig(hilly=1.0))  # fmt: skip
+    frames = RenderedFrames(SceneGenConfig(hilly=1.0))
+    cfg = RefineTrainConfig(sim_frames=3, val_frames=1, hypotheses=1, scene={"hilly": 1.0})
     true = dataclasses.replace(cfg, true_ground_rows=True)
-    assert cfg.sample_key("train") != true.sample_key("train")
-    a, b = make_samples(cfg, "train"), make_samples(true, "train")
+    assert cfg.sample_key("train", frames.describe()) != true.sample_key("train",
+                                                                         frames.describe())
+    a, b = make_samples(cfg, frames, "train"), make_samples(true, frames, "train")
     np.testing.assert_array_equal(a["crops"], b["crops"])
     np.testing.assert_array_equal(a["target"], b["target"])
     assert np.abs(a["heights"] - b["heights"]).max() > 0.05  # the hills show in the rows
@@ -327,17 +334,25 @@ def test_true_ground_rows_change_only_the_row_heights_of_hilly_frames() -> None:
 
 def test_training_writes_loadable_weights_and_resumes(tmp_path: Path) -> None:
     cfg = RefineTrainConfig(sim_frames=4, val_frames=2, epochs=2, batch_size=16, lr=1e-3)
-    rep = train_refiner(cfg, tmp_path, progress=False, command="test", max_steps=1)
+    with pytest.raises(FileNotFoundError, match="--resume: no checkpoint"):
+        train_refiner(cfg, tmp_path, FRAMES, resume=True, progress=False)
+    rep = train_refiner(cfg, tmp_path, FRAMES, progress=False, command="test", max_steps=1)
     assert rep["epoch"] == 0 and (tmp_path / "best.pt").is_file()
     refiner = DepthRefiner.from_file(tmp_path / "best.pt")
     assert refiner.info["train_command"] == "test"
     with pytest.raises(ValueError, match=r"other values of \['lr'\]"):
-        train_refiner(dataclasses.replace(cfg, lr=2e-3), tmp_path, resume=True, progress=False)
-    rep2 = train_refiner(dataclasses.replace(cfg, workers=2), tmp_path, resume=True,
+        train_refiner(dataclasses.replace(cfg, lr=2e-3), tmp_path, FRAMES, resume=True,
+                      progress=False)  # fmt: skip
+    rep2 = train_refiner(dataclasses.replace(cfg, workers=2), tmp_path, FRAMES, resume=True,
                          progress=False)  # fmt: skip
     assert rep2["epoch"] == 1  # continued from the first epoch, with the cached samples
     assert rep2["samples"] == rep["samples"]
     assert DepthRefiner.from_file(tmp_path / "last.pt").classes == CLASSES
+    ck = torch.load(tmp_path / "last.pt", map_location="cpu", weights_only=True)
+    # the step count runs on over the resumed run: one step, then a whole epoch
+    n_train = len(np.load(tmp_path / "samples_train.npz")["cls"])
+    assert ck["step"] == 1 + n_train // cfg.batch_size
+    assert ck["best"] == pytest.approx(min(rep["loss"], rep2["loss"]))
 
 
 def test_resuming_a_checkpoint_written_before_a_config_field_existed(tmp_path: Path) -> None:
@@ -345,16 +360,17 @@ def test_resuming_a_checkpoint_written_before_a_config_field_existed(tmp_path: P
     import json
 
     cfg = RefineTrainConfig(sim_frames=2, val_frames=1, epochs=2, batch_size=8, hypotheses=1)
-    train_refiner(cfg, tmp_path, progress=False, max_steps=1)
+    train_refiner(cfg, tmp_path, FRAMES, progress=False, max_steps=1)
     ck = torch.load(tmp_path / "last.pt", map_location="cpu", weights_only=True)
     old = json.loads(ck["weights"]["train_config"])
     del old["scene"]
     ck["weights"]["train_config"] = json.dumps(old)
     torch.save(ck, tmp_path / "last.pt")
-    assert train_refiner(cfg, tmp_path, resume=True, progress=False)["epoch"] == 1
+    assert train_refiner(cfg, tmp_path, FRAMES, resume=True, progress=False)["epoch"] == 1
     with pytest.raises(ValueError, match=r"other values of \['scene'\]"):
-        train_refiner(dataclasses.replace(cfg, scene=dataclasses.replace(cfg.scene, hilly=0.9)),
-                      tmp_path, resume=True, progress=False)  # fmt: skip
+        train_refiner(dataclasses.replace(cfg, scene={"hilly": 0.9}), tmp_path,
+                      RenderedFrames.from_overrides({"hilly": 0.9}), resume=True,
+                      progress=False)  # fmt: skip
 
 
 def test_the_cli_trains_and_records_its_own_command_line(tmp_path: Path) -> None:

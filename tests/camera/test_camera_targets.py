@@ -8,13 +8,6 @@ import numpy as np
 import pytest
 import torch
 
-from fusionmot.camera.data import (
-    CLASSES,
-    ObjectLabel,
-    box_from_label,
-    kitti_p2_calib,
-    label_from_box,
-)
 from fusionmot.camera.model import HeadLayout
 from fusionmot.camera.targets import (
     MIRROR_EDGE_RAMP,
@@ -30,6 +23,8 @@ from fusionmot.camera.targets import (
     project_centre,
     ry_to_alpha,
 )
+from fusionmot.classes import CLASS_NAMES as CLASSES
+from fusionmot.datasets.kitti import ObjectLabel, box_from_label, kitti_p2_calib, label_from_box
 from fusionmot.geometry import Box3D
 
 DIM_MEANS = {"car": (4.2, 1.8, 1.55), "pedestrian": (0.75, 0.6, 1.72), "cyclist": (1.75, 0.6, 1.72)}

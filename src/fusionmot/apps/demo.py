@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from .._validate import bool_flag, positive_float, positive_int, prob_float
+from ..classes import CLASS_NAMES
 from ..config import from_dict, load_yaml
 from ..pipeline import lidar_ground_model
 
@@ -144,7 +145,7 @@ class DemoConfig:
         for name in ("min_lidar_points", "gif_stride", "point_stride"):
             positive_int(f"demo.{name}", getattr(self, name))
         prob_float("demo.min_camera_visible", self.min_camera_visible)
-        for cls in ("car", "pedestrian", "cyclist"):
+        for cls in CLASS_NAMES:
             if cls not in self.max_range:
                 raise ValueError(f"demo.max_range must give a range for {cls!r}")
         for cls, r in self.max_range.items():

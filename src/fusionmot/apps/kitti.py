@@ -55,6 +55,7 @@ from typing import Any
 
 import numpy as np
 
+from ..classes import CLASSES, KITTI_TRACKING_CLASSES
 from ..config import CONFIG_DIR, from_dict, load_yaml, to_dict
 from ..datasets.kitti import (
     DETECTORS,
@@ -96,7 +97,7 @@ log = logging.getLogger(__name__)
 DEFAULT_CONFIG = CONFIG_DIR / "kitti.yaml"
 _SPLITS = ("train", "val", "all")
 _BOX2D_MODES = ("detection", "projection", "blend")
-_KITTI_TYPE = {"car": "Car", "pedestrian": "Pedestrian", "cyclist": "Cyclist"}
+_KITTI_TYPE = {c.name: c.kitti_type for c in CLASSES}
 
 
 # --------------------------------------------------------------------------------------------
@@ -219,7 +220,7 @@ class KittiRunConfig:
         Settings of the ``--use-2d`` stream.
     """
 
-    classes: tuple[str, ...] = ("car", "pedestrian")
+    classes: tuple[str, ...] = KITTI_TRACKING_CLASSES
     detectors: dict[str, DetectorSettings] = field(default_factory=dict)
     box2d: str = "blend"
     blend_weight: float = 0.5

@@ -11,9 +11,16 @@ The paper runs each frame through a CNN 3D detector and hands the tracker
 * :class:`CameraDetector`: the protocol any detector implements
   (``detect(image, calib) -> list[CameraMeasurement]``), so other networks or KITTI
   detection files plug into the same pipeline;
-* ``fusionmot train-detector`` (:mod:`fusionmot.camera.train`), ``fusionmot train-refiner``
-  (:mod:`fusionmot.camera.train_refine`) and ``fusionmot eval-detector``
-  (:mod:`fusionmot.camera.evaluate`).
+* training (:mod:`fusionmot.camera.train`, :mod:`fusionmot.camera.train_refine`, one loop in
+  :mod:`fusionmot.camera.fit`) and scoring (:mod:`fusionmot.camera.evaluate`) on labelled
+  frames, behind ``fusionmot train-detector``, ``fusionmot train-refiner`` and ``fusionmot
+  eval-detector`` (:mod:`fusionmot.apps`).
+
+The package does not import the simulator: rendered training and evaluation frames come
+from :mod:`fusionmot.sim.scenes`, KITTI files from :mod:`fusionmot.datasets.kitti`.
+Inside, :mod:`~fusionmot.camera.preprocess` (image normalisation and resizing) and
+:mod:`~fusionmot.camera.model` are leaves; :mod:`~fusionmot.camera.targets` builds on them,
+:mod:`~fusionmot.camera.refine` on those, :mod:`~fusionmot.camera.detector` on all of them.
 
 Example::
 

@@ -28,22 +28,21 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
-import cv2
 import numpy as np
 import torch
 
 from .._validate import bool_flag, positive_float, prob_float
+from ..classes import CLASS_NAMES
 from ..geometry import Box3D, CameraCalib
 from ..types import CameraMeasurement
 from .model import ModelConfig, MonoNet
+from .preprocess import IMAGE_MEAN, IMAGE_STD, MAX_INPUT_SIDE, prepare_image
+from .refine import DepthRefiner, GroundModel
 from .targets import STRIDE, Decoded, affine_projection, decode, merge_flipped, ray_channels
-
-if TYPE_CHECKING:  # refine imports this module's normalisation constants
-    from .refine import DepthRefiner, GroundModel
 
 __all__ = [
     "CameraDetector",
@@ -52,20 +51,17 @@ __all__ = [
     "WEIGHTS_PATH",
     "IMAGE_MEAN",
     "IMAGE_STD",
+    "MAX_INPUT_SIDE",
     "native_bfloat16",
     "prepare_image",
+    "save_weights",
+    "weights_payload",
 ]
 
 logger = logging.getLogger(__name__)
 
 #: The weights shipped with the package (see ``camera/weights/README.md`` for how they were made).
 WEIGHTS_PATH = Path(__file__).resolve().parent / "weights" / "mono_sim.pt"
-#: Per-channel RGB normalisation of the network input.
-IMAGE_MEAN = np.array([0.485, 0.456, 0.406], dtype=np.float32) * 255.0
-IMAGE_STD = np.array([0.229, 0.224, 0.225], dtype=np.float32) * 255.0
-# the same as OpenCV scalars (a fourth channel is ignored on 3-channel images)
-_MEAN4 = (*(float(m) for m in IMAGE_MEAN), 0.0)
-_STD4 = (*(float(v) for v in IMAGE_STD), 1.0)
 WEIGHTS_FORMAT = "fusionmot-mono-v1"
 
 _HOW_TO_TRAIN = (
@@ -213,71 +209,22 @@ class DetectorConfig:
             positive_float(f"DetectorConfig.psi_std[{name!r}]", value)
 
 
-MAX_INPUT_SIDE = 8192
-"""Largest side [px] of the resized network input (KITTI P2 at the shipped f_net: 621)."""
-
-
-def prepare_image(
-    image: np.ndarray, P: np.ndarray, f_net: float, multiple: int = 32
-) -> tuple[np.ndarray, np.ndarray]:
-    """Resize to the network focal length, normalise and pad.
-
-    Returns
-    -------
-    chw : ndarray, shape (3, H', W'), float32
-        Normalised image, zero (= mean) padded to multiples of ``multiple``: a transposed
-        view of a C-contiguous ``(H', W', 3)`` buffer, the channels-last layout the
-        detector's network reads.
-    P_net : ndarray, shape (3, 4)
-        Projection of the network input (``P`` with rows 0 and 1 scaled by ``s = f_net / f_x``).
-
-    Raises
-    ------
-    ValueError
-        If the resized image would exceed ``MAX_INPUT_SIDE`` px on a side (a focal length far
-        too small, e.g. in the wrong units).
-    """
-    scale = f_net / float(P[0, 0])
-    H, W = image.shape[:2]
-    if not max(H, W) * scale <= MAX_INPUT_SIDE:
-        raise ValueError(
-            f"the focal length fx = P[0,0] = {float(P[0, 0])!r} px would resize the {W}x{H} "
-            f"image by f_net / fx = {scale:.3g} to more than {MAX_INPUT_SIDE} px a side: "
-            "check the calibration's units (pixels) and the image size"
-        )
-    if abs(scale - 1.0) > 1e-3:
-        size = (max(1, round(W * scale)), max(1, round(H * scale)))
-        interp = cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR
-        image = cv2.resize(image, size, interpolation=interp)
-        P_net = np.asarray(P, dtype=float).copy()
-        P_net[0] *= size[0] / W
-        P_net[1] *= size[1] / H
-    else:
-        P_net = np.asarray(P, dtype=float).copy()
-    h, w = image.shape[:2]
-    Hp, Wp = -(-h // multiple) * multiple, -(-w // multiple) * multiple
-    out = np.zeros((Hp, Wp, 3), dtype=np.float32)
-    # each of OpenCV's two per-channel scalar operations rounds its result to float32, as
-    # numpy's float32 operations do, so this equals numpy's (image - IMAGE_MEAN) / IMAGE_STD
-    # bit for bit (checked for all 256 values of each channel) in a fifth of the time (0.3
-    # vs 1.5 ms at KITTI/2)
-    out[:h, :w] = cv2.divide(cv2.subtract(image.astype(np.float32), _MEAN4), _STD4)
-    return out.transpose(2, 0, 1), P_net
-
-
-def save_weights(path: str | Path, model: MonoNet, meta: Mapping[str, Any]) -> Path:
-    """Write a small, self-describing weights file (model config, classes, f_net, state)."""
-    from dataclasses import asdict
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    payload = {
+def weights_payload(model: MonoNet, meta: Mapping[str, Any]) -> dict[str, Any]:
+    """The content of a detector weights file: format, model config, a copy of the state and
+    ``meta`` (``classes``, ``dim_means``, ``f_net``, what trained it)."""
+    return {
         "format": WEIGHTS_FORMAT,
         "model_config": asdict(model.config),
         "state_dict": {k: v.detach().clone() for k, v in model.state_dict().items()},
         **dict(meta),
     }
-    torch.save(payload, path)
+
+
+def save_weights(path: str | Path, model: MonoNet, meta: Mapping[str, Any]) -> Path:
+    """Write a small, self-describing weights file (:func:`weights_payload`)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(weights_payload(model, meta), path)
     return path
 
 
@@ -373,7 +320,7 @@ class MonoDetector:
             raise ValueError(f"config must be a DetectorConfig, got {self.config!r}")
         # a misspelt class silently fell back to the default std; the built-in classes may be
         # absent from a model (the default config names all three)
-        unknown = sorted(set(self.config.psi_std) - set(self.classes) - set(_default_psi_std()))
+        unknown = sorted(set(self.config.psi_std) - set(self.classes) - set(CLASS_NAMES))
         if unknown:
             raise ValueError(
                 f"DetectorConfig.psi_std has classes {unknown} that the model does not detect "
@@ -467,8 +414,6 @@ class MonoDetector:
         shipped depth refiner (:meth:`DepthRefiner.pretrained
         <fusionmot.camera.refine.DepthRefiner.pretrained>`; ``ground_rows=True``: the one
         trained for a known ground, to be used with ``detect(..., ground=)``)."""
-        from .refine import DepthRefiner
-
         if not WEIGHTS_PATH.is_file():
             raise FileNotFoundError(
                 f"the shipped detector weights are missing ({WEIGHTS_PATH}); reinstall "

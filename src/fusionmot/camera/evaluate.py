@@ -1,10 +1,12 @@
-"""``fusionmot eval-detector``: score a camera detector on held-out rendered frames.
+"""Scoring a camera detector on labelled frames (``fusionmot eval-detector``,
+:mod:`fusionmot.apps.eval_detector`).
 
 Protocol (:func:`evaluate`)
 ---------------------------
-* Frames: :func:`~fusionmot.camera.data.render_sample` at KITTI ``P2`` geometry (level camera
-  1.65 m above the ground), frame ``i`` seeded by ``(seed, i)``; the default seed (1000) is
-  disjoint from the training renders (``sim_seed`` = 1).
+* Frames: ``(image, calib, camera-frame labels[, ground])``; ``eval-detector`` renders them
+  (:func:`fusionmot.sim.scenes.render_sample` at :func:`fusionmot.sim.scenes.training_calib`,
+  level camera 1.65 m above the ground), frame ``i`` seeded by ``(seed, i)``; the default
+  seed (1000) is disjoint from the training renders (``sim_seed`` = 1).
 * Ground truth: road users with occlusion level <= 1 (at least 30 % of their projected hull
   visible) and truncation <= 0.3. Others are *ignore* objects: a detection matched to one is
   neither a true nor a false positive.
@@ -15,14 +17,12 @@ Protocol (:func:`evaluate`)
   precision per class, position error against range (absolute and relative to range),
   heading error with front/back flips (error > 90 deg) counted separately, and the class
   confusion matrix (rows ground truth, columns detected class or ``missed``).
-* ``--real DIR`` runs the detector on real images (e.g. KITTI ``image_02/<seq>/``) and lists
-  what it finds, to show the sim-to-real gap honestly.
+* :func:`describe_real` runs the detector on real images (e.g. KITTI ``image_02/<seq>/``)
+  and lists what it finds, to show the sim-to-real gap honestly.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
 import time
 from collections.abc import Iterable
@@ -32,13 +32,20 @@ from typing import Any
 
 import numpy as np
 
+from ..classes import CLASS_NAMES, from_kitti_type
+from ..datasets.kitti import (
+    ObjectLabel,
+    box_from_label,
+    kitti_p2_calib,
+    read_calib,
+    read_image,
+    read_tracking_labels,
+)
 from ..geometry import CameraCalib, wrap_angle
 from ..types import CameraMeasurement
-from .data import CLASSES, ObjectLabel, box_from_label, kitti_p2_calib, render_sample
-from .detector import _PRECISIONS, WEIGHTS_PATH, CameraDetector, DetectorConfig, MonoDetector
-from .refine import DepthRefiner
+from .detector import CameraDetector, MonoDetector
 
-__all__ = ["greedy_match", "EvalConfig", "evaluate", "format_report", "add_arguments", "run"]
+__all__ = ["greedy_match", "EvalConfig", "evaluate", "format_report", "describe_real"]
 
 
 def greedy_match(
@@ -140,7 +147,7 @@ class EvalConfig:
 
 def _is_scored(lab: ObjectLabel, cfg: EvalConfig) -> bool:
     return (
-        lab.cls in CLASSES
+        lab.cls in CLASS_NAMES
         and lab.occluded <= cfg.max_occlusion
         and lab.truncated <= cfg.max_truncation
     )
@@ -168,7 +175,7 @@ def evaluate(
     """
     cfg = EvalConfig() if config is None else config
     bins = np.asarray(cfg.range_bins)
-    names = list(CLASSES)
+    names = list(CLASS_NAMES)
     confusion = {g: {d: 0 for d in [*names, "missed"]} for g in names}
     fp = dict.fromkeys(names, 0)
     matched: list[dict[str, Any]] = []
@@ -301,46 +308,6 @@ def evaluate(
     return report
 
 
-def sim_frames(
-    n: int,
-    seed: int,
-    calib: CameraCalib | None = None,
-    known_ground: bool = False,
-    lidar_ground: str | None = None,
-) -> Iterable[tuple[Any, ...]]:
-    """Held-out rendered frames ``(image, calib, labels)`` (frame ``i`` seeded by ``(seed, i)``).
-
-    With ``known_ground``, each frame also carries its scene's true ground model
-    (:meth:`fusionmot.sim.world.Ground.height`), as a map would give it: what the detector
-    gains when the ground is known. With ``lidar_ground`` (a LiDAR preset of
-    :mod:`fusionmot.sim.lidar`, e.g. ``"HDL-64E"``, KITTI's), it carries the ground that
-    LiDAR measures instead: the scene is scanned (noise seeded by ``(seed, i, 2)``), ground
-    removal (:meth:`fusionmot.lidar.LidarProcessor.ground_mask`, default config) splits
-    ground from the rest, and :class:`fusionmot.lidar.surface.GroundSurface` interpolates the
-    ground points (the rest as its ``obstacles``).
-    """
-    if known_ground and lidar_ground is not None:
-        raise ValueError("sim_frames: known_ground and lidar_ground exclude each other")
-    calib = kitti_p2_calib() if calib is None else calib
-    scanner = processor = None
-    if lidar_ground is not None:
-        from ..lidar import LidarProcessor
-        from ..lidar.surface import GroundSurface
-        from ..sim.lidar import LidarSimulator
-
-        scanner, processor = LidarSimulator(lidar_ground), LidarProcessor()
-    for i in range(n):
-        image, labels, world = render_sample(calib, np.random.default_rng([seed, i]))
-        frame = (image, calib, labels)
-        if known_ground:
-            yield (*frame, world.ground.height)
-        elif scanner is not None and processor is not None:
-            points = scanner.scan(world, rng=[seed, i, 2]).points
-            yield (*frame, GroundSurface.from_scan(points, processor.ground_mask(points)))
-        else:
-            yield frame
-
-
 def format_report(rep: dict[str, Any]) -> str:
     """A plain-text summary of :func:`evaluate`'s report."""
     lines = [f"frames: {rep['frames']}, BEV match distance {rep['match_dist_m']} m"]
@@ -376,7 +343,7 @@ def format_report(rep: dict[str, Any]) -> str:
                 f"{100 * h['flip_rate']:.1f} %"
             )
     lines.append("confusion (rows ground truth, columns detected):")
-    cols = [*CLASSES, "missed"]
+    cols = [*CLASS_NAMES, "missed"]
     lines.append("  " + " " * 11 + "".join(f"{c:>11}" for c in cols))
     for g, row in rep["confusion"].items():
         lines.append(f"  {g:<11}" + "".join(f"{row[c]:>11}" for c in cols))
@@ -395,10 +362,6 @@ def describe_real(
     number of labelled cars / pedestrians / cyclists (occlusion <= 1, depth < ``max_range``)
     and how many of them a detection of the right class lies within 2 m of (camera x-z plane).
     """
-    import cv2
-
-    from ..datasets.kitti import read_calib, read_tracking_labels
-
     image_dir = Path(image_dir)
     paths = sorted(image_dir.rglob("*.png"))
     if not paths:
@@ -407,10 +370,7 @@ def describe_real(
     calibs: dict[tuple[Path, int, int], CameraCalib] = {}  # files read once per sequence
     tracks: dict[Path, list[Any]] = {}
     for p in paths:
-        bgr = cv2.imread(str(p), cv2.IMREAD_COLOR)
-        if bgr is None:
-            raise ValueError(f"cannot read image {p}")
-        img = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+        img = read_image(p)
         H, W = img.shape[:2]
         root, seq = p.parents[2], p.parent.name
         calib_file, label_file = root / "calib" / f"{seq}.txt", root / "label_02" / f"{seq}.txt"
@@ -438,104 +398,17 @@ def describe_real(
                 tracks[label_file] = read_tracking_labels(label_file)
             gts = [
                 o for o in tracks[label_file]
-                if o.frame == int(p.stem) and o.type.lower() in CLASSES and o.occluded <= 1
-                and o.z < max_range
+                if o.frame == int(p.stem) and from_kitti_type(o.type) is not None
+                and o.occluded <= 1 and o.z < max_range
             ]  # fmt: skip
             order = np.argsort(-dec.score)
             gt_xz = np.array([[o.x, o.z] for o in gts]).reshape(-1, 2)
             pairs, _ = greedy_match(dec.centre[order][:, [0, 2]], gt_xz, 2.0)
             right = [
                 (d, g) for d, g in pairs
-                if detector.classes[dec.cls[order][d]] == gts[g].type.lower()
+                if detector.classes[dec.cls[order][d]] == from_kitti_type(gts[g].type)
             ]  # fmt: skip
             row["labelled"] = len(gts)
             row["found_right_class_2m"] = len(right)
         out.append(row)
     return out
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``fusionmot eval-detector``."""
-    d = EvalConfig()
-    parser.add_argument("--weights", help="checkpoint (default: the shipped weights)")
-    parser.add_argument("--frames", type=int, default=d.frames, help="held-out rendered frames")
-    parser.add_argument("--seed", type=int, default=d.seed, help="seed of the held-out frames")
-    parser.add_argument("--match-dist", type=float, default=d.match_dist, help="BEV gate [m]")
-    parser.add_argument(
-        "--threshold", type=float, default=DetectorConfig().threshold, help="score threshold"
-    )
-    parser.add_argument("--flip-test", action="store_true",
-                        help="average each image's output with its mirror image's (slower)")
-    parser.add_argument("--refine-depth", action="store_true",
-                        help="correct depths with the second stage (DetectorConfig.refine_depth)")
-    parser.add_argument("--refiner", help="depth refiner weights (default: the shipped ones)")
-    parser.add_argument("--known-ground", action="store_true",
-                        help="give the refiner each frame's true ground, as a map or the LiDAR "
-                             "would (needs --refine-depth); not a camera-only figure")
-    parser.add_argument("--lidar-ground", nargs="?", const="HDL-64E", metavar="PRESET",
-                        help="give the refiner the ground that a simulated LiDAR (default "
-                             "HDL-64E, KITTI's) measures in each scene (needs --refine-depth)")
-    parser.add_argument("--precision", choices=tuple(_PRECISIONS), default="float32",
-                        help="number type of the network's backbone (DetectorConfig.precision)")
-    parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
-    parser.add_argument("--json", help="write the report as JSON here")
-    parser.add_argument("--real", help="also run on real images under this folder and list them")
-
-
-def run(args: argparse.Namespace) -> int:
-    """Entry point of ``fusionmot eval-detector``."""
-    import torch
-
-    if args.threads < 1:
-        raise ValueError(f"--threads must be >= 1, got {args.threads}")
-    if args.known_ground and not args.refine_depth:
-        raise ValueError("--known-ground needs --refine-depth: only the depth refiner uses it")
-    if args.lidar_ground and not args.refine_depth:
-        raise ValueError("--lidar-ground needs --refine-depth: only the depth refiner uses it")
-    if args.lidar_ground and args.known_ground:
-        raise ValueError("--lidar-ground and --known-ground exclude each other")
-    torch.set_num_threads(args.threads)
-    dcfg = DetectorConfig(
-        threshold=args.threshold, flip_test=args.flip_test, precision=args.precision,
-        refine_depth=args.refine_depth,
-    )  # fmt: skip
-    if args.weights or args.refiner:
-        refiner = (
-            DepthRefiner.from_file(args.refiner) if args.refiner else DepthRefiner.pretrained()
-        )
-        det = MonoDetector.from_checkpoint(args.weights or WEIGHTS_PATH, dcfg, refiner)
-    else:
-        det = MonoDetector.pretrained(dcfg)
-    cfg = EvalConfig(frames=args.frames, seed=args.seed, match_dist=args.match_dist)
-    frames = sim_frames(cfg.frames, cfg.seed, known_ground=args.known_ground,
-                        lidar_ground=args.lidar_ground)  # fmt: skip
-    try:
-        from tqdm import tqdm
-
-        frames = tqdm(frames, total=cfg.frames, desc="eval", unit="frame")
-    except ImportError:  # pragma: no cover
-        pass
-    rep = evaluate(det, frames, cfg)
-    rep["detector"] = {"weights": args.weights or "shipped", "threshold": dcfg.threshold,
-                       "flip_test": dcfg.flip_test, "precision": dcfg.precision,
-                       "refine_depth": dcfg.refine_depth,
-                       "refiner": (args.refiner or "shipped") if dcfg.refine_depth else None,
-                       "known_ground": bool(args.known_ground),
-                       "lidar_ground": args.lidar_ground,
-                       }  # fmt: skip
-    print(format_report(rep))
-    if args.real:
-        real = describe_real(det, args.real)
-        rep["real_images"] = real
-        print(f"real images under {args.real}:")
-        for r in real:
-            cls = ", ".join(f"{m['cls']}({m['score']:.2f})" for m in r["detections"]) or "-"
-            gt = (
-                f"; {r['found_right_class_2m']}/{r['labelled']} labelled objects found"
-                if "labelled" in r
-                else "; no labels"
-            )
-            print(f"  {r['image']}: {r['n']} detections{gt}: {cls}")
-    if args.json:
-        Path(args.json).write_text(json.dumps(rep, indent=2))
-    return 0

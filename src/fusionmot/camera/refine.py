@@ -35,7 +35,7 @@ import copy
 import json
 import logging
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -47,8 +47,8 @@ from torch import nn
 
 from .._validate import finite_float, positive_int
 from ..geometry import CameraCalib
-from .detector import IMAGE_MEAN, IMAGE_STD
 from .model import fold_batchnorm
+from .preprocess import normalise
 from .targets import Decoded, backproject, project_centre
 
 logger = logging.getLogger(__name__)
@@ -71,6 +71,7 @@ __all__ = [
     "RefineConfig",
     "RefineNet",
     "DepthRefiner",
+    "refiner_payload",
     "save_refiner",
 ]
 
@@ -238,7 +239,7 @@ def crops_to_tensor(crops: np.ndarray, heights: np.ndarray) -> torch.Tensor:
     row heights / 2 m."""
     n, h, w, _ = crops.shape
     x = np.empty((n, h, w, 4), dtype=np.float32)
-    x[..., :3] = (crops.astype(np.float32) - IMAGE_MEAN) / IMAGE_STD
+    x[..., :3] = normalise(crops)
     x[..., 3] = (heights / 2.0)[:, :, None]
     return torch.from_numpy(x).permute(0, 3, 1, 2)
 
@@ -338,20 +339,27 @@ class RefineNet(nn.Module):
         return net
 
 
-def save_refiner(
-    path: str | Path, net: RefineNet, classes: Sequence[str], meta: dict[str, Any]
-) -> Path:
-    """Write a self-describing refiner weights file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    payload = {
+def refiner_payload(
+    net: RefineNet, classes: Sequence[str], meta: Mapping[str, Any]
+) -> dict[str, Any]:
+    """The content of a refiner weights file: format, config, classes, a copy of the state
+    and ``meta`` (what trained it)."""
+    return {
         "format": REFINER_FORMAT,
         "refine_config": asdict(net.config),
         "classes": list(classes),
         "state_dict": {k: v.detach().clone() for k, v in net.state_dict().items()},
-        **meta,
+        **dict(meta),
     }
-    torch.save(payload, path)
+
+
+def save_refiner(
+    path: str | Path, net: RefineNet, classes: Sequence[str], meta: Mapping[str, Any]
+) -> Path:
+    """Write a self-describing refiner weights file (:func:`refiner_payload`)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(refiner_payload(net, classes, meta), path)
     return path
 
 

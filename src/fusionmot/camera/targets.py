@@ -12,7 +12,7 @@ Encoding one object (:func:`encode`)
 * log-depth ``log z`` of the centre (camera z);
 * size ``log((l, w, h) / mean_c)``, a residual to the class mean;
 * orientation ``(sin alpha, cos alpha)`` of the observation angle
-  ``alpha = ry - atan2(x, z)`` (see :func:`alpha_to_ry`), and the axis
+  ``alpha = ry - atan2(x, z)`` (:func:`fusionmot.datasets.kitti.ry_to_alpha`), and the axis
   ``(sin 2 alpha, cos 2 alpha)``.
 
 Decoding (:func:`decode`)
@@ -35,14 +35,15 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
+from ..datasets.kitti import ObjectLabel, alpha_to_ry, ry_to_alpha
 from ..geometry import wrap_angle
-from .data import ObjectLabel
 from .model import STRIDE, HeadLayout
 
 __all__ = [
     "STRIDE",
     "alpha_to_ry",
     "ry_to_alpha",
+    "flip_label",
     "backproject",
     "project_centre",
     "affine_projection",
@@ -57,20 +58,6 @@ __all__ = [
     "merge_flipped",
     "MIRROR_EDGE_RAMP",
 ]
-
-
-def ry_to_alpha(ry: float | np.ndarray, x: float | np.ndarray, z: float | np.ndarray):
-    """Observation angle ``alpha = ry - atan2(x, z)`` wrapped to (-pi, pi] [rad].
-
-    ``alpha`` is how the object looks from the camera: it is what an image patch determines,
-    ``ry`` additionally depends on the bearing ``atan2(x, z)`` of the object (camera frame).
-    """
-    return wrap_angle(np.asarray(ry) - np.arctan2(x, z))
-
-
-def alpha_to_ry(alpha: float | np.ndarray, x: float | np.ndarray, z: float | np.ndarray):
-    """Yaw about camera +y from the observation angle: ``ry = alpha + atan2(x, z)``, wrapped."""
-    return wrap_angle(np.asarray(alpha) + np.arctan2(x, z))
 
 
 def backproject(P: np.ndarray, u: np.ndarray, v: np.ndarray, z: np.ndarray) -> np.ndarray:

@@ -1,13 +1,16 @@
-"""``fusionmot train-detector``: train the monocular detector on renders and/or KITTI object data.
+"""Training the monocular detector on renders and/or KITTI object data (``fusionmot
+train-detector``, :mod:`fusionmot.apps.train_detector`).
 
 Data
 ----
-* ``--sim-frames N`` renders ``N`` random scenes (:mod:`fusionmot.camera.data`) at KITTI ``P2``
-  geometry into ``--cache`` (KITTI object layout, resized to the network focal length), once;
-  a later run with the same seed reuses them.
-* ``--kitti DIR`` (repeatable) adds any folder in the KITTI object layout
-  (``image_2/``, ``label_2/``, ``calib/``), e.g. ``KITTI/object/training``. ``Car``,
-  ``Pedestrian`` and ``Cyclist`` are trained; ``DontCare``, ``Van``, ... become ignore regions.
+Folders in the KITTI object layout (``image_2/``, ``label_2/``, ``calib/``;
+:class:`~fusionmot.datasets.kitti.KittiObjectFolder`):
+
+* the ``sim_frames`` rendered frames (``sim_root``, made by
+  :func:`fusionmot.sim.scenes.training_renders` at KITTI ``P2`` geometry, resized by
+  ``cache_scale``; a later run with the same seed reuses them);
+* ``kitti`` folders, e.g. ``KITTI/object/training``. ``Car``, ``Pedestrian`` and ``Cyclist``
+  are trained; ``DontCare``, ``Van``, ... become ignore regions.
 
 Every frame is resized so the focal length equals ``f_net``; training uses seeded
 augmentation: horizontal flip (with the mirrored labels and ``P``, see
@@ -33,20 +36,17 @@ Loss (``L = L_heat + w_off L_off + w_z L_z + w_dim L_dim + w_rot L_rot``)
   where ``'`` marks a stopped gradient (the NLL trains the uncertainty only; its ``e^(-s)``
   factor would otherwise swamp every other gradient once ``s`` is small).
 
-Checkpoints: ``OUT/last.pt`` every epoch (model, optimiser, scheduler, epoch; ``--resume``
-continues from it), ``OUT/best.pt`` (weights only, the small file to ship) at the best
-validation score, and ``OUT/report.json`` / the log with the validation report.
+Checkpoints (:func:`fusionmot.camera.fit.fit`): ``OUT/last.pt`` every epoch (model,
+optimiser, scheduler, epoch; ``resume`` continues from it), ``OUT/best.pt`` (weights only,
+the small file to ship) at the best validation score, and ``OUT/report.json`` / the log with
+the validation report.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import math
-import shlex
-import sys
-import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -57,36 +57,43 @@ import torch
 from torch.nn import functional as F
 
 from .._validate import positive_float, prob_float
-from ..config import from_dict, load_yaml
-from ..geometry import wrap_angle
-from ..sim.render import RENDER_VERSION
-from .data import CLASSES, KittiObjectFolder, ObjectLabel, write_sim_dataset
+from ..classes import CLASS_NAMES, class_info
+from ..datasets.kitti import KittiObjectFolder, ObjectLabel
+from ..geometry import CameraCalib, wrap_angle
 from .detector import (
     _PRECISIONS,
-    IMAGE_MEAN,
-    IMAGE_STD,
     DetectorConfig,
     MonoDetector,
     native_bfloat16,
-    save_weights,
+    weights_payload,
 )
+from .evaluate import greedy_match
+from .fit import fit
 from .model import STRIDE, ModelConfig, MonoNet
+from .preprocess import normalise, resize_to_focal
 from .targets import Targets, affine_projection, encode, flip_label, ray_channels
 
 __all__ = [
     "TrainConfig",
     "DetectionDataset",
     "detection_loss",
+    "validate",
+    "init_from",
     "train",
-    "add_arguments",
-    "run",
+    "RESUMABLE_FIELDS",
 ]
 
 logger = logging.getLogger(__name__)
 
+#: :class:`TrainConfig` fields that ``resume`` lets change: the thread count, the number
+#: type, and the number of epochs (the warm-up + cosine schedule is a function of the
+#: current ``epochs``, so a finished run can be extended).
+RESUMABLE_FIELDS = ("threads", "precision", "epochs")
+
 
 def _default_dim_means() -> dict[str, tuple[float, float, float]]:
-    return {"car": (4.2, 1.8, 1.55), "pedestrian": (0.75, 0.6, 1.72), "cyclist": (1.75, 0.6, 1.72)}
+    """The registry's ``render_dims``: the mean size of the rendered training road users."""
+    return {c: class_info(c).render_dims for c in CLASS_NAMES}
 
 
 @dataclass(frozen=True)
@@ -101,7 +108,8 @@ class TrainConfig:
         Seed of the rendered set (frame ``i`` uses ``(sim_seed, i)``).
     cache : str
         Folder for the rendered frames (in a subfolder ``seed<sim_seed>_s<cache_scale>_r<v>``,
-        ``v`` = :data:`fusionmot.sim.render.RENDER_VERSION`).
+        ``v`` = :data:`fusionmot.sim.render.RENDER_VERSION`; see
+        :func:`fusionmot.sim.scenes.training_renders`).
     cache_scale : float
         Renders are made at KITTI resolution and stored resized by this factor (>= the network
         scale ``f_net / 721.5``; the loader resizes them to ``f_net``).
@@ -132,7 +140,8 @@ class TrainConfig:
     loss_weights : mapping of str to float
         ``offset``, ``depth``, ``dims``, ``rot``.
     dim_means : mapping of str to (l, w, h)
-        Class mean sizes [m].
+        Class mean sizes [m], the anchors of the size residuals (stored in the weights);
+        default the registry's ``render_dims`` (:mod:`fusionmot.classes`).
     model : ModelConfig
     seed : int
     threads : int
@@ -205,7 +214,7 @@ class TrainConfig:
         unknown = set(self.loss_weights) - {"offset", "depth", "dims", "rot"}
         if unknown:
             raise ValueError(f"TrainConfig.loss_weights: unknown terms {sorted(unknown)}")
-        missing = [c for c in CLASSES if c not in self.dim_means]
+        missing = [c for c in CLASS_NAMES if c not in self.dim_means]
         if missing:
             raise ValueError(f"TrainConfig.dim_means is missing {missing}")
 
@@ -278,14 +287,9 @@ class DetectionDataset(torch.utils.data.Dataset):
         cfg = self.cfg
         rng = np.random.default_rng([cfg.seed, self.epoch, index])
         P = frame.P2
-        img = frame.image
-        scale = cfg.f_net / float(P[0, 0])
-        H, W = img.shape[:2]
         labels = frame.labels
-        if abs(scale - 1.0) > 1e-3:
-            size = (max(1, round(W * scale)), max(1, round(H * scale)))
-            img = cv2.resize(img, size, interpolation=cv2.INTER_AREA)
-            sx = size[0] / W
+        img, sx, sy = resize_to_focal(frame.image, float(P[0, 0]), cfg.f_net, cv2.INTER_AREA)
+        if img is not frame.image:  # resized: one factor for both axes (sx ~ sy)
             labels = [replace(lab, box2d=tuple(b * sx for b in lab.box2d)) for lab in labels]
             P = affine_projection(P, scale=sx)
         H, W = img.shape[:2]
@@ -307,9 +311,9 @@ class DetectionDataset(torch.utils.data.Dataset):
         Wc = -(-w // 32) * 32
         canvas = np.zeros((3, Hc, Wc), dtype=np.float32)
         hh = min(h, Hc)
-        canvas[:, :hh, :w] = ((img[:hh] - IMAGE_MEAN) / IMAGE_STD).transpose(2, 0, 1)
+        canvas[:, :hh, :w] = normalise(img[:hh]).transpose(2, 0, 1)
         out_shape = (Hc // STRIDE, Wc // STRIDE)
-        targets = encode(labels, P, out_shape, CLASSES, cfg.dim_means)
+        targets = encode(labels, P, out_shape, CLASS_NAMES, cfg.dim_means)
         rays = ray_channels(P, *out_shape)
         return Sample(canvas, rays, targets, P, labels)
 
@@ -416,18 +420,14 @@ def validate(
     detections; errors over 90 deg count as front/back flips (``flip_rate``), the others give
     ``median_heading_err_deg``.
     """
-    from .evaluate import greedy_match
-
-    stats = {c: {"tp": 0, "fn": 0, "fp": 0, "rel_depth": [], "yaw": []} for c in CLASSES}
+    stats = {c: {"tp": 0, "fn": 0, "fp": 0, "rel_depth": [], "yaw": []} for c in CLASS_NAMES}
     for folder, idx in folders:
         for i in idx:
             frame = folder[i]
             H, W = frame.image.shape[:2]
-            from ..geometry import CameraCalib
-
             calib = CameraCalib(frame.P2, np.eye(4), W, H)
             dec = detector.detect_camera(frame.image, calib)
-            for c_i, c in enumerate(CLASSES):
+            for c_i, c in enumerate(CLASS_NAMES):
                 gts = [
                     lab for lab in frame.labels
                     if lab.cls == c and lab.occluded <= 1 and lab.truncated <= 0.3
@@ -487,12 +487,14 @@ def _split(n: int, val_fraction: float) -> tuple[list[int], list[int]]:
 
 
 def _detector(model: MonoNet, cfg: TrainConfig) -> MonoDetector:
-    return MonoDetector(model, CLASSES, cfg.dim_means, cfg.f_net, DetectorConfig(threshold=0.3))
+    return MonoDetector(
+        model, CLASS_NAMES, cfg.dim_means, cfg.f_net, DetectorConfig(threshold=0.3)
+    )
 
 
 def _meta(cfg: TrainConfig, command: str, report: dict[str, Any] | None) -> dict[str, Any]:
     return {
-        "classes": list(CLASSES),
+        "classes": list(CLASS_NAMES),
         "dim_means": {k: list(v) for k, v in cfg.dim_means.items()},
         "f_net": float(cfg.f_net),
         "train_command": command,
@@ -539,6 +541,7 @@ def init_from(model: MonoNet, path: str | Path) -> list[str]:
 def train(
     cfg: TrainConfig,
     out_dir: str | Path,
+    sim_root: str | Path | None = None,
     resume: bool = False,
     progress: bool = True,
     command: str = "",
@@ -552,8 +555,13 @@ def train(
     cfg : TrainConfig
     out_dir : path
         Receives ``last.pt``, ``best.pt`` and ``report.json``.
+    sim_root : path, optional
+        The folder of the ``cfg.sim_frames`` rendered frames, in the KITTI object layout
+        (:func:`fusionmot.sim.scenes.training_renders` makes it); needed when
+        ``cfg.sim_frames > 0``, whose first ``sim_frames`` frames are used.
     resume : bool
-        Continue from ``out_dir/last.pt`` (same config expected).
+        Continue from ``out_dir/last.pt``: the same config, except :data:`RESUMABLE_FIELDS`
+        (see :func:`fusionmot.camera.fit.fit`).
     progress : bool
         Show a tqdm bar with the running loss.
     command : str
@@ -561,21 +569,29 @@ def train(
     max_steps : int, optional
         Stop after this many optimiser steps in total (for tests / smoke runs).
     init : path, optional
-        Start from these weights (see :func:`init_from`) instead of a random initialisation.
+        Start from these weights (see :func:`init_from`) instead of a random initialisation
+        (ignored with ``resume``).
+
+    Raises
+    ------
+    ValueError
+        If ``cfg.sim_frames > 0`` without ``sim_root``, if no frame is left for training, or
+        on resuming with another config.
+    FileNotFoundError
+        ``resume`` without ``out_dir/last.pt``.
     """
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
 
     folders: list[tuple[KittiObjectFolder, list[int], list[int]]] = []
     if cfg.sim_frames:
-        # the renderer version is part of the key: frames of an older renderer are not reused
-        root = Path(cfg.cache) / f"seed{cfg.sim_seed}_s{cfg.cache_scale:g}_r{RENDER_VERSION}"
-        scale = cfg.cache_scale
-        logger.info("rendering / reusing %d frames in %s", cfg.sim_frames, root)
-        write_sim_dataset(root, cfg.sim_frames, cfg.sim_seed, scale=scale, progress=progress)
-        f = KittiObjectFolder(root, [f"{i:06d}" for i in range(cfg.sim_frames)])
+        if sim_root is None:
+            raise ValueError(
+                f"TrainConfig.sim_frames = {cfg.sim_frames} needs the folder of the rendered "
+                "frames: pass sim_root=fusionmot.sim.scenes.training_renders(cfg.cache, "
+                "cfg.sim_frames, cfg.sim_seed, cfg.cache_scale)"
+            )
+        f = KittiObjectFolder(sim_root, [f"{i:06d}" for i in range(cfg.sim_frames)])
         folders.append((f, *_split(len(f), cfg.val_fraction)))
     for path in cfg.kitti:
         f = KittiObjectFolder(path)
@@ -600,149 +616,39 @@ def train(
         return 0.5 * (1 + math.cos(math.pi * (step - warm) / max(1, total_steps - warm)))
 
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lr_at)
-    start_epoch, best, step = 0, -1.0, 0
-    last = out_dir / "last.pt"
-    if resume:
-        if not last.is_file():
-            raise FileNotFoundError(f"--resume: no checkpoint at {last}")
-        ck = torch.load(last, map_location="cpu", weights_only=True)
-        model.load_state_dict(ck["weights"]["state_dict"])
-        opt.load_state_dict(ck["optimizer"])
-        sched.load_state_dict(ck["scheduler"])
-        start_epoch, best, step = int(ck["epoch"]) + 1, float(ck["best"]), int(ck["step"])
-        logger.info("resumed from %s at epoch %d", last, start_epoch)
-
     low_precision = cfg.precision == "bfloat16"
     if low_precision and not native_bfloat16():
         logger.warning(
             "TrainConfig.precision = 'bfloat16', but this CPU has no native bfloat16 (AMX or "
             "AVX512-BF16): training will run slower than with 'float32'"
         )
-    report: dict[str, Any] = {}
-    for epoch in range(start_epoch, cfg.epochs):
-        model.train()
+
+    def batches(epoch: int) -> torch.utils.data.DataLoader:
         train_set.epoch = epoch
         gen = torch.Generator().manual_seed(cfg.seed * 1000 + epoch)
-        loader = torch.utils.data.DataLoader(
+        return torch.utils.data.DataLoader(
             train_set, batch_size=cfg.batch_size, shuffle=True, drop_last=True,
             collate_fn=collate, generator=gen, num_workers=0,
         )  # fmt: skip
-        it = loader
-        bar = None
-        if progress:
-            from tqdm import tqdm
 
-            bar = tqdm(loader, desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="batch")
-            it = bar
-        running: dict[str, float] = {}
-        t0 = time.perf_counter()
-        for batch in it:
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=low_precision):
-                out = model(batch["image"], batch["rays"])  # the head runs in float32
-            loss, parts = detection_loss(out, batch, model.layout, cfg.loss_weights)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
-            opt.step()
-            sched.step()
-            step += 1
-            parts["loss"] = float(loss.detach())
-            for k, v in parts.items():
-                running[k] = 0.9 * running.get(k, v) + 0.1 * v
-            if bar is not None:
-                bar.set_postfix({k: f"{v:.3f}" for k, v in running.items()})
-            if max_steps is not None and step >= max_steps:
-                break
-        logger.info(
-            "epoch %d: %s (%.0f s)", epoch + 1,
-            ", ".join(f"{k} {v:.3f}" for k, v in running.items()), time.perf_counter() - t0,
-        )  # fmt: skip
-        model.eval()
+    def loss(batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=low_precision):
+            out = model(batch["image"], batch["rays"])  # the head runs in float32
+        return detection_loss(out, batch, model.layout, cfg.loss_weights)
+
+    def validation(stats: Any) -> dict[str, Any]:
         report = validate(_detector(model, cfg), val_folders) if val_folders else {"score": 0.0}
-        report["epoch"] = epoch + 1
-        report["train_loss"] = running
-        logger.info("validation: %s", json.dumps(report))
-        weights = {
-            "format": "fusionmot-mono-v1",
-            "model_config": asdict(cfg.model),
-            "state_dict": model.state_dict(),
-            **_meta(cfg, command, report),
-        }
-        if report["score"] >= best:
-            best = report["score"]
-            save_weights(out_dir / "best.pt", model, _meta(cfg, command, report))
-        torch.save(
-            {
-                "weights": weights,
-                "optimizer": opt.state_dict(),
-                "scheduler": sched.state_dict(),
-                "epoch": epoch,
-                "best": best,
-                "step": step,
-            },
-            last,
-        )
-        (out_dir / "report.json").write_text(json.dumps(report, indent=2))
-        if max_steps is not None and step >= max_steps:
-            break
-    return report
+        report["epoch"] = stats.epoch + 1
+        report["train_loss"] = dict(stats.running)
+        return report
 
-
-# --------------------------------------------------------------------------------------------
-# CLI
-# --------------------------------------------------------------------------------------------
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``fusionmot train-detector``."""
-    d = TrainConfig()
-    parser.add_argument("--out", required=True, help="output folder (checkpoints, report)")
-    parser.add_argument("--config", help="YAML file with TrainConfig fields")
-    parser.add_argument("--sim-frames", type=int, help=f"rendered frames (default {d.sim_frames})")
-    parser.add_argument("--sim-seed", type=int, help=f"seed of the renders (default {d.sim_seed})")
-    parser.add_argument("--cache", help=f"render cache folder (default {d.cache})")
-    parser.add_argument(
-        "--kitti", action="append", help="KITTI object-layout folder (image_2/, label_2/, calib/)"
-    )
-    parser.add_argument("--epochs", type=int, help=f"default {d.epochs}")
-    parser.add_argument("--batch-size", type=int, help=f"default {d.batch_size}")
-    parser.add_argument("--lr", type=float, help=f"default {d.lr}")
-    parser.add_argument(
-        "--crop-width", type=int, help=f"training crop width [px] (default {d.crop_width})"
-    )
-    parser.add_argument("--threads", type=int, help=f"torch threads (default {d.threads})")
-    parser.add_argument("--precision", choices=tuple(_PRECISIONS),
-                        help=f"backbone number type in training (default {d.precision})")
-    parser.add_argument("--seed", type=int, help=f"default {d.seed}")
-    parser.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
-    parser.add_argument("--init", help="start from these weights (fine-tuning)")
-    parser.add_argument("--max-steps", type=int, help="stop after this many steps (smoke runs)")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-
-
-def config_from_args(args: argparse.Namespace) -> TrainConfig:
-    """Merge ``--config`` YAML and the command-line overrides into a :class:`TrainConfig`."""
-    data: dict[str, Any] = load_yaml(args.config) if args.config else {}
-    for key in ("sim_frames", "sim_seed", "cache", "epochs", "batch_size", "lr", "threads",
-                "seed", "crop_width", "precision"):  # fmt: skip
-        value = getattr(args, key)
-        if value is not None:
-            data[key] = value
-    if args.kitti:
-        data["kitti"] = tuple(args.kitti)
-    return from_dict(TrainConfig, data)
-
-
-def run(args: argparse.Namespace) -> int:
-    """Entry point of ``fusionmot train-detector``."""
-    cfg = config_from_args(args)
-    command = getattr(args, "command_line", None) or "fusionmot train-detector " + " ".join(
-        shlex.quote(a) for a in sys.argv[1:]
-    )
-    report = train(
-        cfg, args.out, resume=args.resume, progress=not args.no_progress, command=command,
-        max_steps=args.max_steps, init=args.init,
+    config_json = json.dumps(asdict(cfg))
+    return fit(
+        model, opt, sched, batches, loss, validation,
+        payload=lambda report: weights_payload(model, _meta(cfg, command, report)),
+        out_dir=out_dir, epochs=cfg.epochs, steps_per_epoch=steps_per_epoch,
+        score=lambda report: report["score"], higher_is_better=True,
+        config_json=config_json, defaults_json=json.dumps(asdict(TrainConfig())),
+        ignore_on_resume=RESUMABLE_FIELDS, resume=resume, max_steps=max_steps,
+        clip_grad_norm=10.0, progress=progress, name="detector",
     )  # fmt: skip
-    print(json.dumps(report, indent=2))
-    print(f"weights: {Path(args.out) / 'best.pt'}")
-    return 0

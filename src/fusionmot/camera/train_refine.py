@@ -1,63 +1,101 @@
-"""``fusionmot train-refiner``: train the depth refiner (:mod:`fusionmot.camera.refine`).
+"""Training the depth refiner (:mod:`fusionmot.camera.refine`; ``fusionmot train-refiner``,
+:mod:`fusionmot.apps.train_refiner`).
 
 Data
 ----
-Frames are rendered by :func:`~fusionmot.camera.data.render_sample` at KITTI ``P2`` geometry
-(frame ``i`` of seed ``s`` from ``(s, i)``: with the default ``sim_seed`` 1, the detector's own
-training scenes, here at full resolution). Each road user with occlusion level <=
-``max_occlusion``, truncation <= ``max_truncation`` and camera depth in ``depth_range``
-gives ``hypotheses`` crops (:func:`~fusionmot.camera.refine.extract_crops`), each at a depth
-``z_p = z exp(-e)`` with ``e ~ N(0, narrow_std)`` (probability ``1 - wide_fraction``) or
-``U(-wide_range, wide_range)``, and the projected centre jittered by ``N(0, uv_jitter)`` px:
-the first stage's errors, so no first-stage detections are needed. The target is
-``e = log(z / z_p)``. The hypotheses of frame ``i`` are drawn from ``(s, i, 1)``, so the samples
-do not depend on ``workers``. Validation uses ``val_frames`` frames of ``val_seed``, a seed no
-other training uses.
+Labelled frames come from a :class:`FrameSource`: frame ``i`` of seed ``s`` is
+``frames(s, i)``; ``train-refiner`` renders them
+(:class:`fusionmot.sim.scenes.RenderedFrames` at KITTI ``P2`` geometry; with the default
+``sim_seed`` 1, the detector's own training scenes, here at full resolution). Each road user
+with occlusion level <= ``max_occlusion``, truncation <= ``max_truncation`` and camera depth
+in ``depth_range`` gives ``hypotheses`` crops (:func:`~fusionmot.camera.refine.extract_crops`),
+each at a depth ``z_p = z exp(-e)`` with ``e ~ N(0, narrow_std)`` (probability
+``1 - wide_fraction``) or ``U(-wide_range, wide_range)``, and the projected centre jittered by
+``N(0, uv_jitter)`` px: the first stage's errors, so no first-stage detections are needed. The
+target is ``e = log(z / z_p)``. The hypotheses of frame ``i`` are drawn from ``(s, i, 1)``, so
+the samples do not depend on ``workers``. Validation uses ``val_frames`` frames of
+``val_seed``, a seed no other training uses.
 
-Samples are cached in ``OUT/samples_{train,val}.npz`` with the options that made them, and
-reused when a later run (or ``--resume``) asks for the same.
+Samples are cached in ``OUT/samples_{train,val}.npz`` with the options (and the frame
+source's description) that made them, and reused when a later run (or ``resume``) asks for
+the same.
 
 Training
 --------
 The Laplacian negative log-likelihood ``|e - mu| / b + log b`` with AdamW and a one-cycle
 schedule; each batch is mirrored (probability 1/2, the depth does not change) and gets a
-random gain in ``[0.8, 1.2]`` and offset in ``[-15, 15]`` grey levels. ``OUT/last.pt`` is
-written every epoch (with the optimiser and schedule, for ``--resume``), ``OUT/best.pt`` at
-the lowest validation loss, and ``OUT/report.json`` at the end.
+random gain in ``[0.8, 1.2]`` and offset in ``[-15, 15]`` grey levels. The loop is
+:func:`fusionmot.camera.fit.fit`: ``OUT/last.pt`` every epoch (with the optimiser and
+schedule, for ``resume``), ``OUT/best.pt`` at the lowest validation loss, and
+``OUT/report.json``.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import math
-import shlex
-import sys
-import time
+from collections.abc import Iterator, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import torch
 
 from .._validate import positive_float, positive_int, prob_float
-from ..config import from_dict, load_yaml
-from .data import CLASSES, SceneGenConfig, kitti_p2_calib, render_sample
+from ..classes import CLASS_NAMES
+from ..datasets.kitti import ObjectLabel
+from ..geometry import CameraCalib
+from .fit import EpochStats, fit
 from .refine import (
     LOG_SCALE_RANGE,
+    GroundModel,
     RefineConfig,
     RefineNet,
     crops_to_tensor,
     extract_crops,
     image_pyramid,
-    save_refiner,
+    refiner_payload,
 )
 from .targets import project_centre
 
-__all__ = ["RefineTrainConfig", "make_samples", "train_refiner", "add_arguments", "run"]
+__all__ = [
+    "FrameSource",
+    "RefineTrainConfig",
+    "frame_samples",
+    "make_samples",
+    "laplace_nll",
+    "validate",
+    "train_refiner",
+    "RESUMABLE_FIELDS",
+]
+
+#: :class:`RefineTrainConfig` fields that ``resume`` lets change: thread and worker counts
+#: (the samples do not depend on them). The one-cycle schedule fixes its length when it is
+#: made, so ``epochs`` cannot change.
+RESUMABLE_FIELDS = ("threads", "workers")
+
+
+class FrameSource(Protocol):
+    """Labelled frames by seed and index, e.g. :class:`fusionmot.sim.scenes.RenderedFrames`.
+
+    Picklable when ``RefineTrainConfig.workers > 1`` (the frames are made in worker
+    processes).
+    """
+
+    def __call__(
+        self, seed: int, index: int
+    ) -> tuple[np.ndarray, CameraCalib, Sequence[ObjectLabel], GroundModel | None]:
+        """``(image (H, W, 3) uint8, calib, camera-frame labels, ground)`` of frame ``index``
+        of ``seed``; ``ground`` is the scene's ground model (``None`` if unknown)."""
+        ...
+
+    def describe(self) -> Mapping[str, Any]:
+        """What the frames depend on besides the seeds (JSON-able; part of the sample cache
+        key)."""
+        ...
 
 logger = logging.getLogger(__name__)
 
@@ -95,10 +133,13 @@ class RefineTrainConfig:
     workers : int
         Processes that render the frames.
     model : RefineConfig
-    scene : SceneGenConfig
-        The random scenes rendered for the crops, e.g. ``{hilly: 0.7}`` for more frames with
-        grade changes (the first stage and the evaluation use the default, 0.3). Part of the
-        samples' cache key, so caches made before the field existed are rendered again.
+    scene : mapping
+        Fields of :class:`fusionmot.sim.scenes.SceneGenConfig` that the rendered scenes
+        change from its defaults, e.g. ``{hilly: 0.7}`` for more frames with grade changes
+        (the first stage and the evaluation use the default, 0.3). Read by whoever makes
+        the :class:`FrameSource` (``train-refiner``: :class:`~fusionmot.sim.scenes.
+        RenderedFrames`), which checks them; the source's description is part of the
+        samples' cache key.
     true_ground_rows : bool
         Give the crops' row heights above each scene's true ground (as
         ``MonoDetector.detect(..., ground=)`` does at run time) instead of above a flat one.
@@ -126,7 +167,7 @@ class RefineTrainConfig:
     threads: int = 1
     workers: int = 1
     model: RefineConfig = RefineConfig()
-    scene: SceneGenConfig = SceneGenConfig()
+    scene: dict[str, Any] = field(default_factory=dict)
     true_ground_rows: bool = False
 
     def __post_init__(self) -> None:
@@ -150,13 +191,19 @@ class RefineTrainConfig:
                 f"RefineTrainConfig.depth_range must be (near, far) with 0 < near < far [m], "
                 f"got {self.depth_range}"
             )
-        if self.model.num_classes != len(CLASSES):
+        if self.model.num_classes != len(CLASS_NAMES):
             raise ValueError(
-                f"RefineTrainConfig.model.num_classes must be {len(CLASSES)} ({CLASSES})"
+                f"RefineTrainConfig.model.num_classes must be {len(CLASS_NAMES)} ({CLASS_NAMES})"
+            )
+        if not isinstance(self.scene, Mapping):
+            raise ValueError(
+                f"RefineTrainConfig.scene must be a mapping of SceneGenConfig fields, "
+                f"got {self.scene!r}"
             )
 
-    def sample_key(self, split: str) -> str:
-        """What the ``split`` samples depend on (a cache made with other options is redone)."""
+    def sample_key(self, split: str, frames: Mapping[str, Any]) -> str:
+        """What the ``split`` samples depend on, ``frames`` being the frame source's
+        description (a cache made with other options is redone)."""
         fields = ("hypotheses", "narrow_std", "wide_fraction", "wide_range", "uv_jitter",
                   "max_occlusion", "max_truncation", "depth_range",
                   "true_ground_rows")  # fmt: skip
@@ -165,22 +212,30 @@ class RefineTrainConfig:
         train = split == "train"
         key["frames"] = self.sim_frames if train else self.val_frames
         key["seed"] = self.sim_seed if train else self.val_seed
-        key["scene"] = asdict(self.scene)
+        key["scene"] = dict(frames)
         return json.dumps(key, sort_keys=True, default=list)
 
 
-def _frame_samples(cfg: RefineTrainConfig, seed: int, i: int) -> dict[str, list[Any]]:
-    calib = kitti_p2_calib()
-    image, labels, world = render_sample(calib, np.random.default_rng([seed, i]), cfg.scene)
-    ground = world.ground.height if cfg.true_ground_rows else None
-    rng = np.random.default_rng([seed, i, 1])
+def frame_samples(
+    cfg: RefineTrainConfig,
+    image: np.ndarray,
+    calib: CameraCalib,
+    labels: Sequence[ObjectLabel],
+    rng: np.random.Generator,
+    ground: GroundModel | None = None,
+) -> dict[str, list[Any]]:
+    """The crops of one labelled frame (see the module docstring), as lists per sample key.
+
+    ``ground`` gives the row heights when ``cfg.true_ground_rows`` (otherwise a flat ground).
+    """
+    ground = ground if cfg.true_ground_rows else None
     pyr = image_pyramid(image, 4)
     out: dict[str, list[Any]] = {k: [] for k in _SAMPLE_KEYS}
     lo, hi = cfg.depth_range
     for lab in labels:
         z = float(lab.centre[2])
         if (
-            lab.cls not in CLASSES or lab.occluded > cfg.max_occlusion
+            lab.cls not in CLASS_NAMES or lab.occluded > cfg.max_occlusion
             or lab.truncated > cfg.max_truncation or not lo <= z <= hi
         ):  # fmt: skip
             continue
@@ -198,26 +253,28 @@ def _frame_samples(cfg: RefineTrainConfig, seed: int, i: int) -> dict[str, list[
                                            ground=ground)  # fmt: skip
             for key, val in zip(
                 _SAMPLE_KEYS,
-                (crops[0], heights[0], CLASSES.index(lab.cls), math.log(zp), e, z),
+                (crops[0], heights[0], CLASS_NAMES.index(lab.cls), math.log(zp), e, z),
                 strict=True,
             ):
                 out[key].append(val)
     return out
 
 
-def _chunk(args: tuple[RefineTrainConfig, int, int, int]) -> dict[str, list[Any]]:
-    cfg, seed, start, stop = args
+def _chunk(args: tuple[RefineTrainConfig, FrameSource, int, int, int]) -> dict[str, list[Any]]:
+    cfg, frames, seed, start, stop = args
     out: dict[str, list[Any]] = {k: [] for k in _SAMPLE_KEYS}
     for i in range(start, stop):
-        for key, val in _frame_samples(cfg, seed, i).items():
+        image, calib, labels, ground = frames(seed, i)
+        rng = np.random.default_rng([seed, i, 1])
+        for key, val in frame_samples(cfg, image, calib, labels, rng, ground).items():
             out[key].extend(val)
     return out
 
 
 def make_samples(
-    cfg: RefineTrainConfig, split: str = "train", progress: bool = False
+    cfg: RefineTrainConfig, frames: FrameSource, split: str = "train", progress: bool = False
 ) -> dict[str, np.ndarray]:
-    """Render the ``split`` (``"train"`` or ``"val"``) frames and cut their crops.
+    """Make the ``split`` (``"train"`` or ``"val"``) frames and cut their crops.
 
     Returns
     -------
@@ -230,24 +287,24 @@ def make_samples(
         raise ValueError(f"split must be 'train' or 'val', got {split!r}")
     n, seed = (cfg.sim_frames, cfg.sim_seed) if split == "train" else (cfg.val_frames, cfg.val_seed)
     step = max(1, min(50, math.ceil(n / cfg.workers)))
-    jobs = [(cfg, seed, a, min(a + step, n)) for a in range(0, n, step)]
+    jobs = [(cfg, frames, seed, a, min(a + step, n)) for a in range(0, n, step)]
     parts: list[dict[str, list[Any]]] = []
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=n, desc=f"render {split}", unit="frame")
+        bar = tqdm(total=n, desc=f"frames {split}", unit="frame")
     if cfg.workers > 1:
         with ProcessPoolExecutor(cfg.workers) as pool:
             for job, part in zip(jobs, pool.map(_chunk, jobs), strict=True):
                 parts.append(part)
                 if bar is not None:
-                    bar.update(job[3] - job[2])
+                    bar.update(job[4] - job[3])
     else:
         for job in jobs:
             parts.append(_chunk(job))
             if bar is not None:
-                bar.update(job[3] - job[2])
+                bar.update(job[4] - job[3])
     if bar is not None:
         bar.close()
     dtypes = {"crops": np.uint8, "heights": np.float32, "cls": np.int64, "log_zp": np.float32,
@@ -262,16 +319,16 @@ def make_samples(
 
 
 def _cached_samples(
-    cfg: RefineTrainConfig, out: Path, split: str, progress: bool
+    cfg: RefineTrainConfig, frames: FrameSource, out: Path, split: str, progress: bool
 ) -> dict[str, np.ndarray]:
     path = out / f"samples_{split}.npz"
-    key = cfg.sample_key(split)
+    key = cfg.sample_key(split, frames.describe())
     if path.is_file():
         with np.load(path) as f:
             if str(f["key"]) == key:
                 logger.info("reusing %s", path)
                 return {k: f[k] for k in _SAMPLE_KEYS}
-    samples = make_samples(cfg, split, progress)
+    samples = make_samples(cfg, frames, split, progress)
     np.savez(path, key=np.array(key), **samples)
     return samples
 
@@ -324,18 +381,44 @@ def validate(net: RefineNet, s: dict[str, np.ndarray], batch: int = 512) -> dict
 def train_refiner(
     cfg: RefineTrainConfig,
     out: str | Path,
+    frames: FrameSource,
     resume: bool = False,
     progress: bool = True,
     command: str = "",
     max_steps: int | None = None,
 ) -> dict[str, Any]:
-    """Train a :class:`~fusionmot.camera.refine.RefineNet`; returns the last validation report."""
+    """Train a :class:`~fusionmot.camera.refine.RefineNet`; returns the last validation report.
+
+    Parameters
+    ----------
+    cfg : RefineTrainConfig
+    out : path
+        Receives the samples, ``last.pt``, ``best.pt`` and ``report.json``.
+    frames : FrameSource
+        The labelled frames (``fusionmot.sim.scenes.RenderedFrames`` for renders).
+    resume : bool
+        Continue from ``out/last.pt``: the same config, except :data:`RESUMABLE_FIELDS`
+        (see :func:`fusionmot.camera.fit.fit`).
+    progress : bool
+        Show progress bars.
+    command : str
+        The command line, recorded in the weights.
+    max_steps : int, optional
+        Stop after this many optimiser steps in total (for tests / smoke runs).
+
+    Raises
+    ------
+    ValueError
+        If there are fewer training samples than a batch, or on resuming with another config.
+    FileNotFoundError
+        ``resume`` without ``out/last.pt``.
+    """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
-    train_s = _cached_samples(cfg, out, "train", progress)
-    val_s = _cached_samples(cfg, out, "val", progress)
+    train_s = _cached_samples(cfg, frames, out, "train", progress)
+    val_s = _cached_samples(cfg, frames, out, "val", progress)
     n = len(train_s["cls"])
     if n < cfg.batch_size:
         raise ValueError(f"only {n} training samples for batches of {cfg.batch_size}")
@@ -345,112 +428,35 @@ def train_refiner(
     sched = torch.optim.lr_scheduler.OneCycleLR(
         opt, cfg.lr, total_steps=cfg.epochs * per_epoch, pct_start=0.1
     )
-    start, best = 0, math.inf
     config_json = json.dumps(asdict(cfg), default=list)
-    if resume and (out / "last.pt").is_file():
-        ck = torch.load(out / "last.pt", map_location="cpu", weights_only=True)
-        before = json.loads(ck["weights"]["train_config"])
-        # fields added since that checkpoint was written had their default then
-        defaults = json.loads(json.dumps(asdict(RefineTrainConfig()), default=list))
-        for name, value in defaults.items():
-            before.setdefault(name, value)
-        changed = sorted(  # workers do not change the samples, threads only the rounding
-            k for k, v in json.loads(config_json).items()
-            if before.get(k) != v and k not in ("threads", "workers")
-        )  # fmt: skip
-        if changed:
-            raise ValueError(
-                f"--resume: {out / 'last.pt'} was trained with other values of {changed}; "
-                "resume with the same options, or train into a new --out"
-            )
-        net.load_state_dict(ck["weights"]["state_dict"])
-        opt.load_state_dict(ck["optimizer"])
-        sched.load_state_dict(ck["scheduler"])
-        start, best = int(ck["epoch"]) + 1, float(ck["best"])
     meta = {"train_command": command, "train_config": config_json}
-    report: dict[str, Any] = {}
-    steps = 0
-    for epoch in range(start, cfg.epochs):
+
+    def batches(epoch: int) -> Iterator[tuple[np.ndarray, np.ndarray]]:
         rng = np.random.default_rng([cfg.seed, epoch])
         perm = rng.permutation(n)
-        net.train()
-        t0, total = time.perf_counter(), 0.0
-        batches = range(per_epoch)
-        if progress:
-            from tqdm import tqdm
-
-            batches = tqdm(batches, desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="batch")
-        for b in batches:
+        for b in range(per_epoch):
             idx = np.sort(perm[b * cfg.batch_size : (b + 1) * cfg.batch_size])
-            mu, lb = _forward(net, train_s, idx, _augment(train_s["crops"][idx], rng))
-            loss = laplace_nll(torch.from_numpy(train_s["target"][idx]), mu, lb)
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-            sched.step()
-            total += loss.item()
-            steps += 1
-            if progress:
-                batches.set_postfix(loss=f"{total / (b + 1):.3f}")  # type: ignore[attr-defined]
-            if max_steps is not None and steps >= max_steps:
-                break
-        report = validate(net, val_s)
-        report.update(epoch=epoch, train_loss=total / max(1, b + 1),
-                      seconds=time.perf_counter() - t0)  # fmt: skip
-        logger.info("refiner epoch %d: %s", epoch, report)
-        weights = {**meta, "validation": json.dumps(report)}
-        path = save_refiner(out / "weights.tmp", net, CLASSES, weights)
-        payload = torch.load(path, weights_only=True)
-        state = {"weights": payload, "optimizer": opt.state_dict(),
-                 "scheduler": sched.state_dict(), "epoch": epoch,
-                 "best": min(best, report["loss"])}  # fmt: skip
-        torch.save(state, out / "last.pt")
-        if report["loss"] < best:
-            best = report["loss"]
-            path.replace(out / "best.pt")
-        else:
-            path.unlink()
-        if max_steps is not None and steps >= max_steps:
-            break
-    (out / "report.json").write_text(json.dumps(report, indent=2))
-    return report
+            yield idx, _augment(train_s["crops"][idx], rng)
 
+    def loss(batch: tuple[np.ndarray, np.ndarray]) -> tuple[torch.Tensor, dict[str, float]]:
+        idx, crops = batch
+        mu, lb = _forward(net, train_s, idx, crops)
+        return laplace_nll(torch.from_numpy(train_s["target"][idx]), mu, lb), {}
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``fusionmot train-refiner``."""
-    d = RefineTrainConfig()
-    parser.add_argument("--out", required=True, help="output folder (samples, checkpoints)")
-    parser.add_argument("--config", help="YAML file with RefineTrainConfig fields")
-    parser.add_argument("--sim-frames", type=int, help=f"training frames ({d.sim_frames})")
-    parser.add_argument("--val-frames", type=int, help=f"validation frames ({d.val_frames})")
-    parser.add_argument("--epochs", type=int, help=f"default {d.epochs}")
-    parser.add_argument("--lr", type=float, help=f"default {d.lr}")
-    parser.add_argument("--threads", type=int, help=f"torch threads (default {d.threads})")
-    parser.add_argument("--workers", type=int, help=f"render processes (default {d.workers})")
-    parser.add_argument("--seed", type=int, help=f"default {d.seed}")
-    parser.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
-    parser.add_argument("--max-steps", type=int, help="stop after this many steps (smoke runs)")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    def validation(stats: EpochStats) -> dict[str, Any]:
+        report: dict[str, Any] = validate(net, val_s)
+        report.update(epoch=stats.epoch, train_loss=stats.mean_loss, seconds=stats.seconds)
+        return report
 
-
-def config_from_args(args: argparse.Namespace) -> RefineTrainConfig:
-    """Merge ``--config`` YAML and the command-line overrides into a config."""
-    data: dict[str, Any] = load_yaml(args.config) if args.config else {}
-    for key in ("sim_frames", "val_frames", "epochs", "lr", "threads", "workers", "seed"):
-        value = getattr(args, key)
-        if value is not None:
-            data[key] = value
-    return from_dict(RefineTrainConfig, data)
-
-
-def run(args: argparse.Namespace) -> int:
-    """Entry point of ``fusionmot train-refiner``."""
-    cfg = config_from_args(args)
-    command = getattr(args, "command_line", None) or "fusionmot train-refiner " + " ".join(
-        shlex.quote(a) for a in sys.argv[1:]
-    )
-    report = train_refiner(cfg, args.out, resume=args.resume, progress=not args.no_progress,
-                           command=command, max_steps=args.max_steps)  # fmt: skip
-    print(json.dumps(report, indent=2))
-    print(f"weights: {Path(args.out) / 'best.pt'}")
-    return 0
+    return fit(
+        net, opt, sched, batches, loss, validation,
+        payload=lambda report: refiner_payload(
+            net, CLASS_NAMES, {**meta, "validation": json.dumps(report)}
+        ),
+        out_dir=out, epochs=cfg.epochs, steps_per_epoch=per_epoch,
+        score=lambda report: report["loss"], higher_is_better=False,
+        config_json=config_json,
+        defaults_json=json.dumps(asdict(RefineTrainConfig()), default=list),
+        ignore_on_resume=RESUMABLE_FIELDS, resume=resume, max_steps=max_steps,
+        progress=progress, name="refiner",
+    )  # fmt: skip

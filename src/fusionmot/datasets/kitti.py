@@ -1,7 +1,11 @@
-"""KITTI tracking: readers, writers and frame transforms.
+"""KITTI: readers, writers, frame transforms and conventions (tracking and object layouts).
 
-This is the only module in the package that knows about KITTI's coordinate frames. Everything it
-returns to the rest of the library is in the **ego frame**.
+This is the only module in the package that knows about KITTI's coordinate frames and
+conventions: the ``P2`` camera (:func:`kitti_p2_calib`), the label types (:data:`KITTI_TYPES`,
+from the class registry :mod:`fusionmot.classes`), the observation angle ``alpha``
+(:func:`ry_to_alpha`) and the camera-rect <-> ego transforms of boxes. Everything it returns
+to the rest of the library is in the **ego frame**, except the object-layout labels
+(:class:`ObjectLabel`), which the detector trains on in the camera frame.
 
 Frames
 ------
@@ -39,6 +43,16 @@ whose ``z`` is the *centre* height in the ego frame and whose ``psi`` is counter
 ego x. The conversion is exact both ways (the small tilt between camera and IMU axes is handled
 by solving for the heading in the 2x2 block of the rotation rather than by dropping components).
 
+Object layout
+-------------
+The KITTI *object* benchmark stores one frame per file: ``image_2/NNNNNN.png``,
+``label_2/NNNNNN.txt`` (15 or 16 columns: type, truncated, occluded, alpha, 2D box, h w l,
+bottom centre, rotation_y[, score]) and ``calib/NNNNNN.txt`` (``P2`` and friends).
+:class:`KittiObjectFolder` reads such a folder (the real benchmark, or renders written by
+:func:`fusionmot.sim.scenes.write_sim_dataset`) into :class:`ObjectLabel` lists, which are
+camera-frame boxes of any :class:`~fusionmot.geometry.CameraCalib`
+(:func:`label_from_box`, :func:`box_from_label`).
+
 Files
 -----
 Every reader checks the number of columns and parses every number; a malformed or truncated
@@ -55,6 +69,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..classes import CLASSES
 from ..geometry import (
     Box3D,
     CameraCalib,
@@ -84,6 +99,22 @@ __all__ = [
     "write_tracking_results",
     "KittiResult",
     "observation_angle",
+    "ry_to_alpha",
+    "alpha_to_ry",
+    "KITTI_P2",
+    "KITTI_CAMERA_HEIGHT",
+    "KITTI_CAMERA_AHEAD_OF_VELODYNE",
+    "kitti_p2_calib",
+    "KITTI_TYPES",
+    "ObjectLabel",
+    "label_from_box",
+    "box_from_label",
+    "read_object_labels",
+    "write_object_labels",
+    "read_object_p2",
+    "write_object_calib",
+    "KittiFrame",
+    "KittiObjectFolder",
     "group_by_frame",
     "sigmoid",
     "DETECTORS",
@@ -112,6 +143,47 @@ TRACKING_IMAGE_SIZE: dict[str, tuple[int, int]] = {
 def image_size(seq: str) -> tuple[int, int]:
     """``(width, height)`` [px] of KITTI tracking training sequence ``seq``'s ``image_02``."""
     return TRACKING_IMAGE_SIZE.get(seq, (IMAGE_WIDTH, IMAGE_HEIGHT))
+
+
+#: KITTI label type -> class name (:mod:`fusionmot.classes`); the types not listed (Van,
+#: Truck, Tram, Misc, Person_sitting, DontCare) are no class of the package.
+KITTI_TYPES: dict[str, str] = {c.kitti_type: c.name for c in CLASSES}
+_KITTI_NAME = {v: k for k, v in KITTI_TYPES.items()}
+
+#: KITTI tracking ``P2`` (left colour camera, rectified), e.g. ``training/calib/0000.txt``.
+KITTI_P2 = np.array(
+    [
+        [721.5377, 0.0, 609.5593, 44.85728],
+        [0.0, 721.5377, 172.854, 0.2163791],
+        [0.0, 0.0, 1.0, 0.002745884],
+    ]
+)
+KITTI_P2.setflags(write=False)
+#: Height of KITTI's rectified camera-0 frame above the road [m] (the KITTI sensor setup).
+KITTI_CAMERA_HEIGHT = 1.65
+#: How far the camera-0 frame sits ahead of the Velodyne on the KITTI car [m].
+KITTI_CAMERA_AHEAD_OF_VELODYNE = 0.27
+
+
+def kitti_p2_calib(
+    mount_height: float = KITTI_CAMERA_HEIGHT,
+    mount_x: float = 0.0,
+    width: int = IMAGE_WIDTH,
+    height: int = IMAGE_HEIGHT,
+) -> CameraCalib:
+    """KITTI's left colour camera (``P2``, f = 721.5 px) on a level mount, as a
+    :class:`~fusionmot.geometry.CameraCalib`.
+
+    The camera-rect frame sits ``mount_height`` above the ground and ``mount_x`` ahead of the
+    ego origin, which is on the ground (``P2`` itself holds the 0.06 m offset of camera 2).
+    With the default ``mount_x = 0`` the ego origin is under the camera: the geometry at which
+    the shipped detector was trained and is evaluated. ``mount_x =``
+    :data:`KITTI_CAMERA_AHEAD_OF_VELODYNE` puts the ego origin under the Velodyne, as on the
+    KITTI car (:func:`fusionmot.sim.camera.kitti_p2_calib`, the simulator's preset).
+    Neither is the ego frame of the real recordings (the IMU, :class:`KittiCalib`).
+    """
+    T = CameraCalib.level_extrinsics(mount_height=mount_height, mount_x=mount_x)
+    return CameraCalib(P=KITTI_P2.copy(), T_cam_ego=T, width=width, height=height)
 
 #: Detector name -> class id used in column 2 of the published CSVs.
 _DET_TYPE_ID = {"pedestrian": 1, "car": 2, "cyclist": 3}
@@ -397,9 +469,30 @@ def ego_box_to_kitti(
             float(c[2]), float(wrap_angle(ry)))
 
 
+def ry_to_alpha(ry: float | np.ndarray, x: float | np.ndarray, z: float | np.ndarray):
+    """KITTI's observation angle ``alpha = ry - atan2(x, z)``, wrapped to (-pi, pi] [rad].
+
+    ``alpha`` is how the object looks from the camera: it is what an image patch determines;
+    ``ry`` (``rotation_y``, the yaw about camera +y) additionally depends on the bearing
+    ``atan2(x, z)`` of the object's camera-frame position. Scalars give a float (through
+    :func:`math.atan2`), arrays an array (through :func:`numpy.arctan2`; the two can differ in
+    the last bit).
+    """
+    if np.ndim(ry) == 0 and np.ndim(x) == 0 and np.ndim(z) == 0:
+        return float(wrap_angle(float(ry) - math.atan2(float(x), float(z))))
+    return wrap_angle(np.asarray(ry) - np.arctan2(x, z))
+
+
+def alpha_to_ry(alpha: float | np.ndarray, x: float | np.ndarray, z: float | np.ndarray):
+    """Inverse of :func:`ry_to_alpha`: ``ry = alpha + atan2(x, z)``, wrapped [rad]."""
+    if np.ndim(alpha) == 0 and np.ndim(x) == 0 and np.ndim(z) == 0:
+        return float(wrap_angle(float(alpha) + math.atan2(float(x), float(z))))
+    return wrap_angle(np.asarray(alpha) + np.arctan2(x, z))
+
+
 def observation_angle(x: float, z: float, rotation_y: float) -> float:
-    """KITTI ``alpha``: the observation angle ``rotation_y - atan2(x, z)``, wrapped [rad]."""
-    return float(wrap_angle(rotation_y - math.atan2(x, z)))
+    """KITTI ``alpha`` of a camera-rect position ``(x, z)``: :func:`ry_to_alpha` [rad]."""
+    return float(ry_to_alpha(rotation_y, x, z))
 
 
 # --------------------------------------------------------------------------------------------
@@ -810,3 +903,237 @@ def write_tracking_results(path: str | Path, rows: Iterable[KittiResult]) -> int
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("".join(r.line() + "\n" for r in rows))
     return len(rows)
+
+
+# --------------------------------------------------------------------------------------------
+# Object layout: camera-frame labels, label_2 / calib files, folders
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ObjectLabel:
+    """One object in a camera frame (KITTI camera-rect convention: x right, y down, z forward).
+
+    Attributes
+    ----------
+    cls : str
+        A class name (:data:`fusionmot.classes.CLASS_NAMES`), or ``"ignore"`` for a region
+        the detector's loss must not punish (KITTI DontCare / Van / ..., or a heavily
+        occluded or truncated simulated object).
+    centre : tuple of float
+        Centre of the 3D box (not KITTI's bottom centre) [m].
+    dims : tuple of float
+        ``(l, w, h)`` [m].
+    ry : float
+        KITTI ``rotation_y``: yaw about the camera +y axis, 0 = heading along camera +x [rad].
+    box2d : tuple of float
+        ``(x1, y1, x2, y2)`` image box [px].
+    truncated : float
+        Fraction of the projected box outside the image, in [0, 1].
+    occluded : int
+        KITTI occlusion level: 0 fully visible, 1 partly, 2 largely occluded, 3 unknown.
+    """
+
+    cls: str
+    centre: tuple[float, float, float]
+    dims: tuple[float, float, float]
+    ry: float
+    box2d: tuple[float, float, float, float]
+    truncated: float = 0.0
+    occluded: int = 0
+
+    @property
+    def alpha(self) -> float:
+        """Observation angle (:func:`ry_to_alpha`) [rad]."""
+        return float(ry_to_alpha(self.ry, self.centre[0], self.centre[2]))
+
+
+def label_from_box(
+    cls: str, box: Box3D, calib: CameraCalib, truncated: float = 0.0, occluded: int = 0
+) -> ObjectLabel | None:
+    """Express an ego-frame box as an :class:`ObjectLabel` of ``calib``'s camera; ``None`` if
+    its centre or a corner is behind the camera (depth <= 0.1 m).
+
+    The heading vector ``(cos psi, sin psi, 0)`` is rotated into the camera frame, where
+    ``rotation_y = atan2(-h_z, h_x)`` (KITTI: heading ``(cos ry, 0, -sin ry)``).
+    """
+    centre = calib.ego_to_cam(np.array([[box.x, box.y, box.z]]))[0]
+    if centre[2] <= 0.1:
+        return None
+    heading = calib.T_cam_ego[:3, :3] @ np.array([math.cos(box.psi), math.sin(box.psi), 0.0])
+    ry = math.atan2(-heading[2], heading[0])
+    uv, depth = calib.project(box.corners())
+    if np.any(depth <= 0.1):
+        return None
+    x1, y1 = uv.min(axis=0)
+    x2, y2 = uv.max(axis=0)
+    return ObjectLabel(
+        cls=cls,
+        centre=(float(centre[0]), float(centre[1]), float(centre[2])),
+        dims=(box.l, box.w, box.h),
+        ry=float(wrap_angle(ry)),
+        box2d=(float(x1), float(y1), float(x2), float(y2)),
+        truncated=truncated,
+        occluded=occluded,
+    )
+
+
+def box_from_label(label: ObjectLabel, calib: CameraCalib) -> Box3D:
+    """Inverse of :func:`label_from_box`: the ego-frame box of a camera-frame label."""
+    c = calib.cam_to_ego(np.array([label.centre]))[0]
+    h_cam = np.array([math.cos(label.ry), 0.0, -math.sin(label.ry)])
+    h_ego = calib.T_ego_cam[:3, :3] @ h_cam
+    l, w, h = label.dims
+    return Box3D(float(c[0]), float(c[1]), float(c[2]), l, w, h, math.atan2(h_ego[1], h_ego[0]))
+
+
+def write_object_labels(path: str | Path, labels: Sequence[ObjectLabel]) -> None:
+    """Write labels as a KITTI object ``label_2`` file (location = *bottom* centre; a class
+    without a KITTI type, e.g. ``"ignore"``, is written as ``DontCare``)."""
+    lines = []
+    for lab in labels:
+        name = _KITTI_NAME.get(lab.cls, "DontCare")
+        l, w, h = lab.dims
+        x, y, z = lab.centre
+        lines.append(
+            f"{name} {lab.truncated:.3f} {lab.occluded:d} {lab.alpha:.5f} "
+            + " ".join(f"{b:.2f}" for b in lab.box2d)
+            + f" {h:.4f} {w:.4f} {l:.4f} {x:.4f} {y + h / 2:.4f} {z:.4f} {lab.ry:.5f}"
+        )
+    Path(path).write_text("\n".join(lines) + ("\n" if lines else ""))
+
+
+def read_object_labels(path: str | Path) -> list[ObjectLabel]:
+    """Read a KITTI object ``label_2`` file (15 or 16 columns per line).
+
+    Types outside :data:`KITTI_TYPES` become ``"ignore"`` labels (DontCare regions and
+    Van/Truck/... boxes that the detector's loss must not punish).
+
+    Raises
+    ------
+    ValueError
+        If the file is missing or a line is malformed (names file and line).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"KITTI label file not found: {path}")
+    out = []
+    for no, text in enumerate(path.read_text().splitlines(), start=1):
+        tok = text.split()
+        if not tok:
+            continue
+        if len(tok) not in (15, 16):
+            raise ValueError(f"{path}:{no}: expected 15 or 16 columns, got {len(tok)}")
+        try:
+            vals = [float(t) for t in tok[1:15]]
+        except ValueError as err:
+            raise ValueError(f"{path}:{no}: non-numeric field ({err})") from None
+        trunc, occ, _alpha, x1, y1, x2, y2, h, w, l, x, y, z, ry = vals
+        cls = KITTI_TYPES.get(tok[0], "ignore")
+        if cls == "ignore" or min(h, w, l) <= 0:
+            cls, h, w, l, x, y, z, ry = "ignore", 1.0, 1.0, 1.0, 0.0, 0.0, 1.0, 0.0
+        out.append(
+            ObjectLabel(
+                cls=cls,
+                centre=(x, y - h / 2.0, z),
+                dims=(l, w, h),
+                ry=float(wrap_angle(ry)),
+                box2d=(x1, y1, x2, y2),
+                truncated=float(np.clip(trunc, 0.0, 1.0)),
+                occluded=int(occ),
+            )
+        )
+    return out
+
+
+def read_object_p2(path: str | Path) -> np.ndarray:
+    """Read the ``P2`` (3, 4) matrix from a KITTI object or tracking calibration file."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"KITTI calibration file not found: {path}")
+    for text in path.read_text().splitlines():
+        tok = text.split()
+        if tok and tok[0].rstrip(":") == "P2":
+            if len(tok) != 13:
+                raise ValueError(f"{path}: P2 needs 12 numbers, got {len(tok) - 1}")
+            return np.array([float(t) for t in tok[1:]]).reshape(3, 4)
+    raise ValueError(f"{path}: no P2 line")
+
+
+def write_object_calib(path: str | Path, P2: np.ndarray) -> None:
+    """Write a KITTI object ``calib`` file for a single camera ``P2`` (3, 4).
+
+    ``P0`` is ``P2`` without its translation column, ``P3 = P2``, and the rectification and
+    the Velodyne / IMU transforms are identities (a frame that has only this camera).
+    """
+    P2 = np.asarray(P2, dtype=float)
+    if P2.shape != (3, 4) or not np.all(np.isfinite(P2)):
+        raise ValueError(f"P2 must be a finite (3, 4) array, got {P2!r}")
+    P0 = P2.copy()
+    P0[:, 3] = 0.0
+    row = " ".join(f"{v:.12e}" for v in P2.ravel())
+    eye = " ".join(f"{v:.12e}" for v in np.eye(3).ravel())
+    tr = " ".join(f"{v:.12e}" for v in np.hstack([np.eye(3), np.zeros((3, 1))]).ravel())
+    p0 = " ".join(f"{v:.12e}" for v in P0.ravel())
+    Path(path).write_text(
+        f"P0: {p0}\nP1: {p0}\nP2: {row}\nP3: {row}\nR0_rect: {eye}\n"
+        f"Tr_velo_to_cam: {tr}\nTr_imu_to_velo: {tr}\n"
+    )
+
+
+@dataclass(frozen=True)
+class KittiFrame:
+    """One frame of an object-layout folder: RGB ``image`` (H, W, 3) uint8, ``P2`` (3, 4)
+    and the camera-frame ``labels``."""
+
+    name: str
+    image: np.ndarray
+    P2: np.ndarray
+    labels: list[ObjectLabel]
+
+
+class KittiObjectFolder:
+    """A folder in the KITTI object layout: ``image_2/*.png``, ``label_2/*.txt``, ``calib/*.txt``.
+
+    Works for the real KITTI object benchmark (``training/``) and for folders of renders
+    (:func:`fusionmot.sim.scenes.write_sim_dataset`).
+
+    Parameters
+    ----------
+    root : path
+        The folder that holds ``image_2``, ``label_2`` and ``calib``.
+    names : sequence of str, optional
+        Frame names (file stems) to use, e.g. a train/val split; default all labelled frames.
+    """
+
+    def __init__(self, root: str | Path, names: Sequence[str] | None = None) -> None:
+        self.root = Path(root)
+        for sub in ("image_2", "label_2", "calib"):
+            if not (self.root / sub).is_dir():
+                raise ValueError(
+                    f"{self.root} is not in the KITTI object layout: missing {sub}/ "
+                    "(expected image_2/, label_2/, calib/)"
+                )
+        if names is None:
+            names = sorted(p.stem for p in (self.root / "label_2").glob("*.txt"))
+        self.names = list(names)
+        if not self.names:
+            raise ValueError(f"no labelled frames in {self.root / 'label_2'}")
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    def __getitem__(self, index: int) -> KittiFrame:
+        import cv2  # lazy: the ``camera`` extra
+
+        name = self.names[index]
+        img_path = self.root / "image_2" / f"{name}.png"
+        bgr = cv2.imread(str(img_path), cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise ValueError(f"cannot read image {img_path}")
+        return KittiFrame(
+            name=name,
+            image=cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB),
+            P2=read_object_p2(self.root / "calib" / f"{name}.txt"),
+            labels=read_object_labels(self.root / "label_2" / f"{name}.txt"),
+        )

@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from ..classes import KITTI_TRACKING_CLASSES
 from ..datasets.kitti import write_seqmap
 
 __all__ = [
@@ -50,8 +51,8 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-#: Classes the KITTI tracking benchmark evaluates.
-KITTI_CLASSES = ("car", "pedestrian")
+#: Classes the KITTI tracking benchmark evaluates (:mod:`fusionmot.classes`).
+KITTI_CLASSES = KITTI_TRACKING_CLASSES
 #: Columns of the results table, in order.
 METRIC_KEYS = ("HOTA", "DetA", "AssA", "LocA", "MOTA", "MOTP", "IDF1", "IDSW", "FP", "FN",
                "GT_IDs", "IDs")

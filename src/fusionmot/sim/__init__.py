@@ -5,7 +5,9 @@
 * :mod:`fusionmot.sim.raycast` -- vectorised ray casting (boxes, cylinders, ellipsoids, ground);
 * :mod:`fusionmot.sim.lidar` -- LiDAR presets (HDL-64E, 2x Robosense M1) and labelled scans;
 * :mod:`fusionmot.sim.camera` -- camera presets and the fast detection-noise model;
-* :mod:`fusionmot.sim.render` -- image rendering for the CNN.
+* :mod:`fusionmot.sim.render` -- image rendering for the CNN;
+* :mod:`fusionmot.sim.scenes` -- random labelled scenes and rendered datasets for training
+  and evaluating the camera detector.
 
 Submodules are imported explicitly (``from fusionmot.sim.lidar import LidarSimulator``).
 """

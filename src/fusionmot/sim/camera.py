@@ -3,9 +3,11 @@
 Presets
 -------
 :func:`kitti_p2_calib`
-    KITTI's left colour camera: ``P2`` of the KITTI tracking calibration (1242 x 375,
-    f = 721.5 px), camera 1.65 m above the ground and 0.27 m ahead of the Velodyne, as in
-    the KITTI sensor setup; the ego origin is on the ground under the Velodyne.
+    KITTI's left colour camera as the KITTI car carries it: ``P2`` of the KITTI tracking
+    calibration (1242 x 375, f = 721.5 px), camera 1.65 m above the ground and 0.27 m ahead
+    of the Velodyne; the ego origin is on the ground under the Velodyne. (The detector's
+    training renders put the ego origin under the camera instead:
+    :func:`fusionmot.sim.scenes.training_calib`.)
 :func:`zed2i_calib`
     A 120 deg horizontal-FOV pinhole like the paper's ZED 2i (1280 x 720, f = 369.5 px),
     mounted at the front of the roof of the paper's car (x = 1.0 m, z = 1.45 m).
@@ -50,6 +52,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._validate import nonneg_float, positive_float, prob_float
+from ..classes import CLASS_NAMES
+from ..datasets.kitti import KITTI_CAMERA_AHEAD_OF_VELODYNE, KITTI_CAMERA_HEIGHT, KITTI_P2
+from ..datasets.kitti import kitti_p2_calib as _kitti_p2_calib
 from ..geometry import Box3D, CameraCalib, wrap_angle
 from ..types import CameraMeasurement
 from .raycast import cast_rays
@@ -57,6 +62,7 @@ from .scenario import DEFAULT_DIMS
 from .world import SceneObject, World
 
 __all__ = [
+    "KITTI_P2",
     "kitti_p2_calib",
     "zed2i_calib",
     "camera_preset",
@@ -72,25 +78,19 @@ __all__ = [
 
 # ----------------------------------------------------------------------------- presets
 
-#: KITTI tracking P2 (left colour camera, rectified), e.g. training/calib/0000.txt.
-KITTI_P2 = np.array(
-    [
-        [721.5377, 0.0, 609.5593, 44.85728],
-        [0.0, 721.5377, 172.854, 0.2163791],
-        [0.0, 0.0, 1.0, 0.002745884],
-    ]
-)
-
-
-def kitti_p2_calib(mount_height: float = 1.65, mount_x: float = 0.27) -> CameraCalib:
-    """KITTI P2 (1242 x 375) with a level camera-rect frame at ``(mount_x, 0, mount_height)``.
+def kitti_p2_calib(
+    mount_height: float = KITTI_CAMERA_HEIGHT, mount_x: float = KITTI_CAMERA_AHEAD_OF_VELODYNE
+) -> CameraCalib:
+    """The ``kitti_p2`` preset: KITTI P2 (1242 x 375) on the KITTI car, a level camera-rect
+    frame at ``(mount_x, 0, mount_height)``.
 
     The ego origin is on the ground under the Velodyne (which sits at 1.73 m); the
-    rectified camera-0 frame is 1.65 m high and 0.27 m ahead. ``P2`` itself holds the
-    0.06 m offset of camera 2.
+    rectified camera-0 frame is 1.65 m high and 0.27 m ahead
+    (:func:`fusionmot.datasets.kitti.kitti_p2_calib` with ``mount_x =``
+    :data:`~fusionmot.datasets.kitti.KITTI_CAMERA_AHEAD_OF_VELODYNE`). ``P2`` itself holds
+    the 0.06 m offset of camera 2.
     """
-    T = CameraCalib.level_extrinsics(mount_height=mount_height, mount_x=mount_x)
-    return CameraCalib(P=KITTI_P2.copy(), T_cam_ego=T, width=1242, height=375)
+    return _kitti_p2_calib(mount_height=mount_height, mount_x=mount_x)
 
 
 def zed2i_calib(
@@ -235,7 +235,7 @@ class CameraNoiseConfig:
         if not self.classes:
             raise ValueError("CameraNoiseConfig.classes must not be empty")
         for cls in self.classes:
-            if cls not in ("car", "pedestrian", "cyclist"):
+            if cls not in CLASS_NAMES:
                 raise ValueError(f"CameraNoiseConfig.classes: unknown class {cls!r}")
         prob_float("CameraNoiseConfig.min_visible", self.min_visible)
         if not self.min_visible < prob_float("CameraNoiseConfig.full_visible", self.full_visible):

@@ -24,7 +24,7 @@ The renderer is a small z-buffer rasteriser written with numpy and OpenCV:
 
 Only the sensor noise is random (``rng``); the scene's lighting is a
 :class:`RenderConfig` field, so consecutive frames of one scenario do not flicker. The
-camera detector's training generator (:mod:`fusionmot.camera.data`) samples random
+camera detector's training generator (:mod:`fusionmot.sim.scenes`) samples random
 :class:`Lighting` per frame.
 """
 
@@ -58,8 +58,9 @@ __all__ = [
 RGB = tuple[float, float, float]
 
 #: Bumped whenever the same scene renders differently (part lists, shading, noise), so that
-#: caches of rendered training frames (:func:`fusionmot.camera.data.write_sim_dataset`, keyed
-#: by it in ``fusionmot train-detector``) are not silently reused across versions.
+#: caches of rendered training frames (:func:`fusionmot.sim.scenes.write_sim_dataset`, keyed
+#: by it in :func:`fusionmot.sim.scenes.training_renders`) are not silently reused across
+#: versions.
 #: 2: lamps proud of the car body, pedestrian and cyclist front/back cues.
 RENDER_VERSION = 2
 

@@ -49,6 +49,7 @@ from typing import Any
 import numpy as np
 
 from .._validate import finite_float, nonneg_float, positive_float
+from ..classes import CLASS_NAMES, CLASSES
 from ..config import CONFIG_DIR, from_dict, load_yaml
 from ..geometry import Box3D, wrap_angle
 from ..types import EgoMotion
@@ -70,13 +71,13 @@ __all__ = [
     "scenario_path",
 ]
 
-AGENT_KINDS = ("car", "pedestrian", "cyclist")
+#: Kinds an agent can be: the road-user classes of :mod:`fusionmot.classes`.
+AGENT_KINDS = CLASS_NAMES
 
-#: Default box ``(l, w, h)`` [m] per kind (KITTI mean sizes for the road users).
+#: Default box ``(l, w, h)`` [m] per kind (the registry's ``kitti_dims``, close to the KITTI
+#: mean sizes, for the road users).
 DEFAULT_DIMS: dict[str, tuple[float, float, float]] = {
-    "car": (3.9, 1.6, 1.56),
-    "pedestrian": (0.8, 0.6, 1.73),
-    "cyclist": (1.76, 0.6, 1.74),
+    **{c.name: c.kitti_dims for c in CLASSES},
     "wall": (10.0, 0.3, 2.5),
     "pole": (0.3, 0.3, 4.0),
     "vegetation": (2.5, 2.5, 2.5),
@@ -85,9 +86,7 @@ DEFAULT_DIMS: dict[str, tuple[float, float, float]] = {
 
 #: Default RGB colour per kind, for rendering.
 DEFAULT_COLORS: dict[str, tuple[float, float, float]] = {
-    "car": (0.7, 0.1, 0.1),
-    "pedestrian": (0.2, 0.3, 0.8),
-    "cyclist": (0.9, 0.6, 0.1),
+    **{c.name: c.render_colour for c in CLASSES},
     "wall": (0.6, 0.6, 0.55),
     "pole": (0.3, 0.3, 0.3),
     "vegetation": (0.2, 0.55, 0.2),

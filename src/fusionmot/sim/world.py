@@ -13,12 +13,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..classes import CLASS_NAMES
 from ..geometry import Box3D
 
 __all__ = ["SceneObject", "Ground", "World", "OBJECT_KINDS"]
 
 #: What a scene object is. Agents carry a class the detector should report; clutter does not.
-OBJECT_KINDS = ("car", "pedestrian", "cyclist", "wall", "pole", "vegetation", "building")
+OBJECT_KINDS = (*CLASS_NAMES, "wall", "pole", "vegetation", "building")
 
 
 @dataclass(frozen=True)
@@ -57,7 +58,7 @@ class SceneObject:
     @property
     def is_road_user(self) -> bool:
         """True for the classes a detector should report."""
-        return self.kind in ("car", "pedestrian", "cyclist")
+        return self.kind in CLASS_NAMES
 
 
 @dataclass(frozen=True)

@@ -1,154 +1,75 @@
-"""Training data for the monocular detector: random rendered scenes and the KITTI object layout.
-
-Both sources end up in one representation, :class:`ObjectLabel` (KITTI camera-rect frame:
-x right, y down, z forward), so the training code has a single path:
+"""Random scenes for the camera detector: layouts, renders, labels and datasets.
 
 * :func:`random_world` draws a seeded random layout of road users and clutter in front of a
-  camera; :func:`render_sample` renders it with random lighting and labels it from the
-  :class:`~fusionmot.sim.world.World` (occlusion from the renderer's id buffer).
-* :func:`write_sim_dataset` caches rendered frames to a folder **in the KITTI object
-  layout** (``image_2/``, ``label_2/``, ``calib/``), optionally downscaled (the calibration is
-  scaled with the image), and :class:`KittiObjectFolder` reads any folder in that layout,
-  so the real KITTI object benchmark trains through the same code.
+  camera (:class:`SceneGenConfig`); :func:`render_sample` renders it with random lighting
+  (:func:`random_render_config`) and labels it from the :class:`~fusionmot.sim.world.World`
+  (occlusion from the renderer's id buffer) as camera-frame
+  :class:`~fusionmot.datasets.kitti.ObjectLabel` boxes.
+* :func:`write_sim_dataset` caches rendered frames to a folder **in the KITTI object layout**
+  (``image_2/``, ``label_2/``, ``calib/``), optionally downscaled (the calibration is scaled
+  with the image), which :class:`~fusionmot.datasets.kitti.KittiObjectFolder` reads, so the
+  real KITTI object benchmark trains through the same code; :func:`training_renders` keys
+  such a cache by seed, scale and :data:`~fusionmot.sim.render.RENDER_VERSION`.
+* :class:`RenderedFrames` renders frame ``i`` of seed ``s`` on demand (picklable, for
+  worker processes), as the depth refiner's training reads frames.
+
+Every frame is seeded by ``(seed, i)`` and rendered through :func:`training_calib`, the
+geometry of the shipped detector's training and evaluation.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Iterator, Mapping
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
 
 from .._validate import nonneg_float, positive_float, prob_float
-from ..geometry import Box3D, CameraCalib, wrap_angle
-from ..sim.camera import KITTI_P2
-from ..sim.render import Lighting, RenderConfig, render
-from ..sim.world import Ground, SceneObject, World
+from ..classes import CLASS_NAMES, class_info
+from ..config import from_dict
+from ..datasets.kitti import (
+    ObjectLabel,
+    kitti_p2_calib,
+    label_from_box,
+    write_object_calib,
+    write_object_labels,
+)
+from ..geometry import Box3D, CameraCalib, scale_calib, wrap_angle
+from .render import RENDER_VERSION, Lighting, RenderConfig, render
+from .world import Ground, SceneObject, World
 
 __all__ = [
-    "KITTI_P2",
-    "CLASSES",
-    "kitti_p2_calib",
-    "scale_calib",
-    "ObjectLabel",
-    "label_from_box",
-    "box_from_label",
+    "training_calib",
     "SceneGenConfig",
     "ClassGen",
     "random_world",
     "random_render_config",
     "render_sample",
     "write_sim_dataset",
-    "write_kitti_labels",
-    "read_kitti_labels",
-    "read_kitti_p2",
-    "KittiObjectFolder",
+    "training_renders",
+    "RenderedFrames",
 ]
 
 logger = logging.getLogger(__name__)
 
-#: The detector's classes, in heatmap-channel order.
-CLASSES: tuple[str, ...] = ("car", "pedestrian", "cyclist")
 
-#: KITTI label type -> detector class; types not listed (Van, Truck, Tram, Misc,
-#: Person_sitting, DontCare) become "ignore" regions.
-KITTI_TYPES: Mapping[str, str] = {"Car": "car", "Pedestrian": "pedestrian", "Cyclist": "cyclist"}
-_KITTI_NAME = {v: k for k, v in KITTI_TYPES.items()}
+def training_calib() -> CameraCalib:
+    """The camera of the training and evaluation renders: KITTI ``P2`` (1242 x 375), level,
+    1.65 m above the ground, with the ego origin on the ground *under the camera*
+    (:func:`fusionmot.datasets.kitti.kitti_p2_calib` with ``mount_x = 0``).
 
-
-def kitti_p2_calib(mount_height: float = 1.65, width: int = 1242, height: int = 375) -> CameraCalib:
-    """KITTI's left colour camera (``P2``) on a level mount ``mount_height`` m above the ground.
-
-    The camera-rect frame sits at ego ``x = 0`` here, unlike
-    :func:`fusionmot.sim.camera.kitti_p2_calib` (0.27 m ahead, the KITTI car's layout).
+    The shipped detector was trained at this geometry and ``fusionmot eval-detector`` scores
+    it there. It is not the simulator's ``kitti_p2`` scenario preset
+    (:func:`fusionmot.sim.camera.kitti_p2_calib`), whose ego origin is 0.27 m behind the
+    camera, under the Velodyne of the KITTI car: the random layouts are drawn in the ego
+    frame, so the two give different scenes.
     """
-    return CameraCalib(
-        P=KITTI_P2, T_cam_ego=CameraCalib.level_extrinsics(mount_height), width=width, height=height
-    )
-
-
-# --------------------------------------------------------------------------------------------
-# Labels in the camera frame
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class ObjectLabel:
-    """One object in the KITTI camera-rect frame (x right, y down, z forward).
-
-    Attributes
-    ----------
-    cls : str
-        One of :data:`CLASSES`, or ``"ignore"`` for a region the loss must not punish
-        (KITTI DontCare / Van / ..., or a heavily occluded or truncated simulated object).
-    centre : tuple of float
-        Centre of the 3D box (not KITTI's bottom centre) [m].
-    dims : tuple of float
-        ``(l, w, h)`` [m].
-    ry : float
-        KITTI ``rotation_y``: yaw about the camera +y axis, 0 = heading along camera +x [rad].
-    box2d : tuple of float
-        ``(x1, y1, x2, y2)`` image box [px].
-    truncated : float
-        Fraction of the projected box outside the image, in [0, 1].
-    occluded : int
-        KITTI occlusion level: 0 fully visible, 1 partly, 2 largely occluded, 3 unknown.
-    """
-
-    cls: str
-    centre: tuple[float, float, float]
-    dims: tuple[float, float, float]
-    ry: float
-    box2d: tuple[float, float, float, float]
-    truncated: float = 0.0
-    occluded: int = 0
-
-    @property
-    def alpha(self) -> float:
-        """Observation angle ``alpha = ry - atan2(x, z)``, wrapped to (-pi, pi] [rad]."""
-        return float(wrap_angle(self.ry - math.atan2(self.centre[0], self.centre[2])))
-
-
-def label_from_box(
-    cls: str, box: Box3D, calib: CameraCalib, truncated: float = 0.0, occluded: int = 0
-) -> ObjectLabel | None:
-    """Express an ego-frame box as an :class:`ObjectLabel`; ``None`` if behind the camera.
-
-    The heading vector ``(cos psi, sin psi, 0)`` is rotated into the camera frame, where
-    ``rotation_y = atan2(-h_z, h_x)`` (KITTI: heading ``(cos ry, 0, -sin ry)``).
-    """
-    centre = calib.ego_to_cam(np.array([[box.x, box.y, box.z]]))[0]
-    if centre[2] <= 0.1:
-        return None
-    heading = calib.T_cam_ego[:3, :3] @ np.array([math.cos(box.psi), math.sin(box.psi), 0.0])
-    ry = math.atan2(-heading[2], heading[0])
-    uv, depth = calib.project(box.corners())
-    if np.any(depth <= 0.1):
-        return None
-    x1, y1 = uv.min(axis=0)
-    x2, y2 = uv.max(axis=0)
-    return ObjectLabel(
-        cls=cls,
-        centre=(float(centre[0]), float(centre[1]), float(centre[2])),
-        dims=(box.l, box.w, box.h),
-        ry=float(wrap_angle(ry)),
-        box2d=(float(x1), float(y1), float(x2), float(y2)),
-        truncated=truncated,
-        occluded=occluded,
-    )
-
-
-def box_from_label(label: ObjectLabel, calib: CameraCalib) -> Box3D:
-    """Inverse of :func:`label_from_box`: the ego-frame box of a camera-frame label."""
-    c = calib.cam_to_ego(np.array([label.centre]))[0]
-    h_cam = np.array([math.cos(label.ry), 0.0, -math.sin(label.ry)])
-    h_ego = calib.T_ego_cam[:3, :3] @ h_cam
-    l, w, h = label.dims
-    return Box3D(float(c[0]), float(c[1]), float(c[2]), l, w, h, math.atan2(h_ego[1], h_ego[0]))
+    return kitti_p2_calib(mount_x=0.0)
 
 
 # --------------------------------------------------------------------------------------------
@@ -195,10 +116,12 @@ class ClassGen:
 
 
 def _default_classes() -> dict[str, ClassGen]:
+    """The training scenes' road users; their mean sizes are the registry's ``render_dims``."""
+    dims = {c: class_info(c).render_dims for c in CLASS_NAMES}
     return {
-        "car": ClassGen((1, 7), (4.0, 60.0), (4.2, 1.8, 1.55), (0.35, 0.1, 0.12), 0.6),
-        "pedestrian": ClassGen((0, 5), (3.0, 35.0), (0.75, 0.6, 1.72), (0.1, 0.07, 0.1), 0.3),
-        "cyclist": ClassGen((0, 2), (3.0, 45.0), (1.75, 0.6, 1.72), (0.1, 0.06, 0.08), 0.7),
+        "car": ClassGen((1, 7), (4.0, 60.0), dims["car"], (0.35, 0.1, 0.12), 0.6),
+        "pedestrian": ClassGen((0, 5), (3.0, 35.0), dims["pedestrian"], (0.1, 0.07, 0.1), 0.3),
+        "cyclist": ClassGen((0, 2), (3.0, 45.0), dims["cyclist"], (0.1, 0.06, 0.08), 0.7),
     }
 
 
@@ -209,7 +132,7 @@ class SceneGenConfig:
     Attributes
     ----------
     classes : mapping of str to ClassGen
-        Road-user classes (keys must be detector classes).
+        Road-user classes (keys must be classes of :mod:`fusionmot.classes`).
     hfov_margin : float
         Road users are placed with bearing ``|atan2(y, x)| < hfov / 2 * hfov_margin``; values
         above 1 put some partly outside the image (truncated, hence ignored).
@@ -229,8 +152,10 @@ class SceneGenConfig:
 
     def __post_init__(self) -> None:
         for name in self.classes:
-            if name not in CLASSES:
-                raise ValueError(f"SceneGenConfig.classes: unknown class {name!r}, use {CLASSES}")
+            if name not in CLASS_NAMES:
+                raise ValueError(
+                    f"SceneGenConfig.classes: unknown class {name!r}, use {CLASS_NAMES}"
+                )
         positive_float("SceneGenConfig.hfov_margin", self.hfov_margin)
         if not 0 <= self.clutter[0] <= self.clutter[1]:
             raise ValueError(f"SceneGenConfig.clutter must be 0 <= min <= max, got {self.clutter}")
@@ -437,111 +362,8 @@ def render_sample(
 
 
 # --------------------------------------------------------------------------------------------
-# KITTI object layout
+# Datasets in the KITTI object layout
 # --------------------------------------------------------------------------------------------
-
-
-def write_kitti_labels(path: str | Path, labels: Sequence[ObjectLabel]) -> None:
-    """Write labels as a KITTI object ``label_2`` file (location = *bottom* centre)."""
-    lines = []
-    for lab in labels:
-        name = _KITTI_NAME.get(lab.cls, "DontCare")
-        l, w, h = lab.dims
-        x, y, z = lab.centre
-        lines.append(
-            f"{name} {lab.truncated:.3f} {lab.occluded:d} {lab.alpha:.5f} "
-            + " ".join(f"{b:.2f}" for b in lab.box2d)
-            + f" {h:.4f} {w:.4f} {l:.4f} {x:.4f} {y + h / 2:.4f} {z:.4f} {lab.ry:.5f}"
-        )
-    Path(path).write_text("\n".join(lines) + ("\n" if lines else ""))
-
-
-def read_kitti_labels(path: str | Path) -> list[ObjectLabel]:
-    """Read a KITTI object ``label_2`` file (15 or 16 columns per line).
-
-    Types outside :data:`KITTI_TYPES` become ``"ignore"`` labels (DontCare regions and
-    Van/Truck/... boxes that the loss must not punish).
-
-    Raises
-    ------
-    ValueError
-        If the file is missing or a line is malformed (names file and line).
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"KITTI label file not found: {path}")
-    out = []
-    for no, text in enumerate(path.read_text().splitlines(), start=1):
-        tok = text.split()
-        if not tok:
-            continue
-        if len(tok) not in (15, 16):
-            raise ValueError(f"{path}:{no}: expected 15 or 16 columns, got {len(tok)}")
-        try:
-            vals = [float(t) for t in tok[1:15]]
-        except ValueError as err:
-            raise ValueError(f"{path}:{no}: non-numeric field ({err})") from None
-        trunc, occ, _alpha, x1, y1, x2, y2, h, w, l, x, y, z, ry = vals
-        cls = KITTI_TYPES.get(tok[0], "ignore")
-        if cls == "ignore" or min(h, w, l) <= 0:
-            cls, h, w, l, x, y, z, ry = "ignore", 1.0, 1.0, 1.0, 0.0, 0.0, 1.0, 0.0
-        out.append(
-            ObjectLabel(
-                cls=cls,
-                centre=(x, y - h / 2.0, z),
-                dims=(l, w, h),
-                ry=float(wrap_angle(ry)),
-                box2d=(x1, y1, x2, y2),
-                truncated=float(np.clip(trunc, 0.0, 1.0)),
-                occluded=int(occ),
-            )
-        )
-    return out
-
-
-def read_kitti_p2(path: str | Path) -> np.ndarray:
-    """Read the ``P2`` (3, 4) matrix from a KITTI object or tracking calibration file."""
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"KITTI calibration file not found: {path}")
-    for text in path.read_text().splitlines():
-        tok = text.split()
-        if tok and tok[0].rstrip(":") == "P2":
-            if len(tok) != 13:
-                raise ValueError(f"{path}: P2 needs 12 numbers, got {len(tok) - 1}")
-            return np.array([float(t) for t in tok[1:]]).reshape(3, 4)
-    raise ValueError(f"{path}: no P2 line")
-
-
-def _write_calib(path: Path, P2: np.ndarray) -> None:
-    P0 = P2.copy()
-    P0[:, 3] = 0.0
-    row = " ".join(f"{v:.12e}" for v in P2.ravel())
-    eye = " ".join(f"{v:.12e}" for v in np.eye(3).ravel())
-    tr = " ".join(f"{v:.12e}" for v in np.hstack([np.eye(3), np.zeros((3, 1))]).ravel())
-    p0 = " ".join(f"{v:.12e}" for v in P0.ravel())
-    path.write_text(
-        f"P0: {p0}\nP1: {p0}\nP2: {row}\nP3: {row}\nR0_rect: {eye}\n"
-        f"Tr_velo_to_cam: {tr}\nTr_imu_to_velo: {tr}\n"
-    )
-
-
-def scale_calib(calib: CameraCalib, scale: float) -> CameraCalib:
-    """The calibration of the same camera after resizing its image by ``scale``.
-
-    Pixel coordinates of the resized image are ``u' = s u`` (OpenCV's area/linear resize maps
-    pixel centres as ``u' + 0.5 = s (u + 0.5)``; the half-pixel term is below the label
-    precision and ignored), so the first two rows of ``P`` are multiplied by ``s``.
-    """
-    positive_float("scale", scale)
-    P = calib.P.copy()
-    P[:2] *= scale
-    return CameraCalib(
-        P=P,
-        T_cam_ego=calib.T_cam_ego,
-        width=max(1, round(calib.width * scale)),
-        height=max(1, round(calib.height * scale)),
-    )
 
 
 def write_sim_dataset(
@@ -555,10 +377,10 @@ def write_sim_dataset(
 ) -> Path:
     """Render ``n_frames`` random scenes into ``root`` in the KITTI object layout.
 
-    Frames are rendered at ``calib``'s resolution, then resized by ``scale`` (area
-    interpolation) with labels and ``P2`` scaled to match. Frame ``i`` uses the seed
-    ``(seed, i)``, so a partially written folder resumes where it stopped (existing frames
-    are kept).
+    Frames are rendered at ``calib``'s resolution (default :func:`training_calib`), then
+    resized by ``scale`` (area interpolation) with labels and ``P2`` scaled to match. Frame
+    ``i`` uses the seed ``(seed, i)``, so a partially written folder resumes where it stopped
+    (existing frames are kept).
 
     Returns
     -------
@@ -567,7 +389,7 @@ def write_sim_dataset(
     """
     if n_frames < 1:
         raise ValueError(f"n_frames must be >= 1, got {n_frames}")
-    calib = kitti_p2_calib() if calib is None else calib
+    calib = training_calib() if calib is None else calib
     root = Path(root)
     for sub in ("image_2", "label_2", "calib"):
         (root / sub).mkdir(parents=True, exist_ok=True)
@@ -583,7 +405,7 @@ def write_sim_dataset(
             root / "image_2" / f"{name}.png"
         ).is_file():
             continue
-        image, labels, _ = render_sample(calib, np.random.default_rng([seed, i]))
+        image, labels, _ = render_sample(calib, np.random.default_rng([seed, i]), scene)
         if scale != 1.0:
             image = cv2.resize(
                 image, (out_calib.width, out_calib.height), interpolation=cv2.INTER_AREA
@@ -597,61 +419,71 @@ def write_sim_dataset(
                 for lab in labels
             ]  # fmt: skip
         cv2.imwrite(str(root / "image_2" / f"{name}.png"), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
-        _write_calib(root / "calib" / f"{name}.txt", out_calib.P)
-        write_kitti_labels(root / "label_2" / f"{name}.txt", labels)
+        write_object_calib(root / "calib" / f"{name}.txt", out_calib.P)
+        write_object_labels(root / "label_2" / f"{name}.txt", labels)
     return root
 
 
+def training_renders(
+    cache: str | Path, n_frames: int, seed: int, scale: float = 1.0, progress: bool = False
+) -> Path:
+    """Render (or reuse) the detector's training frames under ``cache``.
+
+    The frames go to the subfolder ``seed<seed>_s<scale>_r<RENDER_VERSION>`` of ``cache``
+    (:func:`write_sim_dataset`, default scenes, :func:`training_calib`): the renderer version
+    is part of the key, so frames of an older renderer are not reused.
+
+    Returns
+    -------
+    Path
+        The subfolder, in the KITTI object layout.
+    """
+    root = Path(cache) / f"seed{seed}_s{scale:g}_r{RENDER_VERSION}"
+    logger.info("rendering / reusing %d frames in %s", n_frames, root)
+    return write_sim_dataset(root, n_frames, seed, scale=scale, progress=progress)
+
+
 @dataclass(frozen=True)
-class KittiFrame:
-    """One frame of a KITTI-layout folder: RGB image, ``P2`` and labels."""
+class RenderedFrames:
+    """Random rendered scenes on demand: ``frames(seed, i)`` renders frame ``i`` of ``seed``.
 
-    name: str
-    image: np.ndarray
-    P2: np.ndarray
-    labels: list[ObjectLabel]
+    Picklable, so worker processes can render (``fusionmot train-refiner --workers``).
 
-
-class KittiObjectFolder:
-    """A folder in the KITTI object layout: ``image_2/*.png``, ``label_2/*.txt``, ``calib/*.txt``.
-
-    Works for the real KITTI object benchmark (``training/``) and for folders written by
-    :func:`write_sim_dataset`.
-
-    Parameters
+    Attributes
     ----------
-    root : path
-        The folder that holds ``image_2``, ``label_2`` and ``calib``.
-    names : sequence of str, optional
-        Frame names (file stems) to use, e.g. a train/val split; default all labelled frames.
+    scene : SceneGenConfig
+        The random scenes.
+    calib : CameraCalib, optional
+        The camera; default :func:`training_calib`.
     """
 
-    def __init__(self, root: str | Path, names: Sequence[str] | None = None) -> None:
-        self.root = Path(root)
-        for sub in ("image_2", "label_2", "calib"):
-            if not (self.root / sub).is_dir():
-                raise ValueError(
-                    f"{self.root} is not in the KITTI object layout: missing {sub}/ "
-                    "(expected image_2/, label_2/, calib/)"
-                )
-        if names is None:
-            names = sorted(p.stem for p in (self.root / "label_2").glob("*.txt"))
-        self.names = list(names)
-        if not self.names:
-            raise ValueError(f"no labelled frames in {self.root / 'label_2'}")
+    scene: SceneGenConfig = field(default_factory=SceneGenConfig)
+    calib: CameraCalib | None = None
 
-    def __len__(self) -> int:
-        return len(self.names)
+    @classmethod
+    def from_overrides(
+        cls, scene: Mapping[str, Any], where: str = "scene", calib: CameraCalib | None = None
+    ) -> RenderedFrames:
+        """Frames of the :class:`SceneGenConfig` whose fields ``scene`` changes from the
+        defaults (YAML-like, e.g. ``{"hilly": 0.7}``; an unknown field is refused, named by
+        ``where``)."""
+        return cls(from_dict(SceneGenConfig, dict(scene), where), calib)
 
-    def __getitem__(self, index: int) -> KittiFrame:
-        name = self.names[index]
-        img_path = self.root / "image_2" / f"{name}.png"
-        bgr = cv2.imread(str(img_path), cv2.IMREAD_COLOR)
-        if bgr is None:
-            raise ValueError(f"cannot read image {img_path}")
-        return KittiFrame(
-            name=name,
-            image=cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB),
-            P2=read_kitti_p2(self.root / "calib" / f"{name}.txt"),
-            labels=read_kitti_labels(self.root / "label_2" / f"{name}.txt"),
-        )
+    def __call__(
+        self, seed: int, index: int
+    ) -> tuple[np.ndarray, CameraCalib, list[ObjectLabel], object]:
+        """``(image, calib, labels, ground)`` of frame ``index``, seeded by ``(seed, index)``;
+        ``ground`` is the scene's :meth:`Ground.height <fusionmot.sim.world.Ground.height>`."""
+        calib = training_calib() if self.calib is None else self.calib
+        image, labels, world = render_sample(calib, np.random.default_rng([seed, index]),
+                                             self.scene)  # fmt: skip
+        return image, calib, labels, world.ground.height
+
+    def describe(self) -> dict:
+        """What the frames depend on besides the seeds (a JSON-able key for caches)."""
+        key: dict = asdict(self.scene)
+        if self.calib is not None:
+            key = {"scene": key, "P": self.calib.P.tolist(),
+                   "T_cam_ego": self.calib.T_cam_ego.tolist(),
+                   "size": [self.calib.width, self.calib.height]}  # fmt: skip
+        return key
