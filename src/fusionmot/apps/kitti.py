@@ -56,6 +56,7 @@ from typing import Any
 
 import numpy as np
 
+from ..classes import CLASSES, KITTI_TRACKING_CLASSES
 from ..config import from_dict, load_yaml, packaged_config, to_dict
 from ..datasets.kitti import (
     DETECTORS,
@@ -102,7 +103,7 @@ DEFAULT_CONFIG = packaged_config("kitti.yaml")
 KITTI_DATA_ENV = "FUSIONMOT_KITTI_DATA"
 _SPLITS = ("train", "val", "all")
 _BOX2D_MODES = ("detection", "projection", "blend")
-_KITTI_TYPE = {"car": "Car", "pedestrian": "Pedestrian", "cyclist": "Cyclist"}
+_KITTI_TYPE = {c.name: c.kitti_type for c in CLASSES}
 
 
 # --------------------------------------------------------------------------------------------
@@ -225,7 +226,7 @@ class KittiRunConfig:
         Settings of the ``--use-2d`` stream.
     """
 
-    classes: tuple[str, ...] = ("car", "pedestrian")
+    classes: tuple[str, ...] = KITTI_TRACKING_CLASSES
     detectors: dict[str, DetectorSettings] = field(default_factory=dict)
     box2d: str = "blend"
     blend_weight: float = 0.5
