@@ -11,11 +11,12 @@ Sensor processing lives in :mod:`fusionmot.lidar` and :mod:`fusionmot.camera`, d
 :mod:`fusionmot.eval`.
 """
 
-from .tracking import Tracker, TrackerConfig
+from .tracking import StreamTracker, Tracker, TrackerConfig
 from .types import CameraMeasurement, EgoMotion, LidarMeasurement, Track, TrackStatus
 
 __all__ = [
     "Tracker",
+    "StreamTracker",
     "TrackerConfig",
     "EgoMotion",
     "LidarMeasurement",

@@ -18,10 +18,21 @@ One module per role:
 * :mod:`.attributes` -- class votes and smoothed box attributes;
 * :mod:`.management` -- M/N confirmation and deletion, per-frame bookkeeping;
 * :mod:`.births` -- new tracks, one function per mode;
-* :mod:`.tracker` -- :class:`Tracker`, which runs them in order each frame.
+* :mod:`.tracker` -- :class:`Tracker`, which runs them in order each frame;
+* :mod:`.odometry` -- the ego's motion between two stamps from odometry samples;
+* :mod:`.stream` -- :class:`StreamTracker`, the same pieces for unsynchronised sensors.
 """
 
 from .config import ClassParams, TrackerConfig
+from .stream import StreamFrame, StreamStats, StreamTracker
 from .tracker import FrameReport, Tracker
 
-__all__ = ["Tracker", "TrackerConfig", "ClassParams", "FrameReport"]
+__all__ = [
+    "Tracker",
+    "StreamTracker",
+    "TrackerConfig",
+    "ClassParams",
+    "FrameReport",
+    "StreamFrame",
+    "StreamStats",
+]

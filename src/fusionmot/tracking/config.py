@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from .._validate import bool_flag, finite_float, nonneg_float, positive_float, prob_float
+from ..classes import CLASS_NAMES, class_info
 from ..config import from_dict, load_yaml, to_dict
 from .measurement import UNKNOWN_HEADING_STD
 
@@ -271,7 +272,7 @@ class ClassParams:
     heading_flip_threshold: float = math.pi / 2
     heading_flip_votes: int = 3
     heading_vote_max_std: float = UNKNOWN_HEADING_STD
-    default_dims: tuple[float, float, float] = (4.5, 1.8, 1.6)
+    default_dims: tuple[float, float, float] = class_info("car").track_dims
     lidar_surface_offset: float = 1.0
     lidar_surface_sigma: float = 0.15
     lidar_face_anchor: bool = True
@@ -379,7 +380,7 @@ DEFAULT_PER_CLASS: dict[str, ClassParams] = {
         init_sigma_omega=1.0,
         delete_window=8,
         birth_exclusion_radius=0.4,
-        default_dims=(0.6, 0.6, 1.75),
+        default_dims=class_info("pedestrian").track_dims,
         lidar_surface_offset=0.64,
         lidar_face_anchor=False,
         max_yaw_rate=2.0,
@@ -395,7 +396,7 @@ DEFAULT_PER_CLASS: dict[str, ClassParams] = {
         init_sigma_v=4.0,
         init_sigma_omega=0.8,
         birth_exclusion_radius=1.2,
-        default_dims=(1.8, 0.6, 1.7),
+        default_dims=class_info("cyclist").track_dims,
         birth_axis_sigma=0.5,
         max_yaw_rate=1.5,
     ),
@@ -453,10 +454,14 @@ class TrackerConfig:
         off by default. True applies it with ``default_class``'s ``default_dims`` to every
         track -- right for scenes holding only that class (e.g. the paper's single-vehicle
         Table III), wrong by up to ``l/2`` for smaller objects.
+    pair_warning_frames : int
+        In fused mode, warn (once) when this many frames with both sensors' measurements gave
+        no camera-LiDAR pair that passes the gate, or when this many frames came with only
+        one sensor's measurements each: no track can be born then. 0 disables.
     """
 
     mode: str = "fused"
-    classes: tuple[str, ...] = ("car", "pedestrian", "cyclist")
+    classes: tuple[str, ...] = CLASS_NAMES
     default_class: str = "car"
     per_class: dict[str, ClassParams] = field(default_factory=_default_per_class)
     ego_sigma_v: float = 0.05
@@ -468,6 +473,7 @@ class TrackerConfig:
     class_mismatch_cost: float = 0.0
     lidar_origin: tuple[float, float] = (0.0, 0.0)
     lidar_mode_surface_correction: bool = False
+    pair_warning_frames: int = 20
 
     def __post_init__(self) -> None:
         w = "TrackerConfig"
@@ -517,6 +523,8 @@ class TrackerConfig:
             tuple(finite_float(f"{w}.lidar_origin[{i}]", v) for i, v in enumerate(origin)),
         )
         bool_flag(f"{w}.lidar_mode_surface_correction", self.lidar_mode_surface_correction)
+        object.__setattr__(self, "pair_warning_frames", _int_at_least(
+            f"{w}.pair_warning_frames", self.pair_warning_frames, 0))
         bool_flag(f"{w}.class_aware_association", self.class_aware_association)
 
     def params(self, cls: str) -> ClassParams:

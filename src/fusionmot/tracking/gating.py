@@ -107,8 +107,14 @@ def lidar_camera_stage(
     table: ClassTable,
     origin: np.ndarray,
     use_surface: bool,
+    gate_growth: np.ndarray | None = None,
 ) -> FrameAssociation:
-    """Stage 3 on the measurements no track took, and the four sets."""
+    """Stage 3 on the measurements no track took, and the four sets.
+
+    ``gate_growth`` (W,) [m], optional, widens the gate's radius per detection:
+    ``d^2 <= (sqrt(camera_lidar_gate) + growth)^2`` (for a cluster and a detection taken at
+    different times, see :mod:`.stream`); the paper's gate is ``growth = 0``.
+    """
     rows, cols = stages.free_lidar, stages.free_camera
     off_c, R_off_c = np.zeros((len(cam), 2)), np.zeros((len(cam), 2, 2))
     if not (rows.size and cols.size):
@@ -120,6 +126,8 @@ def lidar_camera_stage(
     if centre.any():  # box-centre clusters against the detections' centres
         d[centre] = squared_euclidean(lid.pos[rows[centre]], cam.pos[cols])
     gate = table.camera_lidar_gate[cam.cls[cols]][None, :]
+    if gate_growth is not None:
+        gate = (np.sqrt(gate) + gate_growth[cols][None, :]) ** 2
     return FrameAssociation(pair_stage(stages, d, gate), off_c, R_off_c)
 
 

@@ -99,6 +99,27 @@ class FrameReport:
     anchored: int = 0
 
 
+def no_pair_message(frames: int) -> str:
+    """The warning of a fused tracker whose camera-LiDAR pairs never pass the gate."""
+    return (
+        f"fused mode: in {frames} frames with both camera and LiDAR measurements, no "
+        "camera-LiDAR pair passed the gate (camera_lidar_gate), so no track can be born; check "
+        "that both sensors are in the ego frame (extrinsics), that LiDAR box centres are "
+        "marked reference='centre', and the stamps"
+    )
+
+
+@dataclass
+class _PairWatch:
+    """Counts for the fused-mode warning of :meth:`Tracker._watch_pairs`."""
+
+    both: int = 0
+    lidar_only: int = 0
+    camera_only: int = 0
+    pairs: int = 0
+    warned: bool = False
+
+
 @dataclass(frozen=True)
 class _LastFrame:
     """The last frame's outcome, kept for :meth:`Tracker.mark_seen`: every track of the frame
@@ -143,7 +164,7 @@ class Tracker:
         ) and bool(np.any(self.table.lidar_surface_offset > 0))
         self.lidar_origin = np.array(config.lidar_origin, dtype=float)
         self._births = BIRTHS[config.mode]
-        self._birth_context = BirthContext(
+        self.birth_context = BirthContext(
             self.table, self.use_surface, self.lidar_origin,
             self.table.index[config.default_class],
         )
@@ -156,6 +177,7 @@ class Tracker:
         self._next_id = 1
         self._t: float | None = None
         self._last: _LastFrame | None = None
+        self._pairs = _PairWatch()
 
     @property
     def tracks(self) -> list[Track]:
@@ -220,12 +242,9 @@ class Tracker:
         before = self._tracks
         frame = self.advance(before, lid, cam, dt, ego, t)
         after = close_cycle(frame.after, self.table)
-        births = admit(
-            self._births(lid, cam, frame.association, frame.camera_offset,
-                         frame.camera_offset_cov, self._birth_context),
-            after.X[:, :2], self.table,
-        )
+        births = admit(self.birth_candidates(lid, cam, frame), after.X[:, :2], self.table)
         born = self.born(births, cam)
+        self._watch_pairs(lid, cam, frame.association)
         deleted = after.ids[after.status == DELETED].tolist()
         report = FrameReport(
             t, dt, frame.association, born.ids.tolist(), deleted, frame.flipped,
@@ -233,6 +252,13 @@ class Tracker:
         )
         self._commit(t, after, born, before.status, report)
         return self._snapshots(include_tentative)
+
+    def birth_candidates(
+        self, lid: LidarBatch, cam: CameraBatch, frame: FrameOutcome
+    ) -> list[Birth]:
+        """The mode's birth candidates of one frame (:data:`.births.BIRTHS`)."""
+        return self._births(lid, cam, frame.association, frame.camera_offset,
+                            frame.camera_offset_cov, self.birth_context)  # fmt: skip
 
     def born(self, births: list[Birth], cam: CameraBatch, fresh: bool = False) -> TrackSet:
         """New tracks from admitted births, with the next free ids (:func:`.births.new_tracks`)."""
@@ -376,6 +402,36 @@ class Tracker:
         self._t = t
         if report.births or report.deleted:
             logger.debug("t=%.3f births %s deleted %s", t, report.births, report.deleted)
+
+    def _watch_pairs(self, lid: LidarBatch, cam: CameraBatch, sets: AssociationResult) -> None:
+        """Warn once when fused mode cannot start tracks: step() calls never hold both
+        sensors, or their camera-LiDAR pairs never pass the gate."""
+        limit = self.config.pair_warning_frames
+        w = self._pairs
+        if self.config.mode != "fused" or not limit or w.warned or w.pairs:
+            return
+        w.pairs += len(sets.lidar_camera)
+        free_l = len(sets.unmatched_lidar) + len(sets.lidar_camera)
+        free_c = len(sets.unmatched_camera) + len(sets.lidar_camera)
+        w.both += bool(free_l and free_c)
+        w.lidar_only += bool(len(lid) and not len(cam))
+        w.camera_only += bool(len(cam) and not len(lid))
+        if w.pairs:
+            return
+        if w.both >= limit:
+            w.warned = True
+            logger.warning(no_pair_message(w.both))
+        elif not w.both and w.lidar_only and w.camera_only and (
+            w.lidar_only + w.camera_only >= limit
+        ):
+            w.warned = True
+            logger.warning(
+                "fused mode: %d step() calls had LiDAR measurements only or camera "
+                "measurements only, never both: a track is born from a camera-LiDAR pair of one "
+                "step, so none can be; give step() both sensors' measurements of one instant, or "
+                "use fusionmot.StreamTracker for unsynchronised sensors",
+                w.lidar_only + w.camera_only,
+            )
 
     def _snapshots(self, include_tentative: bool) -> list[Track]:
         tracks, names = self._tracks, self.table.names
