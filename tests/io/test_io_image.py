@@ -104,3 +104,13 @@ def test_compressed_errors():
         decode_compressed_image(depth)
     with pytest.raises(ValueError, match="'tiff'"):
         decode_compressed_image(SimpleNamespace(format="tiff", data=b"x"))
+
+
+def test_rgb8_in_immutable_bytes_is_a_read_only_view_else_a_copy():
+    msg = raw("rgb8", RGB)
+    out = decode_image(msg)
+    assert not out.flags.writeable and np.shares_memory(out, np.frombuffer(msg.data, np.uint8))
+    msg.data = bytearray(msg.data)  # mutable: a copy
+    out = decode_image(msg)
+    assert out.flags.writeable and not np.shares_memory(out, np.frombuffer(msg.data, np.uint8))
+    np.testing.assert_array_equal(out, RGB)

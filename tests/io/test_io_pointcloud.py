@@ -154,3 +154,27 @@ def test_decoded_points_do_not_alias_the_message_buffer():
     pts, _ = decode_pointcloud2(msg)
     msg.data[:4] = struct.pack("<f", 99.0)
     assert pts[0, 0] == 1.0
+
+
+@pytest.mark.parametrize("big_endian, step", [(False, None), (True, None), (False, 24)])
+def test_transform_matches_geometry_transform_points(big_endian, step):
+    from scipy.spatial.transform import Rotation
+
+    from fusionmot.geometry import make_transform, transform_points
+    from fusionmot.io.pointcloud import transform_cloud
+
+    rng = np.random.default_rng(2)
+    pts = rng.normal(scale=20, size=(40000, 4)).astype(np.float32)  # more than one block
+    pts[5, 2] = np.nan
+    T = make_transform(Rotation.from_euler("zyx", [0.3, -0.05, 0.02]).as_matrix(), [1, -2, 1.7])
+    msg = SimpleNamespace(**pack_pointcloud2(pts, big_endian=big_endian, point_step=step))
+    out, dropped = decode_pointcloud2(msg, transform=T)
+    good = np.delete(pts, 5, axis=0)
+    assert dropped == 1
+    np.testing.assert_allclose(out[:, :3], transform_points(T, good), atol=2e-5)
+    np.testing.assert_array_equal(out[:, 3], good[:, 3])
+    copy = good.copy()
+    assert transform_cloud(copy, T) is copy
+    np.testing.assert_allclose(copy, out, atol=1e-6)
+    with pytest.raises(ValueError, match="transform must be a finite"):
+        decode_pointcloud2(msg, transform=np.eye(3))

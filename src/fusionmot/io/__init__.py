@@ -37,7 +37,7 @@ from .messages import (
     decode_twist,
     map_class,
 )
-from .pointcloud import PointFieldSpec, decode_pointcloud2, pack_pointcloud2
+from .pointcloud import PointFieldSpec, decode_pointcloud2, pack_pointcloud2, transform_cloud
 from .reader import (
     CameraDetections,
     CameraImage,
@@ -61,5 +61,5 @@ __all__ = [
     "decode_image", "decode_odometry", "decode_pointcloud2", "decode_twist",
     "encode_compressed_image", "encode_image", "load_recording_config", "map_class",
     "open_recording", "pack_pointcloud2", "quat_to_matrix", "recording_format", "stamp_seconds",
-    "track_records", "yaw_from_matrix",
+    "track_records", "transform_cloud", "yaw_from_matrix",
 ]

@@ -49,9 +49,10 @@ def decode_image(msg: Any, *, topic: str = "") -> np.ndarray:
     Returns
     -------
     ndarray, shape (H, W, 3), uint8
-        RGB, C-contiguous (a copy: the message's buffer may be reused). ``mono8`` is repeated
-        into the 3 channels; ``mono16`` keeps its 8 high bits (``value >> 8``); alpha is
-        dropped.
+        RGB, C-contiguous. An unpadded ``rgb8`` image in an immutable buffer (``bytes`` or a
+        read-only array, as rosbags gives) is returned as a read-only view of it, without a
+        copy; every other image is a new array. ``mono8`` is repeated into the 3 channels;
+        ``mono16`` keeps its 8 high bits (``value >> 8``); alpha is dropped.
 
     Raises
     ------
@@ -88,11 +89,26 @@ def decode_image(msg: Any, *, topic: str = "") -> np.ndarray:
         return np.repeat(grey[:, :, None], 3, axis=2)
     view = np.ndarray((height, width, channels), dtype=np.uint8, buffer=data,
                       strides=(step, channels, 1))
+    if encoding == "rgb8" and step == row and _immutable(data):
+        view.setflags(write=False)
+        return view  # no copy: the bytes cannot change under it
     if encoding == "mono8":
         return np.repeat(view, 3, axis=2)
     if encoding.startswith("rgb"):
-        return np.ascontiguousarray(view[:, :, :3])
-    return np.ascontiguousarray(view[:, :, 2::-1])  # bgr8 / bgra8
+        return view[:, :, :3].copy()
+    return view[:, :, 2::-1].copy()  # bgr8 / bgra8
+
+
+def _immutable(data: Any) -> bool:
+    """Whether ``data`` is ``bytes`` or read-only views (arrays, memoryviews) of ``bytes``."""
+    base = data
+    while isinstance(base, (np.ndarray, memoryview)):
+        if isinstance(base, np.ndarray) and base.flags.writeable:
+            return False
+        if isinstance(base, memoryview) and not base.readonly:
+            return False
+        base = base.base if isinstance(base, np.ndarray) else base.obj
+    return isinstance(base, bytes)
 
 
 def decode_compressed_image(msg: Any, *, topic: str = "") -> np.ndarray:

@@ -20,6 +20,7 @@ from ..types import CameraMeasurement, EgoMotion
 from .transforms import (
     TfBuffer,
     normalize_frame,
+    quat_to_matrix,
     stamp_seconds,
     transform_from_msg,
     yaw_from_matrix,
@@ -235,21 +236,32 @@ def decode_odometry(msg: Any, *, base_frame: str = "base_link", tf: TfBuffer | N
     stamp = stamp_seconds(msg.header.stamp) if t is None else float(t)
     child = normalize_frame(msg.child_frame_id) or base_frame
     tw = msg.twist.twist
-    lin, ang = _twist_in_base(_vec(tw.linear), _vec(tw.angular), child, base_frame, tf, stamp,
-                              where)
-    pose = None
     q = msg.pose.pose.orientation
-    if math.sqrt(sum(float(getattr(q, a)) ** 2 for a in "xyzw")) > 1e-6:
-        T_odom_child = transform_from_msg(msg.pose.pose, f"{where} pose")
-        if child != base_frame:
+    qx, qy, qz, qw = float(q.x), float(q.y), float(q.z), float(q.w)
+    has_pose = qx * qx + qy * qy + qz * qz + qw * qw > 1e-12
+    if child == base_frame:  # the common case, in plain floats (odometry comes at 50-100 Hz)
+        v, vy, omega = float(tw.linear.x), float(tw.linear.y), float(tw.angular.z)
+        pose = None
+        if has_pose:
+            p = msg.pose.pose.position
+            # heading of the rotated x axis, atan2(R10, R00), for a quaternion of any norm
+            yaw = math.atan2(2.0 * (qw * qz + qx * qy), qw * qw + qx * qx - qy * qy - qz * qz)
+            pose = (float(p.x), float(p.y), yaw)
+            _finite_sample(where, x=pose[0], y=pose[1], yaw=yaw)
+    else:
+        lin, ang = _twist_in_base(_vec(tw.linear), _vec(tw.angular), child, base_frame, tf,
+                                  stamp, where)
+        v, vy, omega = float(lin[0]), float(lin[1]), float(ang[2])
+        pose = None
+        if has_pose:
             assert tf is not None  # _twist_in_base refused a foreign child frame without TF
-            T_odom_child = T_odom_child @ tf.lookup(child, base_frame, stamp)
-        pose = (float(T_odom_child[0, 3]), float(T_odom_child[1, 3]),
-                yaw_from_matrix(T_odom_child))
-    out = OdometrySample(t=stamp, v=float(lin[0]), omega=float(ang[2]), vy=float(lin[1]),
-                         pose=pose, frame_id=normalize_frame(msg.header.frame_id))
-    _finite_sample(where, v=out.v, omega=out.omega, vy=out.vy)
-    return out
+            T_odom_base = (transform_from_msg(msg.pose.pose, f"{where} pose")
+                           @ tf.lookup(child, base_frame, stamp))
+            pose = (float(T_odom_base[0, 3]), float(T_odom_base[1, 3]),
+                    yaw_from_matrix(T_odom_base))
+    _finite_sample(where, v=v, omega=omega, vy=vy)
+    return OdometrySample(t=stamp, v=v, omega=omega, vy=vy, pose=pose,
+                          frame_id=normalize_frame(msg.header.frame_id))
 
 
 def decode_twist(msg: Any, *, base_frame: str = "base_link", tf: TfBuffer | None = None,
@@ -296,7 +308,7 @@ def _hypotheses(det: Any) -> list[tuple[str, float, Any]]:
     return out
 
 
-def _box_axes(R: np.ndarray, size: np.ndarray) -> tuple[float, tuple[float, float, float]]:
+def _box_axes(R: np.ndarray, size: Sequence[float]) -> tuple[float, tuple[float, float, float]]:
     """Yaw and ``(l, w, h)`` of a box of (full) ``size`` along its own axes, turned by ``R``
     into the base frame.
 
@@ -397,25 +409,27 @@ def decode_detections(
                                  "is given to move it")
             else:
                 transforms[frame] = tf.lookup(base_frame, frame, stamp)
-        T = transforms[frame]
-        T_frame_box = transform_from_msg(det.bbox.center, f"{where} detection {n} bbox.center")
-        T_base_box = T @ T_frame_box
-        size = _vec(det.bbox.size)
-        yaw, lwh = _box_axes(T_base_box[:3, :3], size)
+        R_T, t_T = transforms[frame][:3, :3], transforms[frame][:3, 3]
+        center = det.bbox.center
+        pos, q = center.position, center.orientation
+        R_box = quat_to_matrix((q.x, q.y, q.z, q.w), f"{where} detection {n} bbox.center")
+        xyz = R_T @ np.array([float(pos.x), float(pos.y), float(pos.z)]) + t_T
+        size = det.bbox.size
+        yaw, lwh = _box_axes(R_T @ R_box, (float(size.x), float(size.y), float(size.z)))
         cov = None
         if use_covariance and pose_cov is not None:
             c6 = np.array(pose_cov.covariance, dtype=float).reshape(6, 6)
             if np.any(c6):
                 B = np.zeros((6, 6))
-                B[:3, :3] = B[3:, 3:] = T[:3, :3]
+                B[:3, :3] = B[3:, 3:] = R_T
                 c6 = B @ c6 @ B.T
                 cov = c6[np.ix_([0, 1, 5], [0, 1, 5])]
                 cov = 0.5 * (cov + cov.T)
         try:
             out.append(CameraMeasurement(
-                x=float(T_base_box[0, 3]), y=float(T_base_box[1, 3]), psi=yaw, cls=cls,
+                x=float(xyz[0]), y=float(xyz[1]), psi=yaw, cls=cls,
                 score=score, dims=lwh if all(d > 0 for d in lwh) else None,
-                z=float(T_base_box[2, 3]), covariance=cov,
+                z=float(xyz[2]), covariance=cov,
                 other_scores=tuple(sorted(others.items())),
             ))
         except ValueError as exc:

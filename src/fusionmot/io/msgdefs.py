@@ -15,11 +15,13 @@ bags from rosbag2 >= iron do) is read with those; these serve bags without them 
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Iterable
 from typing import Any
 
 from ._deps import require
 
-__all__ = ["VISION_MSGS_ROS2", "VISION_MSGS_ROS1", "make_typestore"]
+__all__ = ["VISION_MSGS_ROS2", "VISION_MSGS_ROS1", "make_typestore", "type_closure"]
 
 VISION_MSGS_ROS2: dict[str, str] = {
     "vision_msgs/msg/ObjectHypothesis": "string class_id\nfloat64 score\n",
@@ -55,8 +57,10 @@ VISION_MSGS_ROS1: dict[str, str] = {
 """``vision_msgs`` (ROS 1 noetic) 3D detection definitions, and ``tf2_msgs/TFMessage``."""
 
 
+@functools.lru_cache(maxsize=8)
 def make_typestore(ros_version: int, distro: str = "humble") -> Any:
-    """A rosbags typestore with the standard messages and ``vision_msgs``.
+    """A rosbags typestore with the standard messages and ``vision_msgs`` (cached: do not
+    register more types in it).
 
     Parameters
     ----------
@@ -88,3 +92,26 @@ def make_typestore(ros_version: int, distro: str = "humble") -> Any:
         types.update(typesys.get_types_from_msg(text, name))
     store.register(types)
     return store
+
+
+def type_closure(fielddefs: dict[str, Any], names: Iterable[str]) -> dict[str, Any]:
+    """The definitions of ``names`` and of every type they contain, from ``fielddefs`` (a
+    typestore's), to register just those in another typestore."""
+    out: dict[str, Any] = {}
+    todo = [n for n in names if n in fielddefs]
+
+    def walk(node: Any) -> None:
+        if isinstance(node, str):
+            if node in fielddefs and node not in out:
+                todo.append(node)
+        elif isinstance(node, (tuple, list)):
+            for item in node:
+                walk(item)
+
+    while todo:
+        name = todo.pop()
+        if name in out:
+            continue
+        out[name] = fielddefs[name]
+        walk(fielddefs[name][1])
+    return out

@@ -24,6 +24,7 @@ __all__ = [
     "PointFieldSpec",
     "decode_pointcloud2",
     "pack_pointcloud2",
+    "transform_cloud",
 ]
 
 logger = logging.getLogger(__name__)
@@ -77,7 +78,8 @@ def _field_dtype(field: Any, point_step: int, where: str) -> tuple[str, int]:
 
 
 def decode_pointcloud2(
-    msg: Any, *, topic: str = "", intensity_field: str | None = "intensity"
+    msg: Any, *, topic: str = "", intensity_field: str | None = "intensity",
+    transform: np.ndarray | None = None,
 ) -> tuple[np.ndarray, int]:
     """Decode a ``sensor_msgs/PointCloud2`` into a float32 point array.
 
@@ -92,11 +94,15 @@ def decode_pointcloud2(
     intensity_field : str or None, optional
         Name of the field returned as the 4th column when the cloud has it; ``None`` never
         returns one.
+    transform : ndarray, shape (4, 4), optional
+        ``T_target_sensor``: return the points moved into the target frame (e.g. the base
+        frame), in the same pass over the data as the decoding where the layout allows.
 
     Returns
     -------
     points : ndarray, shape (N, 4) or (N, 3), float32
-        ``(x, y, z, intensity)`` in the cloud's ``header.frame_id`` [m], or ``(x, y, z)``
+        ``(x, y, z, intensity)`` in the cloud's ``header.frame_id`` (or the target frame of
+        ``transform``) [m], or ``(x, y, z)``
         when the cloud has no intensity field. Organised clouds (``height > 1``) come
         row-major. Points with a NaN or inf in any returned column are dropped.
     n_dropped : int
@@ -155,7 +161,12 @@ def decode_pointcloud2(
     out = np.empty((n, k), dtype=np.float32)
     if (order == "<" and all(c == "f4" for c in codes) and offsets == tuple(range(0, 4 * k, 4))
             and point_step == 4 * k and row_step == width * point_step):
-        out[:] = np.frombuffer(data, dtype="<f4", count=n * k).reshape(n, k)
+        src = np.frombuffer(data, dtype="<f4", count=n * k).reshape(n, k)
+        if transform is None:
+            out[:] = src
+        else:  # one pass from the message's bytes to moved points
+            _transform_into(out, src, transform)
+            transform = None
     else:
         dtype = np.dtype({
             "names": names,
@@ -168,6 +179,8 @@ def decode_pointcloud2(
         grid = out.reshape(height, width, k)
         for i, name in enumerate(names):
             grid[:, :, i] = cloud[name]
+    if transform is not None:
+        _transform_into(out, out, transform)
     if all(c[0] != "f" for c in codes):
         return out, 0
     if np.isfinite(out).all():  # one flat pass; a per-row reduction over axis 1 is 20x slower
@@ -257,3 +270,40 @@ def pack_pointcloud2(
         "height": height, "width": width, "fields": fields, "is_bigendian": bool(big_endian),
         "point_step": step, "row_step": row_step, "data": data, "is_dense": dense,
     }
+
+
+_CHUNK = 16384  # points per block: (3, 3) @ (3, 16384) stays under OpenBLAS' threading threshold
+
+
+def _transform_into(dst: np.ndarray, src: np.ndarray, T: np.ndarray) -> None:
+    """``dst[:, :3] = R src[:, :3] + t`` and the other columns copied, block by block (``dst``
+    may be ``src``)."""
+    T = np.asarray(T, dtype=float)
+    if T.shape != (4, 4) or not np.isfinite(T).all():
+        raise ValueError(f"transform must be a finite (4, 4) array, got shape {T.shape}")
+    R = T[:3, :3].astype(dst.dtype)
+    t = T[:3, 3].astype(dst.dtype)[:, None]
+    for i in range(0, len(src), _CHUNK):
+        block = src[i:i + _CHUNK]
+        xyz = R @ block.T[:3]
+        xyz += t
+        out = dst[i:i + _CHUNK]
+        out[:, :3] = xyz.T
+        if dst is not src and src.shape[1] > 3:
+            out[:, 3:] = block[:, 3:]
+
+
+def transform_cloud(points: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """Move the ``x, y, z`` columns of a float (N, 3+) cloud by the 4x4 ``T``, in place.
+
+    Works block by block: 16k points, an L2-sized block whose ``(3, 3) @ (3, 16k)`` product
+    OpenBLAS keeps on one thread (one product over the whole cloud costs 4x more CPU when
+    OpenBLAS spreads it over busy cores). Extra columns (intensity) are left as they are.
+
+    Returns
+    -------
+    ndarray
+        ``points`` itself.
+    """
+    _transform_into(points, points, T)
+    return points

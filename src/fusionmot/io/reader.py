@@ -1,9 +1,11 @@
 """Reading recordings: ROS 1 bags, ROS 2 bags (sqlite3 or mcap storage) and bare MCAP files.
 
-Everything goes through rosbags (pure Python, no ROS install): ``rosbags.highlevel.AnyReader``
+Everything is opened with rosbags (pure Python, no ROS install): ``rosbags.highlevel.AnyReader``
 opens ROS 1 ``.bag`` files, ROS 2 bag folders of either storage plugin, single ``.db3`` files
-and bare ROS 2 ``.mcap`` files (rosbags reads an MCAP with the ``ros2`` profile directly, with
-the message definitions it carries, so no second MCAP reader is involved).
+and bare ROS 2 ``.mcap`` files (an MCAP with the ``ros2`` profile, read with the message
+definitions it carries), and rosbags' typestore deserialises every message. When the ``mcap``
+package is installed, the messages of MCAP storage are read with it instead of rosbags' MCAP
+reader (3x faster, same bytes).
 
 Time
 ----
@@ -43,7 +45,7 @@ from .messages import (
     decode_odometry,
     decode_twist,
 )
-from .msgdefs import make_typestore
+from .msgdefs import make_typestore, type_closure
 from .pointcloud import decode_pointcloud2
 from .transforms import TfBuffer, normalize_frame, stamp_seconds
 
@@ -259,6 +261,12 @@ def _rosbags_errors() -> tuple[type[BaseException], ...]:
         errors.append(apsw.Error)
     except ImportError:  # pragma: no cover - older rosbags use the standard sqlite3
         pass
+    try:
+        from mcap.exceptions import McapError
+
+        errors.append(McapError)
+    except ImportError:
+        pass
     return tuple(errors)
 
 
@@ -306,9 +314,10 @@ class Recording:
                              f"{type(exc).__name__}: {exc}") from exc
         self._open = True
         store = self._reader.typestore
-        missing = {k: v for k, v in fallback.fielddefs.items() if k not in store.fielddefs}
-        if missing:  # a bag with definitions for some types only
-            store.register(missing)
+        absent = {c.msgtype for c in self._reader.connections if c.msgtype not in store.fielddefs}
+        if absent:  # a bag with definitions for some types only
+            needed = type_closure(fallback.fielddefs, absent)
+            store.register({k: v for k, v in needed.items() if k not in store.fielddefs})
         self._deserialize = (store.deserialize_ros1 if self.ros_version == 1
                              else store.deserialize_cdr)
         self.topics: dict[str, TopicInfo] = {
@@ -316,6 +325,7 @@ class Recording:
             for name, info in sorted(self._reader.topics.items())
         }
         self.roles = self._resolve_roles()
+        self._mcap_files = self._mcap_paths()
         self._tf: TfBuffer | None = None
         self._camera_info: CameraInfo | None = None
 
@@ -442,19 +452,69 @@ class Recording:
                              f"{log_t:.3f} s; set recording.stamp_source: log to use log times")
         return stamp_seconds(stamp)
 
+    def _mcap_paths(self) -> list[Path] | None:
+        """The MCAP storage files, when the ``mcap`` package can read them (see :meth:`_raw`)."""
+        if self.format not in ("mcap", "ros2-mcap"):
+            return None
+        try:
+            import mcap.reader  # noqa: F401
+            from rosbags.rosbag2.storage_mcap import McapReader
+
+            storage = self._reader.readers[0].storage
+            if isinstance(storage, McapReader):
+                return [Path(storage.path)]
+            if storage.metadata.compression_mode == "message":
+                return None  # rosbags decompresses each message
+            if storage.storages and all(isinstance(x, McapReader) for x in storage.storages):
+                return [Path(x.path) for x in storage.storages]
+        except (ImportError, AttributeError):  # another rosbags layout: read through rosbags
+            return None
+        return None
+
+    def _mcap_messages(self, conns: Sequence[Any]) -> Iterator[tuple[Any, int, bytes]]:
+        """``(connection, log time [ns], raw bytes)`` of MCAP storage, read with the ``mcap``
+        package (3x faster than rosbags' MCAP reader), in log-time order across the files."""
+        from mcap.reader import make_reader
+
+        by_topic = {c.topic: c for c in conns}
+
+        def one(path: Path) -> Iterator[tuple[int, str, bytes]]:
+            with path.open("rb") as fh:
+                for _, channel, message in make_reader(fh).iter_messages(
+                        topics=list(by_topic), log_time_order=True):
+                    yield message.log_time, channel.topic, message.data
+
+        streams = [one(p) for p in self._mcap_files or ()]
+        merged = streams[0] if len(streams) == 1 else heapq.merge(*streams, key=lambda m: m[0])
+        for log_ns, topic, data in merged:
+            yield by_topic[topic], log_ns, data
+
     def _raw(self, topics: Sequence[str]) -> Iterator[Message]:
         conns = [c for c in self._reader.connections if c.topic in set(topics)]
         if not conns:
             return
+        source = (self._mcap_messages(conns) if self._mcap_files
+                  else self._reader.messages(connections=conns))
+        seen: Counter[str] = Counter()
         try:
-            for conn, log_ns, raw in self._reader.messages(connections=conns):
-                msg = self._deserialize(raw, conn.msgtype)
+            for conn, log_ns, raw in source:
+                # a memoryview: rosbags' CDR reader slices its input, which copies bytes (1 ms
+                # for a 2 MB cloud) and is free on a memoryview; arrays then view the raw bytes
+                msg = self._deserialize(memoryview(raw), conn.msgtype)
                 log_t = log_ns * 1e-9
+                seen[conn.topic] += 1
                 yield Message(conn.topic, conn.msgtype,
                               self._stamp(conn.topic, conn.msgtype, msg, log_t), log_t, msg)
         except self._errors as exc:
             raise ValueError(f"cannot read recording {str(self.path)!r} ({self.format}): "
                              f"{type(exc).__name__}: {exc} (truncated or corrupt?)") from exc
+        # a damaged chunk can end a chunk's messages early without an error from the reader
+        short = {t: (seen[t], self.topics[t].count) for t in {c.topic for c in conns}
+                 if seen[t] < self.topics[t].count}
+        if short:
+            detail = ", ".join(f"{t}: {n} of {m}" for t, (n, m) in sorted(short.items()))
+            raise ValueError(f"recording {str(self.path)!r} ({self.format}) is corrupt: its index "
+                             f"lists more messages than could be read ({detail})")
 
     def messages(self, topics: Iterable[str]) -> Iterator[Message]:
         """The messages of ``topics``, deserialised, in stamp order.
@@ -658,16 +718,12 @@ class Recording:
                 yield self._decode_odom(m)
 
     def _lidar(self, m: Message) -> LidarScan:
-        points, n_bad = decode_pointcloud2(m.msg, topic=m.topic,
-                                           intensity_field=self.config.intensity_field)
-        self.stats["nonfinite_points"] += n_bad
         frame = normalize_frame(m.msg.header.frame_id)
         T = self.sensor_pose(frame, m.t)
-        if not np.array_equal(T, np.eye(4)) and len(points):
-            R = T[:3, :3].astype(np.float32)
-            xyz = points[:, :3] @ R.T
-            xyz += T[:3, 3].astype(np.float32)
-            points[:, :3] = xyz
+        points, n_bad = decode_pointcloud2(
+            m.msg, topic=m.topic, intensity_field=self.config.intensity_field,
+            transform=None if np.array_equal(T, np.eye(4)) else T)
+        self.stats["nonfinite_points"] += n_bad
         return LidarScan(m.t, m.topic, frame, points, T, n_bad)
 
     def _rectifier(self, info: CameraInfo, topic: str) -> Any:

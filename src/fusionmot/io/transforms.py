@@ -190,6 +190,7 @@ class TfBuffer:
             raise ValueError(f"max_extrapolation must be >= 0 s, got {max_extrapolation!r}")
         self.max_extrapolation = float(max_extrapolation)
         self._edges: dict[str, _Edge] = {}
+        self._static_cache: dict[tuple[str, str], np.ndarray] = {}
 
     @property
     def frames(self) -> set[str]:
@@ -215,6 +216,7 @@ class TfBuffer:
     def _add(self, parent: str, child: str, t: float, translation: np.ndarray, q: np.ndarray,
              static: bool) -> None:
         parent, child = normalize_frame(parent), normalize_frame(child)
+        self._static_cache.clear()
         if not parent or not child or parent == child:
             raise ValueError(f"a transform needs two different, non-empty frames, got parent "
                              f"{parent!r} and child {child!r}")
@@ -278,6 +280,9 @@ class TfBuffer:
         target, source = normalize_frame(target), normalize_frame(source)
         if target == source:
             return np.eye(4)
+        cached = self._static_cache.get((target, source))
+        if cached is not None:
+            return cached.copy()
         known = self.frames
         for name in (source, target):
             if name not in known:
@@ -295,7 +300,11 @@ class TfBuffer:
             )
         T_common_source = self._to_ancestor(up_source, common, t)
         T_common_target = self._to_ancestor(up_target, common, t)
-        return invert_transform(T_common_target) @ T_common_source
+        T = invert_transform(T_common_target) @ T_common_source
+        links = up_source[:up_source.index(common)] + up_target[:up_target.index(common)]
+        if all(self._edges[f].static for f in links):  # a sensor's extrinsics: cache them
+            self._static_cache[(target, source)] = T.copy()
+        return T
 
     def can_transform(self, target: str, source: str, t: float | None = None) -> bool:
         """Whether :meth:`lookup` would succeed."""
