@@ -210,3 +210,17 @@ def test_rerun_failure_leaves_no_output(tmp_path):
             out.write_frame(1.0, TRACKS, points=POINTS)
             raise RuntimeError("boom")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_rerun_epoch_times_go_on_a_timestamp_timeline(tmp_path):
+    pytest.importorskip("rerun")
+    from fusionmot.io import RerunWriter
+
+    with RerunWriter(tmp_path / "run.rrd") as out:
+        out.write_frame(1.7e9, [CAR])
+        out.write_frame(1.7e9 + 0.5, [CAR])
+        with pytest.raises(ValueError, match="goes back in time"):
+            out.write_frame(1.7e9, [CAR])
+    _, batches = read_rrd(tmp_path / "run.rrd")
+    times = column(batches["/speed/3"], "time")
+    assert [t.timestamp() for t in times] == pytest.approx([1.7e9, 1.7e9 + 0.5])

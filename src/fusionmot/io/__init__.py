@@ -1,19 +1,55 @@
 """Recordings in, results out: ROS 1 / ROS 2 bags and MCAP files, tracks.jsonl, Foxglove, rerun.
 
-Reading (needs ``rosbags``, the ``ros`` extra)::
+Reading (``rosbags``, the ``ros`` extra; ``mcap`` makes MCAP storage 3x faster to read). A
+:class:`Recording` opens a ROS 1 ``.bag``, a ROS 2 bag folder (sqlite3 or mcap storage), a
+``.db3`` or a bare ``.mcap``; :meth:`Recording.events` yields the decoded sensor data in
+capture-time (``header.stamp``) order::
 
-    from fusionmot.io import Recording, RecordingConfig, LidarScan, CameraImage, OdometrySample
-    with Recording("drive.bag", RecordingConfig(base_frame="base_link")) as rec:
+    from fusionmot.io import (CameraDetections, CameraImage, LidarScan, OdometrySample,
+                              Recording, load_recording_config)
+
+    cfg = load_recording_config("run.yaml")          # its recording: section (or RecordingConfig())
+    with Recording("drive.bag", cfg) as rec:
         print(rec.describe())                        # topics, types, counts, chosen inputs
-        for event in rec.events():                   # stamp (capture-time) order
-            if isinstance(event, LidarScan): ...     # event.points (N, 4), base frame
+        rec.require("lidar", "odom")                 # a ValueError naming what is missing
+        calib = rec.camera_calib()                   # CameraCalib: P from CameraInfo, pose from TF
+        for ev in rec.events():
+            if isinstance(ev, OdometrySample):       # ev.t, ev.ego(), ev.pose (x, y, yaw)
+                ...
+            elif isinstance(ev, LidarScan):          # ev.points (N, 4) float32 in the base frame
+                ...
+            elif isinstance(ev, CameraImage):        # ev.image (H, W, 3) RGB, rectified; ev.calib
+                ...
+            elif isinstance(ev, CameraDetections):   # ev.detections: CameraMeasurement, base frame
+                ...
 
 Writing: :class:`TracksJsonlWriter` (no extra package), :class:`FoxgloveWriter` (``foxglove-sdk``)
-and :class:`RerunWriter` (``rerun-sdk``), all written under a temporary name and renamed when
-closed; :class:`BagWriter` writes bags and MCAP files from fusionmot data.
+and :class:`RerunWriter` (``rerun-sdk``) take the tracker's :class:`fusionmot.Track` list per
+output time; each writes under a temporary name beside its path and renames it when closed, so a
+failure leaves no half-written file::
 
-The decoders (:func:`decode_pointcloud2`, :func:`decode_image`, ...) are pure functions of
-message-like objects and need none of these packages.
+    with (TracksJsonlWriter(out / "tracks.jsonl") as jsonl,
+          FoxgloveWriter(out / "tracks.mcap", base_frame=cfg.base_frame) as fox,
+          RerunWriter(out / "run.rrd", calib=calib) as rrd):
+        jsonl.write(t, tracks, odom_pose=pose)
+        fox.write_frame(t, tracks, points=scan.points, clusters=clusters, detections=dets,
+                        odom_pose=pose)
+        rrd.write_frame(t, tracks, points=scan.points, clusters=clusters, detections=dets,
+                        image=image, calib=calib)
+
+:class:`BagWriter` writes bags and MCAP files from fusionmot data (``fusionmot sim-bag``,
+tests)::
+
+    with BagWriter("sim.mcap", "mcap") as bag:       # or "ros1", "ros2-sqlite3", "ros2-mcap"
+        bag.write_tf_static([("base_link", "velodyne", T_ego_lidar),
+                             ("base_link", "camera", calib.T_ego_cam)], t0)
+        bag.write_pointcloud("/velodyne_points", t, points, "velodyne")
+        bag.write_image("/camera/image_raw", t, image, "camera")
+        bag.write_camera_info("/camera/camera_info", t, calib, "camera")
+        bag.write_odometry("/odom", t, v, omega, pose=(x, y, yaw))
+
+The decoders (:func:`decode_pointcloud2`, :func:`decode_image`, :func:`decode_detections`, ...)
+are pure functions of message-like objects and need none of these packages.
 """
 
 from .bagwriter import BAG_FORMATS, BagWriter

@@ -14,7 +14,7 @@ __all__ = ["require"]
 #: module -> (pip distribution, fusionmot extra that installs it)
 _PACKAGES: dict[str, tuple[str, str]] = {
     "rosbags": ("rosbags", "ros"),
-    "mcap": ("mcap", "viz"),
+    "mcap": ("mcap", "ros"),
     "foxglove": ("foxglove-sdk", "viz"),
     "rerun": ("rerun-sdk", "viz"),
     "cv2": ("opencv-python-headless", "camera"),

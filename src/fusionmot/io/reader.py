@@ -155,7 +155,8 @@ class CameraImage:
     topic, frame_id : str
     image : ndarray, shape (H, W, 3), uint8
         RGB; rectified when the camera's ``D`` / ``R`` asked for it (see
-        :attr:`RecordingConfig.rectify`), so that it follows ``calib.P``.
+        :attr:`RecordingConfig.rectify`), so that it follows ``calib.P``. May be read-only (an
+        unpadded ``rgb8`` image is a view of the message's bytes): copy it to draw on it.
     calib : CameraCalib or None
         The pinhole model and its pose in the base frame; ``None`` when the recording has no
         CameraInfo for the camera.
