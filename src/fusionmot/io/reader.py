@@ -14,8 +14,17 @@ the message, not by the bag's log time (when the recorder received it): a camera
 took 80 ms through its pipeline is placed where it was taken. Since bags are stored in log
 order, :meth:`Recording.messages` buffers messages for ``reorder_window`` seconds of log time
 to emit them in stamp order. A ``tf2_msgs/TFMessage`` has no header: each of its transforms
-carries its own, and the message is placed at the earliest of them. ``stamp_source: log``
-uses the log time instead, for drivers that leave the stamp unset.
+carries its own, and the message is placed at the earliest of them; any other message without
+a header is placed at its log time. ``stamp_source: log`` uses the log time for every message,
+for drivers that leave the stamp unset (a zero stamp in a bag logged after 1973 is an error that
+says so). TF lookups always use the transforms' own stamps.
+
+Frames
+------
+Every sensor is placed in the base frame (``base_frame``, default ``base_link``: fusionmot's ego
+frame, x forward, y left, z up) through TF at the message's stamp: LiDAR points, camera poses
+and detections arrive in the base frame. The camera frame of :class:`CameraCalib` (x right,
+y down, z forward) is the ROS optical frame of REP 103, so CameraInfo's ``P`` is used as it is.
 """
 
 from __future__ import annotations
