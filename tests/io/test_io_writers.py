@@ -185,7 +185,7 @@ def test_rerun_rrd(tmp_path):
                             detections=DETS, image=img)
         out.write_frame(2.3, [], points=POINTS)
     rows, batches = read_rrd(path)
-    assert rows == {"/world/tracks": 4, "/world/tracks/velocity": 3, "/speed/3": 3,
+    assert rows == {"/world/tracks": 4, "/world/tracks/velocity": 4, "/speed/3": 3,
                     "/speed/7": 3, "/world/points": 4, "/world/clusters": 3,
                     "/world/detections": 3, "/camera/image": 3, "/camera/image/tracks": 3}
     centers = column(batches["/world/tracks"], "Boxes3D:centers")

@@ -134,8 +134,9 @@ class RerunWriter:
                 colors=[_rgb8(tr.cls) for tr in confirmed]))
             for tr in confirmed:
                 rec.log(f"speed/{tr.id}", rr.Scalars(float(tr.state[3])))
-        else:
-            rec.log("world/tracks", rr.Clear(recursive=True))
+        else:  # a flat clear of each entity (recursive clears are deprecated in rerun 0.47)
+            rec.log("world/tracks", rr.Clear(recursive=False))
+            rec.log("world/tracks/velocity", rr.Clear(recursive=False))
         if points is not None:
             pts = np.asarray(points)
             if pts.ndim != 2 or pts.shape[1] not in (3, 4):
