@@ -82,7 +82,8 @@ def test_snapshot_is_frozen_and_copies_nothing_it_could_share_mutably():
         z=np.array([0.8]), score=np.array([0.5]), box2d=np.full((1, 4), np.nan),
         votes=np.array([[0.0, 1.5]]), flip_streak=np.array([0]), heading_agree=np.array([2]),
         last_update=np.array([3]), lidar_index=np.array([4]), camera_index=np.array([-1]),
-        cycle_hit=np.array([False]), fresh=np.array([False]),
+        cycle_hit=np.array([False]), fresh=np.array([False]), heading_unknown=np.array([False]),
+        velocity=np.zeros((1, 2)), velocity_cov=np.eye(2)[None], velocity_cross=np.zeros((1, 2, 2)),
     )
     both = ts.concat(one).freeze()
     trk = both.snapshot(0, ("car", "pedestrian"))

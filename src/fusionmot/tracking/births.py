@@ -64,6 +64,9 @@ class Birth:
         Class index.
     lidar_index, camera_index : int
         The measurements it comes from, -1 for none.
+    heading_measured : bool
+        Whether a sensor measured its heading (False for a LiDAR cluster alone: the track
+        then starts with a Cartesian velocity, :mod:`.initiation`).
     """
 
     state: np.ndarray
@@ -71,6 +74,7 @@ class Birth:
     cls: int
     lidar_index: int
     camera_index: int
+    heading_measured: bool = True
 
 
 @dataclass(frozen=True)
@@ -200,7 +204,7 @@ def lidar_births(
             centre, R_pos = centre - off[0], R_pos + R_off[0]
         state = np.array([centre[0], centre[1], 0.0, 0.0, 0.0])
         cov = birth_cov(R_pos, var_psi, k, table)
-        out.append(Birth(state, cov, k, int(i), -1))
+        out.append(Birth(state, cov, k, int(i), -1, heading_measured=False))
     return out
 
 
@@ -326,6 +330,10 @@ def new_tracks(
         votes=votes,
         flip_streak=np.zeros(n, dtype=int),
         heading_agree=agree,
+        heading_unknown=np.array([not b.heading_measured for b in births], dtype=bool),
+        velocity=np.zeros((n, 2)),
+        velocity_cov=(table.init_sigma_v[cls] ** 2)[:, None, None] * np.eye(2)[None],
+        velocity_cross=np.zeros((n, 2, 2)),
         last_update=np.full(n, UPDATE_KINDS.index("birth")),
         lidar_index=np.array([b.lidar_index for b in births], dtype=int),
         camera_index=w,

@@ -7,6 +7,12 @@
   ``camera_gate`` of the detection's class; optionally capped in plain distance
   (``camera_max_distance``) and class-aware (``class_aware_association`` /
   ``class_mismatch_cost``).
+* Tracks whose heading is still unknown (:attr:`.trackset.TrackSet.heading_unknown`) yield to
+  the others: their pairs cost :data:`UNKNOWN_HEADING_PENALTY` more in stages 1 and 2 (cost
+  and gate together, so what is admissible does not change). Such a track cannot yet say
+  where its object goes, so its gate is wide (its velocity is isotropic); without the
+  penalty a track born from a fragment of an object takes the object's measurements from
+  the object's own track, whose gate is tight because its prediction is good.
 * Camera-LiDAR (measurements no track took): squared Euclidean distance between the cluster
   and the detection's expected centroid (its box centre plus the surface offset), gated at
   ``camera_lidar_gate`` of the detection's class.
@@ -31,7 +37,12 @@ from .classtable import ClassTable
 from .config import TrackerConfig
 from .inputs import CameraBatch, LidarBatch
 
+#: Added to the stage-1 and stage-2 costs (and gates) of heading-unknown tracks: more than
+#: any admissible cost, so that they only take measurements no other track can.
+UNKNOWN_HEADING_PENALTY = 1000.0
+
 __all__ = [
+    "UNKNOWN_HEADING_PENALTY",
     "FrameAssociation",
     "associate",
     "lidar_track_costs",
@@ -142,10 +153,17 @@ def associate(
     table: ClassTable,
     config: TrackerConfig,
     use_surface: bool,
+    heading_unknown: np.ndarray | None = None,
 ) -> FrameAssociation:
-    """All three stages for one frame of predicted tracks ``X, P`` of classes ``cls``."""
+    """All three stages for one frame of predicted tracks ``X, P`` of classes ``cls``
+    (``heading_unknown`` (N,) bool: the tracks that yield, see the module docstring)."""
     d_lt = lidar_track_costs(lid, X, P, off_t, noise)
     d_ct, gate_ct = camera_track_costs(cam, X, P, cls, table, config)
-    stages = track_stages(d_lt, table.lidar_gate[cls][None, :], d_ct, gate_ct)
+    gate_lt = table.lidar_gate[cls][None, :]
+    if heading_unknown is not None and heading_unknown.any():
+        extra = np.where(heading_unknown, UNKNOWN_HEADING_PENALTY, 0.0)[None, :]
+        d_lt, gate_lt = d_lt + extra, gate_lt + extra
+        d_ct, gate_ct = d_ct + extra, gate_ct + extra
+    stages = track_stages(d_lt, gate_lt, d_ct, gate_ct)
     origin = np.asarray(config.lidar_origin, dtype=float)
     return lidar_camera_stage(stages, lid, cam, table, origin, use_surface)

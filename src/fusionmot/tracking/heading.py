@@ -1,8 +1,10 @@
 """Heading handling: front/back flips of camera headings, turning a track round, the LiDAR axis.
 
-A monocular detector confuses front and back now and then (:func:`.measurement.
-resolve_heading_flip` corrects single flips). When a run of camera headings all needed the
-correction, the *track* is the one that is wrong: it is turned by pi (:func:`flip_votes`).
+A track born without a usable heading gets one from its velocity (:mod:`.initiation`). A
+monocular detector confuses front and back now and then
+(:func:`.measurement.resolve_heading_flip` corrects single flips). When a run of camera
+headings all needed the correction, the *track* is the one that is wrong: it is turned by
+pi (:func:`flip_votes`).
 A track moving backwards faster than ``reverse_speed_threshold`` is turned too
 (:func:`normalise_reverse`), so ``psi`` is always the direction of travel. The faces' axis that
 LiDAR anchoring finds is a heading measurement modulo pi (:func:`axis_update`).
@@ -145,3 +147,4 @@ def axis_update(
     X[j], P[j], _, _ = ekf.update(
         X[j], P[j], z[ok, None], var[ok, None, None], H_PSI, residual=_RESIDUAL_AXIS
     )
+

@@ -31,6 +31,7 @@ from .classtable import ClassTable
 from .inputs import CameraBatch
 from .motion import IOMEGA
 from .trackset import CONFIRMED, DELETED, TENTATIVE, UPDATE_KINDS, TrackSet
+from .updater import UpdateResult
 
 __all__ = [
     "should_confirm",
@@ -141,10 +142,7 @@ def next_status_codes(
 
 def absorb_frame(
     tracks: TrackSet,
-    X: np.ndarray,
-    P: np.ndarray,
-    flip_streak: np.ndarray,
-    heading_agree: np.ndarray,
+    upd: UpdateResult,
     sets: AssociationResult,
     cam: CameraBatch,
     table: ClassTable,
@@ -161,8 +159,8 @@ def absorb_frame(
     ----------
     tracks : TrackSet
         The tracks as they were before the frame.
-    X, P, flip_streak, heading_agree : ndarray
-        Their updated states, covariances and heading-vote counters.
+    upd : UpdateResult
+        Their updated states, covariances and heading counters (:func:`.updater.update`).
     sets : AssociationResult
         This frame's association.
     cam : CameraBatch
@@ -171,6 +169,7 @@ def absorb_frame(
         As for :func:`.attributes.absorb_detections`.
     """
     n = len(tracks)
+    X = upd.X
     lidar_of = np.full(n, -1)
     camera_of = np.full(n, -1)
     for i, j in sets.lidar_track:
@@ -200,8 +199,10 @@ def absorb_frame(
         limit = table.max_yaw_rate[cls[changed]]
         X[changed, IOMEGA] = np.clip(X[changed, IOMEGA], -limit, limit)
     return tracks.replace(
-        cls=cls, X=X, P=P, dims=dims, z=height, score=score, box2d=box2d, votes=votes,
-        flip_streak=flip_streak, heading_agree=heading_agree, last_update=last_update,
+        cls=cls, X=X, P=upd.P, dims=dims, z=height, score=score, box2d=box2d, votes=votes,
+        flip_streak=upd.flip_streak, heading_agree=upd.heading_agree,
+        heading_unknown=upd.heading_unknown, velocity=upd.velocity[0],
+        velocity_cov=upd.velocity[1], velocity_cross=upd.velocity[2], last_update=last_update,
         lidar_index=lidar_of, camera_index=camera_of, cycle_hit=tracks.cycle_hit | has_l | has_c,
     )
 

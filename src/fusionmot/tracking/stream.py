@@ -340,8 +340,11 @@ class StreamTracker:
                 )
             if t > self._t and len(tracks):
                 ego = self._ego(self._t, t, count=False)
-                X, P = predict(tracks.X, tracks.P, tracks.cls, t - self._t, ego,
-                               self._core.table, self.config)  # fmt: skip
+                X, P, _ = predict(
+                    tracks.X, tracks.P, tracks.cls, t - self._t, ego, self._core.table,
+                    self.config, tracks.heading_unknown,
+                    (tracks.velocity, tracks.velocity_cov, tracks.velocity_cross),
+                )
                 tracks = tracks.replace(X=X, P=P)
         tracks = tracks.freeze()
         return [tracks.snapshot(j, self._core.table.names) for j in range(len(tracks))]

@@ -302,18 +302,21 @@ class Tracker:
         table, config, cls = self.table, self.config, tracks.cls
         with np.errstate(over="ignore", invalid="ignore"):
             X, P = tracks.X, tracks.P
+            velocity = (tracks.velocity, tracks.velocity_cov, tracks.velocity_cross)
             if len(tracks) and dt > 0.0:
-                X, P = predict(X, P, cls, dt, ego, table, config)
+                X, P, velocity = predict(X, P, cls, dt, ego, table, config,
+                                         tracks.heading_unknown, velocity)  # fmt: skip
             dims = track_dims(tracks.dims, cls, table)
             if self.use_surface and len(lid) and len(tracks):
                 off_t, R_off_t = track_offsets(X, P, cls, dims, table, self.lidar_origin)
             else:  # no cluster to correct this frame
                 off_t, R_off_t = np.zeros((len(tracks), 2)), np.zeros((len(tracks), 2, 2))
             noise = LidarTrackNoise(lid, lidar_noise(table.lidar_sigma[cls]), R_off_t)
-            frame = associate(lid, cam, X, P, cls, off_t, noise, table, config, self.use_surface)
+            frame = associate(lid, cam, X, P, cls, off_t, noise, table, config, self.use_surface,
+                              tracks.heading_unknown)  # fmt: skip
             upd = update(
-                X, P, cls, dims, tracks.flip_streak, tracks.heading_agree, lid, cam, noise, off_t,
-                frame.sets, table, config, self.use_surface,
+                tracks, X, P, dims, lid, cam, noise, off_t, frame.sets, velocity, table, config,
+                self.use_surface,
             )
         if not (np.isfinite(upd.X).all() and np.isfinite(upd.P).all()):
             # measurements are bounded by the checks, so only an extreme (finite) t or ego can
@@ -323,8 +326,8 @@ class Tracker:
                 f"(t={t!r}) with ego={ego!r}; t or ego is out of any physical range"
             )
         after = absorb_frame(
-            tracks, upd.X, upd.P, upd.flip_streak, upd.heading_agree, frame.sets, cam, table,
-            config.attribute_smoothing, config.mode != "lidar",
+            tracks, upd, frame.sets, cam, table, config.attribute_smoothing,
+            config.mode != "lidar",
         )
         return FrameOutcome(
             after, frame.sets, frame.camera_offset, frame.camera_offset_cov, upd.flipped,

@@ -57,6 +57,12 @@ class TrackSet:
         Class votes: sum of the scores of the detections that voted for each class.
     flip_streak, heading_agree : ndarray of int, shape (N,)
         Heading-vote counters (:mod:`.heading`).
+    heading_unknown : ndarray of bool, shape (N,)
+        Born without a usable heading and not yet moved enough to show one: filtered with a
+        Cartesian velocity (:mod:`.initiation`) instead of ``(psi, v)``.
+    velocity, velocity_cov, velocity_cross : ndarray, shapes (N, 2), (N, 2, 2), (N, 2, 2)
+        That Cartesian velocity [m/s] (ego frame, over ground), its covariance and its
+        cross-covariance with the position; meaningful where ``heading_unknown``.
     last_update : ndarray of int, shape (N,)
         Index into :data:`UPDATE_KINDS`.
     lidar_index, camera_index : ndarray of int, shape (N,)
@@ -84,6 +90,10 @@ class TrackSet:
     votes: np.ndarray
     flip_streak: np.ndarray
     heading_agree: np.ndarray
+    heading_unknown: np.ndarray
+    velocity: np.ndarray
+    velocity_cov: np.ndarray
+    velocity_cross: np.ndarray
     last_update: np.ndarray
     lidar_index: np.ndarray
     camera_index: np.ndarray
@@ -98,7 +108,10 @@ class TrackSet:
             ids=i, cls=i, X=np.zeros((0, STATE_DIM)), P=np.zeros((0, STATE_DIM, STATE_DIM)),
             status=i, age=i, hits=i, history=np.zeros((0, history_length), dtype=bool),
             dims=np.zeros((0, 3)), z=np.zeros(0), score=np.zeros(0), box2d=np.zeros((0, 4)),
-            votes=np.zeros((0, n_classes)), flip_streak=i, heading_agree=i, last_update=i,
+            votes=np.zeros((0, n_classes)), flip_streak=i, heading_agree=i,
+            heading_unknown=np.zeros(0, dtype=bool), velocity=np.zeros((0, 2)),
+            velocity_cov=np.zeros((0, 2, 2)), velocity_cross=np.zeros((0, 2, 2)),
+            last_update=i,
             lidar_index=i, camera_index=i, cycle_hit=np.zeros(0, dtype=bool),
             fresh=np.zeros(0, dtype=bool),
         )

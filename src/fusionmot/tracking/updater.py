@@ -25,14 +25,21 @@ from .association import AssociationResult
 from .classtable import ClassTable
 from .config import TrackerConfig
 from .heading import axis_update, flip_votes, normalise_reverse
+from .initiation import predict_unknown, update_unknown
 from .inputs import CameraBatch, LidarBatch
-from .measurement import H_CAMERA, H_GROUP, H_LIDAR, group_noise
+from .measurement import H_CAMERA, H_GROUP, H_LIDAR, UNKNOWN_HEADING_STD, group_noise
 from .motion import IOMEGA, IPSI, STATE_DIM, predict_terms
+from .trackset import TrackSet
 
 __all__ = ["predict", "update", "bound_yaw_rate", "UpdateResult"]
 
 _RESIDUAL_PSI = ekf.angle_residual([2])
 H_OMEGA = np.eye(STATE_DIM)[[IOMEGA]]  # (1, 5): the yaw-rate pseudo-measurement
+
+
+Velocity = tuple[np.ndarray, np.ndarray, np.ndarray]
+"""Cartesian velocities of heading-unknown tracks: ``(u, Cov(u), Cov(p, u))``, shapes (N, 2),
+(N, 2, 2), (N, 2, 2) (:mod:`.initiation`)."""
 
 
 def predict(
@@ -43,21 +50,32 @@ def predict(
     ego: EgoMotion,
     table: ClassTable,
     config: TrackerConfig,
-) -> tuple[np.ndarray, np.ndarray]:
+    heading_unknown: np.ndarray | None = None,
+    velocity: Velocity | None = None,
+) -> tuple[np.ndarray, np.ndarray, Velocity | None]:
     """All tracks predicted over ``dt`` [s] with the ego's motion ``ego`` over that interval.
 
     ``x^- = f(x, u)``, ``P^- = F P F^T + Q`` (:func:`.motion.predict_terms`; ``Q`` from the
-    class's acceleration noise plus the ego-speed noise of ``config``). Returns new arrays.
+    class's acceleration noise plus the ego-speed noise of ``config``). Tracks whose heading is
+    still unknown (``heading_unknown``, (N,) bool) are predicted with their Cartesian
+    ``velocity`` instead (:func:`.initiation.predict_unknown`). Returns new arrays.
     """
     fx, F, Q = predict_terms(
         X, dt, ego.v, ego.vy, ego.omega,
         table.sigma_accel[cls], table.sigma_yaw_accel[cls],
         (config.ego_sigma_v, config.ego_sigma_vy, config.ego_sigma_omega),
     )
-    X, P = ekf.predict(fx, P, F, Q)
-    X[:, IPSI] = wrap_angle(X[:, IPSI])
-    bound_yaw_rate(X, cls, table)
-    return X, P
+    Xp, Pp = ekf.predict(fx, P, F, Q)
+    if heading_unknown is not None and velocity is not None and heading_unknown.any():
+        rows = np.flatnonzero(heading_unknown)
+        velocity = tuple(a.copy() for a in velocity)  # type: ignore[assignment]
+        Xp[rows, :4] = X[rows, :4]  # predicted from the Cartesian state instead
+        Pp[rows, :2, :2] = P[rows, :2, :2]
+        predict_unknown(Xp, Pp, rows, *velocity, dt, ego, table.sigma_accel[cls[rows]],
+                        table.init_sigma_psi[cls[rows]])  # fmt: skip
+    Xp[:, IPSI] = wrap_angle(Xp[:, IPSI])
+    bound_yaw_rate(Xp, cls, table)
+    return Xp, Pp, velocity
 
 
 def bound_yaw_rate(X: np.ndarray, cls: np.ndarray, table: ClassTable) -> None:
@@ -76,6 +94,10 @@ class UpdateResult:
     X, P : ndarray, shapes (N, 5), (N, 5, 5)
     flip_streak, heading_agree : ndarray of int, shape (N,)
         The heading-vote counters after this frame.
+    heading_unknown : ndarray of bool, shape (N,)
+        Tracks whose heading is still unknown after this frame.
+    velocity : tuple of ndarray
+        The Cartesian velocities of those tracks (:mod:`.initiation`).
     flipped : int
         Camera headings turned by pi (a heading used as measured because the track itself
         was turned is not counted).
@@ -87,34 +109,44 @@ class UpdateResult:
     P: np.ndarray
     flip_streak: np.ndarray
     heading_agree: np.ndarray
+    heading_unknown: np.ndarray
+    velocity: Velocity
     flipped: int
     anchored: int
 
 
 def update(
+    tracks: TrackSet,
     X: np.ndarray,
     P: np.ndarray,
-    cls: np.ndarray,
     dims: np.ndarray,
-    flip_streak: np.ndarray,
-    heading_agree: np.ndarray,
     lid: LidarBatch,
     cam: CameraBatch,
     noise: LidarTrackNoise,
     off_t: np.ndarray,
     assoc: AssociationResult,
+    velocity: Velocity,
     table: ClassTable,
     config: TrackerConfig,
     use_surface: bool,
 ) -> UpdateResult:
     """Update every associated track once with the measurement of its set.
 
+    A track whose heading is still unknown (``tracks.heading_unknown``, born from a LiDAR
+    cluster alone) and whose measurement brings no precise heading (LiDAR alone, or a camera
+    heading std above :data:`.measurement.UNKNOWN_HEADING_STD`) takes only the position, into
+    its Cartesian velocity filter (:func:`.initiation.update_unknown`), which ends the
+    unknown state once the velocity shows; a precise camera heading is used as usual and
+    ends it too.
+
     Parameters
     ----------
-    X, P, cls, dims : ndarray
-        The predicted tracks, their classes and box dims ((N, 3)).
-    flip_streak, heading_agree : ndarray of int, shape (N,)
-        Heading-vote counters before this frame.
+    tracks : TrackSet
+        The tracks before the frame (their classes, heading counters and flags).
+    X, P : ndarray, shapes (N, 5), (N, 5, 5)
+        Their predicted states and covariances.
+    dims : ndarray, shape (N, 3)
+        Their box dims.
     lid, cam : LidarBatch, CameraBatch
         This frame's measurements.
     noise : LidarTrackNoise
@@ -123,6 +155,8 @@ def update(
         The tracks' expected surface offsets.
     assoc : AssociationResult
         The four sets.
+    velocity : tuple of ndarray
+        The predicted Cartesian velocities of heading-unknown tracks (:func:`predict`).
     table, config, use_surface
         Settings; ``use_surface`` is whether the visible-surface correction applies.
 
@@ -131,8 +165,11 @@ def update(
     UpdateResult
         New arrays; the inputs are not changed.
     """
+    cls = tracks.cls
     X, P = X.copy(), P.copy()
-    streak, agree = flip_streak.copy(), heading_agree.copy()
+    streak, agree = tracks.flip_streak.copy(), tracks.heading_agree.copy()
+    unknown = tracks.heading_unknown.copy()
+    velocity = tuple(a.copy() for a in velocity)  # type: ignore[assignment]
     origin = np.asarray(config.lidar_origin, dtype=float)
     flipped_total = 0
     anchored = 0
@@ -142,10 +179,22 @@ def update(
         c = lidar_centres(X, P, cls, dims, lid, li, tj, off_t, free, table, origin, use_surface)
         free -= c.gathered
         anchored += c.anchored
-        X[tj], P[tj], _, _ = ekf.update(X[tj], P[tj], c.z, noise.pairs(li, tj), H_LIDAR)
+        R = noise.pairs(li, tj)
+        new = unknown[tj]
+        if new.any():
+            _initiate(X, P, tj[new], c.z[new], R[new], cls, table, unknown, velocity)
+        old = ~new
+        X[tj[old]], P[tj[old]], _, _ = ekf.update(X[tj[old]], P[tj[old]], c.z[old], R[old],
+                                                  H_LIDAR)  # fmt: skip
         axis_update(X, P, tj[c.axis_rows], c.axis, c.axis_var)
     if assoc.camera_track:
         cw, tj = np.array(assoc.camera_track, dtype=int).T
+        new = unknown[tj] & (cam.R[cw, 2, 2] > UNKNOWN_HEADING_STD**2)
+        unknown[tj[~new]] = False  # a precise heading fixes it
+        if new.any():
+            _initiate(X, P, tj[new], cam.pos[cw[new]], cam.R[cw[new], :2, :2], cls, table,
+                      unknown, velocity)  # fmt: skip
+            cw, tj = cw[~new], tj[~new]
         psi, flipped = flip_votes(
             cam.psi[cw], cam.R[cw, 2, 2], X, P, tj, cls[tj], streak, agree, table
         )
@@ -156,15 +205,23 @@ def update(
         )
     if assoc.groups:
         li, cw, tj = np.array(assoc.groups, dtype=int).T
+        new = unknown[tj] & (cam.R[cw, 2, 2] > UNKNOWN_HEADING_STD**2)
+        unknown[tj[~new]] = False  # a precise heading fixes it
+        old = np.flatnonzero(~new)
         psi, flipped = flip_votes(
-            cam.psi[cw], cam.R[cw, 2, 2], X, P, tj, cls[tj], streak, agree, table
+            cam.psi[cw[old]], cam.R[cw[old], 2, 2], X, P, tj[old], cls[tj[old]], streak, agree,
+            table,
         )
         flipped_total += int(flipped.sum())
         c = lidar_centres(X, P, cls, dims, lid, li, tj, off_t, free, table, origin, use_surface)
         anchored += c.anchored
-        z = np.column_stack([c.z, psi])
-        R = group_noise(noise.pairs(li, tj), cam.R[cw])
-        X[tj], P[tj], _, _ = ekf.update(X[tj], P[tj], z, R, H_GROUP, residual=_RESIDUAL_PSI)
+        R_l = noise.pairs(li, tj)
+        if new.any():
+            _initiate(X, P, tj[new], c.z[new], R_l[new], cls, table, unknown, velocity)
+        z = np.column_stack([c.z[old], psi])
+        R = group_noise(R_l[old], cam.R[cw[old]])
+        X[tj[old]], P[tj[old]], _, _ = ekf.update(X[tj[old]], P[tj[old]], z, R, H_GROUP,
+                                                  residual=_RESIDUAL_PSI)  # fmt: skip
         axis_update(X, P, tj[c.axis_rows], c.axis, c.axis_var)
     n = len(X)
     if n and np.any(table.yaw_rate_prior_sigma > 0):
@@ -181,4 +238,14 @@ def update(
         X[:, IPSI] = wrap_angle(X[:, IPSI])
         normalise_reverse(X, P, config.reverse_speed_threshold)
         bound_yaw_rate(X, cls, table)
-    return UpdateResult(X, P, streak, agree, flipped_total, anchored)
+    return UpdateResult(X, P, streak, agree, unknown, velocity, flipped_total, anchored)
+
+
+def _initiate(
+    X: np.ndarray, P: np.ndarray, rows: np.ndarray, z: np.ndarray, R: np.ndarray,
+    cls: np.ndarray, table: ClassTable, unknown: np.ndarray, velocity: Velocity,
+) -> None:
+    """:func:`.initiation.update_unknown` on ``rows`` (in place), clearing their ``unknown``
+    flag where the velocity now shows a heading."""
+    fixed = update_unknown(X, P, rows, z, R, *velocity, table.init_sigma_psi[cls[rows]])
+    unknown[rows[fixed]] = False
