@@ -20,7 +20,9 @@ import numpy as np
 
 from ..geometry import wrap_angle
 
-__all__ = ["predict", "update", "joseph_covariance", "angle_residual", "symmetrize"]
+__all__ = [
+    "predict", "update", "update_tracks", "joseph_covariance", "angle_residual", "symmetrize",
+]
 
 Residual = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
@@ -168,3 +170,39 @@ def update(
     x_post = x + (K @ nu[..., None])[..., 0]
     P_post = joseph_covariance(P, K, H, R)
     return x_post, P_post, nu, S
+
+
+def update_tracks(
+    X: np.ndarray, P: np.ndarray, tj: np.ndarray, z: np.ndarray, R: np.ndarray,
+    rows: np.ndarray, angle: int,
+) -> None:
+    """:func:`update` of the tracks ``tj`` (K,) of the stacks ``X``, ``P``, in place, with
+    measurements ``z`` (K, m) of the state rows ``rows`` (m,) and noise ``R`` (K, m, m);
+    ``angle`` is the measurement row holding a heading (wrapped residual), -1 for none.
+    Compiled (:func:`.kernels.update_rows`) where numba is installed."""
+    if tj.size == 0:
+        return
+    k = compiled()
+    if k is not None:
+        k.update_rows(X, P, tj, np.ascontiguousarray(z, dtype=float),
+                            np.ascontiguousarray(R, dtype=float), rows, angle)  # fmt: skip
+        return
+    residual = np.subtract if angle < 0 else angle_residual([angle])
+    H = np.eye(P.shape[-1])[rows]
+    X[tj], P[tj], _, _ = update(X[tj], P[tj], z, R, H, residual=residual)
+
+
+_COMPILED: list = []
+
+
+def compiled():  # noqa: ANN201 - the kernels module, or None
+    """The compiled kernels (:mod:`.kernels`), or None where numba is not installed.
+
+    Imported on first use, so that ``import fusionmot`` stays free of numba's import time."""
+    if not _COMPILED:
+        try:
+            from . import kernels
+        except ImportError:  # pragma: no cover
+            kernels = None  # type: ignore[assignment]
+        _COMPILED.append(kernels if kernels is not None and kernels.AVAILABLE else None)
+    return _COMPILED[0]

@@ -27,8 +27,7 @@ __all__ = ["AXIS_GATE", "flip_votes", "turn_around", "normalise_reverse", "axis_
 
 #: Innovation gate (squared, 1 dof; 99.7 %) of the LiDAR axis heading: a worse one is skipped.
 AXIS_GATE = 9.0
-H_PSI = np.eye(STATE_DIM)[[IPSI]]  # (1, 5): the faces' axis as a heading measurement
-_RESIDUAL_AXIS = ekf.angle_residual([0])
+_PSI = np.array([IPSI])  # the faces' axis measures the heading row
 _REVERSE = np.ones(STATE_DIM)
 _REVERSE[IV] = -1.0
 
@@ -143,8 +142,5 @@ def axis_update(
     ok = nu**2 <= AXIS_GATE * (P[tj, IPSI, IPSI] + var)
     if not ok.any():
         return
-    j = tj[ok]
-    X[j], P[j], _, _ = ekf.update(
-        X[j], P[j], z[ok, None], var[ok, None, None], H_PSI, residual=_RESIDUAL_AXIS
-    )
+    ekf.update_tracks(X, P, tj[ok], z[ok, None], var[ok, None, None], _PSI, 0)
 

@@ -186,13 +186,66 @@ def lidar_batch(items: object, name: str = "lidar") -> LidarBatch:
     return LidarBatch(pos, cov, has_cov, points, surface)
 
 
+_NO_DIMS = (math.nan, math.nan, math.nan)
+_NO_BOX = (math.nan, math.nan, math.nan, math.nan)
+
+
 def camera_batch(items: object, table: ClassTable, name: str = "camera") -> CameraBatch:
     """Validate a sequence of :class:`CameraMeasurement` and stack it.
 
     Detections without a covariance get the range-dependent ``R`` of their class
     (:func:`.measurement.camera_noise`), without dims the class's ``default_dims``.
+
+    One pass reads every value into one array and checks it at once; only when something is
+    wrong does :func:`_camera_batch_checked` go through the detections one by one, to name
+    the first bad field.
     """
     items = check_sequence(items, CameraMeasurement, name)
+    w = len(items)
+    if w == 0:
+        return empty_camera()
+    index = table.index
+    try:
+        cls = np.array([index[z.cls] for z in items], dtype=int)
+        has_dims = np.array([z.dims is not None for z in items], dtype=bool)
+        has_z = np.array([z.z is not None for z in items], dtype=bool)
+        has_box = np.array([z.box2d is not None for z in items], dtype=bool)
+        vals = np.array(
+            [(z.x, z.y, z.psi, z.score, *(_NO_DIMS if z.dims is None else z.dims),
+              math.nan if z.z is None else z.z, *(_NO_BOX if z.box2d is None else z.box2d))
+             for z in items],
+            dtype=float,
+        )  # fmt: skip
+    except (KeyError, TypeError, ValueError):
+        return _camera_batch_checked(items, table, name)
+    if vals.shape != (w, 12) or any(
+        z.covariance is not None or z.other_scores for z in items
+    ):
+        return _camera_batch_checked(items, table, name)
+    pos = vals[:, :2]
+    dims = vals[:, 4:7]
+    if not (
+        np.isfinite(vals[:, :4]).all()
+        and (np.abs(pos) <= MAX_POSITION).all()
+        and ((vals[:, 3] >= 0.0) & (vals[:, 3] <= 1.0)).all()
+        and (np.isfinite(dims[has_dims]) & (dims[has_dims] > 0)).all()
+        and np.isfinite(vals[has_z, 7]).all()
+        and np.isfinite(vals[has_box, 8:]).all()
+    ):
+        return _camera_batch_checked(items, table, name)
+    R = camera_noise(
+        pos, table.camera_sigma_depth[cls], table.camera_sigma_lateral[cls],
+        table.camera_sigma_psi[cls],
+    )
+    dims = np.where(has_dims[:, None], dims, table.default_dims[cls])
+    return CameraBatch(
+        items, pos, wrap_angle(vals[:, 2]), cls, vals[:, 3], R, dims, has_dims, vals[:, 7],
+        vals[:, 8:],
+    )
+
+
+def _camera_batch_checked(items: Sequence, table: ClassTable, name: str) -> CameraBatch:
+    """:func:`camera_batch`, one detection and one field at a time (names the bad one)."""
     w = len(items)
     if w == 0:
         return empty_camera()

@@ -122,22 +122,31 @@ def next_status_codes(
     -------
     ndarray of int, shape (N,)
     """
-    n, h = history.shape
+    h = history.shape[1]
     m_c, n_c, m_e, n_e = table.mn[cls].T
     length = np.minimum(age + 1, h)
-    col = np.arange(h)[None, :]
-    start = (h - length)[:, None]
-    # confirmation reads the first N_c frames, deletion the last N_e (missing ones count as hits)
-    first = (col >= start) & (col < start + n_c[:, None])
-    hits_first = (history & first).sum(axis=1)
-    misses_first = first.sum(axis=1) - hits_first
-    last = col >= (h - np.minimum(n_e, length))[:, None]
-    hits_last = (history & last).sum(axis=1) + n_e - np.minimum(n_e, length)
-    tentative = np.where(
-        hits_first >= m_c, CONFIRMED, np.where(misses_first > n_c - m_c, DELETED, TENTATIVE)
-    )
-    confirmed = np.where(hits_last < m_e, DELETED, CONFIRMED)
-    return np.select([status == TENTATIVE, status == CONFIRMED], [tentative, confirmed], DELETED)
+    # hits[j, c]: hits in the last c + 1 columns of row j (the valid ones are the last `length`)
+    hits = np.cumsum(history[:, ::-1], axis=1)
+    rows = np.arange(history.shape[0])
+    # confirmation reads the first N_c frames (the oldest valid ones), deletion the last N_e
+    # (frames before the birth count as hits)
+    seen_first = np.minimum(n_c, length)
+    older = length - seen_first  # valid frames after the first N_c
+    newer = np.where(older > 0, hits[rows, np.maximum(older - 1, 0)], 0)
+    hits_first = hits[rows, length - 1] - newer
+    misses_first = seen_first - hits_first
+    seen_last = np.minimum(n_e, length)
+    hits_last = hits[rows, seen_last - 1] + n_e - seen_last
+    out = np.full(status.shape, DELETED)
+    tent = status == TENTATIVE
+    out[tent & (misses_first <= n_c - m_c)] = TENTATIVE
+    out[tent & (hits_first >= m_c)] = CONFIRMED
+    out[(status == CONFIRMED) & (hits_last >= m_e)] = CONFIRMED
+    return out
+
+
+_LIDAR, _CAMERA = UPDATE_KINDS.index("lidar"), UPDATE_KINDS.index("camera")
+assert UPDATE_KINDS.index("fused") == _LIDAR + _CAMERA and UPDATE_KINDS.index("none") == 0
 
 
 def absorb_frame(
@@ -180,11 +189,7 @@ def absorb_frame(
         lidar_of[j] = i
         camera_of[j] = w
     has_l, has_c = lidar_of >= 0, camera_of >= 0
-    last_update = np.select(
-        [has_l & has_c, has_l, has_c],
-        [UPDATE_KINDS.index("fused"), UPDATE_KINDS.index("lidar"), UPDATE_KINDS.index("camera")],
-        UPDATE_KINDS.index("none"),
-    )
+    last_update = has_l * _LIDAR + has_c * _CAMERA  # none 0, lidar 1, camera 2, fused 3
     cls, votes = tracks.cls.copy(), tracks.votes.copy()
     dims, height, score, box2d = (
         tracks.dims.copy(), tracks.z.copy(), tracks.score.copy(), tracks.box2d.copy()

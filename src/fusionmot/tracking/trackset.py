@@ -8,7 +8,6 @@ Tracks are kept in birth order (increasing ids).
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -120,28 +119,35 @@ class TrackSet:
         return self.ids.shape[0]
 
     def replace(self, **columns: np.ndarray) -> TrackSet:
-        """A copy with some columns replaced."""
-        return dataclasses.replace(self, **columns)
+        """A copy with some columns replaced (no validation: the tracker's own arrays)."""
+        out = object.__new__(TrackSet)
+        out.__dict__.update(self.__dict__)
+        out.__dict__.update(columns)
+        return out
 
     def select(self, rows: np.ndarray) -> TrackSet:
         """The tracks at ``rows`` (a bool mask or indices), in that order."""
-        return TrackSet(**{f.name: getattr(self, f.name)[rows] for f in _FIELDS})
+        out = object.__new__(TrackSet)
+        out.__dict__.update({k: v[rows] for k, v in self.__dict__.items()})
+        return out
 
     def concat(self, other: TrackSet) -> TrackSet:
         """These tracks followed by ``other``'s."""
         if len(other) == 0:
             return self
-        return TrackSet(
-            **{
-                f.name: np.concatenate([getattr(self, f.name), getattr(other, f.name)])
-                for f in _FIELDS
-            }
+        if len(self) == 0:
+            return other
+        out = object.__new__(TrackSet)
+        theirs = other.__dict__
+        out.__dict__.update(
+            {k: np.concatenate([v, theirs[k]]) for k, v in self.__dict__.items()}
         )
+        return out
 
     def freeze(self) -> TrackSet:
         """Make every column read-only (snapshots share the state rows) and return self."""
-        for f in _FIELDS:
-            getattr(self, f.name).setflags(write=False)
+        for v in self.__dict__.values():
+            v.flags.writeable = False
         return self
 
     def snapshot(self, j: int, names: tuple[str, ...]) -> Track:
@@ -151,8 +157,13 @@ class TrackSet:
         dims = self.dims[j]
         box = self.box2d[j]
         z = self.z[j]
-        votes = self.votes[j]
-        return Track(
+        votes = self.votes[j].tolist()
+        cam, lid = int(self.camera_index[j]), int(self.lidar_index[j])
+        d0 = float(dims[0])
+        # built without Track.__init__: these are the tracker's own, checked values, and the
+        # frozen dataclass's per-field setattr was a tenth of a KITTI step
+        trk = object.__new__(Track)
+        trk.__dict__.update(
             id=int(self.ids[j]),
             cls=names[self.cls[j]],
             state=self.X[j],
@@ -161,17 +172,16 @@ class TrackSet:
             age=age,
             hits=int(self.hits[j]),
             history=self.history[j, self.history.shape[1] - length :].tolist(),
-            dims=None if np.isnan(dims[0]) else (float(dims[0]), float(dims[1]), float(dims[2])),
-            z=None if np.isnan(z) else float(z),
+            dims=None if d0 != d0 else (d0, float(dims[1]), float(dims[2])),
+            z=None if z != z else float(z),
             score=float(self.score[j]),
-            box2d=None if np.isnan(box[0]) else tuple(box.tolist()),
+            box2d=None if box[0] != box[0] else tuple(box.tolist()),
             last_update=UPDATE_KINDS[self.last_update[j]],
-            camera_index=None if self.camera_index[j] < 0 else int(self.camera_index[j]),
-            lidar_index=None if self.lidar_index[j] < 0 else int(self.lidar_index[j]),
-            class_votes={names[k]: float(votes[k]) for k in np.flatnonzero(votes)},
+            camera_index=None if cam < 0 else cam,
+            lidar_index=None if lid < 0 else lid,
+            class_votes={names[k]: v for k, v in enumerate(votes) if v},
             flip_streak=int(self.flip_streak[j]),
             heading_agree=int(self.heading_agree[j]),
         )
+        return trk
 
-
-_FIELDS = dataclasses.fields(TrackSet)

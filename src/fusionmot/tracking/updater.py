@@ -24,17 +24,18 @@ from .anchor import LidarTrackNoise, lidar_centres
 from .association import AssociationResult
 from .classtable import ClassTable
 from .config import TrackerConfig
+from .ekf import update_tracks
 from .heading import axis_update, flip_votes, normalise_reverse
 from .initiation import predict_unknown, update_unknown
 from .inputs import CameraBatch, LidarBatch
-from .measurement import H_CAMERA, H_GROUP, H_LIDAR, UNKNOWN_HEADING_STD, group_noise
-from .motion import IOMEGA, IPSI, STATE_DIM, predict_terms
+from .measurement import UNKNOWN_HEADING_STD, group_noise
+from .motion import IOMEGA, IPSI, IX, IY, predict_terms
 from .trackset import TrackSet
 
 __all__ = ["predict", "update", "bound_yaw_rate", "UpdateResult"]
 
-_RESIDUAL_PSI = ekf.angle_residual([2])
-H_OMEGA = np.eye(STATE_DIM)[[IOMEGA]]  # (1, 5): the yaw-rate pseudo-measurement
+#: Measured state rows: LiDAR (x, y); camera and groups (x, y, psi); the yaw-rate prior.
+_XY, _XY_PSI, _OMEGA = np.array([IX, IY]), np.array([IX, IY, IPSI]), np.array([IOMEGA])
 
 
 Velocity = tuple[np.ndarray, np.ndarray, np.ndarray]
@@ -60,12 +61,21 @@ def predict(
     still unknown (``heading_unknown``, (N,) bool) are predicted with their Cartesian
     ``velocity`` instead (:func:`.initiation.predict_unknown`). Returns new arrays.
     """
-    fx, F, Q = predict_terms(
-        X, dt, ego.v, ego.vy, ego.omega,
-        table.sigma_accel[cls], table.sigma_yaw_accel[cls],
-        (config.ego_sigma_v, config.ego_sigma_vy, config.ego_sigma_omega),
-    )
-    Xp, Pp = ekf.predict(fx, P, F, Q)
+    su = (config.ego_sigma_v, config.ego_sigma_vy, config.ego_sigma_omega)
+    k = ekf.compiled()
+    if k is not None:
+        Xp, Pp = k.predict_ctrv(
+            X, P, dt, ego.v, ego.vy, ego.omega, table.sigma_accel[cls],
+            table.sigma_yaw_accel[cls], np.array(su), table.max_yaw_rate[cls],
+        )
+    else:
+        fx, F, Q = predict_terms(
+            X, dt, ego.v, ego.vy, ego.omega, table.sigma_accel[cls],
+            table.sigma_yaw_accel[cls], su,
+        )
+        Xp, Pp = ekf.predict(fx, P, F, Q)
+        Xp[:, IPSI] = wrap_angle(Xp[:, IPSI])
+        bound_yaw_rate(Xp, cls, table)
     if heading_unknown is not None and velocity is not None and heading_unknown.any():
         rows = np.flatnonzero(heading_unknown)
         velocity = tuple(a.copy() for a in velocity)  # type: ignore[assignment]
@@ -73,8 +83,8 @@ def predict(
         Pp[rows, :2, :2] = P[rows, :2, :2]
         predict_unknown(Xp, Pp, rows, *velocity, dt, ego, table.sigma_accel[cls[rows]],
                         table.init_sigma_psi[cls[rows]])  # fmt: skip
-    Xp[:, IPSI] = wrap_angle(Xp[:, IPSI])
-    bound_yaw_rate(Xp, cls, table)
+        Xp[rows, IPSI] = wrap_angle(Xp[rows, IPSI])
+        bound_yaw_rate(Xp, cls, table)
     return Xp, Pp, velocity
 
 
@@ -184,8 +194,7 @@ def update(
         if new.any():
             _initiate(X, P, tj[new], c.z[new], R[new], cls, table, unknown, velocity)
         old = ~new
-        X[tj[old]], P[tj[old]], _, _ = ekf.update(X[tj[old]], P[tj[old]], c.z[old], R[old],
-                                                  H_LIDAR)  # fmt: skip
+        update_tracks(X, P, tj[old], c.z[old], R[old], _XY, -1)
         axis_update(X, P, tj[c.axis_rows], c.axis, c.axis_var)
     if assoc.camera_track:
         cw, tj = np.array(assoc.camera_track, dtype=int).T
@@ -200,9 +209,7 @@ def update(
         )
         flipped_total += int(flipped.sum())
         z = np.column_stack([cam.pos[cw], psi])
-        X[tj], P[tj], _, _ = ekf.update(
-            X[tj], P[tj], z, cam.R[cw], H_CAMERA, residual=_RESIDUAL_PSI
-        )
+        update_tracks(X, P, tj, z, cam.R[cw], _XY_PSI, 2)
     if assoc.groups:
         li, cw, tj = np.array(assoc.groups, dtype=int).T
         new = unknown[tj] & (cam.R[cw, 2, 2] > UNKNOWN_HEADING_STD**2)
@@ -220,8 +227,7 @@ def update(
             _initiate(X, P, tj[new], c.z[new], R_l[new], cls, table, unknown, velocity)
         z = np.column_stack([c.z[old], psi])
         R = group_noise(R_l[old], cam.R[cw[old]])
-        X[tj[old]], P[tj[old]], _, _ = ekf.update(X[tj[old]], P[tj[old]], z, R, H_GROUP,
-                                                  residual=_RESIDUAL_PSI)  # fmt: skip
+        update_tracks(X, P, tj[old], z, R, _XY_PSI, 2)
         axis_update(X, P, tj[c.axis_rows], c.axis, c.axis_var)
     n = len(X)
     if n and np.any(table.yaw_rate_prior_sigma > 0):
@@ -231,9 +237,8 @@ def update(
         sig = table.yaw_rate_prior_sigma[cls]
         tj = np.flatnonzero(no_heading & (sig > 0))
         if tj.size:
-            X[tj], P[tj], _, _ = ekf.update(
-                X[tj], P[tj], np.zeros((tj.size, 1)), (sig[tj] ** 2)[:, None, None], H_OMEGA
-            )
+            update_tracks(X, P, tj, np.zeros((tj.size, 1)), (sig[tj] ** 2)[:, None, None],
+                          _OMEGA, -1)  # fmt: skip
     if n:
         X[:, IPSI] = wrap_angle(X[:, IPSI])
         normalise_reverse(X, P, config.reverse_speed_threshold)

@@ -1,0 +1,212 @@
+"""Compiled (numba) forms of the filter's two hot loops: the CTRV prediction and the Joseph
+update with a row-selecting ``H``.
+
+They compute exactly the equations of :func:`.motion.predict_terms` with :func:`.ekf.predict`,
+and of :func:`.ekf.update` (tests check them against those, which are checked against
+finite differences and filterpy), one track at a time with the 5x5 algebra written out. For
+the few tracks of a KITTI frame this is where the tracker's time went: the vectorised numpy
+forms spend most of it in the per-call overhead of ~60 small array operations. Compiled once
+per installation (``cache=True``) and imported on first use (:func:`.ekf.compiled`);
+without numba the tracker uses the numpy forms.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+try:  # numba is an optional accelerator
+    from numba import njit
+
+    AVAILABLE = True
+except ImportError:  # pragma: no cover - exercised only without numba
+    AVAILABLE = False
+
+    def njit(*args, **kwargs):  # type: ignore[no-redef]
+        def wrap(f):
+            return f
+
+        return wrap if not args or not callable(args[0]) else args[0]
+
+
+__all__ = ["AVAILABLE", "predict_ctrv", "update_rows"]
+
+
+@njit(cache=True)
+def _wrap(a: float) -> float:
+    # the same as geometry.wrap_angle: pi - mod(pi - a, 2 pi), in (-pi, pi]
+    return math.pi - np.mod(math.pi - a, 2.0 * math.pi)
+
+
+@njit(cache=True)
+def predict_ctrv(
+    X: np.ndarray,
+    P: np.ndarray,
+    dt: float,
+    v_e: float,
+    vy_e: float,
+    w_e: float,
+    sigma_accel: np.ndarray,
+    sigma_yaw: np.ndarray,
+    su: np.ndarray,
+    max_yaw: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Predicted ``(X, P)`` of N tracks: ``f(x)``, ``F P F^T + Q`` (symmetrised), the heading
+    wrapped and the yaw rate bounded by ``max_yaw`` (N,).
+
+    Parameters as :func:`.motion.predict_terms` (``su`` the three ego-speed error stds).
+    """
+    n = X.shape[0]
+    Xo = np.empty((n, 5))
+    Po = np.empty((n, 5, 5))
+    c, s = math.cos(w_e * dt), math.sin(w_e * dt)
+    half = 0.5 * dt * dt
+    use_u = su[0] > 0 or su[1] > 0 or su[2] > 0
+    ncol = 5 if use_u else 2
+    F = np.zeros((5, 5))
+    G = np.zeros((5, 5))
+    FP = np.empty((5, 5))
+    for i in range(n):
+        psi, v = X[i, 2], X[i, 3]
+        cp, sp = math.cos(psi), math.sin(psi)
+        f1 = X[i, 0] + dt * v * cp - dt * v_e
+        f2 = X[i, 1] + dt * v * sp - dt * vy_e
+        Xo[i, 0] = c * f1 + s * f2
+        Xo[i, 1] = -s * f1 + c * f2
+        Xo[i, 2] = psi + dt * (X[i, 4] - w_e)
+        Xo[i, 3] = v
+        Xo[i, 4] = X[i, 4]
+        d1, d2 = -dt * v * sp, dt * v * cp
+        F[0, 0] = c
+        F[1, 1] = c
+        F[0, 1] = s
+        F[1, 0] = -s
+        F[0, 2] = c * d1 + s * d2
+        F[1, 2] = -s * d1 + c * d2
+        F[0, 3] = dt * (c * cp + s * sp)
+        F[1, 3] = dt * (-s * cp + c * sp)
+        F[2, 2] = 1.0
+        F[3, 3] = 1.0
+        F[4, 4] = 1.0
+        F[2, 4] = dt
+        ch, sh = cp * c + sp * s, sp * c - cp * s
+        sa, sy = sigma_accel[i], sigma_yaw[i]
+        G[0, 0] = half * ch * sa
+        G[1, 0] = half * sh * sa
+        G[3, 0] = dt * sa
+        G[2, 1] = half * sy
+        G[4, 1] = dt * sy
+        if use_u:
+            G[0, 2] = -c * dt * su[0]
+            G[1, 2] = s * dt * su[0]
+            G[0, 3] = -s * dt * su[1]
+            G[1, 3] = -c * dt * su[1]
+            G[0, 4] = dt * (-s * f1 + c * f2) * su[2]
+            G[1, 4] = dt * (-c * f1 - s * f2) * su[2]
+            G[2, 4] = -dt * su[2]
+        for a in range(5):
+            for b in range(5):
+                acc = 0.0
+                for k in range(5):
+                    acc += F[a, k] * P[i, k, b]
+                FP[a, b] = acc
+        for a in range(5):
+            for b in range(5):
+                acc = 0.0
+                for k in range(5):
+                    acc += FP[a, k] * F[b, k]
+                q = 0.0
+                for k in range(ncol):
+                    q += G[a, k] * G[b, k]
+                Po[i, a, b] = acc + q
+        for a in range(5):
+            for b in range(a + 1, 5):
+                m = 0.5 * (Po[i, a, b] + Po[i, b, a])
+                Po[i, a, b] = m
+                Po[i, b, a] = m
+        Xo[i, 2] = _wrap(Xo[i, 2])
+        lim = max_yaw[i]
+        if Xo[i, 4] > lim:
+            Xo[i, 4] = lim
+        elif Xo[i, 4] < -lim:
+            Xo[i, 4] = -lim
+    return Xo, Po
+
+
+@njit(cache=True)
+def update_rows(
+    X: np.ndarray,
+    P: np.ndarray,
+    tracks: np.ndarray,
+    z: np.ndarray,
+    R: np.ndarray,
+    sel: np.ndarray,
+    angle: int,
+) -> None:
+    """Joseph-form Kalman update, in place, of the tracks ``tracks`` (K,) with measurements
+    ``z`` (K, m) of the state rows ``sel`` (m,) and noise ``R`` (K, m, m); ``angle`` is the
+    measurement row whose residual is wrapped (-1 for none).
+
+    ``nu = z - x[sel]``, ``S = P[sel, sel] + R``, ``K = P[:, sel] S^-1``, ``x += K nu``,
+    ``P = (I - K H) P (I - K H)^T + K R K^T``, symmetrised (:func:`.ekf.update`).
+    """
+    m = sel.shape[0]
+    S = np.empty((m, m))
+    PHt = np.empty((5, m))
+    A = np.empty((5, 5))
+    AP = np.empty((5, 5))
+    nu = np.empty(m)
+    for k in range(tracks.shape[0]):
+        j = tracks[k]
+        for a in range(m):
+            nu[a] = z[k, a] - X[j, sel[a]]
+            for b in range(m):
+                S[a, b] = P[j, sel[a], sel[b]] + R[k, a, b]
+        if angle >= 0:
+            nu[angle] = _wrap(nu[angle])
+        for a in range(m):
+            for b in range(a + 1, m):
+                t = 0.5 * (S[a, b] + S[b, a])
+                S[a, b] = t
+                S[b, a] = t
+        finite = True
+        for a in range(m):
+            for b in range(m):
+                if not math.isfinite(S[a, b]):
+                    finite = False
+        if not finite:  # an overflowed prediction: leave it non-finite for the caller's check
+            X[j, 0] = math.nan
+            continue
+        for a in range(5):
+            for b in range(m):
+                PHt[a, b] = P[j, a, sel[b]]
+        # K^T = S^-1 (H P): solve S K^T = PHt^T
+        Kt = np.linalg.solve(S, PHt.T.copy())
+        for a in range(5):
+            acc = 0.0
+            for b in range(m):
+                acc += Kt[b, a] * nu[b]
+            X[j, a] += acc
+        for a in range(5):
+            for b in range(5):
+                A[a, b] = 1.0 if a == b else 0.0
+            for b in range(m):
+                A[a, sel[b]] -= Kt[b, a]
+        for a in range(5):
+            for b in range(5):
+                acc = 0.0
+                for c in range(5):
+                    acc += A[a, c] * P[j, c, b]
+                AP[a, b] = acc
+        for a in range(5):
+            for b in range(a, 5):
+                acc = 0.0
+                for c in range(5):
+                    acc += AP[a, c] * A[b, c]
+                kr = 0.0
+                for c in range(m):
+                    for d in range(m):
+                        kr += Kt[c, a] * R[k, c, d] * Kt[d, b]
+                P[j, a, b] = acc + kr
+                P[j, b, a] = acc + kr
