@@ -66,6 +66,8 @@ __all__ = [
     "AgentTruth",
     "Frame",
     "Scenario",
+    "PathGrid",
+    "integrate_path",
     "AGENT_KINDS",
     "DEFAULT_DIMS",
     "scenario_path",
@@ -385,6 +387,124 @@ def _profile_arrays(profile: tuple[Keyframe, ...], model: str) -> tuple[np.ndarr
     return t, v, np.asarray(u, dtype=float)
 
 
+def _controls(
+    t: np.ndarray | float, tk: np.ndarray, vk: np.ndarray, uk: np.ndarray, model: str,
+    wheelbase: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    v = np.interp(t, tk, vk)
+    u = np.interp(t, tk, uk)
+    w = v * np.tan(u) / wheelbase if model == "bicycle" else u
+    return v, w
+
+
+@dataclass(frozen=True)
+class PathGrid:
+    """A mover's path on its integration grid, and at any time between grid points.
+
+    Sub-step ``i`` runs from ``t[i]`` to ``t[i + 1]`` with constant speed ``v[i]`` and yaw
+    rate ``omega[i]`` (the profile's values at its middle): a chain of CTRV arcs.
+    :meth:`sample` interpolates the grid (what :func:`integrate_path` and the frames at
+    ``k / rate`` use); :meth:`state` integrates from the grid point before the time asked
+    (what :meth:`Scenario.frame_at` uses).
+
+    Attributes
+    ----------
+    t : ndarray, shape (n + 1,)
+        Grid times [s] from 0.
+    x, y, psi : ndarray, shape (n + 1,)
+        Map pose at the grid times [m, m, rad] (``psi`` unwrapped).
+    v, omega : ndarray, shape (n,)
+        Speed [m/s] and yaw rate [rad/s] of each sub-step.
+    profile_t, profile_v, profile_u : ndarray
+        The keyframes (``u`` is the yaw rate [rad/s] or the steering angle [rad]).
+    model : str
+        ``ctrv`` or ``bicycle``.
+    wheelbase : float
+        Bicycle wheelbase [m].
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    psi: np.ndarray
+    v: np.ndarray
+    omega: np.ndarray
+    profile_t: np.ndarray
+    profile_v: np.ndarray
+    profile_u: np.ndarray
+    model: str
+    wheelbase: float
+
+    @classmethod
+    def integrate(
+        cls,
+        start: tuple[float, float],
+        heading: float,
+        profile: tuple[Keyframe, ...],
+        t_end: float,
+        model: str = "ctrv",
+        wheelbase: float = 2.7,
+        substep: float = 0.005,
+    ) -> PathGrid:
+        """Integrate a profile from 0 to (at least) ``t_end`` [s] (see :func:`integrate_path`)."""
+        tk, vk, uk = _profile_arrays(profile, model)
+        n_sub = int(np.ceil(t_end / substep - 1e-9))
+        grid = np.linspace(0.0, n_sub * substep, n_sub + 1)
+        mid = 0.5 * (grid[:-1] + grid[1:])
+        v_mid, w_mid = _controls(mid, tk, vk, uk, model, wheelbase)
+        h = np.diff(grid)
+        dpsi = w_mid * h
+        psi = heading + np.concatenate([[0.0], np.cumsum(dpsi)])
+        p0 = psi[:-1]
+        small = np.abs(dpsi) < 1e-9
+        w_safe = np.where(small, 1.0, w_mid)
+        dx = np.where(small, v_mid * h * np.cos(p0),
+                      v_mid / w_safe * (np.sin(p0 + dpsi) - np.sin(p0)))
+        dy = np.where(small, v_mid * h * np.sin(p0),
+                      v_mid / w_safe * (np.cos(p0) - np.cos(p0 + dpsi)))
+        x = start[0] + np.concatenate([[0.0], np.cumsum(dx)])
+        y = start[1] + np.concatenate([[0.0], np.cumsum(dy)])
+        return cls(grid, x, y, psi, v_mid, w_mid, tk, vk, uk, model, wheelbase)
+
+    def controls(self, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+        """The profile's speed [m/s] and yaw rate [rad/s] at ``t`` [s] (linear in time)."""
+        return _controls(t, self.profile_t, self.profile_v, self.profile_u, self.model,
+                         self.wheelbase)
+
+    def sample(self, times: np.ndarray) -> np.ndarray:
+        """``(len(times), 5)`` ``(x, y, psi, v, omega)`` by linear interpolation between grid
+        points (exact on the grid; what :func:`integrate_path` returns)."""
+        xs = np.interp(times, self.t, self.x)
+        ys = np.interp(times, self.t, self.y)
+        ps = np.interp(times, self.t, self.psi)
+        v_t, w_t = self.controls(times)
+        return np.column_stack([xs, ys, ps, v_t, w_t])
+
+    def state(self, t: float) -> np.ndarray:
+        """``(x, y, psi, v, omega)`` at any ``t`` in the grid's span [s].
+
+        From the grid point before ``t``, the piece up to ``t`` is integrated as a grid
+        sub-step is (a CTRV arc with the controls at the piece's middle), so a grid time
+        gives its grid point, and a path whose speed is linear and yaw rate constant in
+        time is exact at any ``t``; ``v`` and ``omega`` are the profile's instantaneous
+        values at ``t``.
+        """
+        n = len(self.v)
+        i = min(max(int(np.searchsorted(self.t, t, side="right")) - 1, 0), n - 1)
+        h = float(t - self.t[i])
+        p0 = float(self.psi[i])
+        v_mid, w_mid = self.controls(self.t[i] + 0.5 * h)
+        v, w = float(v_mid), float(w_mid)
+        dpsi = w * h
+        if abs(dpsi) < 1e-9:
+            dx, dy = v * h * np.cos(p0), v * h * np.sin(p0)
+        else:
+            dx = v / w * (np.sin(p0 + dpsi) - np.sin(p0))
+            dy = v / w * (np.cos(p0) - np.cos(p0 + dpsi))
+        v_t, w_t = self.controls(t)
+        return np.array([self.x[i] + dx, self.y[i] + dy, p0 + dpsi, float(v_t), float(w_t)])
+
+
 def integrate_path(
     start: tuple[float, float],
     heading: float,
@@ -401,44 +521,34 @@ def integrate_path(
 
         x += v/w (sin(psi + w h) - sin psi),  y += v/w (cos psi - cos(psi + w h)),  psi += w h
 
-    (``x += v h cos psi``, ``y += v h sin psi`` when ``|w h| < 1e-9``).
+    (``x += v h cos psi``, ``y += v h sin psi`` when ``|w h| < 1e-9``). Requested times
+    between grid points are interpolated linearly (error O(substep^2)); all of them lie on
+    the grid when ``substep`` divides the frame interval. :meth:`PathGrid.state` integrates
+    the piece from the grid point before a time instead (any time, no interpolation).
 
     Returns
     -------
     ndarray, shape (len(times), 5)
         ``(x, y, psi, v, omega)`` in the map frame; ``psi`` unwrapped.
     """
-    tk, vk, uk = _profile_arrays(profile, model)
     times = np.asarray(times, dtype=float)
     t_end = float(times.max()) if len(times) else 0.0
-    n_sub = int(np.ceil(t_end / substep - 1e-9))
-    grid = np.linspace(0.0, n_sub * substep, n_sub + 1)
+    grid = PathGrid.integrate(start, heading, profile, t_end, model, wheelbase, substep)
+    return grid.sample(times)
 
-    def controls(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        v = np.interp(t, tk, vk)
-        u = np.interp(t, tk, uk)
-        w = v * np.tan(u) / wheelbase if model == "bicycle" else u
-        return v, w
 
-    mid = 0.5 * (grid[:-1] + grid[1:])
-    v_mid, w_mid = controls(mid)
-    h = np.diff(grid)
-    dpsi = w_mid * h
-    psi = heading + np.concatenate([[0.0], np.cumsum(dpsi)])
-    p0 = psi[:-1]
-    small = np.abs(dpsi) < 1e-9
-    w_safe = np.where(small, 1.0, w_mid)
-    dx = np.where(small, v_mid * h * np.cos(p0), v_mid / w_safe * (np.sin(p0 + dpsi) - np.sin(p0)))
-    dy = np.where(small, v_mid * h * np.sin(p0), v_mid / w_safe * (np.cos(p0) - np.cos(p0 + dpsi)))
-    x = start[0] + np.concatenate([[0.0], np.cumsum(dx)])
-    y = start[1] + np.concatenate([[0.0], np.cumsum(dy)])
-    # sample at times: all requested times lie on the grid when substep divides 1/rate;
-    # otherwise interpolate linearly between grid points (error O(substep^2)).
-    xs = np.interp(times, grid, x)
-    ys = np.interp(times, grid, y)
-    ps = np.interp(times, grid, psi)
-    v_t, w_t = controls(times)
-    return np.column_stack([xs, ys, ps, v_t, w_t])
+def _motion_between(start: np.ndarray, end: np.ndarray, dt: float) -> EgoMotion:
+    """:class:`EgoMotion` of a mover from map state ``start`` to ``end`` (rows ``(x, y, psi,
+    ...)``) over ``dt`` [s]: the displacement in the start's body axes and the heading change,
+    divided by ``dt`` (see :attr:`Frame.ego`)."""
+    x0, y0, p0 = start[:3]
+    c, s = np.cos(p0), np.sin(p0)
+    dx, dy = end[0] - x0, end[1] - y0
+    return EgoMotion(
+        v=float(c * dx + s * dy) / dt,
+        vy=float(-s * dx + c * dy) / dt,
+        omega=float(wrap_angle(end[2] - p0)) / dt,
+    )
 
 
 # ----------------------------------------------------------------------------- scenario
@@ -508,6 +618,7 @@ class Scenario:
             )
             self._agents.append((a, path, a.dims or DEFAULT_DIMS[a.kind]))
         self._static = self._place_clutter()
+        self._continuous: tuple[PathGrid, list[PathGrid]] | None = None
 
     # -- construction helpers
     @classmethod
@@ -571,6 +682,10 @@ class Scenario:
     def ego_ground(self, k: int) -> Ground:
         """The map ground expressed in the ego frame of frame ``k`` (see module notes)."""
         ex, _, epsi = self._ego[k, :3]
+        return self._ground_at(ex, epsi)
+
+    def _ground_at(self, ex: float, epsi: float) -> Ground:
+        """The map ground in the ego frame of an ego at map ``x = ex`` heading ``epsi``."""
         g = self._ground_map
         c, s = np.cos(epsi), np.sin(epsi)
         cos_safe = c if abs(c) > 1e-3 else 1e-3
@@ -591,9 +706,19 @@ class Scenario:
         """Build frame ``k`` (0-based)."""
         if not 0 <= k < len(self.times):
             raise ValueError(f"frame index must be in [0, {len(self.times)}), got {k}")
-        ex, ey, epsi, ev, ew = self._ego[k]
+        return self._build_frame(k, float(self.times[k]), self._ego[k],
+                                 [path[k] for _, path, _ in self._agents],
+                                 self._ego_over_interval(k))
+
+    def _build_frame(
+        self, index: int, t: float, ego_row: np.ndarray, agent_rows: list[np.ndarray],
+        ego: EgoMotion,
+    ) -> Frame:
+        """The frame of an ego in map state ``ego_row`` and agents in ``agent_rows``, each
+        ``(x, y, psi, v, omega)``."""
+        ex, ey, epsi, ev, ew = ego_row
         c, s = np.cos(epsi), np.sin(epsi)
-        ground = self.ego_ground(k)
+        ground = self._ground_at(ex, epsi)
 
         def to_ego(px: float, py: float) -> tuple[float, float]:
             dx, dy = px - ex, py - ey
@@ -601,8 +726,8 @@ class Scenario:
 
         objects: list[SceneObject] = []
         truth: list[AgentTruth] = []
-        for i, (a, path, dims) in enumerate(self._agents):
-            mx, my, mpsi, v, w = path[k]
+        for i, ((a, _, dims), row) in enumerate(zip(self._agents, agent_rows, strict=True)):
+            mx, my, mpsi, v, w = row
             x, y = to_ego(mx, my)
             psi = float(wrap_angle(mpsi - epsi))
             z = float(ground.height(x, y)) + dims[2] / 2.0
@@ -623,11 +748,11 @@ class Scenario:
             box = Box3D(x, y, z, *dims, float(wrap_angle(ph - epsi)))
             name = f"parked_{kind}_{j}" if kind in AGENT_KINDS else f"{kind}_{j}"
             objects.append(SceneObject(base + j, kind, box, DEFAULT_COLORS[kind], False, name))
-        world = World(t=float(self.times[k]), objects=tuple(objects), ground=ground)
+        world = World(t=t, objects=tuple(objects), ground=ground)
         return Frame(
-            index=k,
-            t=float(self.times[k]),
-            ego=self._ego_over_interval(k),
+            index=index,
+            t=t,
+            ego=ego,
             ego_pose=(float(ex), float(ey), float(wrap_angle(epsi))),
             world=world,
             truth=tuple(truth),
@@ -639,15 +764,99 @@ class Scenario:
         ex, ey, epsi, ev, ew = self._ego[k]
         if k == 0:
             return EgoMotion(v=float(ev), omega=float(ew))
-        x0, y0, p0 = self._ego[k - 1, :3]
         dt = float(self.times[k] - self.times[k - 1])
-        c, s = np.cos(p0), np.sin(p0)
-        dx, dy = ex - x0, ey - y0
-        return EgoMotion(
-            v=float(c * dx + s * dy) / dt,
-            vy=float(-s * dx + c * dy) / dt,
-            omega=float(wrap_angle(epsi - p0)) / dt,
-        )
+        return _motion_between(self._ego[k - 1], self._ego[k], dt)
+
+    # -- any time
+    def _grids(self) -> tuple[PathGrid, list[PathGrid]]:
+        """The ego's and the agents' paths on their integration grids, over the duration."""
+        if self._continuous is None:
+            cfg, end = self.config, self.config.duration
+            ego = cfg.ego
+            self._continuous = (
+                PathGrid.integrate(ego.start, np.radians(ego.heading_deg), ego.profile, end,
+                                   substep=cfg.substep),
+                [PathGrid.integrate(a.start, np.radians(a.heading_deg), a.profile, end,
+                                    a.model, a.wheelbase, cfg.substep) for a in cfg.agents],
+            )
+        return self._continuous
+
+    def _check_time(self, t: float, what: str = "t") -> float:
+        t = finite_float(what, t)
+        end = self.config.duration
+        if not -1e-9 <= t <= end + 1e-9:
+            raise ValueError(f"{what} must be in [0, duration = {end}] s, got {t!r}")
+        return min(max(t, 0.0), end)
+
+    def ego_state_at(self, t: float) -> np.ndarray:
+        """Ego ``(x, y, psi, v, omega)`` in the map at any time ``t`` [s] in ``[0, duration]``
+        (``psi`` unwrapped; ``v``, ``omega`` instantaneous)."""
+        return self._grids()[0].state(self._check_time(t))
+
+    def agent_state_at(self, name: str, t: float) -> np.ndarray:
+        """Map-frame ``(x, y, psi, v, omega)`` of agent ``name`` at any time ``t`` [s]."""
+        t = self._check_time(t)
+        for (a, _, _), grid in zip(self._agents, self._grids()[1], strict=True):
+            if a.name == name:
+                return grid.state(t)
+        raise ValueError(f"unknown agent {name!r}; agents are {self.agent_names}")
+
+    def ego_pose_at(self, t: float) -> tuple[float, float, float]:
+        """Ego ``(x, y, psi)`` in the map at time ``t`` [m, m, rad], ``psi`` wrapped."""
+        x, y, psi = self.ego_state_at(t)[:3]
+        return float(x), float(y), float(wrap_angle(psi))
+
+    def ego_instant_at(self, t: float) -> EgoMotion:
+        """The ego's instantaneous speed and yaw rate at ``t`` [s] (what an odometry sensor
+        reports; body frame, no side slip)."""
+        state = self.ego_state_at(t)
+        return EgoMotion(v=float(state[3]), omega=float(state[4]))
+
+    def ego_motion(self, t0: float, t1: float) -> EgoMotion:
+        """The ego's motion from ``t0`` to ``t1`` [s] in the tracker's discretisation (as
+        :attr:`Frame.ego`: displacement in the body axes at ``t0`` and heading change, each
+        divided by ``t1 - t0``); the instantaneous speeds at ``t1`` when ``t1 == t0``."""
+        t0, t1 = self._check_time(t0, "t0"), self._check_time(t1, "t1")
+        if t1 < t0:
+            raise ValueError(f"ego_motion needs t1 >= t0, got t0={t0!r}, t1={t1!r}")
+        if t1 == t0:
+            return self.ego_instant_at(t1)
+        grid = self._grids()[0]
+        return _motion_between(grid.state(t0), grid.state(t1), t1 - t0)
+
+    def frame_at(self, t: float, since: float | None = None) -> Frame:
+        """The scenario at any time ``t`` [s] in ``[0, duration]``: world, truth and ego.
+
+        Positions come from the integration grid and the piece since its last point
+        (:meth:`PathGrid.state`); at a frame time ``k / rate`` (when ``substep`` divides
+        ``1 / rate``) this is :meth:`frame` (``k``) to round-off.
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+        since : float, optional
+            Start [s] of the interval that :attr:`Frame.ego` covers; by default the previous
+            frame time ``t - 1 / rate`` (or 0). ``since == t`` gives the instantaneous speeds,
+            as frame 0 has.
+
+        Returns
+        -------
+        Frame
+            Its ``index`` is the frame number when ``t`` is a frame time (within 1e-9 s), else
+            -1.
+        """
+        t = self._check_time(t)
+        if since is None:
+            since = max(t - 1.0 / self.config.rate, 0.0)
+        since = self._check_time(since, "since")
+        if since > t:
+            raise ValueError(f"since must be <= t, got since={since!r}, t={t!r}")
+        k = int(round(t * self.config.rate))
+        index = k if k < len(self.times) and abs(self.times[k] - t) <= 1e-9 else -1
+        ego_grid, agent_grids = self._grids()
+        return self._build_frame(index, t, ego_grid.state(t), [g.state(t) for g in agent_grids],
+                                 self.ego_motion(since, t))
 
     def frames(self) -> Iterator[Frame]:
         """Iterate over all frames in time order."""
