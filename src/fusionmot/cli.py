@@ -27,6 +27,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "train-detector": ("fusionmot.apps.train_detector", "train the monocular 3D detector"),
     "eval-detector": ("fusionmot.apps.eval_detector", "evaluate the monocular 3D detector"),
     "train-refiner": ("fusionmot.apps.train_refiner", "train the detector's depth refiner"),
+    "sim-bag": ("fusionmot.apps.sim_bag", "write a simulated drive as a ROS 1 / ROS 2 bag or MCAP"),
+    "track": ("fusionmot.apps.track", "track the objects of a recording (ROS bag, MCAP)"),
 }
 
 
