@@ -189,3 +189,19 @@ def test_recording_config_of_the_sidecar_is_strict(drive) -> None:
     text = Path(drive.config).read_text()
     assert "recording:" in text and "tracker:" in text
     assert isinstance(load_track_config(drive.config).recording, RecordingConfig)
+
+
+def test_sim_bag_timing_file(tmp_path) -> None:
+    timing = tmp_path / "timing.yaml"
+    timing.write_text("timing:\n  lidar: {rate: 5.0}\n  camera: {rate: 5.0, phase: 0.05}\n"
+                      "  odometry: {rate: 10.0, latency: {mean: 0.01}}\n")
+    res = simulate_bag(tmp_path / "t.mcap", duration=0.4, lidar_sensor=FAST, timing=timing)
+    assert (res.counts[TOPICS["lidar"]], res.counts[TOPICS["detections"]],
+            res.counts[TOPICS["odom"]]) == (3, 2, 5)
+    with Recording(res.path) as rec:
+        lags = {m.topic: round(m.log_time - m.t, 9)
+                for m in rec.messages([TOPICS["lidar"], TOPICS["detections"], TOPICS["odom"]])}
+    assert lags == {TOPICS["lidar"]: 0.0, TOPICS["detections"]: 0.0, TOPICS["odom"]: 0.01}
+    timing.write_text("lidar: {rate: 5.0}\n")
+    with pytest.raises(ValueError, match="no timing: section"):
+        simulate_bag(tmp_path / "u.mcap", duration=0.4, timing=timing)

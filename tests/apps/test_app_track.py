@@ -210,3 +210,48 @@ def test_images_through_the_cnn(tmp_path) -> None:
     assert res.summary["processed"] == {"lidar": 6, "camera": 8}
     assert res.summary["ms_per_frame"]["camera"] > 1.0  # the CNN ran
     np.testing.assert_equal(res.summary["messages"][TOPICS["image"]], 8)
+
+
+def test_bag_replay_equals_the_in_memory_stream(bags, tracked) -> None:
+    """The recording changes nothing: the simulator's messages fed to a StreamTracker in
+    arrival order (what ``fusionmot demo --async`` does) give the bag's Table II."""
+    from fusionmot.config import from_dict, load_yaml
+    from fusionmot.eval.stream import AgentState, StreamEvaluator, TruthStamp, visible_agents
+    from fusionmot.lidar import LidarConfig, LidarProcessor
+    from fusionmot.sim.camera import camera_preset
+    from fusionmot.sim.scenario import Scenario, scenario_path
+    from fusionmot.sim.timing import SensorStream, load_timing
+    from fusionmot.tracking import StreamTracker, TrackerConfig
+
+    data = load_yaml(scenario_path("urban"))
+    scen = Scenario.from_mapping(data, seed=0)
+    stream = SensorStream(scen, load_timing(data), seed=0, lidar=FAST,
+                          camera=camera_preset("zed2i"), duration=DURATION)
+    proc = LidarProcessor(from_dict(LidarConfig, data.get("lidar") or {}, "lidar"))
+    st = StreamTracker(TrackerConfig.from_mapping({"tracker": data["tracker"]}))
+    ev = StreamEvaluator()
+    ranges = {"car": 50.0, "pedestrian": 40.0, "cyclist": 40.0}
+    frames = []
+    for m in stream:
+        if m.sensor == "odometry":
+            frames += st.add_ego(m.stamp, m.event.ego.v, m.event.ego.omega)
+        elif m.sensor == "camera":
+            frames += st.add_camera(m.stamp, m.detections)
+        else:
+            frames += st.add_lidar(m.stamp, [c.to_measurement()
+                                             for c in proc.process(m.scan.points)])
+            truth = m.event.frame.truth
+            ev.add_truth(TruthStamp(m.stamp, tuple(AgentState.of(a) for a in truth),
+                                    visible_agents(truth, m.lidar_points, m.camera_visible,
+                                                   ranges)))
+    frames += st.flush()
+    for f in frames:
+        if "lidar" in f.sensors:
+            ev.add_output(f.t, f.tracks)
+    mine, bag = ev.result(), tracked["ros2"].table2
+    assert st.stats.late == {"lidar": 0, "camera": 0}
+    for name, a in bag.agents.items():
+        b = mine.agents[name]
+        assert a.frames_matched == b.frames_matched and a.track_ids == b.track_ids
+        for q in ("pos", "psi_deg", "v", "omega_deg"):
+            assert b.stats[q].rmse == pytest.approx(a.stats[q].rmse, rel=1e-3, nan_ok=True)

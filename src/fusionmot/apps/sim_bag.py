@@ -296,7 +296,13 @@ def simulate_bag(
     scen = Scenario.from_mapping(data, seed=seed)
     demo = from_dict(DemoConfig, data.get("demo") or {}, "demo")
     noise = from_dict(CameraNoiseConfig, data.get("camera_noise") or {}, "camera_noise")
-    timing_cfg = load_timing(data) if timing is None else load_timing(Path(timing))
+    if timing is None:
+        timing_cfg = load_timing(data)
+    else:
+        given = load_yaml(timing)
+        if not isinstance(given, dict) or not isinstance(given.get("timing"), dict):
+            raise ValueError(f"--timing file {str(timing)!r} has no timing: section")
+        timing_cfg = load_timing(given)
     images = camera in ("images", "both")
     detections = camera in ("detections", "both")
     preset = camera_preset or ("kitti_p2" if images else demo.camera)

@@ -50,7 +50,7 @@ import time
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -58,7 +58,11 @@ from .._validate import nonneg_float, positive_float
 from ..config import from_dict, load_yaml, packaged_config
 from ..geometry import CameraCalib
 from ..types import CameraMeasurement, EgoMotion
+from .lidar import LidarScan
 from .scenario import Frame, Scenario
+
+if TYPE_CHECKING:
+    from .camera import CameraNoiseConfig
 
 __all__ = [
     "SENSORS",
@@ -439,7 +443,7 @@ class SensorMessage:
     """
 
     event: SensorEvent
-    scan: Any = None
+    scan: LidarScan | None = None
     detections: list[CameraMeasurement] | None = None
     image: np.ndarray | None = None
     lidar_points: dict[str, int] = field(default_factory=dict)
@@ -507,7 +511,7 @@ class SensorStream:
         seed: int = 0,
         lidar: Any = "RS-M1x2",
         camera: str | CameraCalib = "zed2i",
-        camera_noise: Any = None,
+        camera_noise: CameraNoiseConfig | None = None,
         detections: bool = True,
         images: bool = False,
         visibility: bool = True,
