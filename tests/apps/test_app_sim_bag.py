@@ -205,3 +205,17 @@ def test_sim_bag_timing_file(tmp_path) -> None:
     timing.write_text("lidar: {rate: 5.0}\n")
     with pytest.raises(ValueError, match="no timing: section"):
         simulate_bag(tmp_path / "u.mcap", duration=0.4, timing=timing)
+
+
+def test_sim_bag_epoch_stamps_and_jpeg(tmp_path) -> None:
+    res = simulate_bag(tmp_path / "e.mcap", duration=0.1, lidar_sensor=FAST, camera="images",
+                       image_encoding="jpeg", start_time=1.7e9)
+    assert res.counts[TOPICS["compressed"]] == 2
+    _, stamps = read_truth_jsonl(res.truth)
+    assert [s.t for s in stamps] == pytest.approx([1.7e9, 1.7e9 + 0.1], abs=1e-6)
+    with Recording(res.path) as rec:
+        images = [ev for ev in rec.events(["camera"])]
+        lidar = [ev.t for ev in rec.events(["lidar"])]
+    assert lidar == [s.t for s in stamps]  # the truth at the stamps the reader gives
+    assert [ev.t - 1.7e9 for ev in images] == pytest.approx([0.013, 0.013 + 1 / 15], abs=1e-6)
+    assert images[0].image.shape == (375, 1242, 3)
