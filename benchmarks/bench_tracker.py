@@ -1,10 +1,24 @@
-"""Time ``Tracker.step`` for 10, 50 and 200 simultaneous objects, against a per-track loop.
+"""Time ``Tracker.step`` and ``StreamTracker`` for 10, 50 and 200 objects, and the tracker of
+``fusionmot kitti``, each against the previous implementation and a per-track filterpy loop.
 
 Run::
 
-    .venv/bin/python benchmarks/bench_tracker.py            # default: 200 timed frames
-    .venv/bin/python benchmarks/bench_tracker.py --frames 50 --repeats 3
+    .venv/bin/python benchmarks/bench_tracker.py            # synthetic table + KITTI table
+    .venv/bin/python benchmarks/bench_tracker.py --frames 50 --repeats 3 --no-kitti
     .venv/bin/python benchmarks/bench_tracker.py --sizes 10 50 --points   # + face anchoring
+
+The previous implementation is the package at the commit ``--baseline`` (default ``d2ab29e``,
+the last before the tracker was split into modules and made faster), exported with
+``git archive`` into a temporary folder and run in a subprocess on the same frames; without
+git or that commit its columns are left out. The KITTI table times what ``fusionmot kitti
+--detector pointrcnn --split train`` prints (tracker time only, Car and Pedestrian together),
+best of ``--kitti-repeats`` runs of each implementation. Needs the shared KITTI data
+(``--data``, default ``../shared/data/kitti`` next to the repository).
+
+StreamTracker rows: the same frames given as separate LiDAR, camera and odometry messages at
+the frame stamps (``sync``: one synchronous frame per stamp, the same work as ``Tracker.step``),
+or with the camera 50 ms after the LiDAR (``async``: two sensor frames per stamp); the cost is
+per processed sensor frame.
 
 Scene: ``n`` objects on a grid in front of a turning ego, each seen every frame by one LiDAR
 cluster and one camera detection (plus 5 % clutter), so each step runs prediction, the three
@@ -27,8 +41,17 @@ anchoring.
 from __future__ import annotations
 
 import argparse
+import io
+import json
+import os
 import platform
+import re
+import subprocess
+import sys
+import tarfile
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
@@ -210,6 +233,95 @@ def time_runner(
     return best_wall, best_cpu, float(np.median(steps))
 
 
+class StreamRunner:
+    """Feeds a frame to a ``StreamTracker`` as odometry, LiDAR and camera messages; ``step``
+    returns how many sensor frames that processed (``async_s``: camera delay [s])."""
+
+    def __init__(self, config: TrackerConfig, async_s: float = 0.0) -> None:
+        from fusionmot import StreamTracker  # not in the previous implementation
+
+        self.st = StreamTracker(config, max_delay=0.05)  # a stamp is processed at the next
+        self.async_s = async_s
+        self.processed = 0
+
+    def step(self, t, ego, lidar, camera) -> None:
+        st = self.st
+        st.add_ego(t, ego.v, ego.omega)
+        self.processed += len(st.add_lidar(t, lidar))
+        if self.async_s:
+            st.add_ego(t + self.async_s, ego.v, ego.omega)
+        self.processed += len(st.add_camera(t + self.async_s, camera))
+
+
+def time_stream(config, frames, warmup, repeats, async_s) -> float:
+    """Best-of-repeats process CPU seconds per processed sensor frame of a StreamTracker."""
+    best = np.inf
+    for _ in range(repeats):
+        runner = StreamRunner(config, async_s)
+        for fr in frames[:warmup]:
+            runner.step(*fr)
+        before, start = runner.processed, time.process_time()
+        for fr in frames[warmup:]:
+            runner.step(*fr)
+        best = min(best, (time.process_time() - start) / max(runner.processed - before, 1))
+    return best
+
+
+def baseline_tree(ref: str) -> Path | None:
+    """The package (src/ and configs/) at git commit ``ref``, exported into a temporary folder;
+    None where git or the commit is not available."""
+    root = Path(__file__).resolve().parents[1]
+    try:
+        out = subprocess.run(["git", "-C", str(root), "archive", ref, "src/fusionmot", "configs"],
+                             capture_output=True, check=True).stdout  # fmt: skip
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    tree = Path(tempfile.mkdtemp(prefix="fusionmot-baseline-"))
+    with tarfile.open(fileobj=io.BytesIO(out)) as tar:
+        tar.extractall(tree, filter="data")
+    return tree
+
+
+def run_baseline(tree: Path, args: list[str]) -> str:
+    """Run this script (``args``) with the package of ``tree`` in a subprocess; its stdout."""
+    env = dict(os.environ, PYTHONPATH=str(tree / "src"))
+    return subprocess.run([sys.executable, __file__, *args], env=env, capture_output=True,
+                          text=True, check=True, cwd=tree).stdout  # fmt: skip
+
+
+def kitti_fps(data: str, pythonpath: Path | None, repeats: int) -> float | None:
+    """Best tracker FPS that ``fusionmot kitti --detector pointrcnn --split train`` prints."""
+    env = dict(os.environ)
+    if pythonpath is not None:
+        env["PYTHONPATH"] = str(pythonpath / "src")
+    best = None
+    for _ in range(repeats):
+        with tempfile.TemporaryDirectory() as out:
+            res = subprocess.run(
+                [sys.executable, "-m", "fusionmot.cli", "kitti", "--data", data, "--detector",
+                 "pointrcnn", "--split", "train", "--out", out, "--no-progress"],
+                env=env, capture_output=True, text=True, cwd=pythonpath or Path.cwd(),
+            )  # fmt: skip
+        m = re.search(r"= ([0-9.]+) FPS", res.stdout + res.stderr)
+        if m is None:
+            print(f"  (kitti run failed: {(res.stdout + res.stderr)[-300:]!r})")
+            return None
+        best = max(best or 0.0, float(m.group(1)))
+    return best
+
+
+def worker(args: argparse.Namespace) -> int:
+    """``--worker``: the Tracker column only, as JSON, for the baseline subprocess."""
+    config = TrackerConfig()
+    out = {}
+    for n in args.sizes:
+        frames = make_frames(n, 5 + args.frames)
+        wall, cpu, med = time_runner(lambda: Tracker(config), frames, 5, args.repeats)
+        out[n] = cpu
+    print(json.dumps(out))
+    return 0
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=200, help="timed frames per run")
@@ -217,43 +329,67 @@ def main() -> int:
     parser.add_argument("--sizes", type=int, nargs="+", default=[10, 50, 200])
     parser.add_argument("--points", action="store_true",
                         help="also time Tracker with cluster points (face anchoring)")
+    parser.add_argument("--baseline", default="d2ab29e",
+                        help="git commit of the previous implementation")
+    parser.add_argument("--no-kitti", dest="kitti", action="store_false",
+                        help="skip the KITTI table")
+    parser.add_argument("--kitti-repeats", type=int, default=3)
+    parser.add_argument("--data", default=str(Path(__file__).resolve().parents[2] / "shared"
+                                              / "data" / "kitti"))  # fmt: skip
+    parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.worker:
+        return worker(args)
     warmup = 5
     config = TrackerConfig()
+    tree = baseline_tree(args.baseline)
     print(
-        f"fusionmot Tracker.step benchmark  ({platform.processor() or platform.machine()}, "
-        f"python {platform.python_version()}, numpy {np.__version__})"
+        f"fusionmot tracker benchmark  ({platform.processor() or platform.machine()}, "
+        f"python {platform.python_version()}, numpy {np.__version__}, one process)"
     )
-    print(
-        f"timed frames {args.frames}, best of {args.repeats}; baseline = per-track filterpy "
-        "EKF + Python-loop costs"
-    )
-    print("ms per step: mean wall clock, best of repeats [process CPU time] {median step}")
-    print(f"{'objects':>8} {'tracks':>7} {'Tracker':>27} {'baseline':>30} "
-          f"{'speed-up wall (CPU)':>20}" + (f" {'Tracker + points':>27} {'cost':>6}"
-                                             if args.points else ""))
+    print(f"timed frames {args.frames}, best of {args.repeats}; previous implementation = "
+          f"{args.baseline if tree else 'not available'}; loop = per-track filterpy EKF + "
+          "Python-loop costs")  # fmt: skip
+    prev: dict[str, float] = {}
+    if tree is not None:
+        prev = json.loads(run_baseline(tree, ["--worker", "--frames", str(args.frames),
+                                              "--repeats", str(args.repeats), "--sizes",
+                                              *map(str, args.sizes)]))  # fmt: skip
+    print("ms per step, process CPU time (best of repeats); stream: per processed sensor frame")
+    print(f"{'objects':>8} {'tracks':>7} {'Tracker':>9} {'previous':>9} {'x prev':>7} "
+          f"{'loop':>9} {'x loop':>7} {'stream':>9} {'x step':>7} {'async':>9} {'x step':>7}"
+          + (f" {'+points':>9} {'cost':>6}" if args.points else ""))
     for n in args.sizes:
         frames = make_frames(n, warmup + args.frames)
         probe = Tracker(config)
         for fr in frames[:warmup]:
             probe.step(*fr)
         n_conf = sum(trk.is_confirmed for trk in probe.tracks)
-        ours, ours_cpu, ours_med = time_runner(lambda: Tracker(config), frames, warmup,
-                                               args.repeats)
-        base, base_cpu, base_med = time_runner(lambda: PerTrackLoop(config), frames, warmup,
-                                               args.repeats)
-        row = (
-            f"{n:>8} {n_conf:>7} {ours * 1e3:>8.3f} [{ours_cpu * 1e3:>7.3f}] "
-            f"{{{ours_med * 1e3:>7.3f}}} {base * 1e3:>9.3f} [{base_cpu * 1e3:>8.3f}] "
-            f"{{{base_med * 1e3:>8.3f}}} {base / ours:>11.1f}x ({base_cpu / ours_cpu:>5.1f}x)"
-        )
+        _, ours, _ = time_runner(lambda: Tracker(config), frames, warmup, args.repeats)
+        _, loop, _ = time_runner(lambda: PerTrackLoop(config), frames, warmup, args.repeats)
+        sync = time_stream(config, frames, warmup, args.repeats, 0.0)
+        asyn = time_stream(config, frames, warmup, args.repeats, 0.05)
+        p = prev.get(str(n))
+        prev_cols = (f"{p * 1e3:>9.3f} {p / ours:>6.2f}x" if p else f"{'-':>9} {'-':>7}")
+        row = (f"{n:>8} {n_conf:>7} {ours * 1e3:>9.3f} {prev_cols} {loop * 1e3:>9.3f} "
+               f"{loop / ours:>6.1f}x {sync * 1e3:>9.3f} {sync / ours:>6.2f}x "
+               f"{asyn * 1e3:>9.3f} {asyn / ours:>6.2f}x")  # fmt: skip
         if args.points:
             with_pts = make_frames(n, warmup + args.frames, points=True)
-            pts, pts_cpu, pts_med = time_runner(lambda: Tracker(config), with_pts, warmup,
-                                                args.repeats)
-            row += (f" {pts * 1e3:>8.3f} [{pts_cpu * 1e3:>7.3f}] {{{pts_med * 1e3:>7.3f}}}"
-                    f" {pts / ours:>5.1f}x")
+            _, pts, _ = time_runner(lambda: Tracker(config), with_pts, warmup, args.repeats)
+            row += f" {pts * 1e3:>9.3f} {pts / ours:>5.1f}x"
         print(row)
+    if args.kitti:
+        if not Path(args.data).is_dir():
+            print(f"KITTI table skipped: no data at {args.data} (--data)")
+            return 0
+        print(f"\nfusionmot kitti --detector pointrcnn --split train: tracker FPS (Car + "
+              f"Pedestrian, tracker time only), best of {args.kitti_repeats}")  # fmt: skip
+        ours_fps = kitti_fps(args.data, None, args.kitti_repeats)
+        prev_fps = kitti_fps(args.data, tree, args.kitti_repeats) if tree else None
+        print(f"{'this code':>12} {ours_fps or float('nan'):>9.0f} FPS")
+        if prev_fps:
+            print(f"{'previous':>12} {prev_fps:>9.0f} FPS   ratio {ours_fps / prev_fps:.2f}x")
     return 0
 
 

@@ -399,9 +399,10 @@ class Tracker:
         report: FrameReport,
     ) -> None:
         """Make the frame's outcome the tracker's state."""
-        full = after.concat(born)
-        self._last = _LastFrame(full.freeze(), status_before, len(after), report)
-        self._tracks = full.select(full.status != DELETED).freeze()
+        full = after.concat(born).freeze()
+        self._last = _LastFrame(full, status_before, len(after), report)
+        gone = full.status == DELETED
+        self._tracks = full.select(~gone).freeze() if gone.any() else full
         self._t = t
         if report.births or report.deleted:
             logger.debug("t=%.3f births %s deleted %s", t, report.births, report.deleted)

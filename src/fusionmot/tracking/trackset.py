@@ -145,9 +145,10 @@ class TrackSet:
         return out
 
     def freeze(self) -> TrackSet:
-        """Make every column read-only (snapshots share the state rows) and return self."""
-        for v in self.__dict__.values():
-            v.flags.writeable = False
+        """Make the state and covariance read-only (the snapshots share their rows) and return
+        self; every other column is copied into a snapshot."""
+        self.X.flags.writeable = False
+        self.P.flags.writeable = False
         return self
 
     def snapshot(self, j: int, names: tuple[str, ...]) -> Track:
