@@ -599,3 +599,70 @@ def test_peaks_of_two_classes_at_one_cell_name_each_other() -> None:
     assert by_score[0.5].cls == "pedestrian"
     assert by_score[0.5].other_scores == (("cyclist", pytest.approx(sig)),)
     assert by_score[round(sig, 3)].other_scores == (("pedestrian", pytest.approx(0.5)),)
+
+
+def _one_measurement_reference(
+    det: MonoDetector, dec: object, calib: CameraCalib, k: int
+) -> tuple[float, ...] | None:
+    """Detection ``k`` converted alone, step by step as the detector's docstring states
+    (ego centre, heading, covariance, Box3D projected by CameraCalib.box_to_image)."""
+    cfg = det.config
+    centre = calib.cam_to_ego(dec.centre[k : k + 1])[0]
+    origin = calib.T_ego_cam[:3, 3]
+    if not np.all(np.isfinite(centre)) or math.hypot(*(centre[:2] - origin[:2])) > cfg.max_range:
+        return None
+    h = calib.T_ego_cam[:3, :3] @ np.array([math.cos(dec.ry[k]), 0.0, -math.sin(dec.ry[k])])
+    psi = math.atan2(h[1], h[0])
+    zc = dec.centre[k, 2]
+    ray_len = np.linalg.norm(dec.centre[k]) / max(zc, 1e-6)  # the ray length per unit depth
+    sigma_r = max(dec.depth_sigma[k], cfg.min_depth_std) * ray_len
+    sigma_l = zc * cfg.pixel_std / det.f_net
+    b = math.atan2(centre[1] - origin[1], centre[0] - origin[0])
+    r, n = np.array([math.cos(b), math.sin(b)]), np.array([-math.sin(b), math.cos(b)])
+    cov_xy = sigma_r**2 * np.outer(r, r) + sigma_l**2 * np.outer(n, n)
+    name = det.classes[int(dec.cls[k])]
+    var_psi = cfg.psi_std.get(name, 0.5) ** 2 + dec.axis_sigma[k] ** 2
+    box = calib.box_to_image(Box3D(*centre, *dec.dims[k], psi))
+    box_t = (math.nan,) * 4 if box is None else tuple(box)
+    return (*centre, psi, *cov_xy.ravel(), var_psi, *dec.dims[k], min(dec.score[k], 1.0), *box_t)
+
+
+def test_to_measurements_equals_the_per_detection_conversion() -> None:
+    """The vectorised conversion against each detection converted alone: one beyond
+    max_range and one with a non-finite centre are dropped, one behind the camera and one
+    outside the image get no box2d, the rest keep their class, twins and order."""
+    from fusionmot.camera.targets import Decoded
+
+    det = _tiny_detector()
+    calib = kitti_p2_calib()
+    # camera-frame centres: ahead, far (> 80 m), behind, NaN, far left (outside the image)
+    centre = np.array([[2.0, 0.8, 15.0], [-1.0, 0.9, 95.0], [0.5, 0.8, -4.0],
+                       [np.nan, 0.8, 10.0], [-60.0, 0.8, 12.0], [-3.0, 1.0, 30.0],
+                       [-3.0, 1.0, 30.0]])  # fmt: skip
+    n = len(centre)
+    rng = np.random.default_rng(3)
+    uv = rng.uniform(0, 600, (n, 2))
+    uv[6] = uv[5]  # a pedestrian/cyclist pair at one cell
+    dec = Decoded(
+        cls=np.array([0, 0, 1, 2, 0, 1, 2]), score=np.array([0.9, 0.8, 0.7, 0.6, 0.5, 0.45, 0.4]),
+        centre=centre, depth_sigma=rng.uniform(0.05, 2.0, n), dims=rng.uniform(0.5, 4.5, (n, 3)),
+        alpha=np.zeros(n), ry=rng.uniform(-math.pi, math.pi, n), uv=uv,
+        axis_sigma=rng.uniform(0.0, 0.3, n), side_margin=np.ones(n),
+    )  # fmt: skip
+    meas = det.to_measurements(dec, calib)
+    kept = [k for k in range(n) if _one_measurement_reference(det, dec, calib, k) is not None]
+    assert kept == [0, 2, 4, 5, 6]
+    assert len(meas) == len(kept)
+    for m, k in zip(meas, kept, strict=True):
+        ref = _one_measurement_reference(det, dec, calib, k)
+        box = (math.nan,) * 4 if m.box2d is None else m.box2d
+        got = (m.x, m.y, m.z, m.psi, *m.covariance[:2, :2].ravel(), m.covariance[2, 2], *m.dims,
+               m.score, *box)  # fmt: skip
+        np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12)
+        assert m.cls == det.classes[int(dec.cls[k])]
+        assert m.covariance[0, 2] == m.covariance[1, 2] == 0.0
+    assert meas[1].box2d is None and meas[2].box2d is None  # behind, and far outside
+    assert meas[0].box2d is not None and meas[3].box2d is not None
+    assert meas[3].other_scores == (("cyclist", 0.4),)
+    assert meas[4].other_scores == (("pedestrian", 0.45),)
+    assert det.to_measurements(dec, calib)[0].covariance is not meas[0].covariance

@@ -26,7 +26,6 @@ between steps 2 and 3.
 from __future__ import annotations
 
 import logging
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -37,7 +36,7 @@ import torch
 
 from .._validate import bool_flag, positive_float, prob_float
 from ..classes import CLASS_NAMES
-from ..geometry import Box3D, CameraCalib
+from ..geometry import CameraCalib
 from ..types import CameraMeasurement
 from .model import ModelConfig, MonoNet
 from .preprocess import IMAGE_MEAN, IMAGE_STD, MAX_INPUT_SIDE, prepare_image
@@ -91,6 +90,9 @@ _FALLBACK_PSI_STD = 0.5
 #: ``DetectorConfig.precision`` (and ``TrainConfig.precision``, the CLIs' ``--precision``) ->
 #: the torch type of the network's backbone and neck.
 _PRECISIONS = {"float32": torch.float32, "bfloat16": torch.bfloat16}
+
+#: ``DetectorConfig.backend``: what runs the network.
+BACKENDS = ("torch", "onnx")
 
 
 def native_bfloat16() -> bool:
@@ -160,6 +162,19 @@ class DetectorConfig:
         calibration assumes; bfloat16 detections differ from it (by 2-4 cm and 0.001 rad on
         a test frame), and without native support bfloat16 is slower than float32 (a
         warning is logged).
+    backend : {"torch", "onnx"}
+        What runs the network (pre-processing, decoding and the depth refiner are the same
+        code for both). ``"torch"``: torch, eager (the inference copy, :meth:`~fusionmot.
+        camera.model.MonoNet.inference_copy`). ``"onnx"``: ONNX Runtime's CPU provider on
+        the same float32 network exported once per set of weights into a file cache
+        (:mod:`fusionmot.camera.onnx_backend`; needs the ``onnx`` extra, float32 only),
+        with as many intra-op threads as ``torch.get_num_threads()`` when the detector
+        builds it. On one core of an AMD EPYC (``benchmarks/bench_camera.py``) the network
+        took about 7.3 ms instead of 12.3 ms, and its outputs equal torch's to 1e-5;
+        ``eval-detector``'s car recall within 40 m was the same to the last car on 300
+        held-out renders of each of seeds 1000 / 2000 / 3000 (see ``docs/camera.md``).
+        Torch stays the default: it needs no extra package, and it is what every
+        published figure was measured with.
     refine_depth : bool
         Correct each detection's depth with the second stage, :class:`~fusionmot.camera.
         refine.DepthRefiner`, which looks at a crop of the image at its own resolution (the
@@ -186,6 +201,7 @@ class DetectorConfig:
     flip_test: bool = False
     precision: str = "float32"
     refine_depth: bool = False
+    backend: str = "torch"
 
     def __post_init__(self) -> None:
         prob_float("DetectorConfig.threshold", self.threshold)
@@ -195,6 +211,15 @@ class DetectorConfig:
             raise ValueError(
                 f"DetectorConfig.precision must be one of {sorted(_PRECISIONS)}, "
                 f"got {self.precision!r}"
+            )
+        if not isinstance(self.backend, str) or self.backend not in BACKENDS:
+            raise ValueError(
+                f"DetectorConfig.backend must be one of {list(BACKENDS)}, got {self.backend!r}"
+            )
+        if self.backend == "onnx" and self.precision != "float32":
+            raise ValueError(
+                "DetectorConfig.backend = 'onnx' runs the network in float32 only, got "
+                f"precision = {self.precision!r}"
             )
         if isinstance(self.top_k, bool) or not isinstance(self.top_k, int) or self.top_k < 1:
             raise ValueError(f"DetectorConfig.top_k must be a positive int, got {self.top_k!r}")
@@ -259,10 +284,14 @@ def co_located_scores(
     if len(dec) == 0:
         return out
     key = np.round(np.asarray(dec.uv, dtype=float), 3)
+    cls = np.asarray(dec.cls)
+    twins = np.all(key[:, None] == key[None], axis=2) & (cls[:, None] != cls[None])  # (N, N)
     for k in range(len(dec)):
         best: dict[str, float] = {}
-        same = np.flatnonzero(np.all(key == key[k], axis=1) & (dec.cls != dec.cls[k]))
-        for j in same:
+        if not twins[k].any():
+            out.append(())
+            continue
+        for j in np.flatnonzero(twins[k]):
             name = classes[int(dec.cls[j])]
             best[name] = max(best.get(name, 0.0), float(np.clip(dec.score[j], 0.0, 1.0)))
         out.append(tuple(best.items()))
@@ -345,10 +374,17 @@ class MonoDetector:
             )
 
     def _build_net(self) -> None:
-        """The inference copy of ``self.model`` at ``self.config.precision``."""
-        precision = self.config.precision
-        self._net = self.model.inference_copy(_PRECISIONS[precision])
+        """The network that ``forward`` runs: the inference copy of ``self.model`` at
+        ``self.config.precision``, or its ONNX Runtime session (``config.backend``)."""
+        precision, backend = self.config.precision, self.config.backend
+        if backend == "onnx":
+            from .onnx_backend import onnx_network
+
+            self._net: Any = onnx_network(self.model, torch.get_num_threads())
+        else:
+            self._net = self.model.inference_copy(_PRECISIONS[precision])
         self._net_precision = precision
+        self._net_backend = backend
         if precision == "bfloat16" and not native_bfloat16():
             logger.warning(
                 "DetectorConfig.precision = 'bfloat16', but this CPU has no native bfloat16 "
@@ -421,6 +457,21 @@ class MonoDetector:
             )
         return cls.from_checkpoint(WEIGHTS_PATH, config, DepthRefiner.pretrained(ground_rows))
 
+    def export_onnx(self, path: str | Path) -> Path:
+        """Write this detector's network as an ONNX file (float32, BatchNorm folded; inputs
+        ``image`` ``(B, H, W, 3)`` normalised channels-last and ``rays`` ``(B, 2, H / 4, W /
+        4)``, output ``out``; see :mod:`fusionmot.camera.onnx_backend`), for ONNX Runtime or
+        another ONNX engine. ``backend="onnx"`` does this itself, into its cache.
+
+        Raises
+        ------
+        ImportError
+            If ``onnx`` or ``onnxscript`` is missing (the ``onnx`` extra).
+        """
+        from .onnx_backend import export_onnx
+
+        return export_onnx(self.model, path)
+
     # ---------------------------------------------------------------- inference
 
     @staticmethod
@@ -452,11 +503,15 @@ class MonoDetector:
             P_flip = affine_projection(P_net, flip_width=float(chw.shape[2]))
             batch = np.stack([hwc, hwc[:, ::-1]])
             ray_batch = np.stack([rays, ray_channels(P_flip, h, w)])
-        if self._net_precision != self.config.precision:  # the config was replaced
-            self._build_net()
+        cfg = self.config
+        if (self._net_precision, self._net_backend) != (cfg.precision, cfg.backend):
+            self._build_net()  # the config was replaced
         with torch.inference_mode():
-            image_t = torch.from_numpy(np.ascontiguousarray(batch)).permute(0, 3, 1, 2)
-            out = self._net(image_t, torch.from_numpy(ray_batch))
+            if self._net_backend == "onnx":
+                out = self._net(batch, ray_batch)
+            else:
+                image_t = torch.from_numpy(np.ascontiguousarray(batch)).permute(0, 3, 1, 2)
+                out = self._net(image_t, torch.from_numpy(ray_batch))
             if len(out) == 1:
                 return out[0], P_net
             # the content's width: prepare_image scaled P's first row with it
@@ -510,7 +565,11 @@ class MonoDetector:
         return self.to_measurements(dec, calib)
 
     def to_measurements(self, dec: Decoded, calib: CameraCalib) -> list[CameraMeasurement]:
-        """Convert camera-frame detections to ego-frame measurements (steps 3 and 4)."""
+        """Convert camera-frame detections to ego-frame measurements (steps 3 and 4).
+
+        The geometry is done for all detections at once (one projection of all the boxes'
+        corners): per detection only the :class:`~fusionmot.types.CameraMeasurement` is made.
+        """
         cfg = self.config
         out: list[CameraMeasurement] = []
         if len(dec) == 0:
@@ -518,43 +577,89 @@ class MonoDetector:
         R = calib.T_ego_cam[:3, :3]
         centres = calib.cam_to_ego(dec.centre)
         cam_origin = calib.T_ego_cam[:3, 3]
+        dx, dy = centres[:, 0] - cam_origin[0], centres[:, 1] - cam_origin[1]
+        with np.errstate(invalid="ignore"):  # non-finite centres are dropped just below
+            too_far = np.hypot(dx, dy) > cfg.max_range
+        kept = np.flatnonzero(~too_far & np.all(np.isfinite(centres), axis=1))
+        if len(kept) == 0:
+            return out
         others = co_located_scores(dec, self.classes)
-        for k in range(len(dec)):
-            x, y, z = centres[k]
-            rng_xy = math.hypot(x - cam_origin[0], y - cam_origin[1])
-            if rng_xy > cfg.max_range or not np.all(np.isfinite(centres[k])):
-                continue
-            ry = dec.ry[k]
-            h_ego = R @ np.array([math.cos(ry), 0.0, -math.sin(ry)])
-            psi = math.atan2(h_ego[1], h_ego[0])
-            name = self.classes[int(dec.cls[k])]
-            l, w, h = (float(d) for d in dec.dims[k])
-            # covariance: along the ray (depth) and across it (pixel noise)
-            zc = float(dec.centre[k, 2])
-            ray_len = float(np.linalg.norm(dec.centre[k])) / max(zc, 1e-6)
-            sigma_r = max(float(dec.depth_sigma[k]), cfg.min_depth_std) * ray_len
-            sigma_l = zc * cfg.pixel_std / self.f_net
-            bearing = math.atan2(y - cam_origin[1], x - cam_origin[0])
-            r = np.array([math.cos(bearing), math.sin(bearing)])
-            n = np.array([-r[1], r[0]])
-            cov = np.zeros((3, 3))
-            cov[:2, :2] = sigma_r**2 * np.outer(r, r) + sigma_l**2 * np.outer(n, n)
-            psi_floor = cfg.psi_std.get(name, _FALLBACK_PSI_STD)
-            cov[2, 2] = psi_floor**2 + float(dec.axis_sigma[k]) ** 2
-            box = Box3D(float(x), float(y), float(z), l, w, h, psi)
-            b2 = calib.box_to_image(box)
+        centres, dx, dy = centres[kept], dx[kept], dy[kept]
+        # heading: the camera-frame vector (cos ry, 0, -sin ry) rotated into the ego frame
+        ry = dec.ry[kept]
+        h_ego = np.cos(ry)[:, None] * R[:, 0] - np.sin(ry)[:, None] * R[:, 2]
+        psi = np.arctan2(h_ego[:, 1], h_ego[:, 0])
+        # covariance: along the ray (depth) and across it (pixel noise)
+        centre_cam = dec.centre[kept]
+        zc = centre_cam[:, 2]
+        ray_len = np.linalg.norm(centre_cam, axis=1) / np.maximum(zc, 1e-6)
+        sigma_r = np.maximum(dec.depth_sigma[kept], cfg.min_depth_std) * ray_len
+        sigma_l = zc * cfg.pixel_std / self.f_net
+        bearing = np.arctan2(dy, dx)
+        r = np.stack([np.cos(bearing), np.sin(bearing)], axis=1)
+        n = np.stack([-r[:, 1], r[:, 0]], axis=1)
+        names = [self.classes[int(c)] for c in dec.cls[kept]]
+        psi_floor = np.array([cfg.psi_std.get(name, _FALLBACK_PSI_STD) for name in names])
+        cov = np.zeros((len(kept), 3, 3))
+        cov[:, :2, :2] = (sigma_r**2)[:, None, None] * (r[:, :, None] * r[:, None, :]) + (
+            sigma_l**2
+        )[:, None, None] * (n[:, :, None] * n[:, None, :])
+        cov[:, 2, 2] = psi_floor**2 + dec.axis_sigma[kept] ** 2
+        dims = dec.dims[kept]
+        boxes = _image_boxes(calib, centres, dims, psi)
+        scores = np.clip(dec.score[kept], 0.0, 1.0)
+        for i, k in enumerate(kept):
+            x, y, z = (float(v) for v in centres[i])
+            b2 = boxes[i]
             out.append(
                 CameraMeasurement(
-                    x=float(x),
-                    y=float(y),
-                    psi=psi,
-                    cls=name,
-                    score=float(np.clip(dec.score[k], 0.0, 1.0)),
-                    dims=(l, w, h),
-                    z=float(z),
-                    covariance=cov,
+                    x=x,
+                    y=y,
+                    psi=float(psi[i]),
+                    cls=names[i],
+                    score=float(scores[i]),
+                    dims=(float(dims[i, 0]), float(dims[i, 1]), float(dims[i, 2])),
+                    z=z,
+                    covariance=cov[i].copy(),
                     box2d=None if b2 is None else tuple(float(b) for b in b2),
                     other_scores=others[k],
                 )
             )
         return out
+
+
+#: Corners of a unit footprint, counter-clockwise from front-left (as ``Box3D.footprint``).
+_FOOTPRINT = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
+
+
+def _image_boxes(
+    calib: CameraCalib, centres: np.ndarray, dims: np.ndarray, psi: np.ndarray,
+    min_depth: float = 0.1,
+) -> list[np.ndarray | None]:
+    """:meth:`CameraCalib.box_to_image <fusionmot.geometry.CameraCalib.box_to_image>` of N
+    ego-frame boxes (centres ``(N, 3)``, ``(l, w, h)`` ``(N, 3)``, yaw ``(N,)``) with one
+    projection of all their corners: ``(x1, y1, x2, y2)`` [px] each, or None (behind the
+    camera or outside the image)."""
+    half = _FOOTPRINT[None] * (0.5 * dims[:, None, :2])  # (N, 4, 2)
+    c, s = np.cos(psi)[:, None], np.sin(psi)[:, None]
+    fx = half[..., 0] * c - half[..., 1] * s + centres[:, 0:1]
+    fy = half[..., 0] * s + half[..., 1] * c + centres[:, 1:2]
+    half_h = 0.5 * dims[:, 2:3]
+    z = np.concatenate(
+        [np.repeat(centres[:, 2:3] - half_h, 4, 1), np.repeat(centres[:, 2:3] + half_h, 4, 1)],
+        axis=1,
+    )
+    corners = np.stack([np.tile(fx, 2), np.tile(fy, 2), z], axis=-1)  # (N, 8, 3)
+    uv, depth = calib.project(corners.reshape(-1, 3))
+    uv, depth = uv.reshape(-1, 8, 2), depth.reshape(-1, 8)
+    hi = np.array([calib.width - 1, calib.height - 1], dtype=float)
+    lo_xy = np.clip(uv.min(axis=1), 0, hi)
+    hi_xy = np.clip(uv.max(axis=1), 0, hi)
+    valid = (
+        np.all(depth >= min_depth, axis=1)
+        & (hi_xy[:, 0] - lo_xy[:, 0] >= 1.0)
+        & (hi_xy[:, 1] - lo_xy[:, 1] >= 1.0)
+    )
+    return [
+        np.concatenate([lo_xy[i], hi_xy[i]]) if valid[i] else None for i in range(len(psi))
+    ]
