@@ -19,6 +19,7 @@ from fusionmot.camera.targets import (
     encode,
     flip_label,
     gaussian_radius,
+    max_filter3,
     merge_flipped,
     project_centre,
     ry_to_alpha,
@@ -253,3 +254,26 @@ def test_gaussian_radius_grows_with_box_and_offsets_in_unit_square() -> None:
     u, v = project_centre(P_HALF, (1.0, 1.65 - 0.75, 15.0))
     assert (j, i) == (int(u // STRIDE), int(v // STRIDE))
     assert t.heatmap[0, i, j] == 1.0
+
+
+def test_max_filter3_is_max_pool2d_exactly() -> None:
+    """The decoder's 3x3 peak filter against torch's pooling: plateaus (ties), corners and
+    edges (the -inf padding), a NaN (propagated), single rows and columns, strided input."""
+    from torch.nn import functional as F
+
+    gen = torch.Generator().manual_seed(0)
+    plateaus = torch.round(4 * torch.rand(2, 9, 11, generator=gen))
+    cases = [torch.rand(3, 48, 160, generator=gen), torch.rand(2, 1, 7, generator=gen),
+             torch.rand(1, 5, 1, generator=gen), plateaus,
+             torch.rand(14, 48, 160, generator=gen).permute(0, 2, 1)[:3]]  # fmt: skip
+    cases[0][1, 10, 20] = math.nan
+    cases[0][0, 0, 0] = 2.0  # a corner peak
+    for x in cases:
+        ref = F.max_pool2d(x[None], 3, stride=1, padding=1)[0]
+        got = max_filter3(x)
+        assert got.shape == x.shape
+        assert torch.equal(torch.isnan(got), torch.isnan(ref))
+        assert torch.equal(torch.nan_to_num(got, nan=-1.0), torch.nan_to_num(ref, nan=-1.0))
+    assert torch.isnan(max_filter3(cases[0])[1, 9:12, 19:22]).all()
+    with pytest.raises(ValueError, match=r"shape \(C, H, W\)"):
+        max_filter3(torch.zeros(1, 1, 4, 4))

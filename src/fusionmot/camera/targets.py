@@ -33,7 +33,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
-from torch.nn import functional as F
 
 from ..datasets.kitti import ObjectLabel, alpha_to_ry, ry_to_alpha
 from ..geometry import wrap_angle
@@ -54,6 +53,7 @@ __all__ = [
     "encode",
     "Decoded",
     "decode",
+    "max_filter3",
     "mirror_output",
     "merge_flipped",
     "MIRROR_EDGE_RAMP",
@@ -421,6 +421,20 @@ class Decoded:
         return len(self.score)
 
 
+def max_filter3(x: torch.Tensor) -> torch.Tensor:
+    """Maximum over each 3x3 neighbourhood of a ``(C, H, W)`` float tensor, the border
+    padded with -inf: ``F.max_pool2d(x[None], 3, stride=1, padding=1)[0]`` exactly (a
+    maximum has no rounding), as a row and then a column maximum of shifted views, about 10
+    times faster on one core at 3 x 48 x 160 (the pooling kernel has a high fixed cost)."""
+    if x.ndim != 3:
+        raise ValueError(f"x must have shape (C, H, W), got {tuple(x.shape)}")
+    C, H, W = x.shape
+    pad = torch.full((C, H + 2, W + 2), -math.inf, dtype=x.dtype)
+    pad[:, 1:-1, 1:-1] = x
+    rows = torch.maximum(torch.maximum(pad[:, :, :-2], pad[:, :, 1:-1]), pad[:, :, 2:])
+    return torch.maximum(torch.maximum(rows[:, :-2], rows[:, 1:-1]), rows[:, 2:])
+
+
 def decode(
     output: torch.Tensor,
     P: np.ndarray,
@@ -450,8 +464,8 @@ def decode(
             f"output must have shape ({layout.total}, H, W), got {tuple(output.shape)}"
         )
     _, H, W = output.shape
-    heat = torch.sigmoid(output[layout.heatmap])
-    peaks = heat * (F.max_pool2d(heat[None], 3, stride=1, padding=1)[0] == heat)
+    heat = torch.sigmoid(output[layout.heatmap]).contiguous()
+    peaks = heat * (max_filter3(heat) == heat)
     C = heat.shape[0]
     scores, flat = torch.topk(peaks.reshape(-1), min(top_k, C * H * W))
     keep = scores >= threshold
