@@ -306,7 +306,8 @@ class MonoDetector:
     model : MonoNet
         The network (put in eval mode here). Detection runs a copy made here with its
         BatchNorm folded in (:meth:`MonoNet.inference_copy`, about a quarter faster on one
-        core), so later changes of ``model`` are not seen: build a new detector.
+        core), or that copy exported to ONNX Runtime (``DetectorConfig.backend = "onnx"``),
+        so later changes of ``model`` are not seen: build a new detector.
     classes : sequence of str
         Class names in heatmap-channel order.
     dim_means : mapping of str to (l, w, h)
