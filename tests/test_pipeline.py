@@ -89,6 +89,21 @@ def test_bad_wiring_raises() -> None:
         Pipeline(object(), None, _RecordingTracker())
 
 
+def test_a_pipeline_without_a_tracker_only_measures_and_times_each_sensor() -> None:
+    pipe = Pipeline(_Proc(), _Det())
+    pts = np.array([[10.0, 0.0, 0.5, 0.1], [10.4, 0.2, 0.7, 0.1]])
+    m = pipe.measure(pts, np.zeros((4, 4, 3), np.uint8), zed2i_calib())
+    assert m.lidar == [LidarMeasurement(10.2, 0.1)] and m.camera[0].cls == "car"
+    assert set(m.seconds) == {"lidar", "camera"} and all(s >= 0 for s in m.seconds.values())
+    # injected measurements ran no processing, so they have no time
+    injected = pipe.measure(lidar=[LidarMeasurement(1.0, 0.0)],
+                            camera=[CameraMeasurement(1.0, 2.0, 0.0, "car")])
+    assert injected.seconds == {}
+    assert pipe.measure(pts).seconds.keys() == {"lidar"}
+    with pytest.raises(ValueError, match="no tracker"):
+        pipe.step(0.0, EgoMotion(0.0, 0.0), points=pts)
+
+
 @pytest.mark.slow  # numba compiles the LiDAR processor on first use
 def test_real_processor_and_tracker_on_a_simulated_car() -> None:
     lidar = pytest.importorskip("fusionmot.lidar")

@@ -14,7 +14,9 @@ Either sensor may be missing in a frame (pass ``None``), and precomputed measure
 injected instead of raw data (``lidar=[...]`` / ``camera=[...]``), e.g. from the simulator's
 detection-noise model or from a KITTI detection file. :meth:`Pipeline.measure` runs only the
 sensor processing, so the same measurements can be fed to several trackers (as the demo does
-for the camera-only, LiDAR-only and fused modes).
+for the camera-only, LiDAR-only and fused modes); such a pipeline needs no tracker
+(``Pipeline(processor, detector)``). :class:`Measurements` records the seconds each sensor's
+processing took.
 
 With ``lidar_ground=True``, a frame that has both a scan and an image hands the camera the
 ground the LiDAR measured: the processor's ground mask
@@ -35,6 +37,7 @@ from __future__ import annotations
 
 import inspect
 import logging
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
@@ -80,12 +83,17 @@ class Measurements:
         measurements were injected.
     ground : callable or None
         The ground model handed to the camera (``Pipeline(lidar_ground=True)``), else None.
+    seconds : dict of str to float
+        Wall-clock time [s] of the processing that ran: ``"lidar"`` (the LiDAR processor) and
+        ``"camera"`` (the ground model, if any, and the detector); a sensor whose measurements
+        were injected or missing has no entry.
     """
 
     lidar: list[LidarMeasurement] = field(default_factory=list)
     camera: list[CameraMeasurement] = field(default_factory=list)
     clusters: list[Any] = field(default_factory=list)
     ground: Any = None
+    seconds: dict[str, float] = field(default_factory=dict)
 
 
 class Pipeline:
@@ -97,8 +105,9 @@ class Pipeline:
         ``process(points) -> clusters``; each cluster has ``to_measurement()``.
     camera_detector : CameraDetectorLike or None
         ``detect(image, calib) -> list[CameraMeasurement]``.
-    tracker : fusionmot.Tracker
-        Anything with ``step(t, ego, lidar=..., camera=...) -> list[Track]``.
+    tracker : fusionmot.Tracker or None
+        Anything with ``step(t, ego, lidar=..., camera=...) -> list[Track]``; None for a
+        pipeline that only measures (:meth:`measure`; :meth:`step` then raises).
     lidar_ground : bool
         Give the camera detector the LiDAR's ground (module docstring). Needs a processor
         with ``ground_mask(points)`` and a detector whose ``detect`` takes ``ground=``.
@@ -108,7 +117,7 @@ class Pipeline:
         self,
         lidar_processor: LidarProcessorLike | None,
         camera_detector: CameraDetectorLike | None,
-        tracker: Any,
+        tracker: Any = None,
         lidar_ground: bool = False,
     ) -> None:
         if lidar_processor is not None and not callable(getattr(lidar_processor, "process", None)):
@@ -120,7 +129,7 @@ class Pipeline:
                 "camera_detector must have detect(image, calib), "
                 f"got {type(camera_detector).__name__}"
             )
-        if not callable(getattr(tracker, "step", None)):
+        if tracker is not None and not callable(getattr(tracker, "step", None)):
             raise ValueError(f"tracker must have step(t, ego, ...), got {type(tracker).__name__}")
         if not isinstance(lidar_ground, bool):
             raise ValueError(f"lidar_ground must be True or False, got {lidar_ground!r}")
@@ -168,9 +177,11 @@ class Pipeline:
         if points is not None:
             if self.lidar_processor is None:
                 raise ValueError("points given but the pipeline has no lidar_processor")
+            t0 = time.perf_counter()
             clusters = list(self.lidar_processor.process(points))
             out.clusters = clusters
             out.lidar = [c.to_measurement() for c in clusters]
+            out.seconds["lidar"] = time.perf_counter() - t0
         elif lidar is not None:
             out.lidar = list(lidar)
         if image is not None:
@@ -178,6 +189,7 @@ class Pipeline:
                 raise ValueError("image given but the pipeline has no camera_detector")
             if not isinstance(calib, CameraCalib):
                 raise ValueError(f"an image needs its CameraCalib, got calib={calib!r}")
+            t0 = time.perf_counter()
             if self.lidar_ground and points is not None:
                 out.ground = lidar_ground_model(self.lidar_processor, points)
             if out.ground is None:
@@ -185,6 +197,7 @@ class Pipeline:
             else:
                 detect = self.camera_detector.detect
                 out.camera = list(detect(image, calib, ground=out.ground))  # type: ignore[call-arg]
+            out.seconds["camera"] = time.perf_counter() - t0
         elif camera is not None:
             out.camera = list(camera)
         return out
@@ -203,7 +216,14 @@ class Pipeline:
         """Process one frame and return the tracker's confirmed tracks.
 
         The measurements used are kept in :attr:`last`.
+
+        Raises
+        ------
+        ValueError
+            If the pipeline has no tracker.
         """
+        if self.tracker is None:
+            raise ValueError("this Pipeline has no tracker: pass one, or call measure() only")
         meas = self.measure(points, image, calib, lidar=lidar, camera=camera)
         tracks = self.tracker.step(t, ego, lidar=meas.lidar, camera=meas.camera)
         self.last = meas

@@ -9,6 +9,12 @@ For every frame of the scenario (a packaged ``configs/sim/<name>.yaml`` or a fil
 4. each tracker's confirmed tracks are scored against the ground truth
    (:mod:`fusionmot.eval.state`).
 
+In code: :class:`DemoSensors` simulates and measures (steps 1-2, through one
+:class:`fusionmot.pipeline.Pipeline`), :func:`step_trackers` tracks (3) into a list of
+:class:`TrackedFrame`, :func:`evaluate_modes` scores (4), and :func:`write_report`,
+:func:`plot_modes` and :func:`fusionmot.viz.animate_bev` write the outputs; :func:`run_demo`
+chains them.
+
 It prints Table II (fused, per agent) next to the paper's values and Table III (per mode), and
 writes into ``--out``: ``tables.md``, ``metrics.json``, ``errors_<mode>.png``,
 ``bev_<mode>.png`` and ``bev.gif``.
@@ -25,19 +31,28 @@ import argparse
 import dataclasses
 import logging
 import time
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .._validate import bool_flag, positive_float, positive_int, prob_float
 from ..classes import CLASS_NAMES
 from ..config import available_scenarios, from_dict, load_yaml
-from ..pipeline import lidar_ground_model
 
-__all__ = ["DemoConfig", "DemoResult", "add_arguments", "run", "run_demo"]
+if TYPE_CHECKING:
+    from ..eval.state import StateEvalResult
+    from ..tracking import Tracker, TrackerConfig
+    from ..types import Track
+    from ..viz import BevFrame
+
+__all__ = [
+    "DemoConfig", "DemoResult", "DemoSensors", "SensorFrame", "TrackedFrame", "add_arguments",
+    "bev_frame", "demo_metrics", "evaluate_modes", "mode_trackers", "plot_modes", "run",
+    "run_demo", "step_trackers", "track_paths", "write_report",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -229,6 +244,37 @@ def _scale_covariance(dets: Any, scale: Mapping[str, tuple[float, float]]) -> li
     return out
 
 
+class ScaledCovarianceDetector:
+    """A camera detector whose detections' covariances are rescaled per class.
+
+    Wraps ``detector`` (anything with ``detect(image, calib, ground=None)``) and applies
+    ``demo.cnn_sigma_scale`` (:func:`_scale_covariance`) to what it returns: the calibration of
+    the CNN's own uncertainty measured by ``benchmarks/cnn_sigma_calibration.py``.
+    """
+
+    def __init__(self, detector: Any, scale: Mapping[str, tuple[float, float]]) -> None:
+        self.detector = detector
+        self.scale = dict(scale)
+
+    def detect(self, image: np.ndarray, calib: Any, ground: Any = None) -> list[Any]:
+        """The wrapped detector's detections, covariances scaled."""
+        return _scale_covariance(self.detector.detect(image, calib, ground=ground), self.scale)
+
+
+def label_measurements(scan: Any, min_points: int = 3) -> list[Any]:
+    """LiDAR measurements from the simulator's labels (``--lidar-seg labels``): one per object
+    with at least ``min_points`` returns, its centroid [m] and its points; perfect segmentation
+    with the same visible-surface bias as the processor's clusters."""
+    from ..sim.lidar import label_clusters
+    from ..types import LidarMeasurement
+
+    return [
+        LidarMeasurement(float(p[:, 0].mean()), float(p[:, 1].mean()),
+                         n_points=len(p), points_xy=p[:, :2])
+        for p in label_clusters(scan, min_points).values()
+    ]
+
+
 @dataclass
 class SensorFrame:
     """One frame of the demo's simulated sensors, as the trackers see it.
@@ -257,10 +303,14 @@ class SensorFrame:
 class DemoSensors:
     """The demo's scenario and simulated sensors for one seed.
 
-    The same random streams as ``fusionmot demo --seed N`` (LiDAR ``[seed, 1]``, noise model
-    ``[seed, 2]``, renderer ``[seed, 3]``), so :meth:`frames` yields exactly the measurements
-    the demo's trackers get; ``benchmarks/tracker_replay.py`` caches them to compare tracker
-    settings without re-simulating. Parameters as for :func:`run_demo`.
+    The scan and the image (or the noise model's detections) of each frame go through one
+    :class:`fusionmot.pipeline.Pipeline` (the LiDAR processor, the CNN, and with
+    ``demo.cnn_lidar_ground`` the LiDAR's ground for the CNN); ``--lidar-seg labels`` and the
+    noise model inject their measurements into it instead. The same random streams as
+    ``fusionmot demo --seed N`` (LiDAR ``[seed, 1]``, noise model ``[seed, 2]``, renderer
+    ``[seed, 3]``), so :meth:`frames` yields exactly the measurements the demo's trackers get;
+    ``benchmarks/tracker_replay.py`` caches them to compare tracker settings without
+    re-simulating. Parameters as for :func:`run_demo`.
     """
 
     def __init__(
@@ -273,6 +323,7 @@ class DemoSensors:
         camera_preset: str | None = None,
     ) -> None:
         from .. import TrackerConfig
+        from ..pipeline import Pipeline
         from ..sim.camera import CameraNoiseConfig, CameraNoiseModel
         from ..sim.camera import camera_preset as preset_calib
         from ..sim.lidar import LidarSimulator
@@ -297,21 +348,24 @@ class DemoSensors:
         noise_cfg = from_dict(CameraNoiseConfig, data.get("camera_noise") or {}, "camera_noise")
         self.tracker_config = TrackerConfig.from_mapping({"tracker": data.get("tracker") or {}})
         self._lidar_sim = LidarSimulator(demo_cfg.lidar_sensor)
-        self._processor = None
         if demo_cfg.cnn_lidar_ground and lidar_seg != "processor":
             raise ValueError(
                 "demo.cnn_lidar_ground needs the LiDAR processor's ground mask: use "
                 f"lidar_seg 'processor' (--lidar-seg processor), got {lidar_seg!r}"
             )
+        processor = None
         if lidar_seg == "processor":
             from ..lidar import LidarConfig, LidarProcessor
 
-            self._processor = LidarProcessor(from_dict(LidarConfig, data.get("lidar") or {},
-                                                       "lidar"))
-        self._detector, self.camera_mode = _make_camera_detector(
+            processor = LidarProcessor(from_dict(LidarConfig, data.get("lidar") or {}, "lidar"))
+        detector, self.camera_mode = _make_camera_detector(
             camera, demo_cfg.cnn_flip_test, demo_cfg.cnn_refine_depth,
             demo_cfg.cnn_lidar_ground,
         )
+        if detector is not None:
+            detector = ScaledCovarianceDetector(detector, demo_cfg.cnn_sigma_scale)
+        self.pipeline = Pipeline(processor, detector,
+                                 lidar_ground=demo_cfg.cnn_lidar_ground and detector is not None)
         self.calib = preset_calib(
             demo_cfg.cnn_camera if self.camera_mode == "cnn" else demo_cfg.camera
         )
@@ -327,152 +381,156 @@ class DemoSensors:
 
     def frames(self, n: int | None = None) -> Iterator[SensorFrame]:
         """Simulate and process the first ``n`` frames (all by default), in order; once."""
-        from ..sim.lidar import label_clusters
-        from ..types import LidarMeasurement
-
-        cfg = self.demo_config
-        if self.camera_mode == "cnn":
-            from ..sim.render import render_image
         n = len(self.scenario) if n is None else min(n, len(self.scenario))
         for k in range(n):
             f = self.scenario.frame(k)
             t0 = time.perf_counter()
             scan = self._lidar_sim.scan(f.world, rng=self._lidar_rng)
-            t1 = time.perf_counter()
-            if self._processor is not None:
-                lidar = [c.to_measurement() for c in self._processor.process(scan.points)]
-            else:
-                lidar = [
-                    LidarMeasurement(float(p[:, 0].mean()), float(p[:, 1].mean()),
-                                     n_points=len(p), points_xy=p[:, :2])
-                    for p in label_clusters(scan, 3).values()
-                ]
-            t2 = time.perf_counter()
-            if self.camera_mode == "cnn":
-                image = render_image(f.world, self.calib, rng=self._render_rng)
-                ground = (lidar_ground_model(self._processor, scan.points)
-                          if cfg.cnn_lidar_ground else None)  # MonoDetector: None is flat
-                cam = _scale_covariance(self._detector.detect(image, self.calib, ground=ground),
-                                        cfg.cnn_sigma_scale)
-                vis_cam = self._noise.visibility(f.world)
-            else:
-                cam = self._noise.detect_world(f.world)
-                vis_cam = self._noise.last_visibility
-            t3 = time.perf_counter()
-            counts = scan.counts()
-            visible = {
-                a.name
-                for a in f.truth
-                if np.hypot(a.x, a.y) <= cfg.max_range[a.cls]
-                and (
-                    counts.get(a.id, 0) >= cfg.min_lidar_points
-                    or vis_cam.get(a.id, 0.0) >= cfg.min_camera_visible
-                )
-            }
-            self.timings["lidar_sim"] += t1 - t0
-            self.timings["lidar_proc"] += t2 - t1
-            self.timings["camera"] += t3 - t2
-            yield SensorFrame(f, scan, lidar, cam, visible)
+            self.timings["lidar_sim"] += time.perf_counter() - t0
+            lidar, camera = self._measure(f, scan)
+            yield SensorFrame(f, scan, lidar, camera, self._visible(f, scan))
+
+    def _measure(self, frame: Any, scan: Any) -> tuple[list[Any], list[Any]]:
+        """The frame's LiDAR and camera measurements, through :attr:`pipeline`."""
+        t0 = time.perf_counter()
+        lidar = label_measurements(scan) if self.lidar_seg == "labels" else None
+        t_labels = time.perf_counter() - t0
+        image = camera = None
+        t0 = time.perf_counter()
+        if self.camera_mode == "cnn":
+            from ..sim.render import render_image
+
+            image = render_image(frame.world, self.calib, rng=self._render_rng)
+        else:
+            camera = self._noise.detect_world(frame.world)
+        t_camera = time.perf_counter() - t0
+        meas = self.pipeline.measure(
+            None if lidar is not None else scan.points, image,
+            self.calib if image is not None else None, lidar=lidar, camera=camera,
+        )
+        self.timings["lidar_proc"] += t_labels + meas.seconds.get("lidar", 0.0)
+        self.timings["camera"] += t_camera + meas.seconds.get("camera", 0.0)
+        return meas.lidar, meas.camera
+
+    def _visible(self, frame: Any, scan: Any) -> set[str]:
+        """The agents scored in ``frame`` (module docstring)."""
+        cfg = self.demo_config
+        t0 = time.perf_counter()
+        if self.camera_mode == "cnn":
+            vis_cam = self._noise.visibility(frame.world)
+        else:  # the noise model's detections of this frame came with it
+            vis_cam = self._noise.last_visibility
+        self.timings["camera"] += time.perf_counter() - t0
+        counts = scan.counts()
+        return {
+            a.name
+            for a in frame.truth
+            if np.hypot(a.x, a.y) <= cfg.max_range[a.cls]
+            and (
+                counts.get(a.id, 0) >= cfg.min_lidar_points
+                or vis_cam.get(a.id, 0.0) >= cfg.min_camera_visible
+            )
+        }
 
 
-def run_demo(
-    scenario: str | Path = "urban",
-    seed: int = 0,
-    camera: str = "cnn",
-    out: str | Path = "runs/demo",
-    frames: int | None = None,
-    lidar_sensor: str | None = None,
-    lidar_seg: str = "processor",
-    camera_preset: str | None = None,
-    gif: bool = True,
-    progress: bool = True,
-) -> DemoResult:
-    """Run the demo (see the module docstring) and write its report; returns the metrics."""
+# --------------------------------------------------------------------------------------------
+# Tracking, evaluation and the report: each step a function of the previous one's output
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TrackedFrame:
+    """One frame after tracking: the scenario frame, the agents scored in it, and each
+    mode's confirmed tracks (frozen snapshots)."""
+
+    frame: Any
+    visible: set[str]
+    tracks: dict[str, list[Track]]
+
+
+def mode_trackers(config: TrackerConfig, modes: Sequence[str] = MODES) -> dict[str, Tracker]:
+    """One fresh :class:`fusionmot.Tracker` per mode, each with ``config`` in that mode."""
     from .. import Tracker
+
+    return {m: Tracker(config.replace(mode=m)) for m in modes}
+
+
+def step_trackers(trackers: Mapping[str, Tracker], sf: SensorFrame) -> dict[str, list[Track]]:
+    """Feed one frame's measurements to every tracker; each mode's confirmed tracks."""
+    f = sf.frame
+    return {m: tr.step(f.t, f.ego, lidar=sf.lidar, camera=sf.camera)
+            for m, tr in trackers.items()}
+
+
+def bev_frame(sf: SensorFrame, tracks: Sequence[Track], cfg: DemoConfig) -> BevFrame:
+    """The GIF's view of one frame: thinned scan (ground thinned 8x more), cluster centres,
+    camera detections, ``tracks`` and the truth, all in the ego frame."""
+    from ..viz import BevFrame
+
+    scan = sf.scan
+    pts = scan.points[scan.labels != 0][:: cfg.point_stride, :3]
+    gnd = scan.points[scan.labels == 0][:: cfg.point_stride * 8, :3]
+    return BevFrame(
+        t=sf.frame.t,
+        points=np.vstack([gnd, pts]),
+        clusters=np.array([[z.x, z.y] for z in sf.lidar]).reshape(-1, 2),
+        camera=[(z.x, z.y, z.psi, z.cls) for z in sf.camera],
+        tracks=[(trk.id, *map(float, trk.state[:4]),
+                 *(trk.dims[:2] if trk.dims else (1.0, 1.0)), trk.cls) for trk in tracks],
+        truth=[(a.name, a.x, a.y, a.psi, a.dims[0], a.dims[1]) for a in sf.frame.truth],
+    )
+
+
+def evaluate_modes(log: Sequence[TrackedFrame], gate: float) -> dict[str, StateEvalResult]:
+    """Score each mode's tracks against the truth (:class:`fusionmot.eval.state.StateEvaluator`,
+    matching gate ``gate`` [m]); the modes of the first frame."""
+    from ..eval.state import StateEvaluator
+
+    modes = list(log[0].tracks) if log else []
+    evals = {m: StateEvaluator(gate=gate) for m in modes}
+    for tf in log:
+        for m, ev in evals.items():
+            ev.add_frame(tf.frame.t, tf.frame.truth, tf.tracks[m], tf.visible)
+    return {m: ev.result() for m, ev in evals.items()}
+
+
+def demo_metrics(
+    sensors: DemoSensors, n: int, results: Mapping[str, StateEvalResult]
+) -> dict[str, Any]:
+    """The content of ``metrics.json``: the run's settings and every mode's results."""
+    from ..eval.state import beats_paper
+
+    cfg, camera_mode = sensors.demo_config, sensors.camera_mode
+    return {
+        "scenario": sensors.scenario.config.name,
+        "seed": int(sensors.seed),
+        "camera": camera_mode,
+        "camera_preset": cfg.cnn_camera if camera_mode == "cnn" else cfg.camera,
+        "lidar_sensor": cfg.lidar_sensor,
+        "lidar_segmentation": sensors.lidar_seg,
+        "frames": n,
+        "modes": {m: r.to_dict() for m, r in results.items()},
+        "beats_paper_table2_rmse": beats_paper(results["fused"]),
+    }
+
+
+def write_report(
+    out: Path, metrics: Mapping[str, Any], results: Mapping[str, StateEvalResult]
+) -> None:
+    """Write ``metrics.json`` and ``tables.md`` (Tables II and III, continuity) into ``out``."""
     from ..eval.state import (
-        StateEvaluator,
-        beats_paper,
         paper_comparison_markdown,
         table2_markdown,
         table3_markdown,
         tracking_markdown,
         write_json,
     )
-    from ..viz import BevFrame, animate_bev, plot_bev_tracks, plot_errors
 
-    if frames is not None and frames < 2:
-        raise ValueError(f"frames must be >= 2, got {frames}")
-    sensors = DemoSensors(scenario, seed, camera, lidar_sensor, lidar_seg, camera_preset)
-    scen, demo_cfg, camera_mode = sensors.scenario, sensors.demo_config, sensors.camera_mode
-    tracker_cfg = sensors.tracker_config
-
-    trackers = {m: Tracker(tracker_cfg.replace(mode=m)) for m in MODES}
-    evals = {m: StateEvaluator(gate=demo_cfg.match_gate) for m in MODES}
-    n = len(scen) if frames is None else min(frames, len(scen))
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    track_map: dict[str, dict[int, list[tuple[int, float, float]]]] = {m: {} for m in MODES}
-    bev: list[BevFrame] = []
-    tracking = 0.0
-    iterator: Any = sensors.frames(n)
-    if progress:
-        from tqdm import tqdm
-
-        iterator = tqdm(iterator, total=n, unit="frame",
-                        desc=f"demo {scen.config.name} ({camera_mode} camera)")
-    for sf in iterator:
-        f, scan, lidar, cam, k = sf.frame, sf.scan, sf.lidar, sf.camera, sf.frame.index
-        t3 = time.perf_counter()
-        ex, ey, epsi = f.ego_pose
-        c, s = np.cos(epsi), np.sin(epsi)
-        fused_tracks = []
-        for m in MODES:
-            tracks = trackers[m].step(f.t, f.ego, lidar=lidar, camera=cam)
-            evals[m].add_frame(f.t, f.truth, tracks, sf.visible)
-            for trk in tracks:
-                x, y = float(trk.state[0]), float(trk.state[1])
-                xm, ym = ex + c * x - s * y, ey + s * x + c * y
-                track_map[m].setdefault(trk.id, []).append((k, xm, ym))
-            if m == "fused":
-                fused_tracks = [
-                    (trk.id, *map(float, trk.state[:4]),
-                     *(trk.dims[:2] if trk.dims else (1.0, 1.0)), trk.cls)
-                    for trk in tracks
-                ]
-        tracking += time.perf_counter() - t3
-        if gif and k % demo_cfg.gif_stride == 0:
-            pts = scan.points[scan.labels != 0][:: demo_cfg.point_stride, :3]
-            gnd = scan.points[scan.labels == 0][:: demo_cfg.point_stride * 8, :3]
-            bev.append(
-                BevFrame(
-                    t=f.t,
-                    points=np.vstack([gnd, pts]),
-                    clusters=np.array([[z.x, z.y] for z in lidar]).reshape(-1, 2),
-                    camera=[(z.x, z.y, z.psi, z.cls) for z in cam],
-                    tracks=fused_tracks,
-                    truth=[(a.name, a.x, a.y, a.psi, a.dims[0], a.dims[1]) for a in f.truth],
-                )
-            )
-    timings = {**sensors.timings, "tracking": tracking}
-    lidar_seg = sensors.lidar_seg
-
-    results = {m: evals[m].result() for m in MODES}
-    metrics = {
-        "scenario": scen.config.name,
-        "seed": int(seed),
-        "camera": camera_mode,
-        "camera_preset": demo_cfg.cnn_camera if camera_mode == "cnn" else demo_cfg.camera,
-        "lidar_sensor": demo_cfg.lidar_sensor,
-        "lidar_segmentation": lidar_seg,
-        "frames": n,
-        "modes": {m: results[m].to_dict() for m in MODES},
-        "beats_paper_table2_rmse": beats_paper(results["fused"]),
-    }
     write_json(out / "metrics.json", metrics)
-
+    m = metrics
     header = (
-        f"# fusionmot demo: scenario `{scen.config.name}`, seed {seed}, camera `{camera_mode}`, "
-        f"LiDAR `{demo_cfg.lidar_sensor}` ({lidar_seg}), {n} frames\n\n"
+        f"# fusionmot demo: scenario `{m['scenario']}`, seed {m['seed']}, camera `{m['camera']}`, "
+        f"LiDAR `{m['lidar_sensor']}` ({m['lidar_segmentation']}), {m['frames']} frames\n\n"
     )
     md = (
         header
@@ -488,25 +546,100 @@ def run_demo(
     )
     (out / "tables.md").write_text(md, encoding="utf-8")
 
-    ego = scen.ego_path()[:n, :2]
-    truth_paths = {name: scen.agent_path(name)[:n, :2] for name in scen.agent_names}
-    for m in MODES:
-        plot_errors(results[m], out / f"errors_{m}.png", title=f"{scen.config.name}: {m} mode")
-        paths = {}
-        for tid, rows in track_map[m].items():
-            arr = np.full((n, 2), np.nan)
-            for k, x, y in rows:
-                arr[k] = (x, y)
-            paths[tid] = arr
-        plot_bev_tracks(truth_paths, paths, out / f"bev_{m}.png", ego_path=ego,
-                        static=scen.static_objects(),
-                        title=f"{scen.config.name}, {m} mode: tracks (thin, by id) vs truth")
-    if gif and bev:
+
+def track_paths(log: Sequence[TrackedFrame], mode: str) -> dict[int, np.ndarray]:
+    """Map-frame (x, y) [m] of each of ``mode``'s tracks, shape (len(log), 2), NaN where the
+    track was not reported (track positions moved out of the ego frame by its pose)."""
+    paths: dict[int, np.ndarray] = {}
+    for tf in log:
+        ex, ey, epsi = tf.frame.ego_pose
+        c, s = np.cos(epsi), np.sin(epsi)
+        for trk in tf.tracks[mode]:
+            x, y = float(trk.state[0]), float(trk.state[1])
+            row = paths.setdefault(trk.id, np.full((len(log), 2), np.nan))
+            row[tf.frame.index] = (ex + c * x - s * y, ey + s * x + c * y)
+    return paths
+
+
+def plot_modes(
+    out: Path, scenario: Any, log: Sequence[TrackedFrame],
+    results: Mapping[str, StateEvalResult],
+) -> None:
+    """Write ``errors_<mode>.png`` (errors over time) and ``bev_<mode>.png`` (map view of the
+    tracks against the truth) for every mode."""
+    from ..viz import plot_bev_tracks, plot_errors
+
+    n, name = len(log), scenario.config.name
+    ego = scenario.ego_path()[:n, :2]
+    truth = {a: scenario.agent_path(a)[:n, :2] for a in scenario.agent_names}
+    for m, result in results.items():
+        plot_errors(result, out / f"errors_{m}.png", title=f"{name}: {m} mode")
+        plot_bev_tracks(truth, track_paths(log, m), out / f"bev_{m}.png", ego_path=ego,
+                        static=scenario.static_objects(),
+                        title=f"{name}, {m} mode: tracks (thin, by id) vs truth")
+
+
+def run_demo(
+    scenario: str | Path = "urban",
+    seed: int = 0,
+    camera: str = "cnn",
+    out: str | Path = "runs/demo",
+    frames: int | None = None,
+    lidar_sensor: str | None = None,
+    lidar_seg: str = "processor",
+    camera_preset: str | None = None,
+    gif: bool = True,
+    progress: bool = True,
+) -> DemoResult:
+    """Run the demo (see the module docstring) and write its report; returns the metrics.
+
+    Simulate and measure (:class:`DemoSensors`), track every mode (:func:`step_trackers`),
+    evaluate (:func:`evaluate_modes`), write the report (:func:`write_report`), plot
+    (:func:`plot_modes`) and animate the fused mode (:func:`fusionmot.viz.animate_bev`).
+    """
+    from ..viz import animate_bev
+
+    if frames is not None and frames < 2:
+        raise ValueError(f"frames must be >= 2, got {frames}")
+    sensors = DemoSensors(scenario, seed, camera, lidar_sensor, lidar_seg, camera_preset)
+    scen, demo_cfg = sensors.scenario, sensors.demo_config
+    n = len(scen) if frames is None else min(frames, len(scen))
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    trackers = mode_trackers(sensors.tracker_config)
+    log: list[TrackedFrame] = []
+    bev: list[BevFrame] = []
+    tracking = 0.0
+    for sf in _progress(sensors.frames(n), n, f"demo {scen.config.name} "
+                        f"({sensors.camera_mode} camera)", progress):
+        t0 = time.perf_counter()
+        tracks = step_trackers(trackers, sf)
+        tracking += time.perf_counter() - t0
+        log.append(TrackedFrame(sf.frame, sf.visible, tracks))
+        if gif and sf.frame.index % demo_cfg.gif_stride == 0:
+            bev.append(bev_frame(sf, tracks["fused"], demo_cfg))
+
+    results = evaluate_modes(log, demo_cfg.match_gate)
+    metrics = demo_metrics(sensors, n, results)
+    write_report(out, metrics, results)
+    plot_modes(out, scen, log, results)
+    if bev:
         animate_bev(bev, out / "bev.gif", fps=demo_cfg.gif_fps,
                     title=f"{scen.config.name} fused")
+    timings = {**sensors.timings, "tracking": tracking}
     logger.info("timings [s]: %s", {k: round(v, 1) for k, v in timings.items()})
-    return DemoResult(metrics=metrics, results=results, out=out, camera_mode=camera_mode,
-                      timings=timings)
+    return DemoResult(metrics=metrics, results=results, out=out,
+                      camera_mode=sensors.camera_mode, timings=timings)
+
+
+def _progress(frames: Iterator[SensorFrame], n: int, desc: str, show: bool) -> Iterator[Any]:
+    """``frames`` behind a tqdm bar of ``n`` frames when ``show``."""
+    if not show:
+        return frames
+    from tqdm import tqdm
+
+    return iter(tqdm(frames, total=n, unit="frame", desc=desc))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -536,4 +669,3 @@ def run(args: argparse.Namespace) -> int:
     print(f"report: {res.out}/ (tables.md, metrics.json, *.png, bev.gif); "
           f"{time.perf_counter() - t0:.0f} s total, stages [s] {t}")
     return 0
-
