@@ -49,6 +49,57 @@ def test_cli_two_sequences_end_to_end(kitti: Path, tmp_path: Path, capsys) -> No
     assert (out / "metrics.md").read_text().startswith("| class | HOTA |")
 
 
+@pytest.mark.slow  # two runs, one of them spawning two worker processes
+@pytest.mark.shared_data
+def test_workers_give_the_same_files_and_metrics(kitti: Path, tmp_path: Path, capsys) -> None:
+    """``--workers 2`` tracks the sequences in two processes: the same result files, byte for
+    byte, and the same metrics; the tracker time is still the time inside the tracker."""
+    seqmap = tmp_path / "two.seqmap"
+    seqmap.write_text("0000 empty 000000 000154\n0017 empty 000000 000145\n")
+    metrics = {}
+    for workers in (1, 2):
+        out = tmp_path / f"w{workers}"
+        assert main(["kitti", "--data", str(kitti), "--split", str(seqmap), "--out", str(out),
+                     "--workers", str(workers), "--no-progress"]) == 0
+        metrics[workers] = json.loads((out / "metrics.json").read_text())
+    assert "summed over 2 workers" in capsys.readouterr().out
+    for seq in ("0000", "0017"):
+        one = (tmp_path / "w1" / "data" / f"{seq}.txt").read_bytes()
+        assert one and one == (tmp_path / "w2" / "data" / f"{seq}.txt").read_bytes()
+    assert metrics[1]["metrics"] == metrics[2]["metrics"]
+    assert metrics[1]["rows"] == metrics[2]["rows"] and metrics[2]["workers"] == 2
+    assert 0 < metrics[2]["tracker_seconds"] and metrics[2]["tracker_fps"] > 0
+    with pytest.raises(ValueError, match="--workers must be an integer >= 1, got 0"):
+        app.track_split(kitti, [("0000", 154)], "pointrcnn", *app.load_config(),
+                        tmp_path / "w0", workers=0)
+
+
+def test_one_tracker_tracks_all_classes_class_aware() -> None:
+    tracker_cfg, _ = app.load_config()
+    cfg = app.kitti_tracker_config(tracker_cfg, ("car", "pedestrian"), {"pedestrian": 0.5})
+    assert cfg.class_aware_association and cfg.classes == ("car", "pedestrian")
+    assert cfg.params("pedestrian").birth_min_score == 0.5
+    assert cfg.params("car") == tracker_cfg.params("car")
+    cars = app.kitti_tracker_config(tracker_cfg.replace(default_class="pedestrian"), ("car",))
+    assert cars.classes == ("car",) and cars.default_class == "car"
+    # A detection only updates a track of its own class: a pedestrian detected 1 m from a
+    # car track starts its own track (class-agnostic, it updates the car's, which the votes
+    # then turn into a pedestrian: one track).
+    from fusionmot import CameraMeasurement, EgoMotion, Tracker
+
+    def run(config):  # noqa: ANN001, ANN202
+        tracker = Tracker(config)
+        car = CameraMeasurement(10.0, 0.0, 0.0, "car", 0.99, dims=(4.0, 1.7, 1.5))
+        ped = CameraMeasurement(11.0, 0.0, 0.0, "pedestrian", 0.99, dims=(0.8, 0.6, 1.7))
+        tracker.step(0.0, EgoMotion(0.0, 0.0), camera=[car])
+        tracker.step(0.1, EgoMotion(0.0, 0.0), camera=[ped])
+        return sorted((t.cls, t.last_update) for t in tracker.step(0.2, EgoMotion(0.0, 0.0),
+                                                                   camera=[ped]))
+
+    assert run(cfg) == [("car", "none"), ("pedestrian", "camera")]
+    assert run(cfg.replace(class_aware_association=False)) == [("pedestrian", "camera")]
+
+
 @pytest.mark.shared_data
 def test_cli_unlabelled_split_skips_evaluation(kitti: Path, tmp_path: Path, capsys) -> None:
     seqmap = tmp_path / "val1.seqmap"

@@ -29,8 +29,9 @@ correlated. A coasting track always reports its projection. KITTI's 2D *pedestri
 much narrower than the published boxes (median labelled / detected width 0.66 for PointRCNN on
 train), so written boxes are narrowed per detector and class by ``box2d_width_scale``.
 
-Classes are tracked by one :class:`fusionmot.Tracker` each (as AB3DMOT does), so a detection can
-only update a track of its own class.
+All classes are tracked by one :class:`fusionmot.Tracker` with ``class_aware_association``
+(:func:`kitti_tracker_config`), so a detection can only update a track of its own class, as in
+AB3DMOT's one tracker per class.
 
 Optional RRC 2D fusion (``--use-2d``; beyond the paper, in the spirit of EagerMOT): after the
 tracker step, the confirmed tracks of each class are matched to that class's RRC 2D boxes by
@@ -50,9 +51,10 @@ import logging
 import os
 import sys
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -79,15 +81,22 @@ from ..datasets.kitti import (
 from ..geometry import Box3D, CameraCalib
 from ..types import CameraMeasurement, EgoMotion, Track
 
+if TYPE_CHECKING:
+    from ..tracking import TrackerConfig
+
 __all__ = [
     "DetectorSettings",
     "Rrc2dSettings",
     "KittiRunConfig",
     "SequenceInput",
     "SequenceOutput",
+    "config_from_mapping",
+    "kitti_tracker_config",
     "load_config",
     "load_sequence",
+    "run_kitti",
     "track_sequence",
+    "track_split",
     "resolve_split",
     "kitti_data_dir",
     "KITTI_DATA_ENV",
@@ -267,26 +276,30 @@ class KittiRunConfig:
                 )
 
 
-def load_config(path: str | Path | None = None) -> tuple[Any, KittiRunConfig]:
-    """Load ``(TrackerConfig, KittiRunConfig)`` from a YAML file with ``tracker:`` and ``kitti:``.
+def load_config(path: str | Path | None = None) -> tuple[TrackerConfig, KittiRunConfig]:
+    """Load ``(TrackerConfig, KittiRunConfig)`` from a YAML file with ``tracker:`` and ``kitti:``
+    (the packaged ``kitti.yaml`` when ``path`` is None).
 
     Raises
     ------
     ValueError
         On unknown top-level sections or keys, or invalid values.
     """
+    path = Path(path) if path is not None else DEFAULT_CONFIG
+    return config_from_mapping(load_yaml(path), f"config file {str(path)!r}")
+
+
+def config_from_mapping(data: Any, where: str = "config") -> tuple[TrackerConfig, KittiRunConfig]:
+    """:func:`load_config` for plain data already read (``{"tracker": ..., "kitti": ...}``);
+    ``where`` names the source in error messages."""
     from ..tracking import TrackerConfig
 
-    path = Path(path) if path is not None else DEFAULT_CONFIG
-    data = load_yaml(path) or {}
+    data = data or {}
     if not isinstance(data, dict):
-        raise ValueError(
-            f"config file {str(path)!r} must hold a mapping, got {type(data).__name__}"
-        )
+        raise ValueError(f"{where} must hold a mapping, got {type(data).__name__}")
     unknown = sorted(set(data) - {"tracker", "kitti"})
     if unknown:
-        raise ValueError(f"config file {str(path)!r}: unknown section(s) {unknown}; "
-                         "expected 'tracker' and 'kitti'")
+        raise ValueError(f"{where}: unknown section(s) {unknown}; expected 'tracker' and 'kitti'")
     tracker_cfg = TrackerConfig.from_mapping(data.get("tracker") or {})
     run_cfg = from_dict(KittiRunConfig, data.get("kitti") or {}, "kitti")
     return tracker_cfg, run_cfg
@@ -527,78 +540,68 @@ def _scale_width(box2d: np.ndarray, scale: float) -> np.ndarray:
 def _row(frame: int, track: Track, box: Box3D, box2d: np.ndarray, calib: KittiCalib) -> KittiResult:
     h, w, l, x, y, z, ry = ego_box_to_kitti(box, calib)
     x1, y1, x2, y2 = (float(v) for v in box2d)
-    offset = ID_STRIDE * list(_KITTI_TYPE).index(track.cls)
-    return KittiResult(frame=frame, track_id=offset + int(track.id), type=_KITTI_TYPE[track.cls],
+    return KittiResult(frame=frame, track_id=int(track.id), type=_KITTI_TYPE[track.cls],
                        bbox=(x1, y1, x2, y2), h=h, w=w, l=l, x=x, y=y, z=z, rotation_y=ry,
                        score=float(track.score))
 
 
-def track_sequence(
-    seq: SequenceInput, tracker_cfg: Any, run_cfg: KittiRunConfig, progress: Any = None
-) -> SequenceOutput:
-    """Run a fresh :class:`fusionmot.Tracker` over one sequence.
+def kitti_tracker_config(
+    tracker_cfg: TrackerConfig, classes: tuple[str, ...],
+    birth_min_score: dict[str, float] | None = None,
+) -> TrackerConfig:
+    """The one :class:`fusionmot.TrackerConfig` that tracks every class of ``classes`` on KITTI.
 
-    Only ``Tracker.step`` is timed (``time.perf_counter``), so ``n_frames / step_seconds`` is the
-    tracker's own throughput, excluding file I/O, conversion and output.
+    ``class_aware_association`` is on, so a detection only ever updates a track of its own
+    class (as AB3DMOT tracks the classes independently; the paper's association is
+    class-agnostic). ``birth_min_score`` (class -> score in [0, 1]) overrides the per-class
+    birth threshold, so that one tracker config serves detectors whose scores mean different
+    things. Unlike one tracker per class, ``birth_exclusion_radius`` applies to tracks of any
+    class (``docs/decisions.md#one-tracker-for-all-classes`` says what that changes).
     """
-    trackers = per_class_trackers(tracker_cfg, run_cfg.classes, seq.birth_min_score)
-    # Split each frame's detections by class once, outside the timed loop.
-    split = [{c: [m for m in frame if m.cls == c] for c in run_cfg.classes}
-             for frame in seq.measurements]
+    per_class = {}
+    for cls in classes:
+        params = tracker_cfg.params(cls)
+        if birth_min_score and cls in birth_min_score:
+            params = dataclasses.replace(params, birth_min_score=birth_min_score[cls])
+        per_class[cls] = params
+    default = tracker_cfg.default_class if tracker_cfg.default_class in classes else classes[0]
+    return tracker_cfg.replace(classes=tuple(classes), default_class=default,
+                               per_class=per_class, class_aware_association=True)
+
+
+def track_sequence(
+    seq: SequenceInput, tracker_cfg: TrackerConfig, run_cfg: KittiRunConfig, progress: Any = None
+) -> SequenceOutput:
+    """Run a fresh :class:`fusionmot.Tracker` (:func:`kitti_tracker_config`) over one sequence.
+
+    Only ``Tracker.step`` and ``Tracker.mark_seen`` are timed (``time.perf_counter``), so
+    ``n_frames / step_seconds`` is the tracker's own throughput, excluding file I/O,
+    conversion and output. ``progress`` (a tqdm bar) advances one per frame.
+    """
+    from ..tracking import Tracker
+
+    tracker = Tracker(kitti_tracker_config(tracker_cfg, run_cfg.classes, seq.birth_min_score))
     rows: list[KittiResult] = []
     step_seconds = 0.0
     for frame in range(seq.n_frames):
-        t = frame * KITTI_DT
-        tracks: list[Track] = []
+        # OXTS gives instantaneous speeds and Tracker.step wants the motion over the
+        # interval; the frame's own sample is used. On the 10 training sequences the
+        # trapezoid mean of the samples at both ends changed HOTA by -0.13 (Car) and
+        # +0.06 (Pedestrian) points, the start sample by -0.36 / +0.18: the OXTS timing
+        # relative to the LiDAR sweep is not known well enough to prefer either.
         t0 = time.perf_counter()
-        for cls, tracker in trackers.items():
-            # OXTS gives instantaneous speeds and Tracker.step wants the motion over the
-            # interval; the frame's own sample is used. On the 10 training sequences the
-            # trapezoid mean of the samples at both ends changed HOTA by -0.13 (Car) and
-            # +0.06 (Pedestrian) points, the start sample by -0.36 / +0.18: the OXTS timing
-            # relative to the LiDAR sweep is not known well enough to prefer either.
-            tracks += tracker.step(t, ego=seq.ego[frame], lidar=[], camera=split[frame][cls])
+        tracks = tracker.step(frame * KITTI_DT, ego=seq.ego[frame], lidar=[],
+                              camera=seq.measurements[frame])
         step_seconds += time.perf_counter() - t0
         seen: list[Track] = []
         rows += tracks_to_rows(frame, tracks, seq, run_cfg, seen)
         if seen and run_cfg.rrc2d.keep_alive:
             t0 = time.perf_counter()
-            for cls, tracker in trackers.items():
-                ids = [trk.id for trk in seen if trk.cls == cls]
-                if ids:
-                    tracker.mark_seen(ids)
+            tracker.mark_seen([trk.id for trk in seen])
             step_seconds += time.perf_counter() - t0
         if progress is not None:
             progress.update(1)
     return SequenceOutput(seq.name, rows, step_seconds, seq.n_frames)
-
-
-#: Track ids of class k are offset by k * ID_STRIDE so they stay unique across trackers.
-ID_STRIDE = 1_000_000
-
-
-def per_class_trackers(
-    tracker_cfg: Any, classes: tuple[str, ...], birth_min_score: dict[str, float] | None = None
-) -> dict[str, Any]:
-    """One :class:`fusionmot.Tracker` per class, each configured with that class alone.
-
-    ``birth_min_score`` (class -> score in [0, 1]) overrides the tracker's per-class birth
-    threshold, so that one tracker config serves detectors whose scores mean different things.
-
-    The tracker's camera-track association is class-agnostic (a pedestrian detection may update
-    a car track when it falls inside the gate); on KITTI, as in AB3DMOT, classes are tracked
-    independently instead, so a detection can only ever update a track of its own class.
-    """
-    from ..tracking import Tracker
-
-    out = {}
-    for cls in classes:
-        params = tracker_cfg.params(cls)
-        if birth_min_score and cls in birth_min_score:
-            params = dataclasses.replace(params, birth_min_score=birth_min_score[cls])
-        cfg = tracker_cfg.replace(classes=(cls,), default_class=cls, per_class={cls: params})
-        out[cls] = Tracker(cfg)
-    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -662,6 +665,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--box2d", choices=_BOX2D_MODES, default=None,
                         help="override kitti.box2d: the detection's 2D box, the projection of "
                              "the track's 3D box, or their blend")
+    parser.add_argument("--workers", type=int, default=1,
+                        help="track this many sequences at once, in separate processes (the "
+                             "results are the same; the tracker FPS is summed over them)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -679,45 +685,75 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
+    from ..eval.kitti import format_table
 
-    from ..eval.kitti import KITTI_CLASSES, evaluate_kitti, format_table, write_metrics
-
-    args.data = kitti_data_dir(args.data)
+    data = kitti_data_dir(args.data)
     tracker_cfg, run_cfg = load_config(args.config)
     if args.box2d is not None:
         run_cfg = dataclasses.replace(run_cfg, box2d=args.box2d)
-    seqs, split_name = resolve_split(args.data, args.split)
+    seqs, split_name = resolve_split(data, args.split)
     out = Path(args.out)
-    (out / "data").mkdir(parents=True, exist_ok=True)
-    label_dir = Path(args.data) / "tracking" / "training" / "label_02"
+    info = run_kitti(data, seqs, split_name, args.detector, tracker_cfg, run_cfg, out,
+                     use_2d=args.use_2d, workers=args.workers, progress=not args.no_progress)
+    print(f"wrote {info['rows']} rows for {len(seqs)} sequences to {out / 'data'}")
+    if info["tracker_fps"] is not None:
+        where = "" if info["workers"] == 1 else f", summed over {info['workers']} workers"
+        print(f"tracker only (no I/O{where}): {info['frames']} frames in "
+              f"{info['tracker_seconds']:.3f} s = {info['tracker_fps']:.1f} FPS")
+    if "evaluation" in info:
+        print(f"evaluation {info['evaluation']}")
+        return 0
+    unlabelled = [s for s in info["sequences"] if s not in info["evaluated_sequences"]]
+    if unlabelled:
+        print(f"evaluating the {len(info['evaluated_sequences'])} labelled sequences only; "
+              f"no labels for {', '.join(unlabelled)}")
+    print(format_table(info["metrics"]))
+    return 0
 
+
+def run_kitti(
+    data: str | Path,
+    seqs: list[tuple[str, int]],
+    split_name: str,
+    detector: str,
+    tracker_cfg: TrackerConfig,
+    run_cfg: KittiRunConfig,
+    out: str | Path,
+    use_2d: bool = False,
+    workers: int = 1,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """What ``fusionmot kitti`` does once its options are read: track every sequence of
+    ``seqs`` (:func:`track_split`), evaluate the labelled ones with TrackEval and write
+    ``OUT/data/SSSS.txt``, ``OUT/metrics.json`` and (when evaluated) ``OUT/metrics.md``.
+
+    Returns
+    -------
+    dict
+        The content of ``metrics.json``: ``metrics`` (``{class: {metric: value}}``, empty when
+        not evaluated; then ``evaluation`` says why), the run's settings, ``rows``, ``frames``,
+        ``tracker_seconds`` (inside the tracker, summed over sequences and workers),
+        ``tracker_fps`` and ``evaluated_sequences``.
+    """
+    from ..eval.kitti import KITTI_CLASSES, evaluate_kitti, format_table, write_metrics
+
+    data, out = Path(data), Path(out)
+    n_rows, step_seconds = track_split(data, seqs, detector, tracker_cfg, run_cfg, out,
+                                       use_2d=use_2d, workers=workers, progress=progress,
+                                       desc=f"kitti {detector} {split_name}")
     total_frames = sum(n for _, n in seqs)
-    step_seconds = 0.0
-    n_rows = 0
-    with tqdm(total=total_frames, desc=f"kitti {args.detector} {split_name}", unit="frame",
-              disable=args.no_progress) as bar:
-        for name, n in seqs:
-            bar.set_postfix_str(name)
-            seq_in = load_sequence(args.data, name, n, args.detector, run_cfg, args.use_2d)
-            result = track_sequence(seq_in, tracker_cfg, run_cfg, progress=bar)
-            n_rows += write_tracking_results(out / "data" / f"{name}.txt", result.rows)
-            step_seconds += result.step_seconds
-    fps = total_frames / step_seconds if step_seconds > 0 else None
-
+    label_dir = data / "tracking" / "training" / "label_02"
     labelled = [(s, n) for s, n in seqs if (label_dir / f"{s}.txt").is_file()]
     unlabelled = [s for s, _ in seqs if not (label_dir / f"{s}.txt").is_file()]
     classes = [c for c in KITTI_CLASSES if c in run_cfg.classes]
     info: dict[str, Any] = {
-        "detector": args.detector, "split": split_name, "use_2d": bool(args.use_2d),
+        "detector": detector, "split": split_name, "use_2d": bool(use_2d),
         "box2d": run_cfg.box2d, "sequences": [s for s, _ in seqs], "frames": total_frames,
-        "rows": n_rows, "tracker_seconds": step_seconds, "tracker_fps": fps,
+        "rows": n_rows, "tracker_seconds": step_seconds,
+        "tracker_fps": total_frames / step_seconds if step_seconds > 0 else None,
+        "workers": workers,
         "config": {"tracker": to_dict(tracker_cfg), "kitti": to_dict(run_cfg)},
     }
-    print(f"wrote {n_rows} rows for {len(seqs)} sequences to {out / 'data'}")
-    if fps is not None:
-        print(f"tracker only (no I/O): {total_frames} frames in {step_seconds:.3f} s "
-              f"= {fps:.1f} FPS")
     reason = None
     if not labelled:
         reason = (f"no ground-truth labels for split {split_name!r} "
@@ -725,17 +761,107 @@ def _run(args: argparse.Namespace) -> int:
     elif not classes:
         reason = f"none of the tracked classes {run_cfg.classes} is evaluated by KITTI"
     if reason is not None:
-        print(f"evaluation skipped: {reason}")
-        info["evaluated_sequences"] = []
-        write_metrics(out / "metrics.json", {}, **info, evaluation=f"skipped: {reason}")
-        return 0
-    if unlabelled:
-        print(f"evaluating the {len(labelled)} labelled sequences only; no labels for "
-              f"{', '.join(unlabelled)}")
+        info.update(evaluated_sequences=[], evaluation=f"skipped: {reason}")
+        write_metrics(out / "metrics.json", {}, **info)
+        return {"metrics": {}, **info}
     table = evaluate_kitti(out, label_dir, labelled, classes)
     info["evaluated_sequences"] = [s for s, _ in labelled]
     write_metrics(out / "metrics.json", table, **info)
-    md = format_table(table)
-    (out / "metrics.md").write_text(md + "\n")
-    print(md)
-    return 0
+    (out / "metrics.md").write_text(format_table(table) + "\n")
+    return {"metrics": table, **info}
+
+
+def track_split(
+    data: str | Path,
+    seqs: list[tuple[str, int]],
+    detector: str,
+    tracker_cfg: TrackerConfig,
+    run_cfg: KittiRunConfig,
+    out: str | Path,
+    use_2d: bool = False,
+    workers: int = 1,
+    progress: bool = False,
+    desc: str = "kitti",
+) -> tuple[int, float]:
+    """Track every sequence (:func:`load_sequence`, :func:`track_sequence`) and write
+    ``OUT/data/SSSS.txt``; returns the rows written and the seconds inside the tracker,
+    summed over the sequences.
+
+    With ``workers > 1`` the sequences run in a pool of that many processes (spawned, one
+    BLAS / numba / torch thread each); every sequence gets a fresh tracker either way, so the
+    files are the same.
+    """
+    from tqdm import tqdm
+
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"--workers must be an integer >= 1, got {workers!r}")
+    (Path(out) / "data").mkdir(parents=True, exist_ok=True)
+    job = _SequenceJob(Path(data), detector, tracker_cfg, run_cfg, use_2d)
+    n_rows, step_seconds = 0, 0.0
+    with tqdm(total=sum(n for _, n in seqs), desc=desc, unit="frame",
+              disable=not progress) as bar:
+        for result in _run_jobs(job, seqs, min(workers, len(seqs)), bar):
+            n_rows += write_tracking_results(Path(out) / "data" / f"{result.name}.txt",
+                                             result.rows)
+            step_seconds += result.step_seconds
+    return n_rows, step_seconds
+
+
+@dataclass(frozen=True)
+class _SequenceJob:
+    """Load and track one sequence: the picklable unit of work of :func:`track_split`."""
+
+    data: Path
+    detector: str
+    tracker_cfg: Any
+    run_cfg: KittiRunConfig
+    use_2d: bool
+
+    def __call__(self, name: str, n_frames: int, progress: Any = None) -> SequenceOutput:
+        seq = load_sequence(self.data, name, n_frames, self.detector, self.run_cfg, self.use_2d)
+        return track_sequence(seq, self.tracker_cfg, self.run_cfg, progress=progress)
+
+
+#: Environment of the worker processes: one thread for every numeric library (read at import).
+_WORKER_ENV = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
+                                      "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")}
+
+
+def _run_jobs(
+    job: _SequenceJob, seqs: list[tuple[str, int]], workers: int, bar: Any
+) -> Iterator[SequenceOutput]:
+    """``job`` on every sequence, in ``seqs`` order; in a process pool when ``workers > 1``."""
+    if workers <= 1:
+        for name, n in seqs:
+            bar.set_postfix_str(name)
+            yield job(name, n, progress=bar)
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    saved = {k: os.environ.get(k) for k in _WORKER_ENV}
+    os.environ.update(_WORKER_ENV)  # spawned workers copy the environment as they start
+    try:
+        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                                 initializer=_limit_threads) as pool:
+            futures = [pool.submit(job, name, n) for name, n in seqs]
+            for (_, n), future in zip(seqs, futures, strict=True):
+                result = future.result()
+                bar.update(n)
+                yield result
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _limit_threads() -> None:
+    """Worker initializer: one thread in numba and torch, if a worker has imported them
+    (``_WORKER_ENV`` covers what the worker imports later)."""
+    os.environ.update(_WORKER_ENV)
+    if "numba" in sys.modules:
+        sys.modules["numba"].set_num_threads(1)
+    if "torch" in sys.modules:
+        sys.modules["torch"].set_num_threads(1)
