@@ -238,3 +238,24 @@ def test_cli_bad_input_is_a_clean_error(tmp_path: Path, capsys) -> None:
                  str(tmp_path / "o"), "--no-progress"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("fusionmot kitti: error:") and "train.seqmap" in err
+
+
+@pytest.mark.shared_data
+def test_the_example_writes_what_the_command_writes(
+    kitti: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys
+) -> None:
+    """``examples/kitti_sequence.py`` spells out the loop of ``fusionmot kitti``: on one
+    sequence it writes the same file, byte for byte."""
+    import runpy
+
+    seqmap = tmp_path / "one.seqmap"
+    seqmap.write_text("0003 empty 000000 000144\n")
+    assert main(["kitti", "--data", str(kitti), "--split", str(seqmap), "--out",
+                 str(tmp_path / "cli"), "--no-progress"]) == 0
+    example = Path(__file__).resolve().parents[2] / "examples" / "kitti_sequence.py"
+    monkeypatch.setattr("sys.argv", [str(example), "--data", str(kitti), "--seq", "0003",
+                                     "--out", str(tmp_path / "example")])
+    runpy.run_path(str(example), run_name="__main__")
+    assert "| Car |" in capsys.readouterr().out
+    written = (tmp_path / "example" / "data" / "0003.txt").read_bytes()
+    assert written and written == (tmp_path / "cli" / "data" / "0003.txt").read_bytes()
