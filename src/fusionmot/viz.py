@@ -80,8 +80,15 @@ def plot_bev_tracks(
     ego_path: np.ndarray | None = None,
     static: Sequence[tuple[str, float, float, float, tuple[float, float, float]]] = (),
     title: str = "",
+    label_min_frames: int = 20,
+    label_spacing: float = 8.0,
 ) -> Path:
     """Map-frame bird's-eye view: ground-truth paths (thick) and track paths (thin, by id).
+
+    Each track is drawn; its id is written once, at its last position, for the tracks that
+    lived at least ``label_min_frames`` frames and, longest-lived first, only where no other
+    label lies within ``label_spacing`` (so that the short tracks of clutter in ``lidar`` mode
+    do not bury the picture under their ids).
 
     Parameters
     ----------
@@ -93,6 +100,12 @@ def plot_bev_tracks(
         The ego's path.
     static : sequence of (kind, x, y, psi, dims)
         Static objects to draw as footprints.
+    title : str
+        The title (a default one when empty).
+    label_min_frames : int
+        Tracks reported in fewer frames than this get no id label.
+    label_spacing : float
+        Least distance between two id labels [m].
     """
     plt = _plt()
     fig, ax = plt.subplots(figsize=(9, 9))
@@ -104,11 +117,10 @@ def plot_bev_tracks(
     for name, p in truth_paths.items():
         ax.plot(p[:, 0], p[:, 1], lw=5, alpha=0.35, label=f"{name} (truth)")
     cmap = plt.get_cmap("tab20")
+    colours = {}
     for k, (tid, p) in enumerate(sorted(track_paths.items())):
-        ax.plot(p[:, 0], p[:, 1], lw=1.2, color=cmap(k % 20))
-        good = np.flatnonzero(np.isfinite(p[:, 0]))
-        if len(good):
-            ax.annotate(str(tid), p[good[-1]], fontsize=7, color=cmap(k % 20))
+        colours[tid] = cmap(k % 20)
+        ax.plot(p[:, 0], p[:, 1], lw=1.2, color=colours[tid])
     # frame the ego's surroundings (agents may drive far away after leaving the sensors)
     if ego_path is not None:
         pts = ego_path[np.all(np.isfinite(ego_path[:, :2]), axis=1), :2]
@@ -117,21 +129,51 @@ def plot_bev_tracks(
         pts = np.vstack(list(truth_paths.values()))
         pts = pts[np.all(np.isfinite(pts), axis=1)]
         margin = 10.0
+    view = None
     if len(pts):
         lo, hi = pts.min(axis=0) - margin, pts.max(axis=0) + margin
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
+        view = (lo, hi)
+    for tid, where in _label_positions(track_paths, label_min_frames, label_spacing, view):
+        ax.annotate(str(tid), where, fontsize=7, color=colours[tid])
     ax.set_aspect("equal")
     ax.set_xlabel("map x [m]")
     ax.set_ylabel("map y [m]")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="best")
     ax.set_title(title or "tracks (thin, labelled by id) vs ground truth (thick)")
+    ax.text(0.01, 0.01, f"ids: tracks of >= {label_min_frames} frames, one label per "
+            f"{label_spacing:g} m", transform=ax.transAxes, fontsize=7, color="0.3")
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
+
+
+def _label_positions(
+    track_paths: Mapping[int, np.ndarray], min_frames: int, spacing: float,
+    view: tuple[np.ndarray, np.ndarray] | None = None,
+) -> list[tuple[int, np.ndarray]]:
+    """``(id, position)`` of the tracks to label (:func:`plot_bev_tracks`): at least
+    ``min_frames`` positions, longest first, none within ``spacing`` [m] of an earlier one;
+    the position is the track's last one inside ``view`` (``(low, high)`` corners [m])."""
+    lived = []
+    for tid, p in track_paths.items():
+        finite = np.all(np.isfinite(p[:, :2]), axis=1)
+        if np.count_nonzero(finite) < min_frames:
+            continue
+        if view is not None:
+            finite &= np.all((p[:, :2] >= view[0]) & (p[:, :2] <= view[1]), axis=1)
+        good = np.flatnonzero(finite)
+        if len(good):
+            lived.append((-len(np.flatnonzero(np.isfinite(p[:, 0]))), tid, p[good[-1], :2]))
+    placed: list[tuple[int, np.ndarray]] = []
+    for _, tid, where in sorted(lived, key=lambda item: item[:2]):
+        if all(np.hypot(*(where - other)) >= spacing for _, other in placed):
+            placed.append((tid, where))
+    return placed
 
 
 @dataclass
@@ -172,13 +214,27 @@ def animate_bev(
     size_px: int = 560,
     title: str = "",
 ) -> Path:
-    title_text = title
-    """Write an animated GIF of ego-frame bird's-eye views.
+    """Write an animated GIF of ego-frame bird's-eye views, with a legend below the view.
 
     LiDAR points are grey dots (darker = higher), cluster centres black crosses, camera
     detections coloured triangles with a heading tick, ground truth green dashed boxes, tracks
     solid boxes (colour = class) with their id and a velocity line ending in a dot (length =
     1 s of motion).
+
+    Parameters
+    ----------
+    frames : sequence of BevFrame
+        The frames, in order (at least one).
+    path : path
+        The GIF to write.
+    fps : float
+        Frames per second of the GIF.
+    extent : (float, float, float, float)
+        ``(x_min, x_max, y_min, y_max)`` of the view in the ego frame [m].
+    size_px : int
+        Width of the GIF [px] (its height adds the legend's rows).
+    title : str
+        Text before the time in each frame's corner.
     """
     import imageio.v2 as imageio
     from matplotlib.collections import LineCollection
@@ -186,8 +242,12 @@ def animate_bev(
     plt = _plt()
     if not frames:
         raise ValueError("animate_bev needs at least one frame")
+    title_text = title
     dpi = 80
-    fig, ax = plt.subplots(figsize=(size_px / dpi, size_px / dpi), dpi=dpi)
+    legend_px = 50  # the legend's rows below the view
+    fig = plt.figure(figsize=(size_px / dpi, (size_px + legend_px) / dpi), dpi=dpi)
+    ax = fig.add_axes((0.11, (legend_px + 40) / (size_px + legend_px), 0.85,
+                       (size_px - 60) / (size_px + legend_px)))
     x0, x1, y0, y1 = extent
     ax.set_xlim(y1, y0)  # y to the left, as seen from above with x up
     ax.set_ylim(x0, x1)
@@ -211,6 +271,7 @@ def animate_bev(
     tips = ax.scatter([], [], s=8)
     title = ax.text(0.02, 0.97, "", transform=ax.transAxes, fontsize=9, va="top")
     dynamic = [pts, truth_lc, track_lc, cam_lc, clus, cam_pts, vel_lc, tips, title]
+    _bev_legend(fig, sorted({c for f in frames for *_, c in (*f.tracks, *f.camera)}))
     for artist in dynamic:
         artist.set_animated(True)
     # blitting: the axes, ticks and grid are drawn once; each frame redraws only the artists
@@ -267,3 +328,22 @@ def animate_bev(
     path = Path(path)
     imageio.mimsave(path, images, duration=1.0 / fps, loop=0)
     return path
+
+
+def _bev_legend(fig: Any, classes: Sequence[str]) -> None:
+    """The GIF's legend below its axes: what each mark is, and the colour of each class."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    handles = [
+        Line2D([], [], ls="", marker="o", ms=3, color="0.45", label="LiDAR points"),
+        Line2D([], [], ls="", marker="x", ms=5, mew=1, color="k", label="LiDAR clusters"),
+        Line2D([], [], ls="", marker="^", ms=6, color="0.3", label="camera detections"),
+        Line2D([], [], ls="--", lw=1, color="g", label="ground truth"),
+        Line2D([], [], lw=1.5, color="0.3", label="tracks (id)"),
+        Line2D([], [], lw=1.2, color="0.3", marker="o", ms=3,
+               label="track velocity (1 s)"),
+    ]
+    handles += [Patch(color=plot_colour(c), label=c) for c in classes]
+    fig.legend(handles=handles, loc="lower center", ncol=4, fontsize=7, frameon=False,
+               handlelength=1.8, columnspacing=1.2, borderaxespad=0.3)

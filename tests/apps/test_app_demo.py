@@ -177,3 +177,47 @@ def test_tracker_replay_overrides_and_seeds() -> None:
         mod.apply_overrides(base, "class_mismatch_cost")
     with pytest.raises(ValueError, match="is not a mapping"):
         mod.apply_overrides(base, "lidar_origin.x=1")
+
+
+def test_bev_labels_skip_short_tracks_and_crowded_places() -> None:
+    """``plot_bev_tracks`` writes an id once per track: not for short tracks, not within
+    ``label_spacing`` of a longer-lived track's label, and at the last position in view."""
+    import numpy as np
+
+    from fusionmot.viz import _label_positions
+
+    nan = np.full((30, 2), np.nan)
+    long_a = nan.copy()
+    long_a[:25] = np.column_stack([np.arange(25.0), np.zeros(25)])  # ends at (24, 0)
+    long_b = nan.copy()
+    long_b[:22] = np.column_stack([np.arange(22.0) + 4.0, np.ones(22)])  # ends at (25, 1)
+    short = nan.copy()
+    short[:5] = [[50.0, 50.0]] * 5
+    far = nan.copy()
+    far[:21] = np.column_stack([np.arange(21.0), np.full(21, 40.0)])  # ends at (20, 40)
+    paths = {1: long_a, 2: long_b, 3: short, 4: far}
+    placed = dict(_label_positions(paths, min_frames=20, spacing=8.0))
+    assert sorted(placed) == [1, 4]  # 2 is 1.4 m from 1's label, 3 lived 5 frames
+    np.testing.assert_array_equal(placed[1], [24.0, 0.0])
+    assert sorted(dict(_label_positions(paths, min_frames=20, spacing=1.0))) == [1, 2, 4]
+    assert sorted(dict(_label_positions(paths, min_frames=5, spacing=1.0))) == [1, 2, 3, 4]
+    view = (np.array([-1.0, -1.0]), np.array([10.0, 45.0]))  # x <= 10: last in view
+    placed = dict(_label_positions(paths, min_frames=20, spacing=8.0, view=view))
+    np.testing.assert_array_equal(placed[1], [10.0, 0.0])
+    np.testing.assert_array_equal(placed[4], [10.0, 40.0])
+
+
+def test_bev_gif_has_its_docstring_and_a_legend(tmp_path: Path) -> None:
+    import imageio.v2 as imageio
+    import numpy as np
+
+    from fusionmot.viz import BevFrame, animate_bev
+
+    assert animate_bev.__doc__.startswith("Write an animated GIF")
+    frame = BevFrame(t=0.0, points=np.zeros((0, 3)), clusters=np.zeros((0, 2)),
+                     tracks=[(1, 20.0, 0.0, 0.0, 5.0, 4.0, 1.8, "car")])
+    path = animate_bev([frame], tmp_path / "a.gif", size_px=400)
+    image = np.asarray(imageio.mimread(path)[0])[..., :3]
+    assert image.shape[:2] == (450, 400)  # 50 px of legend below the view
+    legend = image[-40:]
+    assert (legend.min(axis=-1) < 100).mean() > 0.01  # dark text and marks in the legend rows
