@@ -27,6 +27,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "train-detector": ("fusionmot.apps.train_detector", "train the monocular 3D detector"),
     "eval-detector": ("fusionmot.apps.eval_detector", "evaluate the monocular 3D detector"),
     "train-refiner": ("fusionmot.apps.train_refiner", "train the detector's depth refiner"),
+    "tune": ("fusionmot.apps.tune", "evaluate a grid of kitti settings on the train split, on Ray"),
 }
 
 
