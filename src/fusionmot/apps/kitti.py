@@ -33,6 +33,10 @@ All classes are tracked by one :class:`fusionmot.Tracker` with ``class_aware_ass
 (:func:`kitti_tracker_config`), so a detection can only update a track of its own class, as in
 AB3DMOT's one tracker per class.
 
+``--workers N`` tracks N sequences at once in spawned processes (one numeric-library thread
+each); each sequence has its own tracker either way, so the files are the same, and the FPS it
+prints counts the time inside the trackers, summed over the workers.
+
 Optional RRC 2D fusion (``--use-2d``; beyond the paper, in the spirit of EagerMOT): after the
 tracker step, the confirmed tracks of each class are matched to that class's RRC 2D boxes by
 image IoU with the track's 2D box (Hungarian, IoU >= ``rrc2d.min_iou``). A matched track that no

@@ -323,8 +323,8 @@ def run_tune(
 
     Every input is checked (split, config, grid, objective) before Ray starts.
     """
-    data = Path(data)
-    seqs, split_name = train_sequences(data, split)
+    seqs, split_name = train_sequences(Path(data), split)
+    data = Path(data).resolve()  # the Ray workers' working directory may differ
     target = Objective.parse(objective)
     config_path = Path(config_path) if config_path is not None else DEFAULT_CONFIG
     base = load_yaml(config_path)
