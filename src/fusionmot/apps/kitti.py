@@ -793,7 +793,8 @@ def track_split(
 
     With ``workers > 1`` the sequences run in a pool of that many processes (spawned, one
     BLAS / numba / torch thread each); every sequence gets a fresh tracker either way, so the
-    files are the same.
+    files are the same. Spawned workers import the calling script again, so a script that asks
+    for workers must call this under ``if __name__ == "__main__":``.
     """
     from tqdm import tqdm
 
