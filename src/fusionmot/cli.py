@@ -29,6 +29,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "train-refiner": ("fusionmot.apps.train_refiner", "train the detector's depth refiner"),
     "sim-bag": ("fusionmot.apps.sim_bag", "write a simulated drive as a ROS 1 / ROS 2 bag or MCAP"),
     "track": ("fusionmot.apps.track", "track the objects of a recording (ROS bag, MCAP)"),
+    "tune": ("fusionmot.apps.tune", "evaluate a grid of kitti settings on the train split, on Ray"),
 }
 
 
