@@ -72,9 +72,8 @@ def gated_assignment(
         raise ValueError(f"cost must be a 2-D matrix, got shape {cost.shape}")
     if cost.size == 0:
         return _empty_pairs()
-    with np.errstate(invalid="ignore"):
-        valid = cost <= gate  # False for nan; inf only passes an inf gate, caught below
-    valid &= np.isfinite(cost)
+    # False for nan (comparisons do not warn); inf only passes an inf gate, caught here:
+    valid = (cost <= gate) & np.isfinite(cost)
     row_ok = valid.any(axis=1)
     col_ok = valid.any(axis=0)
     if not row_ok.any():
@@ -236,9 +235,8 @@ def track_stages(
     free_lidar = np.flatnonzero(~used_l)
     extra: list[int] = []
     if free_lidar.size and n_tracks:
-        with np.errstate(invalid="ignore"):
-            in_gate = (d_lt[free_lidar] <= np.broadcast_to(gate_lidar_track, d_lt.shape)[
-                free_lidar]).any(axis=1)
+        in_gate = (d_lt[free_lidar] <= np.broadcast_to(gate_lidar_track, d_lt.shape)[
+            free_lidar]).any(axis=1)
         extra = free_lidar[in_gate].tolist()
     return TrackStages(lidar_of, camera_of, free_lidar, np.flatnonzero(~used_c), extra)
 

@@ -63,7 +63,8 @@ def absorb_detections(
     s = cam.score[dets]
     own = first | (s >= table.birth_min_score[k])
     votes[rows[own], k[own]] += np.maximum(s[own], MIN_VOTE)
-    for r, w in zip(rows.tolist(), dets.tolist(), strict=True):
+    others = cam.has_other[dets]
+    for r, w in zip(rows[others].tolist(), dets[others].tolist(), strict=True):
         for c, sc in cam.meas[w].other_scores:
             kc = table.index[c]
             if sc >= table.birth_min_score[kc]:

@@ -71,7 +71,8 @@ class FrameAssociation:
 
 
 def lidar_track_costs(
-    lid: LidarBatch, X: np.ndarray, P: np.ndarray, off_t: np.ndarray, noise: LidarTrackNoise
+    lid: LidarBatch, X: np.ndarray, P: np.ndarray, off_t: np.ndarray | None,
+    noise: LidarTrackNoise | None,
 ) -> np.ndarray:
     """(M, N) squared Mahalanobis distances of the clusters to the tracks' expected centroids
     (box-centre clusters, ``reference="centre"``, to the centres themselves)."""
@@ -148,8 +149,8 @@ def associate(
     X: np.ndarray,
     P: np.ndarray,
     cls: np.ndarray,
-    off_t: np.ndarray,
-    noise: LidarTrackNoise,
+    off_t: np.ndarray | None,
+    noise: LidarTrackNoise | None,
     table: ClassTable,
     config: TrackerConfig,
     use_surface: bool,

@@ -103,6 +103,8 @@ class CameraBatch:
         The detection's centre height ``z`` [m], NaN where not given.
     box2d : ndarray, shape (W, 4)
         The detection's image box [px], NaN rows where not given.
+    has_other : ndarray of bool, shape (W,)
+        Where the detection has ``other_scores``.
     """
 
     meas: Sequence[CameraMeasurement]
@@ -115,25 +117,39 @@ class CameraBatch:
     has_dims: np.ndarray
     height: np.ndarray
     box2d: np.ndarray
+    has_other: np.ndarray
 
     def __len__(self) -> int:
         return self.pos.shape[0]
 
 
+def _read_only(*arrays: np.ndarray) -> tuple[np.ndarray, ...]:
+    for a in arrays:
+        a.flags.writeable = False
+    return arrays
+
+
+_EMPTY_LIDAR = LidarBatch(
+    *_read_only(np.zeros((0, 2)), np.zeros((0, 2, 2)), np.zeros(0, dtype=bool)), [],
+    *_read_only(np.zeros(0, bool)),
+)
+_EMPTY_CAMERA = CameraBatch(
+    (), *_read_only(
+        np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=int), np.zeros(0), np.zeros((0, 3, 3)),
+        np.zeros((0, 3)), np.zeros(0, dtype=bool), np.zeros(0), np.zeros((0, 4)),
+        np.zeros(0, dtype=bool),
+    ),
+)
+
+
 def empty_lidar() -> LidarBatch:
-    """A LiDAR batch with no measurements."""
-    return LidarBatch(
-        np.zeros((0, 2)), np.zeros((0, 2, 2)), np.zeros(0, dtype=bool), [], np.zeros(0, bool)
-    )
+    """A LiDAR batch with no measurements (one shared, read-only instance)."""
+    return _EMPTY_LIDAR
 
 
 def empty_camera() -> CameraBatch:
-    """A camera batch with no detections."""
-    return CameraBatch(
-        (), np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=int), np.zeros(0),
-        np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros(0, dtype=bool), np.zeros(0),
-        np.zeros((0, 4)),
-    )
+    """A camera batch with no detections (one shared, read-only instance)."""
+    return _EMPTY_CAMERA
 
 
 def check_time(t: object, t_prev: float | None) -> tuple[float, float]:
@@ -205,23 +221,28 @@ def camera_batch(items: object, table: ClassTable, name: str = "camera") -> Came
     if w == 0:
         return empty_camera()
     index = table.index
+    nan = math.nan
     try:
-        cls = np.array([index[z.cls] for z in items], dtype=int)
-        has_dims = np.array([z.dims is not None for z in items], dtype=bool)
-        has_z = np.array([z.z is not None for z in items], dtype=bool)
-        has_box = np.array([z.box2d is not None for z in items], dtype=bool)
-        vals = np.array(
-            [(z.x, z.y, z.psi, z.score, *(_NO_DIMS if z.dims is None else z.dims),
-              math.nan if z.z is None else z.z, *(_NO_BOX if z.box2d is None else z.box2d))
-             for z in items],
-            dtype=float,
-        )  # fmt: skip
+        # one pass: class, the three presence flags, whether the slow path is needed, values
+        rows = [
+            (index[z.cls], z.dims is not None, z.z is not None, z.box2d is not None,
+             z.covariance is not None, bool(z.other_scores), z.x, z.y, z.psi, z.score,
+             *(_NO_DIMS if z.dims is None else z.dims), nan if z.z is None else z.z,
+             *(_NO_BOX if z.box2d is None else z.box2d))
+            for z in items
+        ]  # fmt: skip
+        vals = np.array(rows, dtype=float)
     except (KeyError, TypeError, ValueError):
         return _camera_batch_checked(items, table, name)
-    if vals.shape != (w, 12) or any(
-        z.covariance is not None or z.other_scores for z in items
-    ):
+    if vals.shape != (w, 18):
         return _camera_batch_checked(items, table, name)
+    cls = vals[:, 0].astype(int)
+    has_dims, has_z, has_box = vals[:, 1] > 0, vals[:, 2] > 0, vals[:, 3] > 0
+    has_cov, has_other = vals[:, 4] > 0, vals[:, 5] > 0
+    vals = vals[:, 6:]
+    for i in np.flatnonzero(has_other):
+        if any(c not in index for c, _ in items[i].other_scores):
+            return _camera_batch_checked(items, table, name)
     pos = vals[:, :2]
     dims = vals[:, 4:7]
     if not (
@@ -237,10 +258,12 @@ def camera_batch(items: object, table: ClassTable, name: str = "camera") -> Came
         pos, table.camera_sigma_depth[cls], table.camera_sigma_lateral[cls],
         table.camera_sigma_psi[cls],
     )
+    for i in np.flatnonzero(has_cov):
+        R[i] = _check_cov(f"{name}[{i}].covariance", items[i].covariance, 3)
     dims = np.where(has_dims[:, None], dims, table.default_dims[cls])
     return CameraBatch(
         items, pos, wrap_angle(vals[:, 2]), cls, vals[:, 3], R, dims, has_dims, vals[:, 7],
-        vals[:, 8:],
+        vals[:, 8:], has_other,
     )
 
 
@@ -306,8 +329,10 @@ def _camera_batch_checked(items: Sequence, table: ClassTable, name: str) -> Came
             height[i] = z.z
         if z.box2d is not None:
             box2d[i] = _check_box2d(f"{name}[{i}].box2d", z.box2d)
+    has_other = np.array([bool(z.other_scores) for z in items], dtype=bool)
     return CameraBatch(
-        items, pos, wrap_angle(vals[:, 2]), cls, vals[:, 3], R, dims, has_dims, height, box2d
+        items, pos, wrap_angle(vals[:, 2]), cls, vals[:, 3], R, dims, has_dims, height, box2d,
+        has_other,
     )
 
 

@@ -347,7 +347,7 @@ class StreamTracker:
                 )
                 tracks = tracks.replace(X=X, P=P)
         tracks = tracks.freeze()
-        return [tracks.snapshot(j, self._core.table.names) for j in range(len(tracks))]
+        return tracks.snapshots(list(range(len(tracks))), self._core.table.names)
 
     # ------------------------------------------------------------------ buffering
     def _add(self, sensor: str, t: float, batch: LidarBatch | CameraBatch) -> list[StreamFrame]:
@@ -600,4 +600,4 @@ def _moved_camera(b: CameraBatch, pose: Pose2D) -> CameraBatch:
     R = J @ b.R @ J.T if len(b) else b.R
     psi = np.arctan2(np.sin(b.psi - pose.theta), np.cos(b.psi - pose.theta))
     return CameraBatch(b.meas, pose.to_end_frame(b.pos), psi, b.cls, b.score, R, b.dims,
-                       b.has_dims, b.height, b.box2d)  # fmt: skip
+                       b.has_dims, b.height, b.box2d, b.has_other)  # fmt: skip

@@ -307,11 +307,13 @@ class Tracker:
                 X, P, velocity = predict(X, P, cls, dt, ego, table, config,
                                          tracks.heading_unknown, velocity)  # fmt: skip
             dims = track_dims(tracks.dims, cls, table)
-            if self.use_surface and len(lid) and len(tracks):
-                off_t, R_off_t = track_offsets(X, P, cls, dims, table, self.lidar_origin)
-            else:  # no cluster to correct this frame
-                off_t, R_off_t = np.zeros((len(tracks), 2)), np.zeros((len(tracks), 2, 2))
-            noise = LidarTrackNoise(lid, lidar_noise(table.lidar_sigma[cls]), R_off_t)
+            off_t, noise = None, None  # what LiDAR clusters measure: none this frame
+            if len(lid) and len(tracks):
+                if self.use_surface:
+                    off_t, R_off_t = track_offsets(X, P, cls, dims, table, self.lidar_origin)
+                else:
+                    off_t, R_off_t = np.zeros((len(tracks), 2)), np.zeros((len(tracks), 2, 2))
+                noise = LidarTrackNoise(lid, lidar_noise(table.lidar_sigma[cls]), R_off_t)
             frame = associate(lid, cam, X, P, cls, off_t, noise, table, config, self.use_surface,
                               tracks.heading_unknown)  # fmt: skip
             upd = update(
@@ -391,7 +393,7 @@ class Tracker:
         report.deleted = [i for i in report.deleted if i not in revived]
         self._last = _LastFrame(full.freeze(), last.status_before, last.n_old, report)
         self._tracks = full.select(full.status != DELETED).freeze()
-        return [full.snapshot(j, self.table.names) for j in rows.tolist()]
+        return full.snapshots(rows.tolist(), self.table.names)
 
     # ------------------------------------------------------------------ internals
     def _commit(
@@ -439,10 +441,10 @@ class Tracker:
 
     def _snapshots(self, include_tentative: bool) -> list[Track]:
         tracks, names = self._tracks, self.table.names
-        rows = range(len(tracks)) if include_tentative else np.flatnonzero(
+        rows = list(range(len(tracks))) if include_tentative else np.flatnonzero(
             tracks.status == CONFIRMED
         ).tolist()
-        return [tracks.snapshot(j, names) for j in rows]
+        return tracks.snapshots(rows, names)
 
 
 @dataclass(frozen=True)

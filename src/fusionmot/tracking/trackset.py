@@ -153,36 +153,48 @@ class TrackSet:
 
     def snapshot(self, j: int, names: tuple[str, ...]) -> Track:
         """Track ``j`` as a frozen :class:`~fusionmot.types.Track` (``names``: class names)."""
-        age = int(self.age[j])
-        length = min(age + 1, self.history.shape[1])
-        dims = self.dims[j]
-        box = self.box2d[j]
-        z = self.z[j]
-        votes = self.votes[j].tolist()
-        cam, lid = int(self.camera_index[j]), int(self.lidar_index[j])
-        d0 = float(dims[0])
-        # built without Track.__init__: these are the tracker's own, checked values, and the
-        # frozen dataclass's per-field setattr was a tenth of a KITTI step
-        trk = object.__new__(Track)
-        trk.__dict__.update(
-            id=int(self.ids[j]),
-            cls=names[self.cls[j]],
-            state=self.X[j],
-            covariance=self.P[j],
-            status=STATUSES[self.status[j]],
-            age=age,
-            hits=int(self.hits[j]),
-            history=self.history[j, self.history.shape[1] - length :].tolist(),
-            dims=None if d0 != d0 else (d0, float(dims[1]), float(dims[2])),
-            z=None if z != z else float(z),
-            score=float(self.score[j]),
-            box2d=None if box[0] != box[0] else tuple(box.tolist()),
-            last_update=UPDATE_KINDS[self.last_update[j]],
-            camera_index=None if cam < 0 else cam,
-            lidar_index=None if lid < 0 else lid,
-            class_votes={names[k]: v for k, v in enumerate(votes) if v},
-            flip_streak=int(self.flip_streak[j]),
-            heading_agree=int(self.heading_agree[j]),
-        )
-        return trk
+        return self.snapshots([j], names)[0]
 
+    def snapshots(self, rows: list[int], names: tuple[str, ...]) -> list[Track]:
+        """Tracks ``rows`` as frozen :class:`~fusionmot.types.Track` objects.
+
+        Built without ``Track.__init__``: the values are the tracker's own, already checked,
+        and the frozen dataclass's per-field ``setattr`` was a tenth of a KITTI step; the
+        columns are turned into Python values once for all rows.
+        """
+        if not rows:
+            return []
+        h = self.history.shape[1]
+        sub = self.select(np.asarray(rows, dtype=int)) if len(rows) != len(self) else self
+        cols = {k: sub.__dict__[k].tolist() for k in (
+            "ids", "cls", "status", "age", "hits", "dims", "z", "score", "box2d", "votes",
+            "flip_streak", "heading_agree", "last_update", "lidar_index", "camera_index")}
+        history = sub.history.tolist()
+        out = []
+        for r, j in enumerate(rows):
+            age = cols["age"][r]
+            dims, box, z = cols["dims"][r], cols["box2d"][r], cols["z"][r]
+            cam, lid = cols["camera_index"][r], cols["lidar_index"][r]
+            trk = object.__new__(Track)
+            trk.__dict__.update(
+                id=cols["ids"][r],
+                cls=names[cols["cls"][r]],
+                state=self.X[j],
+                covariance=self.P[j],
+                status=STATUSES[cols["status"][r]],
+                age=age,
+                hits=cols["hits"][r],
+                history=history[r][h - min(age + 1, h):],
+                dims=None if dims[0] != dims[0] else tuple(dims),
+                z=None if z != z else z,
+                score=cols["score"][r],
+                box2d=None if box[0] != box[0] else tuple(box),
+                last_update=UPDATE_KINDS[cols["last_update"][r]],
+                camera_index=None if cam < 0 else cam,
+                lidar_index=None if lid < 0 else lid,
+                class_votes={names[k]: v for k, v in enumerate(cols["votes"][r]) if v},
+                flip_streak=cols["flip_streak"][r],
+                heading_agree=cols["heading_agree"][r],
+            )
+            out.append(trk)
+        return out

@@ -132,8 +132,8 @@ def update(
     dims: np.ndarray,
     lid: LidarBatch,
     cam: CameraBatch,
-    noise: LidarTrackNoise,
-    off_t: np.ndarray,
+    noise: LidarTrackNoise | None,
+    off_t: np.ndarray | None,
     assoc: AssociationResult,
     velocity: Velocity,
     table: ClassTable,
@@ -159,10 +159,10 @@ def update(
         Their box dims.
     lid, cam : LidarBatch, CameraBatch
         This frame's measurements.
-    noise : LidarTrackNoise
-        ``R`` of the LiDAR-track pairs.
-    off_t : ndarray, shape (N, 2)
-        The tracks' expected surface offsets.
+    noise : LidarTrackNoise or None
+        ``R`` of the LiDAR-track pairs (None: the frame has no LiDAR measurement).
+    off_t : ndarray, shape (N, 2), or None
+        The tracks' expected surface offsets (None likewise).
     assoc : AssociationResult
         The four sets.
     velocity : tuple of ndarray
