@@ -246,11 +246,11 @@ class StreamRunner:
 
     def step(self, t, ego, lidar, camera) -> None:
         st = self.st
-        st.add_ego(t, ego.v, ego.omega)
-        self.processed += len(st.add_lidar(t, lidar))
+        done = st.add_ego(t, ego.v, ego.omega) + st.add_lidar(t, lidar)
         if self.async_s:
-            st.add_ego(t + self.async_s, ego.v, ego.omega)
-        self.processed += len(st.add_camera(t + self.async_s, camera))
+            done += st.add_ego(t + self.async_s, ego.v, ego.omega)
+        done += st.add_camera(t + self.async_s, camera)
+        self.processed += len(done)
 
 
 def time_stream(config, frames, warmup, repeats, async_s) -> float:

@@ -326,28 +326,28 @@ class StreamTracker:
 
         Raises ValueError for ``t`` before the last processed frame.
         """
-        tracks = self._tracks
-        rows = np.arange(len(tracks)) if include_tentative else np.flatnonzero(
+        tracks, names = self._tracks, self._core.table.names
+        rows = list(range(len(tracks))) if include_tentative else np.flatnonzero(
             tracks.status == CONFIRMED
+        ).tolist()
+        if t is None or self._t is None:
+            return tracks.snapshots(rows, names)
+        t = _stamp(t)
+        if t < self._t:
+            raise ValueError(
+                f"tracks(t={t!r}): t is before the last processed frame ({self._t!r}); "
+                "the tracker cannot predict backwards"
+            )
+        if t == self._t or not rows:
+            return tracks.snapshots(rows, names)
+        tracks = tracks.select(np.asarray(rows, dtype=int))
+        ego = self._ego(self._t, t, count=False)
+        X, P, _ = predict(
+            tracks.X, tracks.P, tracks.cls, t - self._t, ego, self._core.table, self.config,
+            tracks.heading_unknown, (tracks.velocity, tracks.velocity_cov, tracks.velocity_cross),
         )
-        tracks = tracks.select(rows)
-        if t is not None and self._t is not None:
-            t = _stamp(t)
-            if t < self._t:
-                raise ValueError(
-                    f"tracks(t={t!r}): t is before the last processed frame ({self._t!r}); "
-                    "the tracker cannot predict backwards"
-                )
-            if t > self._t and len(tracks):
-                ego = self._ego(self._t, t, count=False)
-                X, P, _ = predict(
-                    tracks.X, tracks.P, tracks.cls, t - self._t, ego, self._core.table,
-                    self.config, tracks.heading_unknown,
-                    (tracks.velocity, tracks.velocity_cov, tracks.velocity_cross),
-                )
-                tracks = tracks.replace(X=X, P=P)
-        tracks = tracks.freeze()
-        return tracks.snapshots(list(range(len(tracks))), self._core.table.names)
+        tracks = tracks.replace(X=X, P=P).freeze()
+        return tracks.snapshots(list(range(len(tracks))), names)
 
     # ------------------------------------------------------------------ buffering
     def _add(self, sensor: str, t: float, batch: LidarBatch | CameraBatch) -> list[StreamFrame]:
