@@ -1,8 +1,9 @@
 # fusionmot on KITTI tracking with published 3D detections (`fusionmot kitti`).
 # `tracker:` is a fusionmot.TrackerConfig; `kitti:` is fusionmot.apps.kitti.KittiRunConfig.
 # Every tracker value that matters here is pinned (not left to the library defaults, which may
-# change). Tuned on the 10-sequence train split only (the val labels are held back); the sweep
-# and its numbers are in NOTE_kitti.md.
+# change). Tuned on the 10-sequence train split only (the val labels are held back); what was
+# measured: docs/results.md#kitti-tracking and docs/decisions.md#kitti-application (the
+# NOTE_kitti.md named below was never committed).
 tracker:
   mode: camera              # the 3D detections enter as camera measurements (x, y, psi)
   classes: [car, pedestrian]

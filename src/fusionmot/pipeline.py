@@ -25,12 +25,13 @@ ground the LiDAR measured: the processor's ground mask
 ``detect(image, calib, ground=...)``. A monocular detector reads depth from where an object
 touches the road, so on a rise or dip this is what keeps its depth right (with the depth
 refiner trained for a known ground, ``MonoDetector.pretrained(DetectorConfig(
-refine_depth=True), ground_rows=True)``; see ``camera/weights/README.md``). The scan and the
-image must be of the same instant, both in the ego frame. It costs the surface (34-47 ms on
-one core for a KITTI scan, ``benchmarks/bench_ground_surface.py``); the ground mask is the one
-``process`` left in ``last_ground_mask`` (:class:`~fusionmot.lidar.LidarProcessor`), or a
-second ground removal (``ground_mask``) for a processor that keeps none
-(:func:`lidar_ground_model`, which ``fusionmot demo`` uses too: ``demo.cnn_lidar_ground``).
+refine_depth=True), ground_rows=True)``; ``docs/camera.md#ground_rows``). The scan and the
+image must be of the same instant, both in the ego frame. It costs one
+:class:`~fusionmot.lidar.surface.GroundSurface` per frame (``docs/results.md#ground-surface``);
+the ground mask is the one ``process`` left in ``last_ground_mask``
+(:class:`~fusionmot.lidar.LidarProcessor`), or a second ground removal (``ground_mask``) for a
+processor that keeps none (:func:`lidar_ground_model`, which ``fusionmot demo`` uses too:
+``demo.cnn_lidar_ground``).
 """
 
 from __future__ import annotations

@@ -59,7 +59,7 @@ __all__ = [
 
 logger = logging.getLogger(__name__)
 
-#: The weights shipped with the package (see ``camera/weights/README.md`` for how they were made).
+#: The weights shipped with the package (how they were made: ``docs/camera.md#the-model-card``).
 WEIGHTS_PATH = Path(__file__).resolve().parent / "weights" / "mono_sim.pt"
 WEIGHTS_FORMAT = "fusionmot-mono-v1"
 
@@ -100,9 +100,8 @@ def native_bfloat16() -> bool:
 
     Asks torch (``torch.cpu._is_amx_tile_supported`` / ``_is_avx512_bf16_supported``,
     private functions: ``False`` wherever they are missing or fail). oneDNN also runs
-    bfloat16 on plain AVX512 and on AVX2, emulated: measured on one core, the detector
-    took 48.6 ms (AVX512 without BF16) and 126.7 ms (AVX2) against 19.5 and 25.9 ms in
-    float32 (``ONEDNN_MAX_CPU_ISA`` limiting an AMX CPU).
+    bfloat16 on plain AVX512 and on AVX2, but emulated, several times slower than float32
+    (``docs/camera.md#native_bfloat16``); :class:`MonoDetector` warns then.
     """
     try:
         return bool(torch.cpu._is_amx_tile_supported() or torch.cpu._is_avx512_bf16_supported())
@@ -142,26 +141,16 @@ class DetectorConfig:
         Also run the network on the mirror image and average the two outputs
         (:func:`~fusionmot.camera.targets.merge_flipped`; one batch of two; the mirror pass
         fades out near the image's right edge, where it sees the padding). Off by default: it
-        costs about 1.7 times the inference time (``benchmarks/bench_camera.py``: 29.2-30.9
-        ms against 17.1-17.9 ms on one core). On the 300 held-out renders of
-        ``eval-detector`` it lowers the median car heading error (flips excluded) from 5.1 to
-        4.1 deg and the pedestrians' from 7.5 to 6.7 deg; car recall within 40 m is 0.911
-        instead of 0.896 there, and 0.908 instead of 0.906 pooled over three such sets (see
-        ``camera/weights/README.md``).
+        costs about 1.7 times the inference time for a lower heading error
+        (``docs/camera.md#flip_test``).
     precision : {"float32", "bfloat16"}
         Number type of the network's backbone and neck (:meth:`~fusionmot.camera.model.
         MonoNet.inference_copy`; the head and the decoding stay float32). ``"bfloat16"``
-        is for CPUs with native bfloat16 (AMX or AVX512-BF16, see :func:`native_bfloat16`).
-        On such a core (``benchmarks/bench_camera.py``, minima of 30 runs, three runs) a
-        KITTI frame took 10.4-11.2 ms instead of 17.1-17.9 ms, and 16.9-18.4 ms instead of
-        29.2-30.9 ms with the flip test. On the three sets of 300 held-out renders of
-        ``eval-detector`` (seeds 1000 / 2000 / 3000) with the flip test, car recall within
-        40 m was 0.911 / 0.891 / 0.922 (float32: 0.911 / 0.891 / 0.920) and the median car
-        heading 4.04 / 4.27 / 4.39 deg (float32: 4.07 / 4.28 / 4.39). Off by default:
-        float32 is what every published figure was measured with and what the demo's
-        calibration assumes; bfloat16 detections differ from it (by 2-4 cm and 0.001 rad on
-        a test frame), and without native support bfloat16 is slower than float32 (a
-        warning is logged).
+        is for CPUs with native bfloat16 (AMX or AVX512-BF16, see :func:`native_bfloat16`),
+        where it is faster with about the same accuracy (``docs/camera.md#precision``). Off by
+        default: float32 is what every published figure was measured with and what the demo's
+        calibration assumes; bfloat16 detections differ from it by centimetres, and without
+        native support bfloat16 is slower than float32 (a warning is logged).
     backend : {"torch", "onnx"}
         What runs the network (pre-processing, decoding and the depth refiner are the same
         code for both). ``"torch"``: torch, eager (the inference copy, :meth:`~fusionmot.
@@ -169,27 +158,19 @@ class DetectorConfig:
         the same float32 network exported once per set of weights into a file cache
         (:mod:`fusionmot.camera.onnx_backend`; needs the ``onnx`` extra, float32 only),
         with as many intra-op threads as ``torch.get_num_threads()`` when the detector
-        builds it. On one core of an AMD EPYC (``benchmarks/bench_camera.py``) the network
-        took about 7.3 ms instead of 12.3 ms, and its outputs equal torch's to 1e-5;
-        ``eval-detector``'s car recall within 40 m was the same to the last car on 300
-        held-out renders of each of seeds 1000 / 2000 / 3000 (see ``docs/camera.md``).
-        Torch stays the default: it needs no extra package, and it is what every
-        published figure was measured with.
+        builds it. Faster on one core, outputs equal to torch's to about 1e-5
+        (``docs/camera.md#backends-torch-or-onnx-runtime``). Torch stays the default: it
+        needs no extra package, and it is what every published figure was measured with.
     refine_depth : bool
         Correct each detection's depth with the second stage, :class:`~fusionmot.camera.
         refine.DepthRefiner`, which looks at a crop of the image at its own resolution (the
         first stage sees a KITTI frame at half resolution); the ray, class, size and heading
         are kept, and the depth standard deviation becomes the refiner's. Needs a refiner
-        (:meth:`MonoDetector.pretrained` loads the shipped one). On the three sets of 300
-        held-out renders of ``eval-detector`` (seeds 1000 / 2000 / 3000), car recall within
-        40 m was 0.911 / 0.921 / 0.946 instead of 0.896 / 0.893 / 0.926, the median
-        position error 0.85-0.90 % of range instead of 1.67-1.78 %, and car precision
-        0.67-0.72 instead of 0.63-0.68. It costs about 0.7 ms per detection
-        (``benchmarks/bench_camera.py``, one core: 25.7 ms instead of 18.3 ms for a frame
-        with 10 detections). Off by default: every earlier figure was measured without it,
-        and the demo's fused tracker did worse with it (``benchmarks/tracker_replay.py``, 20
-        CNN seeds of the urban scene: 57 Table II cells missed instead of 14, most of them
-        one pedestrian's; see ``configs/sim/urban.yaml`` and ``camera/weights/README.md``).
+        (:meth:`MonoDetector.pretrained` loads the shipped one). It about halves the
+        position error and raises car recall, at about 0.7 ms per detection
+        (``docs/camera.md#refine_depth``). Off by default: every earlier figure was measured
+        without it, and the demo's fused tracker did worse with it
+        (``docs/decisions.md#cnn_refine_depth``).
     """
 
     threshold: float = 0.3
@@ -264,9 +245,8 @@ def co_located_scores(
     one object that the network could not classify, not two. Each detection keeps its own
     class and score, and lists the others in
     :attr:`~fusionmot.types.CameraMeasurement.other_scores`, so a track that takes either
-    one hears both classes. Of the shipped CNN's 10,681 detections in 10 seeds of the urban
-    demo, 560 (5.2 %) have such a twin: 280 pairs, all but one a pedestrian and a cyclist, at
-    35-44 m (10th to 90th percentile of range).
+    one hears both classes. With the shipped CNN, nearly all such twins are far pedestrian /
+    cyclist pairs (``docs/camera.md#co_located_scores``).
 
     Parameters
     ----------
@@ -305,9 +285,10 @@ class MonoDetector:
     ----------
     model : MonoNet
         The network (put in eval mode here). Detection runs a copy made here with its
-        BatchNorm folded in (:meth:`MonoNet.inference_copy`, about a quarter faster on one
-        core), or that copy exported to ONNX Runtime (``DetectorConfig.backend = "onnx"``),
-        so later changes of ``model`` are not seen: build a new detector.
+        BatchNorm folded in (:meth:`MonoNet.inference_copy`, faster,
+        ``docs/camera.md#inference_copy``), or that copy exported to ONNX Runtime
+        (``DetectorConfig.backend = "onnx"``), so later changes of ``model`` are not seen:
+        build a new detector.
     classes : sequence of str
         Class names in heatmap-channel order.
     dim_means : mapping of str to (l, w, h)

@@ -22,10 +22,9 @@ observation angle alpha and ``(sin, cos)`` of ``2 alpha``.
 
 Why two orientation outputs: a regression of ``(sin alpha, cos alpha)`` alone collapses to the
 zero vector wherever front and back look alike (the L1 optimum of a two-peaked target is its
-median), which gives no heading at all (measured: the first training run's orientation loss
-stayed at the zero-vector value 4/pi). ``2 alpha`` is the same for both and is learnt
-precisely; the ``alpha`` vector then only has to pick one of the two solutions (see
-:func:`fusionmot.camera.targets.decode`).
+median), which gives no heading at all (``docs/camera.md#two-orientation-outputs``).
+``2 alpha`` is the same for both and is learnt precisely; the ``alpha`` vector then only has
+to pick one of the two solutions (see :func:`fusionmot.camera.targets.decode`).
 """
 
 from __future__ import annotations
@@ -80,9 +79,7 @@ class ModelConfig:
     separate_rot : bool
         Give the four orientation outputs their own 3x3 conv branch instead of sharing the one
         head conv with heatmap, depth and size. Off by default (the shipped weights have none):
-        fine-tuning the shipped weights with it for 8 epochs gave car heading 7.6 vs 8.5 deg
-        (median without flips) but car recall 0.844 vs 0.859 on the same 300 held-out frames,
-        no clear gain.
+        no clear gain (``docs/camera.md#separate_rot``).
     """
 
     channels: tuple[int, int, int, int] = (16, 32, 64, 96)
@@ -219,24 +216,20 @@ class MonoNet(nn.Module):
         Each ``BatchNorm2d`` that follows a ``Conv2d`` becomes part of the convolution's
         weights and bias (``torch.nn.utils.fusion.fuse_conv_bn_eval``, with the running
         statistics, so eval mode only); the outputs equal ``self.eval()``'s to float
-        rounding. Channels-last (NHWC) tensors suit torch's CPU convolutions better. On one
-        core, at the deployed 640 x 192 input, the network's CPU time fell from 17.4-19.0 ms
-        to 12.8-14.3 ms (minima of 30 runs, two interleaved rounds). Feed it
-        ``image.contiguous(memory_format=torch.channels_last)``; the copy does not follow
-        later changes of ``self``.
+        rounding. Channels-last (NHWC) tensors suit torch's CPU convolutions better; together
+        the network runs about a quarter faster on one core (``docs/camera.md#inference_copy``).
+        Feed it ``image.contiguous(memory_format=torch.channels_last)``; the copy does not
+        follow later changes of ``self``.
 
         Parameters
         ----------
         dtype : torch.float32 or torch.bfloat16
             Type of the backbone and neck (:data:`FEATURE_MODULES`). With ``torch.bfloat16``
-            they run in bfloat16: the network ran 2.1-2.2 times faster on one core with AMX
-            (through oneDNN, batches of 1 and 2), and is slower than float32 on a CPU
-            without native bfloat16. The image is cast on entry; the ray channels, the head
-            and the output stay float32. The head is kept in float32 because its outputs
-            need more than bfloat16's 8 significant bits: in bfloat16, log-depth steps by
-            2^-6, 1.6 % of the depth (on 300 held-out renders, a network wholly in
-            bfloat16 lost 1.1 points of car recall with the flip test; this split lost
-            none).
+            they run in bfloat16, about twice as fast on a CPU with native bfloat16 and slower
+            than float32 on one without (``docs/camera.md#precision``). The image is cast on
+            entry; the ray channels, the head and the output stay float32. The head is kept in
+            float32 because its outputs need more than bfloat16's 8 significant bits: in
+            bfloat16, log-depth steps by 2^-6, 1.6 % of the depth.
 
         Returns
         -------

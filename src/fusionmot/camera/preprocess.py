@@ -49,7 +49,7 @@ def normalise(image: np.ndarray) -> np.ndarray:
     ndarray, float32, the shape of ``image``
         Each of OpenCV's two per-channel scalar operations rounds its result to float32, as
         numpy's float32 operations do, so this equals numpy's ``(image - IMAGE_MEAN) /
-        IMAGE_STD`` bit for bit in a fifth of the time (0.3 vs 1.5 ms at KITTI/2).
+        IMAGE_STD`` bit for bit, in a fraction of the time (``docs/camera.md#prepare_image``).
     """
     x = np.ascontiguousarray(image, dtype=np.float32)
     if x.ndim < 3 or x.shape[-1] != 3:

@@ -4,8 +4,8 @@ Why
 ---
 The single-stage network (:mod:`fusionmot.camera.model`) sees a KITTI frame at half
 resolution. At 35 m one pixel of ground contact there is about 2 m of depth, and most of its
-car misses beyond 20 m are detections in the right direction but 2-8 m off in depth (see
-``camera/weights/README.md``). :class:`DepthRefiner` looks at each detection again, in the
+far car misses are detections in the right direction but metres off in depth
+(``docs/camera.md#refine_depth``). :class:`DepthRefiner` looks at each detection again, in the
 image at its own resolution, and regresses a correction of the depth along the detection's
 ray.
 
@@ -163,8 +163,9 @@ def extract_crops(
     ground : GroundModel, optional
         The ground's height under each row's point, instead of the flat ``ground_z``. On a
         rise or dip the flat ground puts the row where a car touches the road at the wrong
-        depth, and the refiner, which reads depth mostly from that row, with it (see the
-        model card); a known ground (a map, the LiDAR's ground fit) removes that error.
+        depth, and the refiner, which reads depth mostly from that row, with it
+        (``docs/camera.md#ground``); a known ground (a map, the LiDAR's ground fit) removes
+        that error.
 
     Returns
     -------
@@ -455,11 +456,9 @@ class DepthRefiner:
         """The weights shipped with the package (trained on rendered scenes only).
 
         ``ground_rows=True`` loads the refiner trained on row heights above each scene's
-        true ground, for use with a known ground (``MonoDetector.detect(..., ground=)``):
-        car recall within 40 m 0.952 / 0.956 / 0.968 on three held-out sets with each
-        frame's true ground, against 0.942 / 0.945 / 0.956 for the default refiner given the
-        same ground. Without a ground it is far worse on a rise or dip (0.888 / 0.888 / 0.922;
-        model card).
+        true ground, for use with a known ground (``MonoDetector.detect(..., ground=)``),
+        where it beats the default refiner. Without a ground it is far worse on a rise or dip,
+        and warns when called without one (``docs/camera.md#ground_rows``).
         """
         return cls.from_file(GROUND_REFINER_PATH if ground_rows else REFINER_PATH)
 
@@ -509,9 +508,8 @@ class DepthRefiner:
 
         ``ground`` is the ground's height under the crops (see :func:`extract_crops`); the
         default is a flat ground at ``ground_z``. The shipped refiner was trained on flat
-        row heights, also in its hilly training scenes, and still gains from a true ground:
-        on two held-out sets, car recall within 40 m rose from 0.911 / 0.921 to 0.942 /
-        0.945 with each frame's true ground (model card).
+        row heights, also in its hilly training scenes, and still gains from a true ground
+        (``docs/camera.md#ground``).
 
         ``dec`` is in the camera frame of ``calib`` (as :meth:`MonoDetector.detect_camera`
         returns it); ``image`` is the image it was detected in. Detections behind the camera

@@ -322,8 +322,8 @@ def merge_flipped(
     unchanged), the rest as raw values.
 
     Both passes see the same object through a differently mirrored receptive field, so their
-    errors are partly independent: on 300 held-out renders the car heading error (median,
-    flips excluded) falls from 5.1 to 4.1 deg (see ``DetectorConfig.flip_test``).
+    errors are partly independent and the average has a lower heading error
+    (``docs/camera.md#flip_test``).
 
     The mirrored pass sees the input's zero padding on its left, which training never
     shows, and near the image's right edge it finds fewer objects. With ``content_width``
@@ -331,12 +331,8 @@ def merge_flipped(
     weight of the mirror pass at an output column whose centre lies ``d`` px left of that
     edge is
     ``0.5 min(1, max(0, d) / MIRROR_EDGE_RAMP)``, and the image's own pass has the rest:
-    the mirror pass fades out over the last 64 px (128 px of a KITTI frame). Measured on the
-    300 held-out renders of seeds 1000 / 2000 / 3000, for the cars within 40 m whose centre
-    projects within 160 px of a KITTI frame's right edge: single pass 27/28, 21/24, 18/20;
-    plain average 26/28, 20/24, 18/20; with the fade 27/28, 20/24, 18/20. A small gain (all
-    cars within 40 m: 0.911 / 0.891 / 0.920 with the fade, 0.909 / 0.891 / 0.920 without;
-    median car heading 4.07 / 4.28 / 4.39 deg, without 4.07 / 4.33 / 4.41), and no loss.
+    the mirror pass fades out over the last 64 px (128 px of a KITTI frame), which recovers
+    the cars near the right edge that the plain average lost (``docs/camera.md#merge_flipped``).
 
     Parameters
     ----------
@@ -399,11 +395,12 @@ class Decoded:
         ``(sin 2 alpha, cos 2 alpha)``: trained towards a unit vector, the output is the mean
         of the directions the network finds plausible, so ``R`` is their mean resultant length
         and ``sqrt(-2 ln R) / 2`` their circular standard deviation (halved: the angle is
-        doubled). 0 where ``R >= 1``. On held-out renders the cars with ``R < 0.86`` have a
-        median axis error of 14 deg, those with ``R > 0.96`` of 3.5 deg.
+        doubled). 0 where ``R >= 1``. A short ``R`` goes with a large heading error
+        (``docs/camera.md#axis_sigma``).
     side_margin : (N,) float64
         ``|r . (sin, cos)(alpha_0)|``, the margin of the front/back choice (its logistic loss
-        is ``softplus(-4 margin)``): below 0.84, 17 % of the cars are flipped; above 1.9, none.
+        is ``softplus(-4 margin)``): a small margin goes with more flips
+        (``docs/camera.md#axis_sigma``).
     """
 
     cls: np.ndarray

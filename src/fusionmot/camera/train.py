@@ -29,8 +29,8 @@ Loss (``L = L_heat + w_off L_off + w_z L_z + w_dim L_dim + w_rot L_rot``)
   or ``alpha_0 + pi`` by the sign of ``r . (sin, cos)(alpha_0)``, so what matters is the sign
   of that dot product with a margin, which a logistic loss trains directly. An L1 on ``r``
   (the first version) is a regression to a two-peaked target where front and back look alike;
-  its optimum there is the zero vector, and it learnt the side only weakly (measured with the
-  first shipped weights: 68 % of car headings on the right side, 51 % of pedestrians);
+  its optimum there is the zero vector, and it learnt the side only weakly
+  (``docs/camera.md#side-loss``);
 * ``L_z = 5 |log z - mu| + sqrt(2) |log z - mu|' e^(-s) + s``: an L1 on log-depth for the depth
   output ``mu`` plus the Laplacian negative log-likelihood for the predicted log scale ``s``,
   where ``'`` marks a stopped gradient (the NLL trains the uncertainty only; its ``e^(-s)``
@@ -119,15 +119,12 @@ class TrainConfig:
         Fraction of the frames held out for validation (the last ones of each source).
     f_net : float
         Network focal length [px]; KITTI's 721.5 px / 2 (a 621 x 188 input for KITTI, padded to
-        640 x 192). A third of KITTI's (the first shipped weights) missed 29 % of the cars at
-        30-40 m: there a car's ground contact is 10 px below the horizon and one pixel of it is
-        3 m of depth.
+        640 x 192). At a third of KITTI's, one pixel of a car's ground contact at 30-40 m is
+        about 3 m of depth, too coarse (``docs/camera.md#f_net``).
     crop_width : int
         Training crop width [network px] (multiple of 32); 0 trains on whole images. Wide
-        enough for a near car seen side-on (a 4.5 m car at 8 m is 200 px): measured on 300
-        held-out renders after fine-tuning the same weights on 4800 frames, 384 px gave car
-        recall 0.892 and heading error 5.65 deg in 7 epochs, 256 px 0.886 and 5.85 deg in 10
-        (about the same CPU time).
+        enough for a near car seen side-on (a 4.5 m car at 8 m is 200 px); 384 px beat 256 px
+        at about the same CPU time (``docs/camera.md#crop_width``).
     canvas_height : int
         Height the network input is padded (or cropped) to during training (multiple of 32).
     epochs, batch_size : int
@@ -146,20 +143,16 @@ class TrainConfig:
     seed : int
     threads : int
         ``torch.set_num_threads`` for the run. 1 by default: on a shared or oversubscribed
-        machine, two OpenMP threads measured 5-10x slower per step than one (busy-waiting
-        barriers), on an idle one they gain little at these small tensor sizes.
+        machine two OpenMP threads are several times slower per step than one (busy-waiting
+        barriers), on an idle one they gain little at these small tensor sizes
+        (``docs/camera.md#threads``).
     precision : {"float32", "bfloat16"}
         ``"bfloat16"`` runs the backbone and neck under ``torch.autocast`` in bfloat16; the
         head, the loss and the weights stay float32 (see :meth:`MonoNet.forward
         <fusionmot.camera.model.MonoNet.forward>`). For CPUs with native bfloat16 (AMX or
         AVX512-BF16; :func:`fusionmot.camera.detector.native_bfloat16`); elsewhere it is
-        slower than float32 (a warning is logged). Measured on one AMX core, batches of 8
-        rendered 512 x 192 crops: a step (forward, loss, backward, AdamW) took 209 ms
-        instead of 363 ms; with the 118 ms of data loading per batch, an epoch runs about
-        1.5 times faster. Against float32 on the same batches: gradient cosine 0.9992,
-        0.9967, 0.9994 and 0.9332 on four batches, losses equal to 3 decimals; one epoch of
-        fine-tuning the shipped weights on 912 renders (lr 2e-4) ended at training loss
-        -0.785 (float32 -0.786) and validation score 0.737 (0.719, 48 frames).
+        slower than float32 (a warning is logged). With native bfloat16 an epoch runs about
+        1.5 times faster and ends at float32's loss (``docs/camera.md#training-precision``).
     """
 
     sim_frames: int = 2400
@@ -325,8 +318,8 @@ def _crop_label(lab: ObjectLabel, x0: float, width: float) -> ObjectLabel:
     border cuts: its visible fraction is the image's times the crop's, ``1 - t = (1 - t_img)
     (1 - t_crop)`` with ``t_crop`` the fraction of the 2D box width outside the crop, and
     :func:`~fusionmot.camera.targets.encode` ignores it above ``max_truncation``. (Trained as
-    a positive, a car whose front the crop cut off teaches a heading it cannot see: the first
-    KITTI/2 model flipped 31 % of the cars within 20 m, where side views exceed the crop.)
+    a positive, a car whose front the crop cut off teaches a heading it cannot see, so near
+    cars seen side-on get flipped; ``docs/camera.md#crop-truncation``.)
     """
     x1, y1, x2, y2 = lab.box2d
     w = max(x2 - x1, 1e-6)
@@ -380,7 +373,8 @@ def detection_loss(
     s = feat[..., layout.log_scale][..., 0].clamp(-6.0, 3.0)
     err = (mu - batch["log_depth"]).abs()
     # the scale head sees the NLL, the depth head a plain L1: letting the NLL's e^(-s) factor
-    # reach mu made its gradient ~e^6 times the others, starving the heatmap (measured)
+    # reach mu made its gradient ~e^6 times the others, starving the heatmap
+    # (docs/camera.md#depth-loss)
     nll = math.sqrt(2.0) * err.detach() * torch.exp(-s) + s
     depth = ((5.0 * err + nll) * m[..., 0]).sum() / n
     dims = (F.l1_loss(feat[..., layout.dims], batch["log_dims"], reduction="none") * m).sum() / n

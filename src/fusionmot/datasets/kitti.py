@@ -22,13 +22,10 @@ Frames
 Why the IMU frame: the tracker's motion model (paper eq. 7-8) subtracts the ego velocity of the
 *origin of the ego frame*. OXTS ``vf``, ``vl`` and ``wu`` (1-based columns 9, 10, 23) are the
 velocity and yaw rate of the IMU itself, in its own axes, so in the IMU frame they are exactly
-``EgoMotion(v=vf, vy=vl, omega=wu)`` with no lever-arm correction. Had the Velodyne (or the camera)
-been chosen as origin, the rigid-body lever arm ``r`` (its position relative to the IMU, about
-``(0.81, -0.32, 0.80)`` m from ``Tr_imu_velo``) would add ``omega x r`` to the velocity, i.e.
-``v += -omega * r_y`` and ``vy += omega * r_x``; at a yaw rate of 0.3 rad/s that is a 0.24 m/s
-sideways error, which we avoid by construction. ``vf``/``vl`` are "parallel to the earth surface",
-so they equal the body-frame speeds up to the (small, < 2 deg on KITTI) pitch and roll; we ignore
-that difference.
+``EgoMotion(v=vf, vy=vl, omega=wu)`` with no lever-arm correction (with the Velodyne as origin,
+``omega x r`` would add a sideways error; ``docs/decisions.md#kitti-ego-frame``). ``vf``/``vl``
+are "parallel to the earth surface", so they equal the body-frame speeds up to the small pitch
+and roll, which is ignored.
 
 Only the ego *speeds* are used, never the GPS position or global yaw: the paper's point is that no
 global pose is needed.

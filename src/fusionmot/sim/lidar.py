@@ -20,10 +20,9 @@ Presets (:func:`lidar_preset`)
 ``HDL-64E-fast``
     The same with 0.36 deg horizontal resolution (1000 columns): half the beams, for speed.
 ``RS-M1x2``
-    The paper's two Robosense M1 units: 120 x 25 deg each at 0.2 deg (600 x 126 beams).
-    The paper states "120 deg each, 30 deg overlap, 180 deg total", which is inconsistent
-    (120 + 120 - 30 = 210). We keep the 180 deg total (the stated purpose), i.e. units
-    yawed +-30 deg with a 60 deg overlap; pass ``RS-M1x2-210`` for the 30 deg overlap
+    The paper's two Robosense M1 units: 120 x 25 deg each at 0.2 deg (600 x 126 beams),
+    yawed +-30 deg (60 deg overlap) for the paper's 180 deg total, whose stated figures do not
+    add up (``docs/decisions.md#rs-m1-field-of-view``); ``RS-M1x2-210`` is the 30 deg overlap
     reading. Mounted on the roof front at x = 1.0 m, z = 1.5 m; range 150 m
     (datasheet 200 m at 90 % reflectivity, 150 m at 10 %); noise 3 cm (datasheet +-5 cm,
     1 sigma taken as 3 cm).

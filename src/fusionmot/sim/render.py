@@ -215,9 +215,9 @@ _HAIR = (0.18, 0.12, 0.08)
 #: observable in one image, as it is in a photograph: cars have the cabin set back, white head
 #: lamps and red tail lamps; pedestrians have shoes pointing forward, a dark backpack and hair on
 #: the back of the head (without them the body is front/back symmetric and a detector can only
-#: guess, measured: 49 % flips); cyclists have the rider set back, a white front lamp, a red
-#: rear reflector and hair on the back of the head. Clutter is drawn as plain boxes (buildings
-#: with windows).
+#: guess: ``docs/camera.md#renderer-frontback-cues``); cyclists have the rider set back, a white
+#: front lamp, a red rear reflector and hair on the back of the head. Clutter is drawn as plain
+#: boxes (buildings with windows).
 PARTS: Mapping[str, tuple[Part, ...]] = {
     "car": (
         Part((-0.5, 0.5), (-0.5, 0.5), (0.15, 0.52)),

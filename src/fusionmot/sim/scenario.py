@@ -359,9 +359,7 @@ class Frame:
     ego_instant : EgoMotion
         The ego's instantaneous speed and yaw rate at ``t`` (body frame). Passing these to
         the tracker instead of :attr:`ego` biases every prediction while the ego accelerates
-        or its yaw rate ramps: half a frame's change of yaw rate, 0.9 deg/s on the urban
-        scene's turn, moves an object 34 m away by 5 cm per frame, which a filter reads as
-        0.5 m/s of sideways speed.
+        or turns (``docs/decisions.md#ego-motion-over-the-interval``).
     """
 
     index: int

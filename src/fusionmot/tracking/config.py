@@ -16,6 +16,8 @@ Default noise values and why (10 Hz data, urban scene)
   line of sight ``sigma = a + b * range``, across it ``sigma = a' + b' * range``.
   Cars: depth 0.1 m + 3 %, lateral 0.05 m + 0.5 %; pedestrians and cyclists a bit worse.
 * Camera heading ``camera_sigma_psi``: 0.1 rad (cars), 0.3 (pedestrians), 0.2 (cyclists).
+
+The process noise model: ``docs/decisions.md#process_noise``.
 """
 
 from __future__ import annotations
@@ -101,17 +103,10 @@ class ClassParams:
     camera_max_distance : float
         Also gate camera-track pairs on the plain distance [m] between the detection and the
         track's predicted position, chosen by the detection's class; 0 disables (the paper:
-        Mahalanobis only). A monocular CNN's own covariance can be tens of metres deep for a
-        far, hedged detection (the shipped one reports up to 10 m depth std at 45 m, 30 m
-        after the urban demo's correlation inflation), and the Mahalanobis gate then admits
-        it for any track along its ray, 40 m away included. Each such update weighs little,
-        but it counts as a hit: in the urban scene one kept the track of a parked car alive
-        for 7 s after the car had left the field of view, and dragged it to 21 m/s; another
-        turned car_2's track during its crossing. 5 m is beyond the CNN's depth errors
-        within 40 m (median 0.6 m at 30-40 m). Urban scene, CNN (stage-7 weights), 10
-        seeds: Table II misses 37 -> 24 at 4 or 5 m, 35 at 6 m or more (the crossing's
-        capturing detection lies 5-6 m from car_2's track); noise camera 10 -> 9. With the
-        demo's final settings (faces' axis on for cars) 31 without the cap, 19 with it.
+        Mahalanobis only). A far monocular detection's covariance can be tens of metres deep,
+        so the Mahalanobis gate alone admits it for any track on its ray; each such update
+        weighs little but counts as a hit, and can keep a lost track alive. Set it beyond the
+        detector's depth errors (the urban demo: 5 m; ``docs/decisions.md#camera_max_distance``).
     camera_lidar_gate : float
         Camera-LiDAR gate on the squared Euclidean distance [m^2], chosen by the camera
         detection's class.
@@ -133,8 +128,8 @@ class ClassParams:
         score of this class in a detection's ``other_scores``. Cross-class confusions of a CNN
         are mostly weak detections, so a weak one must not relabel a track either: a
         pedestrian's track relabelled as a cyclist gets a cyclist's box, and the LiDAR surface
-        correction then puts its centre up to ``l / 2`` (0.9 m) behind the pedestrian's
-        points.
+        correction then puts its centre up to ``l / 2`` behind the pedestrian's points
+        (``docs/decisions.md#birth_min_score``).
     birth_min_extent : float
         A camera-LiDAR pair starts a track only if the cluster, where it carries its points,
         extends over at least this fraction of the detection's smaller horizontal dimension
@@ -144,11 +139,8 @@ class ClassParams:
         sliver of the car's rear face split off by the clusterer. Such a track is born with the
         wrong class or in the wrong place and misleads the association until it dies. A small
         fraction still admits partly occluded objects (0.3: 0.54 m of a car, 0.18 m of a
-        pedestrian); their track is born a few frames later, when more of them shows. Urban
-        scene, CNN, 10 seeds: with the stage-6 weights 0.2 and 0.3 gave 30 Table II misses
-        instead of 33 (car_2's speed RMSE 0.64 -> 0.54 m/s), 0.4 gave 36 (far pedestrians'
-        births blocked), the noise camera 10 instead of 11; with the demo's final settings
-        and the stage-7 weights 0.3 gives 19 instead of 22.
+        pedestrian); their track is born a few frames later, when more of them shows
+        (``docs/decisions.md#birth_min_extent``).
     birth_exclusion_radius : float
         No track is started within this distance [m] of an existing track's predicted
         position (of any class): a second cluster of an over-segmented object, or a duplicate
@@ -166,20 +158,18 @@ class ClassParams:
         it is: a detector flips rarely and independently, so a run of flips means the track
         was born from a flipped detection (while slow, the speed cannot reveal that). A
         shorter run suffices while few camera headings back the track's own: the run needed
-        is ``min(heading_flip_votes, agreeing headings + 1)`` (see ``Tracker._flip``). 0
-        disables.
+        is ``min(heading_flip_votes, agreeing headings + 1)`` (see
+        :func:`fusionmot.tracking.heading.flip_votes`; ``docs/decisions.md#heading_flip_votes``).
+        0 disables.
     heading_vote_max_std : float
         Only a camera heading whose std (``sqrt(R[2, 2])``) is at most this [rad] counts for
         or against the track's heading in ``heading_flip_votes``; a vaguer one is still
         flip-corrected and used in the update, but leaves the run and the count of agreeing
-        headings as they are. A heading known to +-60 deg says little about front and back:
-        in the urban scene (CNN) car_2, 35 m away and broadside, had its correct heading
-        turned by two such detections (std 118 and 61 deg) and back two frames later, 180
-        deg of error twice over. A birth heading counts for itself only if it is precise
-        enough, so a track born from a vague one turns on the first precise contradiction.
-        Urban scene, ``benchmarks/tracker_replay.py``, Table II misses with every heading
-        voting / with this rule: CNN 19 / 16 (seeds 0-9), 18 / 14 (seeds 10-19); noise
-        camera 9 / 9 and 7 / 7 (its heading std is below 0.6 rad). The default is
+        headings as they are. A heading known to +-60 deg says little about front and back,
+        yet two such votes can turn a correct track round
+        (``docs/decisions.md#heading_vote_max_std``). A birth heading counts for itself only
+        if it is precise enough, so a track born from a vague one turns on the first precise
+        contradiction. The default is
         :data:`fusionmot.tracking.measurement.UNKNOWN_HEADING_STD` (0.6 rad, 34 deg),
         the std above which the birth also treats the camera's heading as unknown; ``inf``
         lets every heading vote.
@@ -208,31 +198,21 @@ class ClassParams:
         :func:`fusionmot.tracking.measurement.anchored_surface_fit`) also updates the
         heading, modulo pi, with the fit's variance plus this floor squared (the box model's
         error: rounded corners, mirrors). At 40 m a monocular camera's heading is good to
-        5-15 deg; a car's seen side fixes its axis to a fraction of a degree. In the urban
-        scene (10 seeds, floor 0.02) it cuts the cars' heading RMSE from about 2 to 0.4-0.7
-        deg with either camera. Off by default (the paper); on for cars in the urban demo.
-        There it first cost Table II cells with the CNN: the better-held track of car_2
-        survived into its crossing behind car_3 and was captured by a far, deep-covariance
-        detection (37 -> 45 misses with the stage-6 weights). ``camera_max_distance`` stops
-        that; with it and the stage-7 weights the axis takes the misses from 24 to 19 (car_2
-        heading RMSE 16.7 -> 11.4 deg; the noise camera stays at 9).
+        5-15 deg; a car's seen side fixes its axis to a fraction of a degree. Off by default
+        (the paper); on for cars in the urban demo, together with ``camera_max_distance``
+        (without it a better-held track can be captured by a far, deep-covariance detection;
+        ``docs/decisions.md#lidar_axis_sigma``).
     birth_axis_sigma : float
         Heading std [rad] of a birth whose camera heading is unknown, 0 to disable (on for
         cyclists by default). Where the camera's heading std at birth exceeds 0.6 rad (a
-        monocular CNN hedging on an object seen broadside far away: the shipped one reports
-        90-140 deg for car_2 of the urban scene at 45 m) and the LiDAR cluster is elongated
-        along a box length (:func:`fusionmot.tracking.measurement.cluster_axis`), the track is
-        born with the cluster's axis as heading, the one of ``axis, axis + pi`` nearer the
-        camera's, with this std; below 0.6 rad the faces then anchor the box from the first
+        monocular CNN hedging on an object seen broadside far away) and the LiDAR cluster is
+        elongated along a box length (:func:`fusionmot.tracking.measurement.cluster_axis`), the
+        track is born with the cluster's axis as heading, the one of ``axis, axis + pi`` nearer
+        the camera's, with this std; below 0.6 rad the faces then anchor the box from the first
         frame (``lidar_face_anchor``). It must stay loose: the principal axis of an L-shaped
         cluster leans towards the box diagonal, and front and back are still the camera's
-        guess. Urban scene, CNN, 10 seeds (``benchmarks/tracker_replay.py``, the demo's
-        settings): for the cyclist 0.5 cuts the heading RMSE from 3.3 to 1.7 deg and the
-        yaw-rate RMSE from 6.3 to 2.6 deg/s (Table II misses 21 -> 19); for the cars it gains
-        nothing once ``lidar_axis_sigma`` fixes their heading from the faces (19 misses either
-        way; before that, with the stage-6 weights, it halved car_2's heading RMSE but the
-        better-held track was captured in its crossing), so it is off for cars. 0.1 is too
-        tight (47 misses with both on, stage-6 weights). It never acts where the camera's
+        guess (0.1 is too tight). Off for cars, whose heading ``lidar_axis_sigma`` fixes from
+        the faces (``docs/decisions.md#birth_axis_sigma``). It never acts where the camera's
         heading std is below 0.6 rad.
     max_yaw_rate : float
         Bound on ``|omega|`` [rad/s]: after every predict and update the estimate is projected
@@ -442,10 +422,10 @@ class TrackerConfig:
         added to the camera-track cost of a detection whose class differs from the track's,
         so that a detection of the track's own class wins a contest within the gate. It is
         ``-2 ln`` of the odds of a detector's class confusion: 6 says one detection in 20 of
-        an object comes with another class (the shipped CNN labels 2.9 % of the urban
-        scene's pedestrians as cyclists). The gate itself still applies to the Mahalanobis distance
-        alone (a mismatched pair stays admissible), and the camera-LiDAR stage is
-        unchanged. 0 (the default) is the paper's class-agnostic association.
+        an object comes with another class (``docs/decisions.md#class_mismatch_cost``). The
+        gate itself still applies to the Mahalanobis distance alone (a mismatched pair stays
+        admissible), and the camera-LiDAR stage is unchanged. 0 (the default) is the paper's
+        class-agnostic association.
     lidar_origin : (float, float)
         Where the LiDAR sits in the ego frame ``(x, y)`` [m]; sets the viewing direction of the
         visible-surface correction (measurements themselves are in the ego frame already).

@@ -255,7 +255,8 @@ def surface_offset_moments(
     uniformly sampled). Using the quadrature *mean* instead would be biased: ``o`` has a kink
     where a face turns edge-on (seen straight from behind, a 10-degree turn already shows
     the long side), so averaging shrinks the rear-face offset by ~10 % for a typical heading
-    std, and objects are seen straight from behind all the time. When the heading std exceeds
+    std, and objects are seen straight from behind all the time
+    (``docs/decisions.md#lidar_surface_offset``). When the heading std exceeds
     0.6 rad (heading essentially unknown) the mean and spread over the whole circle are used.
 
     The tracker subtracts the mean from a LiDAR centroid and adds the covariance to its ``R``;
@@ -434,11 +435,10 @@ def anchored_surface_offsets(
     :func:`visible_surface_offset` predicts the offset from the heading alone, and it has a
     kink where a face turns edge-on: a car seen straight from behind shows its rear face only
     (offset ``l / 2``), but a heading estimate 3 degrees off already "shows" the long side and
-    shrinks the offset by about 11 % (0.26 m for a 4.7 m car at 40 m). Heading estimates are
-    always a few degrees off, so the offset comes out short exactly in the commonest view, the
-    car ahead in the same lane: in the urban scene the tracked cars sat 0.3 m short of the
-    truth for seconds. The cluster itself shows which faces are seen, so the box of the
-    track's dims is placed on its points instead:
+    shrinks the offset by about 11 %. Heading estimates are always a few degrees off, so the
+    offset comes out short exactly in the commonest view, the car ahead in the same lane
+    (``docs/decisions.md#lidar_face_anchor``). The cluster itself shows which faces are seen,
+    so the box of the track's dims is placed on its points instead:
 
     1. **Direction.** The box direction is searched near ``psi`` (``_ANCHOR_STEPS``
        directions over ``+-clip(3 sigma_psi, 5 deg, 45 deg)``) with the variance criterion
@@ -546,11 +546,9 @@ def anchored_surface_fit(
     direction lies more than 25 deg (modulo pi) from the cluster's own long axis, where it
     shows one (:func:`cluster_axis`), is rejected: offset and axis fall back as for a cluster
     that does not anchor. From a heading 40-50 deg off, the search window around it can miss
-    the true direction, and the refinement then fits a wrong one to a degree or two (car_2 of
-    the urban scene, broadside at 46 m). Urban scene, replay of 20 seeds, Table II misses:
-    31 -> 30 (CNN), 16 -> 16 (noise camera). Applied to every fit, the check gave 29 / 15, but
-    it rejected 49 of 330 right fits of simulated, partly hidden cars with a known heading,
-    whose L-shaped clusters have a long axis 27-40 deg off the box's.
+    the true direction, and the refinement then fits a wrong one to a degree or two. The
+    check is not applied to every fit: the L-shaped cluster of a partly hidden car can have a
+    long axis 27-40 deg off the box's (``docs/decisions.md#faces-fit-long-axis-check``).
     """
     fallback = np.array(fallback, dtype=float).reshape(-1, 2)
     n = fallback.shape[0]

@@ -153,35 +153,18 @@ demo:
   lidar_sensor: RS-M1x2      # the paper's two Robosense M1 (180 deg, 0.2 deg)
   camera: zed2i              # the paper's 120-deg camera, for the detection-noise model
   cnn_camera: kitti_p2       # the shipped CNN is trained at KITTI P2 geometry
-  # The single CNN pass (the flip test missed 25 Table II cells instead of 30 on 20 seeds,
-  # within the seed-to-seed noise, at about 1.7 times the inference time; its own calibration
-  # would be car (3.92, 2.31), pedestrian (0.83, 0.93), cyclist (2.17, 1.10)).
+  # The single CNN pass: the flip test's gain in the tracker was within the seed-to-seed noise,
+  # at about 1.7 times the inference time (docs/decisions.md#cnn_flip_test).
   cnn_flip_test: false
-  # Without the depth refiner (DetectorConfig.refine_depth). With it, and these factors
-  # recalibrated for it (car (3.19, 2.82), pedestrian (0.89, 1.09), cyclist (2.12, 2.07)), seed 0
-  # tracked the cars more closely in camera-only mode (position RMSE 0.52 m instead of 0.84 m),
-  # but the fused tracker missed 4 Table II cells: pedestrian_1 (an id switch, heading RMSE
-  # 81 deg), and car_2 had an id switch too. Over 20 seeds (benchmarks/tracker_replay.py
-  # --scenario <this file with cnn_refine_depth: true and those factors> --camera cnn
-  # --seeds 0-19): 74 cells missed instead of 30, most of them pedestrian_1's (mean position
-  # RMSE 0.41 m instead of 0.08 m, heading 58-67 deg instead of 15), while car_2's heading
-  # RMSE fell from 5.4 to 0.6-1.2 deg. The cause: refined depths pair pedestrian_1's
-  # detections with its cluster already at 45-50 m, where the CNN often calls it a cyclist,
-  # and its track then gets a cyclist's box (see the cyclist's birth_min_score below). With
-  # that threshold: 66 misses with the refiner against 17 without; with the votes of
-  # CameraMeasurement.other_scores as well, 57 against 14.
+  # Without the depth refiner (DetectorConfig.refine_depth): it tracks the cars more closely,
+  # but its depths pair a far pedestrian with its cluster where the CNN often calls it a
+  # cyclist, and the fused tracker does worse (docs/decisions.md#cnn_refine_depth).
   cnn_refine_depth: false
   # Calibration of the CNN's own per-detection uncertainty, per class: (position, heading)
-  # factors on its standard deviations, measured on noise seed 1 (not the default seed 0) by
-  # `python benchmarks/cnn_sigma_calibration.py`: moment matching, k_pos = sqrt(E[d_M^2] / 2)
-  # and k_psi = sqrt(E[(e_psi / sigma_psi)^2]) over unflipped headings, times the AR(1)
-  # inflation sqrt((1 + rho) / (1 - rho)) for the measured frame-to-frame correlation rho of
-  # the errors (0.75 cars, 0.58 cyclists, 0.30 pedestrians for position; 0.64-0.83 heading), as
-  # for the noise model below. The heading std they scale is per detection (class floor plus
-  # the spread of the regressed heading axis), so the heading factors are about half what a
-  # per-class std needed (car 6.31, cyclist 4.46 with the stage-6 weights). Measured for the
-  # shipped (stage 7) weights. (With older weights, seed 1 failed 10 Table II cells without the
-  # inflation and 9 with it.)
+  # factors on its standard deviations, from `python benchmarks/cnn_sigma_calibration.py` on
+  # noise seed 1 (not the default seed 0) for the shipped weights: moment matching times the
+  # AR(1) inflation for the errors' frame-to-frame correlation, as for the noise model below
+  # (docs/decisions.md#cnn_sigma_scale).
   cnn_sigma_scale:
     car: [3.11, 2.83]
     pedestrian: [0.91, 1.24]
@@ -197,11 +180,9 @@ tracker:
   # The LiDAR units sit 1 m ahead of the ego origin: exact viewing direction for the
   # visible-surface correction of LiDAR centroids.
   lidar_origin: [1.0, 0.0]
-  # The shipped CNN labels 2.4 % of its detections of the scene's pedestrians as cyclists (1.7 %
-  # the other way, no car confusion; 10 noise seeds, matched within 1.5 m): a detection of
-  # another class costs -2 ln(0.024 / 0.976) = 7.4 more (7.0 was measured with the stage-6
-  # weights, 2.9 %), so an object's own-class detection wins a contest in the gate (10 CNN
-  # seeds: 19 Table II misses instead of 29).
+  # -2 ln of the CNN's pedestrian/cyclist confusion odds, added to the cost of a detection of
+  # another class, so an object's own-class detection wins a contest in the gate
+  # (docs/decisions.md#class_mismatch_cost).
   class_mismatch_cost: 7.0
   per_class:
     # Camera noise: the detection-noise model's sigmas (fusionmot.sim.camera defaults) times
@@ -214,11 +195,9 @@ tracker:
     # birth needs a cluster over 0.3 of the detection's min(l, w). A far CNN detection can be
     # 10-30 m deep in its own covariance: a camera-track pair more than 5 m apart is refused
     # whatever its Mahalanobis distance. With that, the cars' seen faces can also give their
-    # heading (lidar_axis_sigma). 10 CNN seeds, Table II misses with all of these: 19; without
-    # the extent check 22, without the distance cap 31, without the faces' axis 24. Since
-    # then vague camera headings no longer vote on flips (heading_vote_max_std) and the faces
-    # fit is checked against the cluster's long axis where the heading is vague: 15 (seeds
-    # 0-9), 30 (seeds 0-19).
+    # heading (lidar_axis_sigma). What each setting gained: docs/decisions.md (the headings
+    # birth_min_extent, camera_max_distance, lidar_axis_sigma, heading_vote_max_std) and
+    # docs/results.md#replay-over-many-seeds.
     car:
       confirm_hits: 3
       confirm_window: 3
@@ -232,13 +211,10 @@ tracker:
     cyclist:
       confirm_hits: 3
       confirm_window: 3
-      # The CNN labels a pedestrian at 30-50 m a cyclist now and then, mostly weakly (score
-      # median 0.37, 5 % at 0.7 or more; its cyclist detections of the cyclist: median 0.75-0.82,
-      # 72-89 % at 0.7 or more; 20 seeds). Such a track gets a cyclist's 1.8 m box, and the LiDAR
-      # surface correction puts it up to 0.9 m behind the pedestrian's points. A cyclist birth
-      # (and a vote for the class) needs 0.7: 20 CNN seeds, 17 Table II misses instead of 30
-      # (noise camera 16 either way); 14 once a detection also votes for the classes that
-      # peaked at its heatmap cell (CameraMeasurement.other_scores).
+      # The CNN labels a far pedestrian a cyclist now and then, mostly weakly; such a track gets
+      # a cyclist's 1.8 m box, and the LiDAR surface correction puts it up to 0.9 m behind the
+      # pedestrian's points. So a cyclist birth (and a vote for the class) needs a score of 0.7
+      # (docs/decisions.md#birth_min_score).
       birth_min_score: 0.7
       birth_min_extent: 0.3
       camera_max_distance: 5.0
