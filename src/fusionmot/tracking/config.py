@@ -169,10 +169,9 @@ class ClassParams:
         yet two such votes can turn a correct track round
         (``docs/decisions.md#heading_vote_max_std``). A birth heading counts for itself only
         if it is precise enough, so a track born from a vague one turns on the first precise
-        contradiction. The default is
-        :data:`fusionmot.tracking.measurement.UNKNOWN_HEADING_STD` (0.6 rad, 34 deg),
-        the std above which the birth also treats the camera's heading as unknown; ``inf``
-        lets every heading vote.
+        contradiction. The default is :data:`fusionmot.tracking.measurement.
+        UNKNOWN_HEADING_STD` (0.6 rad, 34 deg), the std above which the birth also treats the
+        camera's heading as unknown; ``inf`` lets every heading vote.
     default_dims : (float, float, float)
         Box ``(l, w, h)`` [m] assumed for a track of this class until a camera detection gives
         its dims.
