@@ -187,7 +187,7 @@ def lidar_centres(
     association picks one of them; the faces are only right on their union.
 
     Only the update uses the anchored centre: the gate and ``R`` keep the heading-based
-    offset and its covariance, which is conservative.
+    offset and its covariance, which is conservative (``docs/decisions.md#lidar_face_anchor``).
 
     Parameters
     ----------

@@ -225,7 +225,8 @@ def too_small(lid: LidarBatch, cam: CameraBatch, i: int, w: int, table: ClassTab
     (``birth_min_extent`` of the detection's class); never where it carries no points.
 
     Checked on the pairs stage 3 made, not inside it: making small clusters inadmissible
-    there lets a far detection pair with another wrong cluster on its ray instead.
+    there lets a far detection pair with another wrong cluster on its ray instead
+    (``docs/decisions.md#birth_min_extent``).
     """
     frac, pts = table.birth_min_extent[int(cam.cls[w])], lid.points[i]
     if frac <= 0 or pts is None:

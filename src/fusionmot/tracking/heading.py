@@ -51,7 +51,7 @@ def flip_votes(
     twice was most likely born flipped, so waiting for the full run would only keep a wrong
     heading longer; a track backed by many headings still needs the full run. Only headings
     with variance ``var_meas`` at most ``heading_vote_max_std**2`` vote; the others leave
-    ``run`` and ``agree`` as they are (see ``docs/decisions.md``, heading flips).
+    ``run`` and ``agree`` as they are (``docs/decisions.md#heading_flip_votes``).
 
     Parameters
     ----------
