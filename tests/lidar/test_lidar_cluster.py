@@ -131,6 +131,49 @@ def test_far_apart_points_use_the_scipy_fallback() -> None:
     assert len(cells) == 0  # the fallback reports no cells
 
 
+def test_huge_height_span_uses_the_scipy_fallback() -> None:
+    """A cloud spanning 1e17 m in z: the cells' sort key would overflow an int64."""
+    rng = np.random.default_rng(7)
+    xyz = np.vstack([rng.normal(0, 0.2, size=(40, 3)), [[0.0, 0.0, 1e17], [0.1, 0.0, 1e17]]])
+    labels, k, cells, _ = euclidean_clusters(xyz, 0.5)
+    assert _same_partition(labels, _reference_partition(xyz, 0.5))
+    assert len(cells) == 0
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_dense_cells_and_exact_tolerance_pairs(seed: int) -> None:
+    """Dense clumps (cells joined on their bounding boxes alone) and point pairs exactly
+    ``tol`` apart (linked) or just over it (not linked), against scipy."""
+    rng = np.random.default_rng(seed)
+    tol = 0.5
+    dense = [c + rng.uniform(-0.3, 0.3, size=(400, 3)) for c in rng.uniform(-10, 10, (6, 3))]
+    # chains of points spaced exactly tol (0.5 is exact in binary) or a hair more
+    base = np.array([20.0, 0.0, 0.0])
+    chain_in = base + np.outer(np.arange(6), [tol, 0.0, 0.0])
+    chain_out = base + [0.0, 5.0, 0.0] + np.outer(np.arange(6), [tol * (1 + 1e-12), 0.0, 0.0])
+    xyz = np.vstack(dense + [chain_in, chain_out])
+    labels, k, _, _ = euclidean_clusters(xyz, tol)
+    ref = _reference_partition(xyz, tol)
+    assert k == ref.max() + 1
+    assert _same_partition(labels, ref)
+    n_in = len(np.unique(labels[-12:-6]))
+    n_out = len(np.unique(labels[-6:]))
+    assert (n_in, n_out) == (1, 6)
+
+
+def test_radix_argsort_is_a_stable_argsort() -> None:
+    from fusionmot.lidar.cluster import radix_argsort
+
+    rng = np.random.default_rng(8)
+    for high in (1, 7, 2**11, 2**30, 2**62):
+        keys = rng.integers(0, high, size=5000, endpoint=True).astype(np.int64)
+        order, sorted_keys = radix_argsort(keys, int(keys.max()))
+        np.testing.assert_array_equal(order, np.argsort(keys, kind="stable"))
+        np.testing.assert_array_equal(sorted_keys, keys[order])
+    order, sorted_keys = radix_argsort(np.zeros(0, np.int64), 0)
+    assert order.shape == sorted_keys.shape == (0,)
+
+
 @pytest.mark.parametrize(
     ("xyz", "tol", "match"),
     [

@@ -8,14 +8,15 @@ It is the same partition as DBSCAN with ``min_points = 1`` (tested against scipy
 single-threaded, on a grid (the idea of grid-based DBSCAN, Gunawan 2013):
 
 1. Points are binned into cubic cells of edge ``tolerance / sqrt(3)``, so all points of a cell
-   are within ``tolerance`` of each other: a cell is one node of a union-find.
+   are within ``tolerance`` of each other: a cell is one node of a union-find. The cells are
+   sorted by (block of 8 x 8 columns, column, height) with one O(M) radix sort of a per-point
+   key, no comparison sort.
 2. Two cells can hold linked points only if their index offsets are at most 2 on every axis
    (and not a ``(2, 2, 2)`` corner). Each such pair of occupied cells is examined once, column
-   by column, and the cells are joined as soon as one point pair within ``tolerance`` is found
-   (skipped when the cells are already in one component; the points of one cell farther than
-   the tolerance from the other cell's box are skipped).
-3. The cells are sorted without a global sort: a counting sort into 8 x 8-column blocks, then
-   a small sort inside each block.
+   by column, and the cells are joined as soon as one point pair within ``tolerance`` is found.
+   Most pairs are decided without looking at points: cells already in one component are
+   skipped, and so are cells whose point bounding boxes are farther apart than the
+   tolerance; cells whose boxes' farthest corners are within it are joined at once.
 
 Baseline: open3d ``cluster_dbscan`` with ``eps = tolerance`` (optionally after a voxel
 downsampling), whose ``min_points > 1`` also drops isolated points as noise.
@@ -27,8 +28,6 @@ import math
 
 import numba as nb
 import numpy as np
-
-from .ground import _counting_sort, _gather_columns
 
 #: Above this many grid blocks (a cloud spread over kilometres) :func:`euclidean_clusters`
 #: falls back to scipy rather than allocate a huge block table.
@@ -46,39 +45,283 @@ __all__ = [
 
 @nb.njit(cache=True, nogil=True, inline="always")
 def _find(parent, i):
+    """Root of ``i`` in the union-find forest ``parent`` (path halving)."""
     while parent[i] != i:
         parent[i] = parent[parent[i]]
         i = parent[i]
     return i
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True, inline="always")
-def _link(parent, v, w, vstart, px, py, pz, tol2, cell, bx0, by0, bz0):
-    """Union cells v and w if some point of v is within sqrt(tol2) of some point of w.
+@nb.njit(cache=True, nogil=True)
+def radix_argsort(keys, max_key):
+    """Stable argsort of non-negative int64 ``keys`` (all ``<= max_key``) by LSD radix sort.
 
-    ``(bx0, by0, bz0)`` is the low corner of cell w (edge ``cell``): points of v farther
-    than the tolerance from that box are skipped.
+    ``ceil(bits / 11)`` counting-sort passes of at most 2048 buckets each (one pass for up to
+    2048 distinct values): O(M) where ``np.argsort`` is O(M log M) and not stable.
+
+    Returns
+    -------
+    order : ndarray of int64, shape (M,)
+        ``keys[order]`` is sorted; equal keys keep their input order.
+    sorted_keys : ndarray of int64, shape (M,)
+        ``keys[order]``.
     """
-    ra = _find(parent, v)
-    rb = _find(parent, w)
-    if ra == rb:
-        return
-    for i in range(vstart[v], vstart[v + 1]):
-        ex = max(max(bx0 - px[i], 0.0), px[i] - bx0 - cell)
-        ey = max(max(by0 - py[i], 0.0), py[i] - by0 - cell)
-        ez = max(max(bz0 - pz[i], 0.0), pz[i] - bz0 - cell)
-        if ex * ex + ey * ey + ez * ez > tol2:
-            continue
-        for j in range(vstart[w], vstart[w + 1]):
-            ddx = px[j] - px[i]
-            ddy = py[j] - py[i]
-            ddz = pz[j] - pz[i]
-            if ddx * ddx + ddy * ddy + ddz * ddz <= tol2:
-                if ra < rb:
-                    parent[rb] = ra
-                else:
-                    parent[ra] = rb
-                return
+    m = keys.shape[0]
+    nbits = 1
+    while nbits < 63 and (max_key >> nbits) > 0:
+        nbits += 1
+    passes = (nbits + 10) // 11
+    bits = (nbits + passes - 1) // passes
+    n_buckets = 1 << bits
+    mask = n_buckets - 1
+    order = np.arange(m)
+    skey = keys.copy()
+    order2 = np.empty(m, np.int64)
+    skey2 = np.empty(m, np.int64)
+    pos = np.empty(n_buckets, np.int64)
+    for p in range(passes):
+        shift = p * bits
+        pos[:] = 0
+        for i in range(m):
+            pos[(skey[i] >> shift) & mask] += 1
+        total = 0
+        for b in range(n_buckets):  # exclusive prefix sum: first slot of every bucket
+            c = pos[b]
+            pos[b] = total
+            total += c
+        for i in range(m):
+            k = skey[i]
+            d = (k >> shift) & mask
+            q = pos[d]
+            pos[d] = q + 1
+            order2[q] = order[i]
+            skey2[q] = k
+        order, order2 = order2, order
+        skey, skey2 = skey2, skey
+    return order, skey
+
+
+@nb.njit(cache=True, nogil=True)
+def _grid_cells(pts, cell, x0, y0, z0, nvy, nvz):
+    """Sort points into the cells of a grid (edge ``cell``, low corner ``(x0, y0, z0)``).
+
+    Cells are ordered by (block of 8 x 8 columns, column in the block, ``iz``): the cells of
+    one ``(ix, iy)`` column are consecutive with ``iz`` increasing, and neighbouring columns
+    are close in memory. One radix sort of a per-point key, no comparison sort.
+
+    Returns
+    -------
+    perm : (M,) int64
+        Point indices, grouped by cell; cell ``v`` holds ``perm[vstart[v]:vstart[v + 1]]``.
+    vstart : (V + 1,) int64
+    vix, viy, viz : (V,) int64
+        Grid indices of every occupied cell.
+    px, py, pz : (M,) float64
+        Coordinates of ``pts[perm]``.
+    box : (V, 6) float64
+        Bounding box ``(x_min, x_max, y_min, y_max, z_min, z_max)`` of each cell's points.
+    """
+    m = pts.shape[0]
+    ncy = nvy // 8 + 1
+    key = np.empty(m, np.int64)
+    max_key = 0
+    for i in range(m):
+        ix = int((pts[i, 0] - x0) / cell)
+        iy = int((pts[i, 1] - y0) / cell)
+        iz = int((pts[i, 2] - z0) / cell)
+        col = ((ix >> 3) * ncy + (iy >> 3)) * 64 + ((ix & 7) << 3) + (iy & 7)
+        key[i] = col * nvz + iz
+        max_key = max(max_key, key[i])
+    perm, skey = radix_argsort(key, max_key)
+    vstart = np.empty(m + 1, np.int64)
+    nv = 0
+    for j in range(m):
+        if j == 0 or skey[j] != skey[j - 1]:
+            vstart[nv] = j
+            nv += 1
+    vstart[nv] = m
+    vstart = vstart[: nv + 1]
+    px = np.empty(m)
+    py = np.empty(m)
+    pz = np.empty(m)
+    box = np.empty((nv, 6))
+    vix = np.empty(nv, np.int64)
+    viy = np.empty(nv, np.int64)
+    viz = np.empty(nv, np.int64)
+    for v in range(nv):
+        k = skey[vstart[v]]
+        col = k // nvz
+        viz[v] = k - col * nvz
+        blk = col >> 6
+        vix[v] = (blk // ncy) * 8 + ((col >> 3) & 7)
+        viy[v] = (blk % ncy) * 8 + (col & 7)
+        x_lo = np.inf
+        x_hi = -np.inf
+        y_lo = np.inf
+        y_hi = -np.inf
+        z_lo = np.inf
+        z_hi = -np.inf
+        for j in range(vstart[v], vstart[v + 1]):
+            p = perm[j]
+            x = np.float64(pts[p, 0])
+            y = np.float64(pts[p, 1])
+            z = np.float64(pts[p, 2])
+            px[j] = x
+            py[j] = y
+            pz[j] = z
+            x_lo = min(x_lo, x)
+            x_hi = max(x_hi, x)
+            y_lo = min(y_lo, y)
+            y_hi = max(y_hi, y)
+            z_lo = min(z_lo, z)
+            z_hi = max(z_hi, z)
+        box[v, 0] = x_lo
+        box[v, 1] = x_hi
+        box[v, 2] = y_lo
+        box[v, 3] = y_hi
+        box[v, 4] = z_lo
+        box[v, 5] = z_hi
+    return perm, vstart, vix, viy, viz, px, py, pz, box
+
+
+#: Column offsets ``(dx, dy)`` examined from every column: itself, then the 12 "forward"
+#: neighbours within 2 cells (each unordered pair of columns is visited once).
+_FORWARD_COLUMNS = (
+    (0, 0),
+    (0, 1),
+    (0, 2),
+    (1, -2),
+    (1, -1),
+    (1, 0),
+    (1, 1),
+    (1, 2),
+    (2, -2),
+    (2, -1),
+    (2, 0),
+    (2, 1),
+    (2, 2),
+)
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True)
+def _union_cells(vstart, vix, viy, viz, px, py, pz, box, nvx, nvy, tol):
+    """Union-find over the occupied cells: the connected components of the linking graph.
+
+    Cells (from :func:`_grid_cells`, edge ``tol / sqrt(3)``, so all points of a cell are
+    within ``tol`` of each other) are the nodes; two cells are joined when some pair of their
+    points is at most ``tol`` apart. Such cells are at most 2 apart on every axis (and not at
+    a ``(2, 2, 2)`` corner). Work goes column by column: each column's cells are paired with
+    those of itself and of its 12 forward neighbour columns, two runs sorted by ``iz`` walked
+    together. A pair is skipped when the cells are already in one component or when their
+    point boxes are farther apart than ``tol``; it is joined at once when the boxes'
+    farthest corners are within ``tol``; otherwise the points are compared, skipping the
+    points of one cell farther than ``tol`` from the other's box. The box tests use a
+    relative margin of 1e-9 on ``tol^2`` in the conservative direction, so the partition is
+    exactly that of testing every pair.
+
+    Returns
+    -------
+    parent : (V,) int64
+        Union-find forest; the root of a component is its lowest cell index.
+    """
+    nv = vstart.shape[0] - 1
+    tol2 = tol * tol
+    lo2 = tol2 * (1.0 - 1e-9)
+    hi2 = tol2 * (1.0 + 1e-9)
+    # First cell of every occupied (ix, iy) column: a table of 8 x 8-column blocks, dense
+    # only for the occupied blocks (small and cache friendly; one dense table over the whole
+    # grid would cost a page fault per touched page). The shifts by 3 and masks with 7 are
+    # // 8 and % 8.
+    ncy = nvy // 8 + 1
+    btab = np.full((nvx // 8 + 1) * ncy, -1, np.int64)
+    nblocks = 0
+    for v in range(nv):
+        b = (vix[v] >> 3) * ncy + (viy[v] >> 3)
+        if btab[b] < 0:
+            btab[b] = nblocks
+            nblocks += 1
+    first = np.full((nblocks, 64), -1, np.int64)
+    for v in range(nv):
+        if v == 0 or vix[v] != vix[v - 1] or viy[v] != viy[v - 1]:
+            ix = vix[v]
+            iy = viy[v]
+            first[btab[(ix >> 3) * ncy + (iy >> 3)], ((ix & 7) << 3) + (iy & 7)] = v
+
+    parent = np.arange(nv)
+    c0 = 0
+    while c0 < nv:
+        # this column's cells are c0 .. c1 - 1
+        ix = vix[c0]
+        iy = viy[c0]
+        c1 = c0 + 1
+        while c1 < nv and vix[c1] == ix and viy[c1] == iy:
+            c1 += 1
+        for dx, dy in _FORWARD_COLUMNS:
+            jx = ix + dx
+            jy = iy + dy
+            if jx >= nvx or jy < 0 or jy >= nvy:
+                continue
+            cb = btab[(jx >> 3) * ncy + (jy >> 3)]
+            if cb < 0:
+                continue
+            w0 = first[cb, ((jx & 7) << 3) + (jy & 7)]
+            if w0 < 0:
+                continue
+            w1 = w0 + 1  # the neighbour column's cells are w0 .. w1 - 1
+            while w1 < nv and vix[w1] == jx and viy[w1] == jy:
+                w1 += 1
+            corner_xy = dx == 2 and (dy == 2 or dy == -2)
+            lo = w0
+            for v in range(c0, c1):
+                izv = viz[v]
+                while lo < w1 and viz[lo] < izv - 2:
+                    lo += 1
+                w = lo if w0 != c0 else max(lo, v + 1)  # same column: each pair once
+                ra = -1  # root of v, found at the first candidate w
+                while w < w1:
+                    dz = viz[w] - izv
+                    if dz > 2:
+                        break
+                    if corner_xy and (dz == 2 or dz == -2):
+                        w += 1
+                        continue
+                    # -- link test of cells v and w (written out here: a helper function
+                    # taking the arrays costs numba reference counting on every call)
+                    if ra < 0:
+                        ra = _find(parent, v)
+                    rb = _find(parent, w)
+                    if ra != rb:
+                        gx = max(max(box[w, 0] - box[v, 1], box[v, 0] - box[w, 1]), 0.0)
+                        gy = max(max(box[w, 2] - box[v, 3], box[v, 2] - box[w, 3]), 0.0)
+                        gz = max(max(box[w, 4] - box[v, 5], box[v, 4] - box[w, 5]), 0.0)
+                        if gx * gx + gy * gy + gz * gz <= hi2:
+                            fx = max(box[w, 1] - box[v, 0], box[v, 1] - box[w, 0])
+                            fy = max(box[w, 3] - box[v, 2], box[v, 3] - box[w, 2])
+                            fz = max(box[w, 5] - box[v, 4], box[v, 5] - box[w, 4])
+                            linked = fx * fx + fy * fy + fz * fz <= lo2
+                            i = vstart[v]
+                            while not linked and i < vstart[v + 1]:
+                                ex = max(max(box[w, 0] - px[i], 0.0), px[i] - box[w, 1])
+                                ey = max(max(box[w, 2] - py[i], 0.0), py[i] - box[w, 3])
+                                ez = max(max(box[w, 4] - pz[i], 0.0), pz[i] - box[w, 5])
+                                if ex * ex + ey * ey + ez * ez <= hi2:
+                                    for j in range(vstart[w], vstart[w + 1]):
+                                        ddx = px[j] - px[i]
+                                        ddy = py[j] - py[i]
+                                        ddz = pz[j] - pz[i]
+                                        if ddx * ddx + ddy * ddy + ddz * ddz <= tol2:
+                                            linked = True
+                                            break
+                                i += 1
+                            if linked:  # the lower root becomes the root of both
+                                if ra < rb:
+                                    parent[rb] = ra
+                                else:
+                                    parent[ra] = rb
+                                    ra = rb
+                    w += 1
+        c0 = c1
+    return parent
 
 
 @nb.njit(cache=True, nogil=True, fastmath=True)
@@ -91,7 +334,6 @@ def _grid_euclidean(pts, tol):
     if m == 0:
         return np.zeros(0, np.int64), 0, np.zeros((0, 3)), np.zeros(0, np.int64)
     cell = tol / math.sqrt(3.0) * (1.0 - 1e-9)
-    tol2 = tol * tol
     xmin = pts[0, 0]
     ymin = pts[0, 1]
     zmin = pts[0, 2]
@@ -108,151 +350,13 @@ def _grid_euclidean(pts, tol):
     nvx = int((xmax - xmin) / cell) + 1
     nvy = int((ymax - ymin) / cell) + 1
     nvz = int((zmax - zmin) / cell) + 1
-    # Blocks of 8 x 8 cell columns: a counting sort by block, then a small sort by
-    # (ix, iy, iz) inside each block, puts the cells of every (ix, iy) column next to each
-    # other with iz increasing, without a global O(M log M) sort.
-    blk = 8  # block edge in cells (the shifts by 3 and masks with 7 below are // 8 and % 8)
-    ncx = nvx // blk + 1
-    ncy = nvy // blk + 1
-    fkey = np.empty(m, np.int64)
-    bcol = np.empty(m, np.int64)
-    for i in range(m):
-        ix = int((pts[i, 0] - xmin) / cell)
-        iy = int((pts[i, 1] - ymin) / cell)
-        iz = int((pts[i, 2] - zmin) / cell)
-        fkey[i] = (ix * nvy + iy) * nvz + iz
-        bcol[i] = (ix >> 3) * ncy + (iy >> 3)
-    order, start = _counting_sort(bcol, ncx * ncy)
-
-    perm = np.empty(m, np.int64)  # point indices sorted by cell
-    vkey = np.empty(m, np.int64)
-    vstart = np.empty(m + 1, np.int64)
-    nv = 0
-    q = 0
-    for c in range(ncx * ncy):
-        a0 = start[c]
-        a1 = start[c + 1]
-        if a1 == a0:
-            continue
-        idx = order[a0:a1]
-        keys = fkey[idx]
-        srt = np.argsort(keys)
-        prev = -1
-        for j in range(a1 - a0):
-            key = keys[srt[j]]
-            if key != prev:
-                prev = key
-                vkey[nv] = key
-                vstart[nv] = q
-                nv += 1
-            perm[q] = idx[srt[j]]
-            q += 1
-    vstart[nv] = m
-    px, py, pz = _gather_columns(pts, perm)
-    vfc = np.empty(nv, np.int64)  # cell column ix * nvy + iy
-    viz = np.empty(nv, np.int64)
-    for v in range(nv):
-        vfc[v] = vkey[v] // nvz
-        viz[v] = vkey[v] - vfc[v] * nvz
-
-    # First cell of every occupied column: compact block ids, then a dense 8 x 8 table per
-    # occupied block (small and cache friendly; one dense table over the whole grid would
-    # cost a page fault per touched page).
-    btab = np.full(ncx * ncy, -1, np.int64)
-    nblocks = 0
-    for c in range(ncx * ncy):
-        if start[c + 1] > start[c]:
-            btab[c] = nblocks
-            nblocks += 1
-    mini = np.full((nblocks, blk * blk), -1, np.int64)
-    for v in range(nv):
-        if v == 0 or vfc[v] != vfc[v - 1]:
-            ix = vfc[v] // nvy
-            iy = vfc[v] - ix * nvy
-            mini[btab[(ix >> 3) * ncy + (iy >> 3)], ((ix & 7) << 3) + (iy & 7)] = v
-
-    # Union-find. Points of one cell are within tol of each other (cell diagonal < tol), so
-    # cells are the nodes; two cells are linked when some pair of their points is within
-    # tol. Candidate cells are at offsets |d| <= 2 per axis (cell edge tol / sqrt(3)),
-    # except the 8 corners (2, 2, 2). Work goes column by column: each column run is merged
-    # with itself and with its 12 "forward" neighbour columns (each pair of columns once),
-    # two sorted runs of iz walked together.
-    parent = np.arange(nv)
-    c0 = 0
-    while c0 < nv:
-        col = vfc[c0]
-        c1 = c0 + 1
-        while c1 < nv and vfc[c1] == col:
-            c1 += 1
-        ix = col // nvy
-        iy = col - ix * nvy
-        for v in range(c0, c1):
-            for w in range(v + 1, c1):
-                if viz[w] - viz[v] > 2:
-                    break
-                _link(
-                    parent,
-                    v,
-                    w,
-                    vstart,
-                    px,
-                    py,
-                    pz,
-                    tol2,
-                    cell,
-                    xmin + ix * cell,
-                    ymin + iy * cell,
-                    zmin + viz[w] * cell,
-                )
-        for dx in range(0, 3):
-            jx = ix + dx
-            if jx >= nvx:
-                break
-            for dy in range(-2, 3):
-                if dx == 0 and dy <= 0:
-                    continue
-                jy = iy + dy
-                if jy < 0 or jy >= nvy:
-                    continue
-                cb = btab[(jx >> 3) * ncy + (jy >> 3)]
-                if cb < 0:
-                    continue
-                w0 = mini[cb, ((jx & 7) << 3) + (jy & 7)]
-                if w0 < 0:
-                    continue
-                key = jx * nvy + jy
-                corner_xy = dx == 2 and (dy == 2 or dy == -2)
-                bx0 = xmin + jx * cell
-                by0 = ymin + jy * cell
-                lo = w0
-                for v in range(c0, c1):
-                    izv = viz[v]
-                    while lo < nv and vfc[lo] == key and viz[lo] < izv - 2:
-                        lo += 1
-                    w = lo
-                    while w < nv and vfc[w] == key:
-                        dz = viz[w] - izv
-                        if dz > 2:
-                            break
-                        if not (corner_xy and (dz == 2 or dz == -2)):
-                            _link(
-                                parent,
-                                v,
-                                w,
-                                vstart,
-                                px,
-                                py,
-                                pz,
-                                tol2,
-                                cell,
-                                bx0,
-                                by0,
-                                zmin + viz[w] * cell,
-                            )
-                        w += 1
-        c0 = c1
+    perm, vstart, vix, viy, viz, px, py, pz, box = _grid_cells(
+        pts, cell, xmin, ymin, zmin, nvy, nvz
+    )
+    parent = _union_cells(vstart, vix, viy, viz, px, py, pz, box, nvx, nvy, tol)
 
     # Compact component ids (in order of first cell), per-point labels, cell centroids.
+    nv = vstart.shape[0] - 1
     vlabel = np.empty(nv, np.int64)
     remap = np.full(nv, -1, np.int64)
     k = 0
@@ -279,26 +383,21 @@ def _grid_euclidean(pts, tol):
 
 @nb.njit(cache=True, nogil=True)
 def _finite_span(pts):
-    """(all finite, x span, y span) of an (M, 3) array, in one pass."""
+    """(all finite, x span, y span, z span) of an (M, 3) array, in one pass."""
     if pts.shape[0] == 0:
-        return True, 0.0, 0.0
-    xmin = np.inf
-    xmax = -np.inf
-    ymin = np.inf
-    ymax = -np.inf
+        return True, 0.0, 0.0, 0.0
+    lo = np.full(3, np.inf)
+    hi = np.full(3, -np.inf)
     acc = 0.0
     for i in range(pts.shape[0]):
-        x = pts[i, 0]
-        y = pts[i, 1]
-        z = pts[i, 2]
-        acc += (x - x) + (y - y) + (z - z)  # 0 if finite, NaN otherwise (no fastmath here)
-        xmin = min(xmin, x)
-        xmax = max(xmax, x)
-        ymin = min(ymin, y)
-        ymax = max(ymax, y)
+        for j in range(3):
+            v = pts[i, j]
+            acc += v - v  # 0 if finite, NaN otherwise (no fastmath here)
+            lo[j] = min(lo[j], v)
+            hi[j] = max(hi[j], v)
     if acc != 0.0:
-        return False, 0.0, 0.0
-    return True, xmax - xmin, ymax - ymin
+        return False, 0.0, 0.0, 0.0
+    return True, hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]
 
 
 def euclidean_clusters(
@@ -334,7 +433,8 @@ def euclidean_clusters(
     -----
     The grid's block table has one entry per 8 x 8 cell columns of the points' bounding box
     (~5000 for an 80 m region of interest). A cloud spread over kilometres would make it
-    huge, so above ``MAX_GRID_BLOCKS`` the same partition is computed with scipy
+    huge, so above ``MAX_GRID_BLOCKS`` (or for a height span so large that the cells' sort key
+    would overflow an int64) the same partition is computed with scipy
     (``cKDTree.query_pairs`` + ``connected_components``; slower, no cell centroids).
     """
     pts = np.ascontiguousarray(xyz, dtype=np.float64)
@@ -342,11 +442,13 @@ def euclidean_clusters(
         raise ValueError(f"xyz must have shape (M, 3), got {pts.shape}")
     if not (np.isfinite(tolerance) and tolerance > 0):
         raise ValueError(f"tolerance must be > 0, got {tolerance!r}")
-    finite, span_x, span_y = _finite_span(pts)
+    finite, span_x, span_y, span_z = _finite_span(pts)
     if not finite:
         raise ValueError("xyz must be finite (drop NaN/inf rows first)")
-    block = 8.0 * tolerance / math.sqrt(3.0)
-    if (math.floor(span_x / block) + 2.0) * (math.floor(span_y / block) + 2.0) > MAX_GRID_BLOCKS:
+    cell = tolerance / math.sqrt(3.0)
+    blocks = (math.floor(span_x / (8.0 * cell)) + 2.0) * (math.floor(span_y / (8.0 * cell)) + 2.0)
+    # the cell sort key is (block * 64 + column) * n_z + iz: it must fit an int64
+    if blocks > MAX_GRID_BLOCKS or blocks * 64.0 * (span_z / cell + 2.0) > 2.0**62:
         from scipy.sparse import coo_matrix
         from scipy.sparse.csgraph import connected_components
         from scipy.spatial import cKDTree

@@ -54,6 +54,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
+from ._scratch import Scratch
 from .config import LidarConfig
 
 __all__ = [
@@ -169,15 +170,34 @@ def fast_atan2(y, x):
 
 
 @nb.njit(cache=True, nogil=True, fastmath=True)
-def _bin_index(x, y, zone_radii, zone_ring_start, zone_ring_width, ring_nsec, ring_offset):
-    """Bin of every point (radius clamped into the grid, so every point has a bin)."""
-    n = x.shape[0]
+def _bin_points(
+    pts, zone_radii, zone_ring_start, zone_ring_width, ring_nsec, ring_offset, n_bins, bins
+):
+    """Polar-grid bin of every point, and where each bin starts in bin order.
+
+    Parameters
+    ----------
+    pts : (N, >=3) float32 or float64
+        Points [m]; only x and y are read (in their own dtype: the radius of float32 input
+        is a float32, as it always was).
+    bins : (>=N,) int32
+        Output (scratch): ``bins[i]`` is the bin of point ``i``; the radius is clamped into
+        the grid, so every point has a bin.
+
+    Returns
+    -------
+    start : (n_bins + 1,) int64
+        Bin ``b`` holds ``start[b + 1] - start[b]`` points.
+    """
+    n = pts.shape[0]
     n_zones = zone_radii.shape[0] - 1
-    out = np.empty(n, dtype=np.int64)
     r_min = zone_radii[0]
     r_max = zone_radii[n_zones]
+    start = np.zeros(n_bins + 1, np.int64)
     for i in range(n):
-        r = math.sqrt(x[i] * x[i] + y[i] * y[i])
+        x = pts[i, 0]
+        y = pts[i, 1]
+        r = math.sqrt(x * x + y * y)
         if r < r_min:
             r = r_min
         elif r >= r_max:
@@ -192,66 +212,60 @@ def _bin_index(x, y, zone_radii, zone_ring_start, zone_ring_width, ring_nsec, ri
         elif g >= ring_nsec.shape[0]:
             g = ring_nsec.shape[0] - 1
         ns = ring_nsec[g]
-        a = fast_atan2(y[i], x[i]) + math.pi
+        a = fast_atan2(y, x) + math.pi
         s = int(a * ns / (2.0 * math.pi))
         if s >= ns:
             s = ns - 1
-        out[i] = ring_offset[g] + s
-    return out
+        b = ring_offset[g] + s
+        bins[i] = b
+        start[b + 1] += 1
+    for b in range(n_bins):
+        start[b + 1] += start[b]
+    return start
 
 
 @nb.njit(cache=True, nogil=True)
-def _counting_sort(keys, n_keys):
-    """Stable counting sort: (order, start) with bin b's items at order[start[b]:start[b+1]]."""
-    counts = np.zeros(n_keys + 1, dtype=np.int64)
-    for k in keys:
-        counts[k + 1] += 1
-    for b in range(n_keys):
-        counts[b + 1] += counts[b]
-    start = counts.copy()
-    pos = counts[:-1].copy()
-    order = np.empty(keys.shape[0], dtype=np.int64)
-    for i in range(keys.shape[0]):
-        k = keys[i]
-        order[pos[k]] = i
-        pos[k] += 1
-    return order, start
+def _scatter_by_bin(pts, bins, start, xs, ys, zs):
+    """Copy the coordinates into bin order (a stable counting sort, read sequentially).
+
+    ``xs[start[b]:start[b + 1]]`` (and ``ys``, ``zs``; float64 scratch of length >= N) are
+    then the points of bin ``b``, in input order.
+    """
+    pos = start[:-1].copy()
+    for i in range(pts.shape[0]):
+        b = bins[i]
+        q = pos[b]
+        pos[b] = q + 1
+        xs[q] = pts[i, 0]
+        ys[q] = pts[i, 1]
+        zs[q] = pts[i, 2]
 
 
-@nb.njit(cache=True, nogil=True, inline="always")
-def _gather_columns(pts, order):
-    """(x, y, z): float64 columns of the rows ``pts[order]`` (points sorted by bin or cell)."""
-    n = order.shape[0]
-    xs = np.empty(n)
-    ys = np.empty(n)
-    zs = np.empty(n)
-    for j in range(n):
-        p = order[j]
-        xs[j] = pts[p, 0]
-        ys[j] = pts[p, 1]
-        zs[j] = pts[p, 2]
-    return xs, ys, zs
+#: "No limit" for the band / height cap of :func:`_fit_plane` (finite: under fastmath the
+#: compiler may assume that no value is infinite).
+_NO_LIMIT = 1e300
 
 
 @nb.njit(cache=True, nogil=True, fastmath=True)
-def _fit_plane(xs, ys, zs, a0, a1, stride, excl, plane, band, zcap, ridge, thr):
+def _fit_plane(xs, ys, zs, excl, plane, band, zcap, ridge, thr):
     """Ridge least-squares plane ``z = mz + a (x - mx) + b (y - my)`` through selected points.
 
-    The points ``a0:a1:stride`` not excluded are selected by ``plane = (nx, ny, nz, d)``,
+    ``xs, ys, zs, excl`` are one bin's points (or an even subsample of them) and exclusion
+    flags, shape (m,). The points not excluded are selected by ``plane = (nx, ny, nz, d)``,
     ``band`` and ``zcap``: those with ``|n . p + d| < band`` and ``z <= zcap`` (seeds:
-    ``band = inf`` and ``zcap`` the seed height; refits: ``zcap = inf``). The fit minimises
-    ``sum (z_j - mz - a dx_j - b dy_j)^2 + ridge * m * (a^2 + b^2)`` over the ``m`` selected
-    points (``dx = x - mean x``): the ridge term pulls the slope towards horizontal when the
-    points barely span the bin (one scan line at long range lies almost on a curve, where a
-    plain fit, or PCA, would pick an arbitrary tilt). One pass of sums, taken relative to the
-    bin's first point (well conditioned far from the origin). Also counts the points within
-    ``thr`` of the *selecting* plane (its support, among the strided points). Returns
-    ``(nx, ny, nz, d, ok, support)``.
+    ``band = _NO_LIMIT`` and ``zcap`` the seed height; refits: ``zcap = _NO_LIMIT``). The fit
+    minimises ``sum (z_j - mz - a dx_j - b dy_j)^2 + ridge * m * (a^2 + b^2)`` over the ``m``
+    selected points (``dx = x - mean x``): the ridge term pulls the slope towards horizontal
+    when the points barely span the bin (one scan line at long range lies almost on a curve,
+    where a plain fit, or PCA, would pick an arbitrary tilt). One pass of sums, taken relative
+    to the first point (well conditioned far from the origin), written without branches so
+    that it vectorises. Also counts the points within ``thr`` of the *selecting* plane (its
+    support). Returns ``(nx, ny, nz, d, ok, support)``.
     """
     pnx, pny, pnz, pd = plane
-    ox = xs[a0]
-    oy = ys[a0]
-    oz = zs[a0]
+    ox = xs[0]
+    oy = ys[0]
+    oz = zs[0]
     m = 0
     support = 0
     sx = 0.0
@@ -262,17 +276,18 @@ def _fit_plane(xs, ys, zs, a0, a1, stride, excl, plane, band, zcap, ridge, thr):
     syy = 0.0
     sxz = 0.0
     syz = 0.0
-    for j in range(a0, a1, stride):
-        if excl[j]:
-            continue
-        dist = pnx * xs[j] + pny * ys[j] + pnz * zs[j] + pd
-        if abs(dist) < thr:
-            support += 1
-        if dist >= band or dist <= -band or zs[j] > zcap:
-            continue
-        dx = xs[j] - ox
-        dy = ys[j] - oy
-        dz = zs[j] - oz
+    for j in range(xs.shape[0]):
+        x = xs[j]
+        y = ys[j]
+        z = zs[j]
+        use = not excl[j]
+        dist = pnx * x + pny * y + pnz * z + pd
+        support += use & (abs(dist) < thr)
+        sel = use & (dist < band) & (dist > -band) & (z <= zcap)
+        w = 1.0 if sel else 0.0
+        dx = w * (x - ox)
+        dy = w * (y - oy)
+        dz = w * (z - oz)
         sx += dx
         sy += dy
         sz += dz
@@ -281,7 +296,7 @@ def _fit_plane(xs, ys, zs, a0, a1, stride, excl, plane, band, zcap, ridge, thr):
         syy += dy * dy
         sxz += dx * dz
         syz += dy * dz
-        m += 1
+        m += sel
     if m < 3:
         return 0.0, 0.0, 1.0, 0.0, False, support
     mx = sx / m
@@ -306,6 +321,7 @@ def _fit_plane(xs, ys, zs, a0, a1, stride, excl, plane, band, zcap, ridge, thr):
     nz = inv
     d = -(nx * (mx + ox) + ny * (my + oy) + nz * (mz + oz))
     return nx, ny, nz, d, True, support
+
 
 
 @nb.njit(cache=True, nogil=True, fastmath=True)
@@ -403,10 +419,10 @@ def _bin_plane(
     xs,
     ys,
     zs,
-    a0,
-    a1,
     excl,
     low,
+    sub,
+    sub_excl,
     lpr_points,
     seed_height,
     refit,
@@ -415,25 +431,28 @@ def _bin_plane(
     ridge,
     min_support,
 ):
-    """Local plane of the points ``a0:a1`` (see the module docstring, step 2).
+    """Local plane of one bin's points ``xs, ys, zs`` (m,) (see the module docstring, step 2).
 
     A plane that fewer than ``min_support`` of the bin's points support (within
     ``threshold``) lies on a few stray returns below the road (multipath "mirror" points
     under a vehicle or cyclist): those points and everything under the plane are excluded
-    and the fit is redone, at most twice. Returns ``(nx, ny, nz, d, ok)``.
+    and the fit is redone, at most twice. ``excl`` (m,) bool must be all False on entry and is
+    all False again on return; ``low`` (>= lpr_points), ``sub`` (3, >= 2 FIT_POINTS) and
+    ``sub_excl`` (>= 2 FIT_POINTS) are scratch. Returns ``(nx, ny, nz, d, ok)``.
     """
-    m = a1 - a0
-    # Dense near-range bins are fitted on an even subsample of at most ~FIT_POINTS points
-    # (the lowest-point search and the classification always use every point).
+    m = xs.shape[0]
+    # Dense near-range bins are refitted on an even subsample (every ``stride``-th point, at
+    # most 2 FIT_POINTS of them); the lowest-point search, the seed fit and the
+    # classification always use every point.
     stride = max(1, m // FIT_POINTS)
-    for j in range(a0, a1):
-        excl[j] = False
+    n_sub = (m + stride - 1) // stride
     nx, ny, nz, d, ok = 0.0, 0.0, 1.0, 0.0, False
+    excluded = False
     for _attempt in range(3):
         # lowest point representative: mean of the k lowest heights (insertion selection)
         k = lpr_points
         nlow = 0
-        for j in range(a0, a1):
+        for j in range(m):
             if excl[j]:
                 continue
             z = zs[j]
@@ -449,32 +468,45 @@ def _bin_plane(
                 q -= 1
             low[q] = z
         if nlow < 3:
-            return nx, ny, nz, d, ok
+            break
         lpr = 0.0
         for j in range(nlow):
             lpr += low[j]
         lpr /= nlow
         zseed = max(lpr + seed_height, low[2])
         nx, ny, nz, d, ok, _ = _fit_plane(
-            xs, ys, zs, a0, a1, 1, excl, (0.0, 0.0, 1.0, 0.0), np.inf, zseed, ridge, 0.0
+            xs, ys, zs, excl, (0.0, 0.0, 1.0, 0.0), _NO_LIMIT, zseed, ridge, 0.0
         )
         if not ok:
-            return nx, ny, nz, d, ok
+            break
+        if stride == 1:
+            fx, fy, fz, fe = xs, ys, zs, excl
+        else:
+            for q in range(n_sub):
+                sub[0, q] = xs[q * stride]
+                sub[1, q] = ys[q * stride]
+                sub[2, q] = zs[q * stride]
+                sub_excl[q] = excl[q * stride]
+            fx, fy, fz, fe = sub[0, :n_sub], sub[1, :n_sub], sub[2, :n_sub], sub_excl[:n_sub]
         support = 0
         for it in range(iterations + 1):
             # the last pass only counts the support of the final plane
             band = refit if it < iterations else 0.0
             nx2, ny2, nz2, d2, ok2, support = _fit_plane(
-                xs, ys, zs, a0, a1, stride, excl, (nx, ny, nz, d), band, np.inf, ridge, threshold
+                fx, fy, fz, fe, (nx, ny, nz, d), band, _NO_LIMIT, ridge, threshold
             )
             if it == iterations or not ok2:
                 break
             nx, ny, nz, d = nx2, ny2, nz2, d2
         if support * stride >= min_support * m:
-            return nx, ny, nz, d, True
-        for j in range(a0, a1):
+            ok = True
+            break
+        for j in range(m):
             if nx * xs[j] + ny * ys[j] + nz * zs[j] + d < threshold:
                 excl[j] = True
+        excluded = True
+    if excluded:
+        excl[:] = False
     return nx, ny, nz, d, ok
 
 
@@ -500,38 +532,48 @@ def _grid_ground(
     reference_radius,
     ridge,
     min_support,
+    bins,
+    xs,
+    ys,
+    zs,
+    excl,
 ):
     """Signed height of every point above its bin's final local plane; see module docs.
 
-    Returns (height (N,), planes (n_bins, 4), own (n_bins,) bool: bin kept its own plane).
+    ``pts`` is (N, >=3) float32/float64; ``bins`` (int32), ``xs, ys, zs`` (float64) and
+    ``excl`` (bool) are scratch of length N (see :mod:`fusionmot.lidar._scratch`).
+
+    Returns (height (N,) float64, ground mask (N,) bool, planes (n_bins, 4), own (n_bins,)
+    bool: bin kept its own plane).
     """
     n = pts.shape[0]
-    bins = _bin_index(
-        pts[:, 0], pts[:, 1], zone_radii, zone_ring_start, zone_ring_width, ring_nsec, ring_offset
+    start = _bin_points(
+        pts, zone_radii, zone_ring_start, zone_ring_width, ring_nsec, ring_offset, n_bins, bins
     )
-    order, start = _counting_sort(bins, n_bins)
-    xs, ys, zs = _gather_columns(pts, order)
+    _scatter_by_bin(pts, bins, start, xs, ys, zs)
+    excl[:] = False
     low = np.empty(max(lpr_points, 3))
+    sub = np.empty((3, 2 * FIT_POINTS))
+    sub_excl = np.zeros(2 * FIT_POINTS, dtype=np.bool_)
     refit = 0.5 * threshold  # tighter than the classification threshold: object bottoms
     # inside a bin would otherwise lift the plane
 
     # Pass 1: independent local plane per bin.
     fit = np.zeros((n_bins, 4))
     fitted = np.zeros(n_bins, dtype=np.bool_)
-    excl = np.zeros(n, dtype=np.bool_)
     for b in range(n_bins):
         a0 = start[b]
         a1 = start[b + 1]
         if a1 - a0 < min_bin_points:
             continue
         nx, ny, nz, d, ok = _bin_plane(
-            xs,
-            ys,
-            zs,
-            a0,
-            a1,
-            excl,
+            xs[a0:a1],
+            ys[a0:a1],
+            zs[a0:a1],
+            excl[a0:a1],
             low,
+            sub,
+            sub_excl,
             lpr_points,
             seed_height,
             refit,
@@ -625,17 +667,20 @@ def _grid_ground(
                 planes[b, 2] = rnz
                 planes[b, 3] = rd
 
-    # Pass 3: signed height of every point above its bin's plane.
+    # Pass 3: signed height of every point above its bin's plane, and the ground mask.
     height = np.empty(n)
+    mask = np.empty(n, dtype=np.bool_)
     for i in range(n):
         b = bins[i]
-        height[i] = (
+        h = (
             planes[b, 0] * pts[i, 0]
             + planes[b, 1] * pts[i, 1]
             + planes[b, 2] * pts[i, 2]
             + planes[b, 3]
         )
-    return height, planes, own
+        height[i] = h
+        mask[i] = h < threshold
+    return height, mask, planes, own
 
 
 # --------------------------------------------------------------------------------------
@@ -658,6 +703,7 @@ class GridGround:
         self.last_planes: np.ndarray | None = None
         #: (n_bins,) bool, bins that kept their own fitted plane in the last call.
         self.last_own: np.ndarray | None = None
+        self._scratch = Scratch()
 
     def __call__(self, xyz: np.ndarray) -> GroundResult:
         """Segment finite (N, >=3) points (float32 or float64; extra columns are ignored).
@@ -670,7 +716,9 @@ class GridGround:
         if pts.dtype not in (np.float32, np.float64):
             pts = pts.astype(np.float64)
         pts = np.ascontiguousarray(pts)
-        height, planes, own = _grid_ground(
+        n = pts.shape[0]
+        scratch = self._scratch
+        height, mask, planes, own = _grid_ground(
             pts,
             g.zone_radii,
             g.zone_ring_start,
@@ -691,10 +739,15 @@ class GridGround:
             c.reference_radius,
             c.plane_ridge,
             c.min_plane_support,
+            scratch.get("bins", n, np.int32),
+            scratch.get("xs", n, np.float64),
+            scratch.get("ys", n, np.float64),
+            scratch.get("zs", n, np.float64),
+            scratch.get("excl", n, np.bool_),
         )
         self.last_planes = planes
         self.last_own = own
-        return GroundResult(mask=height < c.ground_threshold, height=height)
+        return GroundResult(mask=mask, height=height)
 
 
 def estimate_sensor_height(xyz: np.ndarray) -> float:
