@@ -29,6 +29,8 @@ import math
 import numba as nb
 import numpy as np
 
+from ._scratch import Scratch
+
 #: Above this many grid blocks (a cloud spread over kilometres) :func:`euclidean_clusters`
 #: falls back to scipy rather than allocate a huge block table.
 MAX_GRID_BLOCKS = 4_000_000
@@ -36,6 +38,7 @@ MAX_GRID_BLOCKS = 4_000_000
 __all__ = [
     "euclidean_clusters",
     "group_by_label",
+    "group_clusters",
     "dbscan_clusters",
     "convex_hull",
     "fit_lshape",
@@ -53,18 +56,13 @@ def _find(parent, i):
 
 
 @nb.njit(cache=True, nogil=True)
-def radix_argsort(keys, max_key):
-    """Stable argsort of non-negative int64 ``keys`` (all ``<= max_key``) by LSD radix sort.
+def _radix_argsort_into(keys, max_key, order, skey, order2, skey2):
+    """:func:`radix_argsort` into caller-provided int64 buffers of ``keys``' length.
 
-    ``ceil(bits / 11)`` counting-sort passes of at most 2048 buckets each (one pass for up to
-    2048 distinct values): O(M) where ``np.argsort`` is O(M log M) and not stable.
+    ``skey2`` may be ``keys`` itself (read only before the first pass).
 
-    Returns
-    -------
-    order : ndarray of int64, shape (M,)
-        ``keys[order]`` is sorted; equal keys keep their input order.
-    sorted_keys : ndarray of int64, shape (M,)
-        ``keys[order]``.
+    Returns ``(order, sorted_keys)``: two of the four buffers (which ones depends on the
+    number of passes).
     """
     m = keys.shape[0]
     nbits = 1
@@ -74,11 +72,10 @@ def radix_argsort(keys, max_key):
     bits = (nbits + passes - 1) // passes
     n_buckets = 1 << bits
     mask = n_buckets - 1
-    order = np.arange(m)
-    skey = keys.copy()
-    order2 = np.empty(m, np.int64)
-    skey2 = np.empty(m, np.int64)
     pos = np.empty(n_buckets, np.int64)
+    for i in range(m):
+        order[i] = i
+        skey[i] = keys[i]
     for p in range(passes):
         shift = p * bits
         pos[:] = 0
@@ -102,12 +99,40 @@ def radix_argsort(keys, max_key):
 
 
 @nb.njit(cache=True, nogil=True)
-def _grid_cells(pts, cell, x0, y0, z0, nvy, nvz):
+def radix_argsort(keys, max_key):
+    """Stable argsort of non-negative int64 ``keys`` (all ``<= max_key``) by LSD radix sort.
+
+    ``ceil(bits / 11)`` counting-sort passes of at most 2048 buckets each (one pass for up to
+    2048 distinct values): O(M) where ``np.argsort`` is O(M log M) and not stable.
+
+    Returns
+    -------
+    order : ndarray of int64, shape (M,)
+        ``keys[order]`` is sorted; equal keys keep their input order.
+    sorted_keys : ndarray of int64, shape (M,)
+        ``keys[order]``.
+    """
+    m = keys.shape[0]
+    order, skey = _radix_argsort_into(
+        keys,
+        max_key,
+        np.empty(m, np.int64),
+        np.empty(m, np.int64),
+        np.empty(m, np.int64),
+        np.empty(m, np.int64),
+    )
+    return order.copy(), skey.copy()
+
+
+@nb.njit(cache=True, nogil=True)
+def _grid_cells(pts, cell, x0, y0, z0, nvy, nvz, iwork, fwork):
     """Sort points into the cells of a grid (edge ``cell``, low corner ``(x0, y0, z0)``).
 
     Cells are ordered by (block of 8 x 8 columns, column in the block, ``iz``): the cells of
     one ``(ix, iy)`` column are consecutive with ``iz`` increasing, and neighbouring columns
-    are close in memory. One radix sort of a per-point key, no comparison sort.
+    are close in memory. One radix sort of a per-point key, no comparison sort. ``iwork``
+    (int64, >= 5 M + 1) and ``fwork`` (float64, >= 3 M) are scratch; ``perm``, ``vstart``
+    and ``px, py, pz`` are views of them.
 
     Returns
     -------
@@ -123,7 +148,7 @@ def _grid_cells(pts, cell, x0, y0, z0, nvy, nvz):
     """
     m = pts.shape[0]
     ncy = nvy // 8 + 1
-    key = np.empty(m, np.int64)
+    key = iwork[:m]
     max_key = 0
     for i in range(m):
         ix = int((pts[i, 0] - x0) / cell)
@@ -132,8 +157,10 @@ def _grid_cells(pts, cell, x0, y0, z0, nvy, nvz):
         col = ((ix >> 3) * ncy + (iy >> 3)) * 64 + ((ix & 7) << 3) + (iy & 7)
         key[i] = col * nvz + iz
         max_key = max(max_key, key[i])
-    perm, skey = radix_argsort(key, max_key)
-    vstart = np.empty(m + 1, np.int64)
+    perm, skey = _radix_argsort_into(
+        key, max_key, iwork[m : 2 * m], iwork[2 * m : 3 * m], iwork[3 * m : 4 * m], key
+    )
+    vstart = iwork[4 * m : 5 * m + 1]
     nv = 0
     for j in range(m):
         if j == 0 or skey[j] != skey[j - 1]:
@@ -141,9 +168,9 @@ def _grid_cells(pts, cell, x0, y0, z0, nvy, nvz):
             nv += 1
     vstart[nv] = m
     vstart = vstart[: nv + 1]
-    px = np.empty(m)
-    py = np.empty(m)
-    pz = np.empty(m)
+    px = fwork[:m]
+    py = fwork[m : 2 * m]
+    pz = fwork[2 * m : 3 * m]
     box = np.empty((nv, 6))
     vix = np.empty(nv, np.int64)
     viy = np.empty(nv, np.int64)
@@ -325,10 +352,11 @@ def _union_cells(vstart, vix, viy, viz, px, py, pz, box, nvx, nvy, tol):
 
 
 @nb.njit(cache=True, nogil=True, fastmath=True)
-def _grid_euclidean(pts, tol):
+def _grid_euclidean(pts, tol, iwork, fwork):
     """Exact Euclidean clustering on a grid of cells with diagonal ``tol``; see module docs.
 
-    Returns (labels (M,) int64 in [0, K), K, cell_centroids (V, 3), cell_labels (V,)).
+    ``iwork`` (int64, >= 5 M + 1) and ``fwork`` (float64, >= 3 M) are scratch. Returns
+    (labels (M,) int64 in [0, K), K, cell_centroids (V, 3), cell_labels (V,)).
     """
     m = pts.shape[0]
     if m == 0:
@@ -351,7 +379,7 @@ def _grid_euclidean(pts, tol):
     nvy = int((ymax - ymin) / cell) + 1
     nvz = int((zmax - zmin) / cell) + 1
     perm, vstart, vix, viy, viz, px, py, pz, box = _grid_cells(
-        pts, cell, xmin, ymin, zmin, nvy, nvz
+        pts, cell, xmin, ymin, zmin, nvy, nvz, iwork, fwork
     )
     parent = _union_cells(vstart, vix, viy, viz, px, py, pz, box, nvx, nvy, tol)
 
@@ -401,7 +429,7 @@ def _finite_span(pts):
 
 
 def euclidean_clusters(
-    xyz: np.ndarray, tolerance: float
+    xyz: np.ndarray, tolerance: float, scratch: Scratch | None = None
 ) -> tuple[np.ndarray, int, np.ndarray, np.ndarray]:
     """Exact Euclidean clustering (module docstring): connected components of the graph
     linking every two points closer than ``tolerance``.
@@ -412,6 +440,8 @@ def euclidean_clusters(
         Finite points [m].
     tolerance : float
         Linking distance [m] (``<=`` links).
+    scratch : Scratch, optional
+        Where to take the temporary arrays from (reused between calls); fresh ones if None.
 
     Returns
     -------
@@ -458,7 +488,15 @@ def euclidean_clusters(
         graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
         k, labels = connected_components(graph, directed=False)
         return labels.astype(np.int64), int(k), np.zeros((0, 3)), np.zeros(0, np.int64)
-    labels, k, vc, vlabel = _grid_euclidean(pts, float(tolerance))
+    m = pts.shape[0]
+    if scratch is None:
+        scratch = Scratch()
+    labels, k, vc, vlabel = _grid_euclidean(
+        pts,
+        float(tolerance),
+        scratch.get("cluster_int", 5 * m + 1, np.int64),
+        scratch.get("cluster_float", 3 * m, np.float64),
+    )
     return labels, int(k), vc, vlabel
 
 
@@ -517,8 +555,12 @@ def group_by_label(labels, k):
 
 
 @nb.njit(cache=True, nogil=True)
-def _cluster_stats(pts, labels, k, vc, vlabel, aux):
-    """Per-cluster count, point sums, z range, xy bounding box, cell-centroid sums, max aux."""
+def _cluster_stats(pts, labels, k, vc, vlabel, aux, aux_rows):
+    """Per-cluster count, point sums, z range, xy bounding box, cell-centroid sums, max aux.
+
+    Point ``i``'s aux value is ``aux[aux_rows[i]]``, or ``aux[i]`` when ``aux_rows`` is
+    empty. Sums run in point order (no fastmath), so they are reproducible.
+    """
     cnt = np.zeros(k, np.int64)
     amax = np.full(k, -np.inf)
     s = np.zeros((k, 3))
@@ -530,6 +572,7 @@ def _cluster_stats(pts, labels, k, vc, vlabel, aux):
         bb[c, 1] = -np.inf
         bb[c, 2] = np.inf
         bb[c, 3] = -np.inf
+    indirect = aux_rows.shape[0] > 0
     for i in range(pts.shape[0]):
         c = labels[i]
         if c < 0:
@@ -543,7 +586,7 @@ def _cluster_stats(pts, labels, k, vc, vlabel, aux):
         bb[c, 1] = max(bb[c, 1], pts[i, 0])
         bb[c, 2] = min(bb[c, 2], pts[i, 1])
         bb[c, 3] = max(bb[c, 3], pts[i, 1])
-        amax[c] = max(amax[c], aux[i])
+        amax[c] = max(amax[c], aux[aux_rows[i]] if indirect else aux[i])
     vs = np.zeros((k, 2))
     vn = np.zeros(k, np.int64)
     for v in range(vc.shape[0]):
@@ -556,6 +599,60 @@ def _cluster_stats(pts, labels, k, vc, vlabel, aux):
     return cnt, s, zlo, zhi, bb, vs, vn, amax
 
 
+@nb.njit(cache=True, nogil=True)
+def group_clusters(pts, labels, keep, rows):
+    """The points of the clusters ``keep``, grouped by cluster (one stable counting sort).
+
+    Parameters
+    ----------
+    pts : (M, 3) float64
+        Labelled points [m].
+    labels : (M,) int64
+        Cluster id of every point (< 0: none).
+    keep : (J,) int64
+        Cluster ids to gather, in output order.
+    rows : (M,) int64
+        A row number carried along with every point.
+
+    Returns
+    -------
+    points : (P, 3) float64
+        The points of the kept clusters; cluster ``keep[j]`` holds
+        ``points[start[j]:start[j + 1]]``, in input order.
+    point_rows : (P,) int64
+        ``rows`` of those points.
+    start : (J + 1,) int64
+    """
+    k = 0
+    for c in keep:
+        k = max(k, c + 1)
+    for c in labels:
+        k = max(k, c + 1)
+    slot = np.full(k, -1, np.int64)
+    for j in range(keep.shape[0]):
+        slot[keep[j]] = j
+    start = np.zeros(keep.shape[0] + 1, np.int64)
+    for c in labels:
+        if c >= 0 and slot[c] >= 0:
+            start[slot[c] + 1] += 1
+    for j in range(keep.shape[0]):
+        start[j + 1] += start[j]
+    pos = start[:-1].copy()
+    out = np.empty((start[-1], 3))
+    out_rows = np.empty(start[-1], np.int64)
+    for i in range(pts.shape[0]):
+        c = labels[i]
+        if c < 0 or slot[c] < 0:
+            continue
+        q = pos[slot[c]]
+        pos[slot[c]] = q + 1
+        out[q, 0] = pts[i, 0]
+        out[q, 1] = pts[i, 1]
+        out[q, 2] = pts[i, 2]
+        out_rows[q] = rows[i]
+    return out, out_rows, start
+
+
 def cluster_statistics(
     xyz: np.ndarray,
     labels: np.ndarray,
@@ -563,6 +660,7 @@ def cluster_statistics(
     cell_centroids: np.ndarray | None = None,
     cell_labels: np.ndarray | None = None,
     aux: np.ndarray | None = None,
+    aux_rows: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
     """Per-cluster statistics of labelled points (label < 0 = unclustered).
 
@@ -570,7 +668,8 @@ def cluster_statistics(
     ``z_min``, ``z_max`` (K,), ``bbox`` (K, 4) as ``(x_min, x_max, y_min, y_max)``,
     ``cell_mean`` (K, 2), the mean of the cluster's cell centroids (the point mean's xy when
     no cells are given), and ``aux_max`` (K,), the per-cluster maximum of ``aux`` (e.g. the
-    height above ground; -inf when not given).
+    height above ground; -inf when not given). With ``aux_rows`` (M,), point ``i``'s value is
+    ``aux[aux_rows[i]]`` (``aux`` then covers a larger cloud), else ``aux[i]``.
     """
     pts = np.ascontiguousarray(xyz, dtype=np.float64)
     if cell_centroids is None or cell_labels is None:
@@ -578,6 +677,7 @@ def cluster_statistics(
         cell_labels = np.zeros(0, np.int64)
     if aux is None:
         aux = np.full(pts.shape[0], -np.inf)
+        aux_rows = None
     cnt, s, zlo, zhi, bb, vs, vn, amax = _cluster_stats(
         pts,
         np.asarray(labels, np.int64),
@@ -585,6 +685,7 @@ def cluster_statistics(
         np.ascontiguousarray(cell_centroids, np.float64),
         np.asarray(cell_labels, np.int64),
         np.ascontiguousarray(aux, np.float64),
+        np.zeros(0, np.int64) if aux_rows is None else np.asarray(aux_rows, np.int64),
     )
     with np.errstate(invalid="ignore", divide="ignore"):
         mean = s / cnt[:, None]

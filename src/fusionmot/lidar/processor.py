@@ -34,13 +34,14 @@ import numpy as np
 
 from ..geometry import Box3D
 from ..types import LidarMeasurement
+from ._scratch import Scratch
 from .cluster import (
     cluster_statistics,
     convex_hull,
     dbscan_clusters,
     euclidean_clusters,
     fit_lshape,
-    group_by_label,
+    group_clusters,
 )
 from .config import LidarConfig
 from .ground import GridGround, GroundResult, PatchworkGround, make_ground
@@ -94,20 +95,24 @@ def _all_finite(arr):
 
 
 @nb.njit(cache=True, nogil=True)
-def _candidates(xyz, ground, height, max_height, r_min2, r_max2):
-    """Rows of the non-ground points inside the ROI and their coordinates."""
-    n = xyz.shape[0]
-    idx = np.empty(n, np.int64)
+def _candidates(xyz, ground, height, max_height, r_min2, r_max2, idx, sub):
+    """Non-ground points inside the region of interest; returns their number ``m``.
+
+    Writes their rows into ``idx[:m]`` and their coordinates (float64) into ``sub[:m]``
+    (scratch of shapes (N,) and (N, 3)).
+    """
     m = 0
-    for i in range(n):
+    for i in range(xyz.shape[0]):
         if ground[i] or height[i] >= max_height:
             continue
         r2 = xyz[i, 0] * xyz[i, 0] + xyz[i, 1] * xyz[i, 1]
         if r2 < r_min2 or r2 > r_max2:
             continue
         idx[m] = i
+        for j in range(3):
+            sub[m, j] = xyz[i, j]
         m += 1
-    return idx[:m], _take_xyz(xyz, idx[:m])
+    return m
 
 
 @dataclass(frozen=True, eq=False)
@@ -143,6 +148,37 @@ class Cluster:
     points: np.ndarray = field(repr=False)
     indices: np.ndarray = field(repr=False)
     box_fit_step_deg: float = field(default=1.0, repr=False)
+
+    @classmethod
+    def _from_fields(
+        cls,
+        x: float,
+        y: float,
+        n_points: int,
+        z_min: float,
+        z_max: float,
+        centroid: np.ndarray,
+        height_above_ground: float,
+        points: np.ndarray,
+        indices: np.ndarray,
+        box_fit_step_deg: float,
+    ) -> Cluster:
+        """A Cluster built without the frozen dataclass ``__init__`` (which pays one
+        ``object.__setattr__`` per field: most of the Python cost of a scan's clusters)."""
+        obj = object.__new__(cls)
+        obj.__dict__.update(
+            x=x,
+            y=y,
+            n_points=n_points,
+            z_min=z_min,
+            z_max=z_max,
+            centroid=centroid,
+            height_above_ground=height_above_ground,
+            points=points,
+            indices=indices,
+            box_fit_step_deg=box_fit_step_deg,
+        )
+        return obj
 
     @cached_property
     def footprint(self) -> np.ndarray:
@@ -241,6 +277,7 @@ class LidarProcessor:
         self.last_stats: dict[str, float] = {}
         self.last_ground_mask = np.zeros(0, dtype=bool)
         self._warned_nonfinite = False
+        self._scratch = Scratch()
 
     # ------------------------------------------------------------------ helpers
     def _finite(self, points: object) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
@@ -339,16 +376,24 @@ class LidarProcessor:
             self.last_ground_mask[rows] = ground.mask
         t1 = time.perf_counter()
 
-        cand_idx, sub = _candidates(
+        n = xyz.shape[0]
+        scratch = self._scratch
+        n_cand = _candidates(
             xyz,
             ground.mask,
             ground.height,
             c.max_height_above_ground,
             c.min_range**2,
             c.max_range**2,
+            scratch.get("cand_idx", n, np.int64),
+            scratch.get("cand_xyz", 3 * n, np.float64).reshape(n, 3),
         )
+        cand_idx = scratch.get("cand_idx", n, np.int64)[:n_cand]
+        sub = scratch.get("cand_xyz", 3 * n, np.float64).reshape(n, 3)[:n_cand]
         if c.cluster_method == "euclidean":
-            labels, k, cells, cell_labels = euclidean_clusters(sub, c.cluster_tolerance)
+            labels, k, cells, cell_labels = euclidean_clusters(
+                sub, c.cluster_tolerance, scratch
+            )
         else:
             labels, k = dbscan_clusters(
                 sub, c.cluster_tolerance, c.dbscan_min_points, c.dbscan_voxel_size
@@ -356,7 +401,7 @@ class LidarProcessor:
             cells, cell_labels = None, None
         t2 = time.perf_counter()
 
-        st = cluster_statistics(sub, labels, k, cells, cell_labels, ground.height[cand_idx])
+        st = cluster_statistics(sub, labels, k, cells, cell_labels, ground.height, cand_idx)
         bb = st["bbox"]
         extent = np.hypot(bb[:, 1] - bb[:, 0], bb[:, 3] - bb[:, 2])
         good = (
@@ -369,37 +414,38 @@ class LidarProcessor:
         keep = np.flatnonzero(good)
         clusters: list[Cluster] = []
         if keep.size:
-            # Group the candidate points by cluster with one O(M) counting sort; each
-            # cluster's points and row indices are then read-only views (slices).
-            order, start = group_by_label(np.asarray(labels, np.int64), k)
-            grouped = sub[order]
-            grouped.setflags(write=False)
+            # The kept clusters' points and input rows, grouped by cluster with one O(M)
+            # counting sort; each cluster's points and rows are read-only slices of them.
             row_of = cand_idx if rows is None else rows[cand_idx]
-            grouped_rows = row_of[order]
+            grouped, grouped_rows, start = group_clusters(
+                sub, np.asarray(labels, np.int64), keep, row_of
+            )
+            grouped.setflags(write=False)
             grouped_rows.setflags(write=False)
             pos = st["cell_mean"] if c.position == "voxel_centroid" else st["mean"][:, :2]
-            a0 = start[keep].tolist()
-            a1 = start[keep + 1].tolist()
+            bounds = start.tolist()
             xs = pos[keep, 0].tolist()
             ys = pos[keep, 1].tolist()
             counts = st["count"][keep].tolist()
             zlo = st["z_min"][keep].tolist()
             zhi = st["z_max"][keep].tolist()
             top = st["aux_max"][keep].tolist()
-            means = st["mean"][keep]
+            means = list(st["mean"][keep])  # row views
+            step = c.box_fit_step_deg
             for j in range(keep.size):
+                a0, a1 = bounds[j], bounds[j + 1]
                 clusters.append(
-                    Cluster(
-                        x=xs[j],
-                        y=ys[j],
-                        n_points=counts[j],
-                        z_min=zlo[j],
-                        z_max=zhi[j],
-                        centroid=means[j],
-                        height_above_ground=top[j],
-                        points=grouped[a0[j] : a1[j]],
-                        indices=grouped_rows[a0[j] : a1[j]],
-                        box_fit_step_deg=c.box_fit_step_deg,
+                    Cluster._from_fields(
+                        xs[j],
+                        ys[j],
+                        counts[j],
+                        zlo[j],
+                        zhi[j],
+                        means[j],
+                        top[j],
+                        grouped[a0:a1],
+                        grouped_rows[a0:a1],
+                        step,
                     )
                 )
             if c.position == "box":
@@ -411,7 +457,7 @@ class LidarProcessor:
         t3 = time.perf_counter()
         stats.update(
             n_ground=int(np.count_nonzero(ground.mask)),
-            n_candidates=int(cand_idx.size),
+            n_candidates=int(n_cand),
             n_raw_clusters=int(k),
             n_clusters=len(clusters),
             t_ground_ms=(t1 - t0) * 1e3,
