@@ -26,9 +26,9 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
 
+from ._jit import njit
 from ._scratch import Scratch
 
 #: Above this many grid blocks (a cloud spread over kilometres) :func:`euclidean_clusters`
@@ -46,7 +46,7 @@ __all__ = [
 ]
 
 
-@nb.njit(cache=True, nogil=True, inline="always")
+@njit(nogil=True, inline="always")
 def _find(parent, i):
     """Root of ``i`` in the union-find forest ``parent`` (path halving)."""
     while parent[i] != i:
@@ -55,7 +55,7 @@ def _find(parent, i):
     return i
 
 
-@nb.njit(cache=True, nogil=True)
+@njit(nogil=True)
 def _radix_argsort_into(keys, max_key, order, skey, order2, skey2):
     """:func:`radix_argsort` into caller-provided int64 buffers of ``keys``' length.
 
@@ -98,7 +98,7 @@ def _radix_argsort_into(keys, max_key, order, skey, order2, skey2):
     return order, skey
 
 
-@nb.njit(cache=True, nogil=True)
+@njit(nogil=True)
 def radix_argsort(keys, max_key):
     """Stable argsort of non-negative int64 ``keys`` (all ``<= max_key``) by LSD radix sort.
 
@@ -124,7 +124,7 @@ def radix_argsort(keys, max_key):
     return order.copy(), skey.copy()
 
 
-@nb.njit(cache=True, nogil=True)
+@njit(nogil=True)
 def _grid_cells(pts, cell, x0, y0, z0, nvy, nvz, iwork, fwork):
     """Sort points into the cells of a grid (edge ``cell``, low corner ``(x0, y0, z0)``).
 
@@ -230,7 +230,7 @@ _FORWARD_COLUMNS = (
 )
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
+@njit(nogil=True, fastmath=True)
 def _union_cells(vstart, vix, viy, viz, px, py, pz, box, nvx, nvy, tol):
     """Union-find over the occupied cells: the connected components of the linking graph.
 
@@ -351,7 +351,7 @@ def _union_cells(vstart, vix, viy, viz, px, py, pz, box, nvx, nvy, tol):
     return parent
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
+@njit(nogil=True, fastmath=True)
 def _grid_euclidean(pts, tol, iwork, fwork):
     """Exact Euclidean clustering on a grid of cells with diagonal ``tol``; see module docs.
 
@@ -409,7 +409,7 @@ def _grid_euclidean(pts, tol, iwork, fwork):
     return labels, k, vc, vlabel
 
 
-@nb.njit(cache=True, nogil=True)
+@njit(nogil=True)
 def _finite_span(pts):
     """(all finite, x span, y span, z span) of an (M, 3) array, in one pass."""
     if pts.shape[0] == 0:
@@ -530,7 +530,7 @@ def dbscan_clusters(
     return labels, n
 
 
-@nb.njit(cache=True, nogil=True)
+@njit(nogil=True)
 def group_by_label(labels, k):
     """Stable O(M + K) grouping of labels in ``[-1, K)`` (-1 = unclustered, sorted last).
 
@@ -554,7 +554,7 @@ def group_by_label(labels, k):
     return order, start
 
 
-@nb.njit(cache=True, nogil=True)
+@njit(nogil=True)
 def _cluster_stats(pts, labels, k, vc, vlabel, aux, aux_rows):
     """Per-cluster count, point sums, z range, xy bounding box, cell-centroid sums, max aux.
 
@@ -599,7 +599,7 @@ def _cluster_stats(pts, labels, k, vc, vlabel, aux, aux_rows):
     return cnt, s, zlo, zhi, bb, vs, vn, amax
 
 
-@nb.njit(cache=True, nogil=True)
+@njit(nogil=True)
 def group_clusters(pts, labels, keep, rows):
     """The points of the clusters ``keep``, grouped by cluster (one stable counting sort).
 
@@ -735,7 +735,7 @@ def convex_hull(xy: np.ndarray) -> np.ndarray:
     return hull
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True, inline="always")
+@njit(nogil=True, fastmath=True, inline="always")
 def _extents(x, y, c, s, stride):
     """(lo1, hi1, lo2, hi2): ranges of every ``stride``-th point projected on ``e1 = (c, s)``
     and ``e2 = (-s, c)``."""
@@ -753,7 +753,7 @@ def _extents(x, y, c, s, stride):
     return lo1, hi1, lo2, hi2
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
+@njit(nogil=True, fastmath=True)
 def _lshape(x, y, step, d0, max_points):
     """Numba core of :func:`fit_lshape`: best heading in radians and the rectangle."""
     n = x.shape[0]

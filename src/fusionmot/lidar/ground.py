@@ -51,9 +51,9 @@ import logging
 import math
 from dataclasses import dataclass
 
-import numba as nb
 import numpy as np
 
+from ._jit import njit
 from ._scratch import Scratch
 from .config import LidarConfig
 
@@ -149,7 +149,7 @@ class PolarGrid:
 # --------------------------------------------------------------------------------------
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True, inline="always")
+@njit(nogil=True, fastmath=True, inline="always")
 def fast_atan2(y, x):
     """atan2 to about 1e-5 rad (odd minimax polynomial on [0, 1]); enough for binning."""
     ax = abs(x)
@@ -169,7 +169,7 @@ def fast_atan2(y, x):
     return r
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
+@njit(nogil=True, fastmath=True)
 def _bin_points(
     pts, zone_radii, zone_ring_start, zone_ring_width, ring_nsec, ring_offset, n_bins, bins
 ):
@@ -224,7 +224,7 @@ def _bin_points(
     return start
 
 
-@nb.njit(cache=True, nogil=True)
+@njit(nogil=True)
 def _scatter_by_bin(pts, bins, start, xs, ys, zs):
     """Copy the coordinates into bin order (a stable counting sort, read sequentially).
 
@@ -246,7 +246,7 @@ def _scatter_by_bin(pts, bins, start, xs, ys, zs):
 _NO_LIMIT = 1e300
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
+@njit(nogil=True, fastmath=True)
 def _fit_plane(xs, ys, zs, excl, plane, band, zcap, ridge, thr):
     """Ridge least-squares plane ``z = mz + a (x - mx) + b (y - my)`` through selected points.
 
@@ -324,7 +324,7 @@ def _fit_plane(xs, ys, zs, excl, plane, band, zcap, ridge, thr):
 
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
+@njit(nogil=True, fastmath=True)
 def _ls_plane(x, y, h, keep, ridge):
     """Ridge least-squares ``h = a x + b y + c`` over the kept entries; (a, b, c, count)."""
     k = 0
@@ -368,7 +368,7 @@ def _ls_plane(x, y, h, keep, ridge):
     return a, b, mh - a * mx - b * my, k
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
+@njit(nogil=True, fastmath=True)
 def _reference_plane(x, y, h, sa, sb, max_step, ridge):
     """Consensus plane ``h = a x + b y + c`` through the centre heights of bins.
 
@@ -414,7 +414,7 @@ def _reference_plane(x, y, h, sa, sb, max_step, ridge):
     return ba, bb, bc
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
+@njit(nogil=True, fastmath=True)
 def _bin_plane(
     xs,
     ys,
@@ -510,7 +510,7 @@ def _bin_plane(
     return nx, ny, nz, d, ok
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
+@njit(nogil=True, fastmath=True)
 def _grid_ground(
     pts,
     zone_radii,

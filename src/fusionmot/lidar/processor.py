@@ -29,11 +29,11 @@ import time
 from dataclasses import dataclass, field
 from functools import cached_property
 
-import numba as nb
 import numpy as np
 
 from ..geometry import Box3D
 from ..types import LidarMeasurement
+from ._jit import njit
 from ._scratch import Scratch
 from .cluster import (
     cluster_statistics,
@@ -51,7 +51,7 @@ __all__ = ["Cluster", "LidarProcessor", "as_point_array"]
 log = logging.getLogger(__name__)
 
 
-@nb.njit(cache=True, nogil=True, inline="always")
+@njit(nogil=True, inline="always")
 def _row_finite(arr, i):
     """True when the coordinates (first three columns) of row ``i`` are finite."""
     # x - x is 0 for a finite x and NaN for NaN/inf (no fastmath here, so it stays)
@@ -62,7 +62,7 @@ def _row_finite(arr, i):
     return acc == 0.0
 
 
-@nb.njit(cache=True, nogil=True, inline="always")
+@njit(nogil=True, inline="always")
 def _take_xyz(arr, rows):
     """float64 (len(rows), 3): the first three columns of the given rows."""
     out = np.empty((rows.shape[0], 3))
@@ -72,7 +72,7 @@ def _take_xyz(arr, rows):
     return out
 
 
-@nb.njit(cache=True, nogil=True)
+@njit(nogil=True)
 def _finite_rows(arr):
     """(xyz float64 (M, 3) of the rows with finite coordinates, their row indices)."""
     n = arr.shape[0]
@@ -85,7 +85,7 @@ def _finite_rows(arr):
     return _take_xyz(arr, rows[:m]), rows[:m]
 
 
-@nb.njit(cache=True, nogil=True)
+@njit(nogil=True)
 def _all_finite(arr):
     """True when the coordinates (first three columns) of every row are finite."""
     for i in range(arr.shape[0]):
@@ -94,7 +94,7 @@ def _all_finite(arr):
     return True
 
 
-@nb.njit(cache=True, nogil=True)
+@njit(nogil=True)
 def _candidates(xyz, ground, height, max_height, r_min2, r_max2, idx, sub):
     """Non-ground points inside the region of interest; returns their number ``m``.
 
