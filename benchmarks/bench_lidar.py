@@ -19,10 +19,19 @@ slow DBSCAN baselines ``--repeats-slow`` times) and the table shows, per stage, 
 scans of the per-scan minimum (min-of-N filters out the other users of a shared machine) and
 the median over all runs; "thread CPU" is ``time.thread_time`` (the CPU time of this thread,
 which excludes time spent descheduled by other processes, though not their cache pressure).
+
+A second table times the start of a fresh process (pinned the same way) that imports
+fusionmot, builds a ``LidarProcessor`` and calls ``process`` on one scan: with an empty numba
+cache (``NUMBA_CACHE_DIR`` set to a new temporary directory: every kernel is compiled) and
+again with that cache filled by the first process (the kernels are loaded; what is left is
+numba's own start-up). ``--no-first-call`` skips it.
+
 Run::
 
     .venv/bin/python benchmarks/bench_lidar.py            # ~1-2 min on a quiet core
     .venv/bin/python benchmarks/bench_lidar.py --json out.json
+
+The data folder is ``--data``, else ``$FUSIONMOT_SHARED_DATA``, else ``<repo>/../shared/data``.
 """
 
 from __future__ import annotations
@@ -41,7 +50,9 @@ for _var in (
 
 import argparse  # noqa: E402
 import json  # noqa: E402
+import subprocess  # noqa: E402
 import sys  # noqa: E402
+import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -52,7 +63,37 @@ from fusionmot.lidar.ground import PatchworkGround, RansacGround  # noqa: E402
 from fusionmot.lidar.io import read_kitti_bin  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
-DEFAULT_DATA = REPO.parent / "shared" / "data"
+DEFAULT_DATA = Path(os.environ.get("FUSIONMOT_SHARED_DATA", REPO.parent / "shared" / "data"))
+
+#: Run in a fresh process by :func:`first_call`: import, one process() call, a second call.
+_FIRST_CALL_SCRIPT = """
+import os, sys, time, json
+os.sched_setaffinity(0, {int(sys.argv[2])})
+t0 = time.perf_counter()
+from fusionmot.lidar import LidarProcessor
+from fusionmot.lidar.io import read_kitti_bin
+pts = read_kitti_bin(sys.argv[1])
+t1 = time.perf_counter()
+proc = LidarProcessor()
+proc.process(pts)
+t2 = time.perf_counter()
+proc.process(pts)
+t3 = time.perf_counter()
+print(json.dumps({"import": (t1 - t0) * 1e3, "first": (t2 - t1) * 1e3, "second": (t3 - t2) * 1e3}))
+"""
+
+
+def first_call(scan: Path, cpu: int, cache_dir: str) -> dict[str, float]:
+    """Import + first ``process`` call [ms] of a fresh, pinned process with this numba cache."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache_dir)
+    out = subprocess.run(
+        [sys.executable, "-c", _FIRST_CALL_SCRIPT, str(scan), str(cpu)],
+        env=env,
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def scan_paths(data: Path) -> list[Path]:
@@ -130,6 +171,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--voxel", type=float, default=0.15, help="voxel size of pipeline (b) [m]")
     ap.add_argument("--cpu", type=int, default=None, help="CPU to pin to (default: last one)")
     ap.add_argument("--json", type=Path, default=None, help="also write the results here")
+    ap.add_argument(
+        "--no-first-call", action="store_true", help="skip the fresh-process first-call timing"
+    )
     args = ap.parse_args(argv)
 
     cpus = sorted(os.sched_getaffinity(0))
@@ -220,8 +264,27 @@ def main(argv: list[str] | None = None) -> int:
         "Stage 'ground' includes input checks; 'cluster' includes the ROI selection, "
         "clustering and (ours) cluster statistics, filters and Cluster objects."
     )
+    starts: dict[str, dict[str, float]] = {}
+    if not args.no_first_call:
+        with tempfile.TemporaryDirectory(prefix="fusionmot-numba-") as cache_dir:
+            starts["cold cache"] = first_call(paths[-1], cpu, cache_dir)
+            starts["warm cache"] = first_call(paths[-1], cpu, cache_dir)
+        print()
+        print(
+            "| fusionmot in a fresh process | import + read scan ms | first process() ms "
+            "| second process() ms |"
+        )
+        print("|---|---|---|---|")
+        for name, r in starts.items():
+            print(f"| {name} | {r['import']:.0f} | {r['first']:.0f} | {r['second']:.1f} |")
+        print(
+            "Cold: NUMBA_CACHE_DIR is an empty temporary directory, every kernel is compiled; "
+            "warm: the same directory, filled by the cold run."
+        )
     if args.json:
-        args.json.write_text(json.dumps({"cpu": cpu, "results": results}, indent=2))
+        args.json.write_text(
+            json.dumps({"cpu": cpu, "results": results, "first_call": starts}, indent=2)
+        )
     return 0
 
 

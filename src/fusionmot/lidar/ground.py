@@ -151,13 +151,14 @@ class PolarGrid:
 
 @njit(nogil=True, fastmath=True, inline="always")
 def fast_atan2(y, x):
-    """atan2 to about 1e-5 rad (odd minimax polynomial on [0, 1]); enough for binning."""
+    """atan2 to about 1e-5 rad (odd minimax polynomial on [0, 1]); enough for binning.
+
+    Branch-free (so that loops calling it vectorise); ``fast_atan2(0, 0) = 0``.
+    """
     ax = abs(x)
     ay = abs(y)
     mx = max(ax, ay)
-    if mx == 0.0:
-        return 0.0
-    t = min(ax, ay) / mx
+    t = min(ax, ay) / (mx if mx > 0.0 else 1.0)
     t2 = t * t
     r = t * (0.9998660 + t2 * (-0.3302995 + t2 * (0.1801410 + t2 * (-0.0851330 + t2 * 0.0208351))))
     if ay > ax:
@@ -169,76 +170,113 @@ def fast_atan2(y, x):
     return r
 
 
+@njit(nogil=True)
+def split_columns(pts, x, y, z):
+    """Copy the first three columns of ``pts`` (N, >=3) into ``x, y, z`` (N,), same dtype.
+
+    Later passes then read contiguous arrays, which vectorise (strided rows of a (N, 4) scan
+    do not). Returns True when every coordinate is finite (``v - v`` is 0 for a finite ``v``
+    and NaN otherwise; no fastmath here).
+    """
+    acc = 0.0
+    for i in range(pts.shape[0]):
+        a = pts[i, 0]
+        b = pts[i, 1]
+        c = pts[i, 2]
+        x[i] = a
+        y[i] = b
+        z[i] = c
+        acc += np.float64((a - a) + (b - b) + (c - c))
+    return acc == 0.0
+
+
 @njit(nogil=True, fastmath=True)
 def _bin_points(
-    pts, zone_radii, zone_ring_start, zone_ring_width, ring_nsec, ring_offset, n_bins, bins
+    x,
+    y,
+    zone_radii,
+    zone_ring_start,
+    zone_ring_width,
+    ring_nsec,
+    ring_offset,
+    n_bins,
+    r_clamped,
+    azimuth,
+    zone,
+    bins,
 ):
     """Polar-grid bin of every point, and where each bin starts in bin order.
 
     Parameters
     ----------
-    pts : (N, >=3) float32 or float64
-        Points [m]; only x and y are read (in their own dtype: the radius of float32 input
-        is a float32, as it always was).
-    bins : (>=N,) int32
-        Output (scratch): ``bins[i]`` is the bin of point ``i``; the radius is clamped into
-        the grid, so every point has a bin.
+    x, y : (N,) float32 or float64
+        Coordinates [m]; the radius is computed in their own precision.
+    r_clamped, azimuth : (N,) float64
+        Scratch: the radius clamped into the grid [m] and the azimuth + pi [rad].
+    zone : (N,) int32
+        Scratch: the zone of every point.
+    bins : (N,) int32
+        Output: ``bins[i]`` is the bin of point ``i``; the radius is clamped into the grid,
+        so every point has a bin.
 
     Returns
     -------
     start : (n_bins + 1,) int64
         Bin ``b`` holds ``start[b + 1] - start[b]`` points.
+
+    Notes
+    -----
+    One simple loop per step, so that each vectorises: radius and azimuth; the zone, as the
+    number of inner zone edges at or below the radius (the edges increase); ring and sector;
+    the bin counts.
     """
-    n = pts.shape[0]
+    n = x.shape[0]
     n_zones = zone_radii.shape[0] - 1
     r_min = zone_radii[0]
     r_max = zone_radii[n_zones]
+    for i in range(n):
+        r = np.float64(math.sqrt(x[i] * x[i] + y[i] * y[i]))
+        r_clamped[i] = r_min if r < r_min else (r_max - 1e-9 if r >= r_max else r)
+        azimuth[i] = fast_atan2(y[i], x[i]) + math.pi
+    zone[:] = 0
+    for k in range(1, n_zones):
+        edge = zone_radii[k]
+        for i in range(n):
+            zone[i] += r_clamped[i] >= edge
+    last_ring = np.empty(n_zones, np.int64)  # last ring of every zone
+    for k in range(n_zones - 1):
+        last_ring[k] = zone_ring_start[k + 1] - 1
+    last_ring[n_zones - 1] = ring_nsec.shape[0] - 1
+    for i in range(n):
+        k = zone[i]
+        ring = int((r_clamped[i] - zone_radii[k]) / zone_ring_width[k])
+        g = min(zone_ring_start[k] + ring, last_ring[k])
+        ns = ring_nsec[g]
+        s = min(int(azimuth[i] * ns / (2.0 * math.pi)), ns - 1)
+        bins[i] = ring_offset[g] + s
     start = np.zeros(n_bins + 1, np.int64)
     for i in range(n):
-        x = pts[i, 0]
-        y = pts[i, 1]
-        r = math.sqrt(x * x + y * y)
-        if r < r_min:
-            r = r_min
-        elif r >= r_max:
-            r = r_max - 1e-9
-        z = 0
-        while z < n_zones - 1 and r >= zone_radii[z + 1]:
-            z += 1
-        ring = int((r - zone_radii[z]) / zone_ring_width[z])
-        g = zone_ring_start[z] + ring
-        if z < n_zones - 1 and g >= zone_ring_start[z + 1]:
-            g = zone_ring_start[z + 1] - 1
-        elif g >= ring_nsec.shape[0]:
-            g = ring_nsec.shape[0] - 1
-        ns = ring_nsec[g]
-        a = fast_atan2(y, x) + math.pi
-        s = int(a * ns / (2.0 * math.pi))
-        if s >= ns:
-            s = ns - 1
-        b = ring_offset[g] + s
-        bins[i] = b
-        start[b + 1] += 1
+        start[bins[i] + 1] += 1
     for b in range(n_bins):
         start[b + 1] += start[b]
     return start
 
 
 @njit(nogil=True)
-def _scatter_by_bin(pts, bins, start, xs, ys, zs):
+def _scatter_by_bin(x, y, z, bins, start, xs, ys, zs):
     """Copy the coordinates into bin order (a stable counting sort, read sequentially).
 
-    ``xs[start[b]:start[b + 1]]`` (and ``ys``, ``zs``; float64 scratch of length >= N) are
+    ``xs[start[b]:start[b + 1]]`` (and ``ys``, ``zs``; float64 scratch of length N) are
     then the points of bin ``b``, in input order.
     """
     pos = start[:-1].copy()
-    for i in range(pts.shape[0]):
+    for i in range(x.shape[0]):
         b = bins[i]
         q = pos[b]
         pos[b] = q + 1
-        xs[q] = pts[i, 0]
-        ys[q] = pts[i, 1]
-        zs[q] = pts[i, 2]
+        xs[q] = x[i]
+        ys[q] = y[i]
+        zs[q] = z[i]
 
 
 #: "No limit" for the band / height cap of :func:`_fit_plane` (finite: under fastmath the
@@ -381,8 +419,8 @@ def _reference_plane(x, y, h, sa, sb, max_step, ridge):
     Returns ``(a, b, c)``; ``(0, 0, median h)`` for fewer than 3 bins.
     """
     m = h.shape[0]
-    if m < 3:
-        return 0.0, 0.0, (np.median(h) if m > 0 else 0.0)
+    if m < 3:  # the median of at most two heights (np.median would cost seconds of compile)
+        return 0.0, 0.0, (0.0 if m == 0 else (h[0] if m == 1 else (h[0] + h[1]) / 2))
     best_n = -1
     best_c0 = np.inf
     ba = 0.0
@@ -512,7 +550,9 @@ def _bin_plane(
 
 @njit(nogil=True, fastmath=True)
 def _grid_ground(
-    pts,
+    x,
+    y,
+    z,
     zone_radii,
     zone_ring_start,
     zone_ring_width,
@@ -537,20 +577,35 @@ def _grid_ground(
     ys,
     zs,
     excl,
+    r_clamped,
+    azimuth,
+    zone,
 ):
     """Signed height of every point above its bin's final local plane; see module docs.
 
-    ``pts`` is (N, >=3) float32/float64; ``bins`` (int32), ``xs, ys, zs`` (float64) and
-    ``excl`` (bool) are scratch of length N (see :mod:`fusionmot.lidar._scratch`).
+    ``x, y, z`` are (N,) float32/float64 coordinates; ``bins`` (int32), ``xs, ys, zs``,
+    ``r_clamped``, ``azimuth`` (float64), ``excl`` (bool) and ``zone`` (int32) are scratch
+    of length N (see :mod:`fusionmot.lidar._scratch`).
 
     Returns (height (N,) float64, ground mask (N,) bool, planes (n_bins, 4), own (n_bins,)
     bool: bin kept its own plane).
     """
-    n = pts.shape[0]
+    n = x.shape[0]
     start = _bin_points(
-        pts, zone_radii, zone_ring_start, zone_ring_width, ring_nsec, ring_offset, n_bins, bins
+        x,
+        y,
+        zone_radii,
+        zone_ring_start,
+        zone_ring_width,
+        ring_nsec,
+        ring_offset,
+        n_bins,
+        r_clamped,
+        azimuth,
+        zone,
+        bins,
     )
-    _scatter_by_bin(pts, bins, start, xs, ys, zs)
+    _scatter_by_bin(x, y, z, bins, start, xs, ys, zs)
     excl[:] = False
     low = np.empty(max(lpr_points, 3))
     sub = np.empty((3, 2 * FIT_POINTS))
@@ -625,7 +680,7 @@ def _grid_ground(
                 nh += 1
     ga, gb, gc = _reference_plane(hx[:nh], hy[:nh], hs[:nh], ha[:nh], hb[:nh], max_step, ridge)
     if nh == 0:
-        gc = np.min(pts[:, 2]) if n > 0 else 0.0
+        gc = np.min(z) if n > 0 else 0.0
     inv = 1.0 / math.sqrt(1.0 + ga * ga + gb * gb)
     ref_plane = (-ga * inv, -gb * inv, inv, -gc * inv)
 
@@ -672,12 +727,7 @@ def _grid_ground(
     mask = np.empty(n, dtype=np.bool_)
     for i in range(n):
         b = bins[i]
-        h = (
-            planes[b, 0] * pts[i, 0]
-            + planes[b, 1] * pts[i, 1]
-            + planes[b, 2] * pts[i, 2]
-            + planes[b, 3]
-        )
+        h = planes[b, 0] * x[i] + planes[b, 1] * y[i] + planes[b, 2] * z[i] + planes[b, 3]
         height[i] = h
         mask[i] = h < threshold
     return height, mask, planes, own
@@ -710,16 +760,32 @@ class GridGround:
 
         Returns the ground mask and the signed heights above the local planes.
         """
-        c = self.config
-        g = self.grid
         pts = np.asarray(xyz)
         if pts.dtype not in (np.float32, np.float64):
             pts = pts.astype(np.float64)
         pts = np.ascontiguousarray(pts)
         n = pts.shape[0]
         scratch = self._scratch
+        x = scratch.get("x", n, pts.dtype)
+        y = scratch.get("y", n, pts.dtype)
+        z = scratch.get("z", n, pts.dtype)
+        split_columns(pts, x, y, z)
+        return self.segment_columns(x, y, z)
+
+    def segment_columns(self, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> GroundResult:
+        """:meth:`__call__` for points given as three (N,) C-contiguous coordinate arrays.
+
+        ``x, y, z`` must be finite and share one dtype, float32 or float64 (the results are
+        those of the (N, 3) array of the same dtype).
+        """
+        c = self.config
+        g = self.grid
+        n = x.shape[0]
+        scratch = self._scratch
         height, mask, planes, own = _grid_ground(
-            pts,
+            x,
+            y,
+            z,
             g.zone_radii,
             g.zone_ring_start,
             g.zone_ring_width,
@@ -744,6 +810,9 @@ class GridGround:
             scratch.get("ys", n, np.float64),
             scratch.get("zs", n, np.float64),
             scratch.get("excl", n, np.bool_),
+            scratch.get("r_clamped", n, np.float64),
+            scratch.get("azimuth", n, np.float64),
+            scratch.get("zone", n, np.int32),
         )
         self.last_planes = planes
         self.last_own = own

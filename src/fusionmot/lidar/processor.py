@@ -44,7 +44,7 @@ from .cluster import (
     group_clusters,
 )
 from .config import LidarConfig
-from .ground import GridGround, GroundResult, PatchworkGround, make_ground
+from .ground import GridGround, GroundResult, PatchworkGround, make_ground, split_columns
 
 __all__ = ["Cluster", "LidarProcessor", "as_point_array"]
 
@@ -86,31 +86,24 @@ def _finite_rows(arr):
 
 
 @njit(nogil=True)
-def _all_finite(arr):
-    """True when the coordinates (first three columns) of every row are finite."""
-    for i in range(arr.shape[0]):
-        if not _row_finite(arr, i):
-            return False
-    return True
-
-
-@njit(nogil=True)
-def _candidates(xyz, ground, height, max_height, r_min2, r_max2, idx, sub):
+def _candidates(x, y, z, ground, height, max_height, r_min2, r_max2, idx, sub):
     """Non-ground points inside the region of interest; returns their number ``m``.
 
-    Writes their rows into ``idx[:m]`` and their coordinates (float64) into ``sub[:m]``
-    (scratch of shapes (N,) and (N, 3)).
+    ``x, y, z`` (N,) are the coordinates (``x^2 + y^2`` in their own precision). Writes the
+    rows into ``idx[:m]`` and the coordinates (float64) into ``sub[:m]`` (scratch of shapes
+    (N,) and (N, 3)).
     """
     m = 0
-    for i in range(xyz.shape[0]):
+    for i in range(x.shape[0]):
         if ground[i] or height[i] >= max_height:
             continue
-        r2 = xyz[i, 0] * xyz[i, 0] + xyz[i, 1] * xyz[i, 1]
+        r2 = x[i] * x[i] + y[i] * y[i]
         if r2 < r_min2 or r2 > r_max2:
             continue
         idx[m] = i
-        for j in range(3):
-            sub[m, j] = xyz[i, j]
+        sub[m, 0] = x[i]
+        sub[m, 1] = y[i]
+        sub[m, 2] = z[i]
         m += 1
     return m
 
@@ -280,47 +273,60 @@ class LidarProcessor:
         self._scratch = Scratch()
 
     # ------------------------------------------------------------------ helpers
-    def _finite(self, points: object) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
-        """(cloud, intensity (M,) or None, kept row indices or None if all rows are kept).
+    def _finite(
+        self, points: object
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None, tuple[np.ndarray, ...]]:
+        """(cloud, intensity (M,) or None, kept row indices or None if all rows are kept,
+        the cloud's coordinate columns ``(x, y, z)``).
 
         ``cloud`` is a C-contiguous float32/float64 (M, >=3) array of the rows with finite
         coordinates; on the common path (all of them finite) it is the input itself, not a
         copy, with any intensity column as given (the numba kernels read float32 KITTI scans
-        directly, saving a conversion per scan).
+        directly, saving a conversion per scan). ``x, y, z`` are (M,) contiguous copies of
+        its first three columns (scratch, valid until the next call), which the kernels
+        read faster than the strided rows.
         """
         arr = as_point_array(points)
         if arr.dtype not in (np.float32, np.float64):
             arr = arr.astype(np.float64)
         arr = np.ascontiguousarray(arr)
-        if _all_finite(arr):
+        n = arr.shape[0]
+        scratch = self._scratch
+        cols = tuple(scratch.get(name, n, arr.dtype) for name in ("x", "y", "z"))
+        if split_columns(arr, *cols):
             xyz = arr
             kept = None
             n_bad = 0
         else:
             xyz, kept = _finite_rows(arr)
-            n_bad = int(arr.shape[0] - kept.shape[0])
-        self.last_stats["n_input"] = int(arr.shape[0])
+            n_bad = int(n - kept.shape[0])
+            m = kept.shape[0]
+            cols = tuple(scratch.get(name, m, np.float64) for name in ("x", "y", "z"))
+            split_columns(xyz, *cols)
+        self.last_stats["n_input"] = int(n)
         self.last_stats["n_nonfinite"] = n_bad
         rows = None
         if n_bad:
             msg = "dropped %d of %d points with NaN/inf coordinates"
             if not self._warned_nonfinite:
-                log.warning(msg + " (further drops are logged at DEBUG)", n_bad, arr.shape[0])
+                log.warning(msg + " (further drops are logged at DEBUG)", n_bad, n)
                 self._warned_nonfinite = True
             else:
-                log.debug(msg, n_bad, arr.shape[0])
+                log.debug(msg, n_bad, n)
             rows = kept
         intensity = None  # only Patchwork++ uses it
         if arr.shape[1] == 4 and isinstance(self.ground, PatchworkGround):
             intensity = (arr[:, 3] if rows is None else arr[rows, 3]).astype(np.float64)
             intensity[~np.isfinite(intensity)] = 0.0  # the coordinates are what matter
-        return xyz, intensity, rows
+        return xyz, intensity, rows, cols
 
-    def _segment(self, xyz: np.ndarray, intensity: np.ndarray | None) -> GroundResult:
+    def _segment(
+        self, xyz: np.ndarray, intensity: np.ndarray | None, cols: tuple[np.ndarray, ...]
+    ) -> GroundResult:
         if xyz.shape[0] == 0:
             return GroundResult(np.zeros(0, dtype=bool), np.zeros(0))
         if isinstance(self.ground, GridGround):
-            return self.ground(xyz)
+            return self.ground.segment_columns(*cols)
         xyz64 = np.ascontiguousarray(xyz[:, :3], dtype=np.float64)
         if isinstance(self.ground, PatchworkGround):
             return self.ground(xyz64, intensity)
@@ -335,8 +341,8 @@ class LidarProcessor:
         ValueError
             If ``points`` is not (N, 3) or (N, 4).
         """
-        xyz, intensity, rows = self._finite(points)
-        result = self._segment(xyz, intensity)
+        xyz, intensity, rows, cols = self._finite(points)
+        result = self._segment(xyz, intensity, cols)
         if rows is None:
             return result.mask
         mask = np.zeros(self.last_stats["n_input"], dtype=bool)
@@ -366,9 +372,9 @@ class LidarProcessor:
         c = self.config
         t0 = time.perf_counter()
         self.last_stats = {}
-        xyz, intensity, rows = self._finite(points)
+        xyz, intensity, rows, cols = self._finite(points)
         stats = self.last_stats
-        ground = self._segment(xyz, intensity)
+        ground = self._segment(xyz, intensity, cols)
         if rows is None:
             self.last_ground_mask = ground.mask
         else:
@@ -379,7 +385,7 @@ class LidarProcessor:
         n = xyz.shape[0]
         scratch = self._scratch
         n_cand = _candidates(
-            xyz,
+            *cols,
             ground.mask,
             ground.height,
             c.max_height_above_ground,
