@@ -186,3 +186,116 @@ def test_ransac_without_a_ground_plane_finds_no_ground_and_no_nan() -> None:
     res = ground(np.vstack([flat, wall]))  # the road is found; the wall is not ground
     assert res.mask[:400].all() and not res.mask[400:][wall[:, 2] > -1.4].any()
     np.testing.assert_allclose(res.height[:400], 0.0, atol=0.05)  # RANSAC: 3 sampled points
+
+
+# The polar-grid binning of main d2ab29e, kept as the reference for the rewritten one (the
+# ground planes, and so the ground mask, depend on every point's bin).
+def _reference_bins():
+    import math
+
+    import numba as nb
+
+    @nb.njit(fastmath=True, inline="always")
+    def fast_atan2(y, x):
+        ax = abs(x)
+        ay = abs(y)
+        mx = max(ax, ay)
+        if mx == 0.0:
+            return 0.0
+        t = min(ax, ay) / mx
+        t2 = t * t
+        r = t * (
+            0.9998660 + t2 * (-0.3302995 + t2 * (0.1801410 + t2 * (-0.0851330 + t2 * 0.0208351)))
+        )
+        if ay > ax:
+            r = 0.5 * math.pi - r
+        if x < 0.0:
+            r = math.pi - r
+        if y < 0.0:
+            r = -r
+        return r
+
+    @nb.njit(fastmath=True)
+    def bin_index(x, y, zone_radii, zone_ring_start, zone_ring_width, ring_nsec, ring_offset):
+        n = x.shape[0]
+        n_zones = zone_radii.shape[0] - 1
+        out = np.empty(n, dtype=np.int64)
+        r_min = zone_radii[0]
+        r_max = zone_radii[n_zones]
+        for i in range(n):
+            r = math.sqrt(x[i] * x[i] + y[i] * y[i])
+            if r < r_min:
+                r = r_min
+            elif r >= r_max:
+                r = r_max - 1e-9
+            z = 0
+            while z < n_zones - 1 and r >= zone_radii[z + 1]:
+                z += 1
+            ring = int((r - zone_radii[z]) / zone_ring_width[z])
+            g = zone_ring_start[z] + ring
+            if z < n_zones - 1 and g >= zone_ring_start[z + 1]:
+                g = zone_ring_start[z + 1] - 1
+            elif g >= ring_nsec.shape[0]:
+                g = ring_nsec.shape[0] - 1
+            ns = ring_nsec[g]
+            a = fast_atan2(y[i], x[i]) + math.pi
+            s = int(a * ns / (2.0 * math.pi))
+            if s >= ns:
+                s = ns - 1
+            out[i] = ring_offset[g] + s
+        return out
+
+    return bin_index
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize(
+    "cfg",
+    [
+        LidarConfig(),
+        LidarConfig(
+            zone_radii=(1.5, 10.0, 33.3, 90.0), zone_rings=(3, 7, 5), zone_sectors=(9, 40, 61)
+        ),
+    ],
+)
+def test_binning_matches_the_original(dtype: type, cfg: LidarConfig) -> None:
+    """Random points, points on ring and zone edges and sector boundaries, the origin, points
+    beyond the grid: the same bin as the original implementation."""
+    from fusionmot.lidar.ground import PolarGrid, _bin_points
+
+    g = PolarGrid.from_config(cfg)
+    rng = np.random.default_rng(11)
+    r = np.concatenate(
+        [
+            rng.uniform(0.0, 100.0, 20000),
+            np.repeat(np.concatenate([g.ring_r0, g.ring_r1]), 8),  # ring and zone edges
+            [0.0, 0.0, 1e-30, 79.999999, 80.0, 80.000001, 500.0],
+        ]
+    )
+    a = rng.uniform(-np.pi, np.pi, r.size)
+    a[: g.ring_nsec.size * 8] = np.repeat(np.linspace(-np.pi, np.pi, 8), g.ring_nsec.size)
+    x = (r * np.cos(a)).astype(dtype)
+    y = (r * np.sin(a)).astype(dtype)
+    x[-7:-5] = [0.0, -0.0]
+    y[-7:-5] = [-0.0, 0.0]
+    n = x.size
+    bins = np.empty(n, np.int32)
+    start = _bin_points(
+        x,
+        y,
+        g.zone_radii,
+        g.zone_ring_start,
+        g.zone_ring_width,
+        g.ring_nsec,
+        g.ring_offset,
+        g.n_bins,
+        np.empty(n),
+        np.empty(n),
+        np.empty(n, np.int32),
+        bins,
+    )
+    ref = _reference_bins()(
+        x, y, g.zone_radii, g.zone_ring_start, g.zone_ring_width, g.ring_nsec, g.ring_offset
+    )
+    np.testing.assert_array_equal(bins, ref)
+    np.testing.assert_array_equal(np.diff(start), np.bincount(ref, minlength=g.n_bins))
