@@ -14,7 +14,9 @@ baseline; convex hull and L-shape fit), :mod:`~fusionmot.lidar.processor` (the p
 :mod:`~fusionmot.lidar.surface` (``GroundSurface``: the ground height ``z(x, y)`` from ground
 points, for the camera). open3d and pypatchworkpp are imported only when a function that needs
 them is called; numba only when the processor is first used (so ``fusionmot.lidar.io`` and
-``LidarConfig`` need neither).
+``LidarConfig`` need neither). The numba kernels are cached on disk: in ``__pycache__`` next
+to the sources, or, for a read-only installation, in ``~/.cache/numba`` (``$NUMBA_CACHE_DIR``
+overrides both; see :mod:`fusionmot.lidar._jit`).
 """
 
 from __future__ import annotations

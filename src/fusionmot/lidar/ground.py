@@ -3,7 +3,8 @@
 The default method (``ground_method="grid"``) is this package's own; it follows the idea of
 Patchwork / Patchwork++ (Lim et al. 2021; Lee et al. 2022, the kind of method the paper's
 reference [13] describes) but is written from scratch, numba-compiled and single-threaded
-(about 5 ms of CPU for a 124k-point HDL-64E scan; Patchwork++ takes about 30 ms):
+(a few milliseconds for a 124k-point HDL-64E scan, several times less than Patchwork++;
+``benchmarks/bench_lidar.py`` measures both):
 
 1. **Binning.** Each point goes to a bin of a polar grid of concentric zones
    (``zone_radii``); zone ``k`` has ``zone_rings[k]`` rings and ``zone_sectors[k]`` azimuth
@@ -744,6 +745,11 @@ class GridGround:
     Parameters
     ----------
     config : LidarConfig
+
+    Notes
+    -----
+    The kernels' temporary arrays (about 60 bytes per point) are kept between calls, one set
+    per calling thread, so that a scan does not pay page faults on fresh memory.
     """
 
     def __init__(self, config: LidarConfig) -> None:

@@ -255,6 +255,13 @@ class LidarProcessor:
         :meth:`ground_mask` returns it: False on NaN/inf rows), so that a caller who needs both
         need not segment the scan twice (``Pipeline(lidar_ground=True)``).
 
+    Notes
+    -----
+    The numba kernels are compiled on first use and cached on disk (see
+    :mod:`fusionmot.lidar._jit` for where), so only the first process on a machine pays the
+    compile. Temporary arrays (about 120 bytes per input point with the grid ground) are kept
+    between calls, one set per calling thread.
+
     Examples
     --------
     >>> proc = LidarProcessor(LidarConfig())
