@@ -33,6 +33,13 @@ def test_every_kernel_is_cached_on_disk() -> None:
     assert uncached == []
 
 
+def test_every_kernel_sets_fastmath_explicitly() -> None:
+    """numba lets a kernel without the option inherit its first caller's fastmath flags
+    (and caches that code), which changed a ring index on a ring edge."""
+    implicit = [name for name, d in _dispatchers() if "fastmath" not in d.targetoptions]
+    assert implicit == []
+
+
 def test_njit_falls_back_to_no_cache(
     monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
 ) -> None:

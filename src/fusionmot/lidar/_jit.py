@@ -16,6 +16,12 @@ system with no writable home, some containers), ``numba.njit(cache=True)`` raise
 ``RuntimeError: cannot cache function ...: no locator available`` as the module is imported;
 this decorator then compiles without a cache instead (every process pays the compile) and
 logs a warning once, naming ``NUMBA_CACHE_DIR`` as the fix.
+
+``fastmath`` is always passed explicitly (default False): numba lets a kernel without the
+option inherit the fastmath flags of the kernel that calls it, compiles it once for
+whichever caller reaches it first, and caches that; its rounding (a division by a
+loop-invariant turned into a multiplication by the reciprocal, say) would then depend on the
+order of first calls.
 """
 
 from __future__ import annotations
@@ -33,7 +39,9 @@ _warned = False
 
 
 def njit(**options: Any) -> Callable[[Callable[..., Any]], Any]:
-    """``numba.njit(cache=True, **options)``, falling back to ``cache=False`` (see above)."""
+    """``numba.njit(cache=True, fastmath=False, **options)``, falling back to ``cache=False``
+    (see above)."""
+    options.setdefault("fastmath", False)
 
     def decorate(func: Callable[..., Any]) -> Any:
         global _warned

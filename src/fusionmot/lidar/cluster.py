@@ -46,7 +46,7 @@ __all__ = [
 ]
 
 
-@njit(nogil=True, inline="always")
+@njit(nogil=True, fastmath=False, inline="always")
 def _find(parent, i):
     """Root of ``i`` in the union-find forest ``parent`` (path halving)."""
     while parent[i] != i:
@@ -55,7 +55,7 @@ def _find(parent, i):
     return i
 
 
-@njit(nogil=True)
+@njit(nogil=True, fastmath=False)
 def _radix_argsort_into(keys, max_key, order, skey, order2, skey2):
     """:func:`radix_argsort` into caller-provided int64 buffers of ``keys``' length.
 
@@ -98,7 +98,7 @@ def _radix_argsort_into(keys, max_key, order, skey, order2, skey2):
     return order, skey
 
 
-@njit(nogil=True)
+@njit(nogil=True, fastmath=False)
 def radix_argsort(keys, max_key):
     """Stable argsort of non-negative int64 ``keys`` (all ``<= max_key``) by LSD radix sort.
 
@@ -124,7 +124,7 @@ def radix_argsort(keys, max_key):
     return order.copy(), skey.copy()
 
 
-@njit(nogil=True)
+@njit(nogil=True, fastmath=True)
 def _grid_cells(pts, cell, x0, y0, z0, nvy, nvz, iwork, fwork):
     """Sort points into the cells of a grid (edge ``cell``, low corner ``(x0, y0, z0)``).
 
@@ -409,7 +409,7 @@ def _grid_euclidean(pts, tol, iwork, fwork):
     return labels, k, vc, vlabel
 
 
-@njit(nogil=True)
+@njit(nogil=True, fastmath=False)
 def _finite_span(pts):
     """(all finite, x span, y span, z span) of an (M, 3) array, in one pass."""
     if pts.shape[0] == 0:
@@ -530,7 +530,7 @@ def dbscan_clusters(
     return labels, n
 
 
-@njit(nogil=True)
+@njit(nogil=True, fastmath=False)
 def group_by_label(labels, k):
     """Stable O(M + K) grouping of labels in ``[-1, K)`` (-1 = unclustered, sorted last).
 
@@ -554,7 +554,7 @@ def group_by_label(labels, k):
     return order, start
 
 
-@njit(nogil=True)
+@njit(nogil=True, fastmath=False)
 def _cluster_stats(pts, labels, k, vc, vlabel, aux, aux_rows):
     """Per-cluster count, point sums, z range, xy bounding box, cell-centroid sums, max aux.
 
@@ -599,7 +599,7 @@ def _cluster_stats(pts, labels, k, vc, vlabel, aux, aux_rows):
     return cnt, s, zlo, zhi, bb, vs, vn, amax
 
 
-@njit(nogil=True)
+@njit(nogil=True, fastmath=False)
 def group_clusters(pts, labels, keep, rows):
     """The points of the clusters ``keep``, grouped by cluster (one stable counting sort).
 

@@ -171,7 +171,7 @@ def fast_atan2(y, x):
     return r
 
 
-@njit(nogil=True)
+@njit(nogil=True, fastmath=False)
 def split_columns(pts, x, y, z):
     """Copy the first three columns of ``pts`` (N, >=3) into ``x, y, z`` (N,), same dtype.
 
@@ -191,6 +191,26 @@ def split_columns(pts, x, y, z):
     return acc == 0.0
 
 
+@njit(nogil=True, fastmath=False)
+def _rings(r, zone_radii, zone_ring_start, zone_ring_width, n_rings, ring):
+    """Ring of every radius ``r`` (N,) [m], already clamped into the grid, into ``ring`` (N,).
+
+    Zone by zone from the inside out, for the radii at or beyond the zone's inner edge, so
+    the last zone written is the radius's zone (the edges increase). No fastmath: it would
+    turn the division by the zone's ring width into a multiplication by its reciprocal,
+    which moves radii lying exactly on a ring edge to the ring below.
+    """
+    n_zones = zone_radii.shape[0] - 1
+    for k in range(n_zones):
+        edge = zone_radii[k]
+        width = zone_ring_width[k]
+        first = zone_ring_start[k]
+        last = zone_ring_start[k + 1] - 1 if k < n_zones - 1 else n_rings - 1
+        for i in range(r.shape[0]):
+            if r[i] >= edge:
+                ring[i] = min(first + int((r[i] - edge) / width), last)
+
+
 @njit(nogil=True, fastmath=True)
 def _bin_points(
     x,
@@ -203,7 +223,7 @@ def _bin_points(
     n_bins,
     r_clamped,
     azimuth,
-    zone,
+    ring,
     bins,
 ):
     """Polar-grid bin of every point, and where each bin starts in bin order.
@@ -214,8 +234,8 @@ def _bin_points(
         Coordinates [m]; the radius is computed in their own precision.
     r_clamped, azimuth : (N,) float64
         Scratch: the radius clamped into the grid [m] and the azimuth + pi [rad].
-    zone : (N,) int32
-        Scratch: the zone of every point.
+    ring : (N,) int32
+        Scratch: the ring of every point.
     bins : (N,) int32
         Output: ``bins[i]`` is the bin of point ``i``; the radius is clamped into the grid,
         so every point has a bin.
@@ -227,9 +247,8 @@ def _bin_points(
 
     Notes
     -----
-    One simple loop per step, so that each vectorises: radius and azimuth; the zone, as the
-    number of inner zone edges at or below the radius (the edges increase); ring and sector;
-    the bin counts.
+    One simple loop per step, so that most vectorise: radius and azimuth; the ring
+    (:func:`_rings`); the sector; the bin counts.
     """
     n = x.shape[0]
     n_zones = zone_radii.shape[0] - 1
@@ -239,19 +258,9 @@ def _bin_points(
         r = np.float64(math.sqrt(x[i] * x[i] + y[i] * y[i]))
         r_clamped[i] = r_min if r < r_min else (r_max - 1e-9 if r >= r_max else r)
         azimuth[i] = fast_atan2(y[i], x[i]) + math.pi
-    zone[:] = 0
-    for k in range(1, n_zones):
-        edge = zone_radii[k]
-        for i in range(n):
-            zone[i] += r_clamped[i] >= edge
-    last_ring = np.empty(n_zones, np.int64)  # last ring of every zone
-    for k in range(n_zones - 1):
-        last_ring[k] = zone_ring_start[k + 1] - 1
-    last_ring[n_zones - 1] = ring_nsec.shape[0] - 1
+    _rings(r_clamped, zone_radii, zone_ring_start, zone_ring_width, ring_nsec.shape[0], ring)
     for i in range(n):
-        k = zone[i]
-        ring = int((r_clamped[i] - zone_radii[k]) / zone_ring_width[k])
-        g = min(zone_ring_start[k] + ring, last_ring[k])
+        g = ring[i]
         ns = ring_nsec[g]
         s = min(int(azimuth[i] * ns / (2.0 * math.pi)), ns - 1)
         bins[i] = ring_offset[g] + s
@@ -263,7 +272,7 @@ def _bin_points(
     return start
 
 
-@njit(nogil=True)
+@njit(nogil=True, fastmath=False)
 def _scatter_by_bin(x, y, z, bins, start, xs, ys, zs):
     """Copy the coordinates into bin order (a stable counting sort, read sequentially).
 
@@ -580,12 +589,12 @@ def _grid_ground(
     excl,
     r_clamped,
     azimuth,
-    zone,
+    ring,
 ):
     """Signed height of every point above its bin's final local plane; see module docs.
 
     ``x, y, z`` are (N,) float32/float64 coordinates; ``bins`` (int32), ``xs, ys, zs``,
-    ``r_clamped``, ``azimuth`` (float64), ``excl`` (bool) and ``zone`` (int32) are scratch
+    ``r_clamped``, ``azimuth`` (float64), ``excl`` (bool) and ``ring`` (int32) are scratch
     of length N (see :mod:`fusionmot.lidar._scratch`).
 
     Returns (height (N,) float64, ground mask (N,) bool, planes (n_bins, 4), own (n_bins,)
@@ -603,7 +612,7 @@ def _grid_ground(
         n_bins,
         r_clamped,
         azimuth,
-        zone,
+        ring,
         bins,
     )
     _scatter_by_bin(x, y, z, bins, start, xs, ys, zs)
@@ -818,7 +827,7 @@ class GridGround:
             scratch.get("excl", n, np.bool_),
             scratch.get("r_clamped", n, np.float64),
             scratch.get("azimuth", n, np.float64),
-            scratch.get("zone", n, np.int32),
+            scratch.get("ring", n, np.int32),
         )
         self.last_planes = planes
         self.last_own = own

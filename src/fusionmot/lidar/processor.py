@@ -51,7 +51,7 @@ __all__ = ["Cluster", "LidarProcessor", "as_point_array"]
 log = logging.getLogger(__name__)
 
 
-@njit(nogil=True, inline="always")
+@njit(nogil=True, fastmath=False, inline="always")
 def _row_finite(arr, i):
     """True when the coordinates (first three columns) of row ``i`` are finite."""
     # x - x is 0 for a finite x and NaN for NaN/inf (no fastmath here, so it stays)
@@ -62,7 +62,7 @@ def _row_finite(arr, i):
     return acc == 0.0
 
 
-@njit(nogil=True, inline="always")
+@njit(nogil=True, fastmath=False, inline="always")
 def _take_xyz(arr, rows):
     """float64 (len(rows), 3): the first three columns of the given rows."""
     out = np.empty((rows.shape[0], 3))
@@ -72,7 +72,7 @@ def _take_xyz(arr, rows):
     return out
 
 
-@njit(nogil=True)
+@njit(nogil=True, fastmath=False)
 def _finite_rows(arr):
     """(xyz float64 (M, 3) of the rows with finite coordinates, their row indices)."""
     n = arr.shape[0]
@@ -85,7 +85,7 @@ def _finite_rows(arr):
     return _take_xyz(arr, rows[:m]), rows[:m]
 
 
-@njit(nogil=True)
+@njit(nogil=True, fastmath=False)
 def _candidates(x, y, z, ground, height, max_height, r_min2, r_max2, idx, sub):
     """Non-ground points inside the region of interest; returns their number ``m``.
 
