@@ -37,6 +37,7 @@ MAX_GRID_BLOCKS = 4_000_000
 
 __all__ = [
     "euclidean_clusters",
+    "clusters_in_box",
     "group_by_label",
     "group_clusters",
     "dbscan_clusters",
@@ -352,29 +353,19 @@ def _union_cells(vstart, vix, viy, viz, px, py, pz, box, nvx, nvy, tol):
 
 
 @njit(nogil=True, fastmath=True)
-def _grid_euclidean(pts, tol, iwork, fwork):
+def _grid_euclidean(pts, tol, lo, hi, iwork, fwork):
     """Exact Euclidean clustering on a grid of cells with diagonal ``tol``; see module docs.
 
-    ``iwork`` (int64, >= 5 M + 1) and ``fwork`` (float64, >= 3 M) are scratch. Returns
-    (labels (M,) int64 in [0, K), K, cell_centroids (V, 3), cell_labels (V,)).
+    ``lo, hi`` (3,) are the points' bounding box (the grid starts at ``lo``); ``iwork``
+    (int64, >= 5 M + 1) and ``fwork`` (float64, >= 3 M) are scratch. Returns (labels (M,)
+    int64 in [0, K), K, cell_centroids (V, 3), cell_labels (V,)).
     """
     m = pts.shape[0]
     if m == 0:
         return np.zeros(0, np.int64), 0, np.zeros((0, 3)), np.zeros(0, np.int64)
     cell = tol / math.sqrt(3.0) * (1.0 - 1e-9)
-    xmin = pts[0, 0]
-    ymin = pts[0, 1]
-    zmin = pts[0, 2]
-    xmax = xmin
-    ymax = ymin
-    zmax = zmin
-    for i in range(m):
-        xmin = min(xmin, pts[i, 0])
-        xmax = max(xmax, pts[i, 0])
-        ymin = min(ymin, pts[i, 1])
-        ymax = max(ymax, pts[i, 1])
-        zmin = min(zmin, pts[i, 2])
-        zmax = max(zmax, pts[i, 2])
+    xmin, ymin, zmin = lo[0], lo[1], lo[2]
+    xmax, ymax, zmax = hi[0], hi[1], hi[2]
     nvx = int((xmax - xmin) / cell) + 1
     nvy = int((ymax - ymin) / cell) + 1
     nvz = int((zmax - zmin) / cell) + 1
@@ -410,10 +401,8 @@ def _grid_euclidean(pts, tol, iwork, fwork):
 
 
 @njit(nogil=True, fastmath=False)
-def _finite_span(pts):
-    """(all finite, x span, y span, z span) of an (M, 3) array, in one pass."""
-    if pts.shape[0] == 0:
-        return True, 0.0, 0.0, 0.0
+def _finite_box(pts):
+    """(all finite, lower corner (3,), upper corner (3,)) of an (M, 3) array, in one pass."""
     lo = np.full(3, np.inf)
     hi = np.full(3, -np.inf)
     acc = 0.0
@@ -423,9 +412,7 @@ def _finite_span(pts):
             acc += v - v  # 0 if finite, NaN otherwise (no fastmath here)
             lo[j] = min(lo[j], v)
             hi[j] = max(hi[j], v)
-    if acc != 0.0:
-        return False, 0.0, 0.0, 0.0
-    return True, hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]
+    return acc == 0.0, lo, hi
 
 
 def euclidean_clusters(
@@ -472,9 +459,20 @@ def euclidean_clusters(
         raise ValueError(f"xyz must have shape (M, 3), got {pts.shape}")
     if not (np.isfinite(tolerance) and tolerance > 0):
         raise ValueError(f"tolerance must be > 0, got {tolerance!r}")
-    finite, span_x, span_y, span_z = _finite_span(pts)
+    finite, lo, hi = _finite_box(pts)
     if not finite:
         raise ValueError("xyz must be finite (drop NaN/inf rows first)")
+    return clusters_in_box(pts, float(tolerance), lo, hi, scratch)
+
+
+def clusters_in_box(
+    pts: np.ndarray, tolerance: float, lo: np.ndarray, hi: np.ndarray, scratch: Scratch | None
+) -> tuple[np.ndarray, int, np.ndarray, np.ndarray]:
+    """:func:`euclidean_clusters` without the input checks, for callers that already have
+    the bounding box ``lo, hi`` (3,) of their finite, C-contiguous float64 (M, 3) points."""
+    if pts.shape[0] == 0:
+        return np.zeros(0, np.int64), 0, np.zeros((0, 3)), np.zeros(0, np.int64)
+    span_x, span_y, span_z = (float(hi[j] - lo[j]) for j in range(3))
     cell = tolerance / math.sqrt(3.0)
     blocks = (math.floor(span_x / (8.0 * cell)) + 2.0) * (math.floor(span_y / (8.0 * cell)) + 2.0)
     # the cell sort key is (block * 64 + column) * n_z + iz: it must fit an int64
@@ -493,7 +491,9 @@ def euclidean_clusters(
         scratch = Scratch()
     labels, k, vc, vlabel = _grid_euclidean(
         pts,
-        float(tolerance),
+        tolerance,
+        lo,
+        hi,
         scratch.get("cluster_int", 5 * m + 1, np.int64),
         scratch.get("cluster_float", 3 * m, np.float64),
     )

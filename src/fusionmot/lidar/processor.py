@@ -37,9 +37,9 @@ from ._jit import njit
 from ._scratch import Scratch
 from .cluster import (
     cluster_statistics,
+    clusters_in_box,
     convex_hull,
     dbscan_clusters,
-    euclidean_clusters,
     fit_lshape,
     group_clusters,
 )
@@ -86,13 +86,15 @@ def _finite_rows(arr):
 
 
 @njit(nogil=True, fastmath=False)
-def _candidates(x, y, z, ground, height, max_height, r_min2, r_max2, idx, sub):
+def _candidates(x, y, z, ground, height, max_height, r_min2, r_max2, idx, sub, lo, hi):
     """Non-ground points inside the region of interest; returns their number ``m``.
 
     ``x, y, z`` (N,) are the coordinates (``x^2 + y^2`` in their own precision). Writes the
-    rows into ``idx[:m]`` and the coordinates (float64) into ``sub[:m]`` (scratch of shapes
-    (N,) and (N, 3)).
+    rows into ``idx[:m]``, the coordinates (float64) into ``sub[:m]`` (scratch of shapes
+    (N,) and (N, 3)) and their bounding box into ``lo, hi`` (3,).
     """
+    lo[:] = np.inf
+    hi[:] = -np.inf
     m = 0
     for i in range(x.shape[0]):
         if ground[i] or height[i] >= max_height:
@@ -104,6 +106,9 @@ def _candidates(x, y, z, ground, height, max_height, r_min2, r_max2, idx, sub):
         sub[m, 0] = x[i]
         sub[m, 1] = y[i]
         sub[m, 2] = z[i]
+        for j in range(3):
+            lo[j] = min(lo[j], sub[m, j])
+            hi[j] = max(hi[j], sub[m, j])
         m += 1
     return m
 
@@ -391,6 +396,8 @@ class LidarProcessor:
 
         n = xyz.shape[0]
         scratch = self._scratch
+        lo = np.empty(3)  # the candidates' bounding box
+        hi = np.empty(3)
         n_cand = _candidates(
             *cols,
             ground.mask,
@@ -400,12 +407,14 @@ class LidarProcessor:
             c.max_range**2,
             scratch.get("cand_idx", n, np.int64),
             scratch.get("cand_xyz", 3 * n, np.float64).reshape(n, 3),
+            lo,
+            hi,
         )
         cand_idx = scratch.get("cand_idx", n, np.int64)[:n_cand]
         sub = scratch.get("cand_xyz", 3 * n, np.float64).reshape(n, 3)[:n_cand]
         if c.cluster_method == "euclidean":
-            labels, k, cells, cell_labels = euclidean_clusters(
-                sub, c.cluster_tolerance, scratch
+            labels, k, cells, cell_labels = clusters_in_box(
+                sub, c.cluster_tolerance, lo, hi, scratch
             )
         else:
             labels, k = dbscan_clusters(
