@@ -15,10 +15,12 @@ vars, ``NUMBA_NUM_THREADS=1``) and the process is pinned to one CPU with
 ``os.sched_setaffinity``, so all numbers are single-core.
 
 Timings are wall-clock (``time.perf_counter``); each scan is run ``--repeats`` times (the
-slow DBSCAN baselines ``--repeats-slow`` times) and the table shows, per stage, the median over
+slow DBSCAN baselines ``--repeats-slow`` times), scan by scan for all pipelines (so that they
+are timed within seconds of each other), and the table shows, per stage, the median over
 scans of the per-scan minimum (min-of-N filters out the other users of a shared machine) and
 the median over all runs; "thread CPU" is ``time.thread_time`` (the CPU time of this thread,
-which excludes time spent descheduled by other processes, though not their cache pressure).
+which excludes time spent descheduled by other processes, though not their cache pressure). The
+ratios to ours are of the min-of-N wall time and of the min-of-N thread CPU time.
 
 A second table times the start of a fresh process (pinned the same way) that imports
 fusionmot, builds a ``LidarProcessor`` and calls ``process`` on one scan: with an empty numba
@@ -216,12 +218,15 @@ def main(argv: list[str] | None = None) -> int:
         f"# {len(scans)} KITTI HDL-64E scans, {np.mean([len(s) for s in scans]):.0f} points "
         f"on average; pinned to CPU {cpu} of {len(cpus)}, 1 thread everywhere"
     )
+    # Scan by scan, every pipeline's repeats on that scan, so that all pipelines are timed
+    # within seconds of each other (a busy spell of the shared machine hits them alike).
+    runs_of: dict[str, list[list[dict[str, float]]]] = {name: [] for name in pipelines}
+    for pts in scans:
+        for name, (fn, repeats) in pipelines.items():
+            runs_of[name].append([fn(pts) for _ in range(repeats)])
     results: dict[str, dict] = {}
-    for name, (fn, repeats) in pipelines.items():
-        per_scan = []
-        for pts in scans:
-            runs = [fn(pts) for _ in range(repeats)]
-            per_scan.append(runs)
+    for name, (_, repeats) in pipelines.items():
+        per_scan = runs_of[name]
         res: dict[str, float] = {}
         for stage in ("ground", "cluster", "total", "cpu"):
             mins = [min(r[stage] for r in runs) for runs in per_scan]
@@ -241,14 +246,15 @@ def main(argv: list[str] | None = None) -> int:
     print()
     print(
         "| pipeline | ground ms | cluster ms | total ms (min-of-N) | total ms (median) "
-        "| thread CPU ms (min) | total / ours | clusters | ground frac |"
+        "| thread CPU ms (min) | total / ours | thread CPU / ours | clusters | ground frac |"
     )
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for name, r in results.items():
         print(
             f"| {name} | {r['ground_min']:.1f} | {r['cluster_min']:.1f} | {r['total_min']:.1f} "
             f"| {r['total_median']:.1f} | {r['cpu_min']:.1f} "
             f"| {r['total_min'] / base['total_min']:.1f}x "
+            f"| {r['cpu_min'] / base['cpu_min']:.1f}x "
             f"| {r['n_clusters']:.0f} | {r['ground_frac']:.2f} |"
         )
     names = list(results)

@@ -133,7 +133,9 @@ def _grid_cells(pts, cell, x0, y0, z0, nvy, nvz, iwork, fwork):
     one ``(ix, iy)`` column are consecutive with ``iz`` increasing, and neighbouring columns
     are close in memory. One radix sort of a per-point key, no comparison sort. ``iwork``
     (int64, >= 5 M + 1) and ``fwork`` (float64, >= 3 M) are scratch; ``perm``, ``vstart``
-    and ``px, py, pz`` are views of them.
+    and ``px, py, pz`` are views of them. (fastmath, as in the kernel this was split from:
+    the cell of a point on a cell face may differ from exact arithmetic, which changes no
+    partition, only ``voxel_centroid`` positions, so it is kept as it was.)
 
     Returns
     -------
