@@ -240,14 +240,16 @@ def _union_cells(vstart, vix, viy, viz, px, py, pz, box, nvx, nvy, tol):
     Cells (from :func:`_grid_cells`, edge ``tol / sqrt(3)``, so all points of a cell are
     within ``tol`` of each other) are the nodes; two cells are joined when some pair of their
     points is at most ``tol`` apart. Such cells are at most 2 apart on every axis (and not at
-    a ``(2, 2, 2)`` corner). Work goes column by column: each column's cells are paired with
-    those of itself and of its 12 forward neighbour columns, two runs sorted by ``iz`` walked
-    together. A pair is skipped when the cells are already in one component or when their
-    point boxes are farther apart than ``tol``; it is joined at once when the boxes'
-    farthest corners are within ``tol``; otherwise the points are compared, skipping the
-    points of one cell farther than ``tol`` from the other's box. The box tests use a
-    relative margin of 1e-9 on ``tol^2`` in the conservative direction, so the partition is
-    exactly that of testing every pair.
+    a ``(2, 2, 2)`` corner). Work goes column by column, first the pairs inside every column,
+    then each column's cells with those of its 12 forward neighbour columns, two runs sorted
+    by ``iz`` walked together. A pair is skipped when the cells are already in one component
+    or when their point boxes are farther apart than ``tol``; it is joined at once when the
+    boxes' farthest corners are within ``tol``; otherwise the points are compared, skipping
+    the points of one cell farther than ``tol`` from the other's box. Two columns that are
+    each one component after the first phase (most are: a column holds 2-3 cells on
+    average) are compared by their roots once, and their first linked pair ends the column
+    pair. The box tests use a relative margin of 1e-9 on ``tol^2`` in the conservative
+    direction, so the partition is exactly that of testing every pair.
 
     Returns
     -------
@@ -278,49 +280,69 @@ def _union_cells(vstart, vix, viy, viz, px, py, pz, box, nvx, nvy, tol):
             first[btab[(ix >> 3) * ncy + (iy >> 3)], ((ix & 7) << 3) + (iy & 7)] = v
 
     parent = np.arange(nv)
-    c0 = 0
-    while c0 < nv:
-        # this column's cells are c0 .. c1 - 1
-        ix = vix[c0]
-        iy = viy[c0]
-        c1 = c0 + 1
-        while c1 < nv and vix[c1] == ix and viy[c1] == iy:
-            c1 += 1
-        for dx, dy in _FORWARD_COLUMNS:
-            jx = ix + dx
-            jy = iy + dy
-            if jx >= nvx or jy < 0 or jy >= nvy:
-                continue
-            cb = btab[(jx >> 3) * ncy + (jy >> 3)]
-            if cb < 0:
-                continue
-            w0 = first[cb, ((jx & 7) << 3) + (jy & 7)]
-            if w0 < 0:
-                continue
-            w1 = w0 + 1  # the neighbour column's cells are w0 .. w1 - 1
-            while w1 < nv and vix[w1] == jx and viy[w1] == jy:
-                w1 += 1
-            corner_xy = dx == 2 and (dy == 2 or dy == -2)
-            lo = w0
-            for v in range(c0, c1):
-                izv = viz[v]
-                while lo < w1 and viz[lo] < izv - 2:
-                    lo += 1
-                w = lo if w0 != c0 else max(lo, v + 1)  # same column: each pair once
-                ra = -1  # root of v, found at the first candidate w
-                while w < w1:
-                    dz = viz[w] - izv
-                    if dz > 2:
-                        break
-                    if corner_xy and (dz == 2 or dz == -2):
-                        w += 1
+    # whole[c0]: every cell of the column starting at cell c0 is in one component (known
+    # after phase 0; unions only merge components, so it stays true)
+    whole = np.zeros(nv, np.bool_)
+    for phase in range(2):
+        # phase 0: the cell pairs inside every column; phase 1: the pairs across columns.
+        c0 = 0
+        while c0 < nv:
+            # this column's cells are c0 .. c1 - 1
+            ix = vix[c0]
+            iy = viy[c0]
+            c1 = c0 + 1
+            while c1 < nv and vix[c1] == ix and viy[c1] == iy:
+                c1 += 1
+            for t in range(phase, 1 if phase == 0 else len(_FORWARD_COLUMNS)):
+                dx, dy = _FORWARD_COLUMNS[t]
+                jx = ix + dx
+                jy = iy + dy
+                if jx >= nvx or jy < 0 or jy >= nvy:
+                    continue
+                cb = btab[(jx >> 3) * ncy + (jy >> 3)]
+                if cb < 0:
+                    continue
+                w0 = first[cb, ((jx & 7) << 3) + (jy & 7)]
+                if w0 < 0:
+                    continue
+                w1 = w0 + 1  # the neighbour column's cells are w0 .. w1 - 1
+                while w1 < nv and vix[w1] == jx and viy[w1] == jy:
+                    w1 += 1
+                corner_xy = dx == 2 and (dy == 2 or dy == -2)
+                # Two columns that are each one component need one linked pair at most:
+                # their roots are found once, and the first link ends the column pair.
+                by_column = phase == 1 and whole[c0] and whole[w0]
+                if by_column:
+                    ra = _find(parent, c0)
+                    rb = _find(parent, w0)
+                    if ra == rb:
                         continue
-                    # -- link test of cells v and w (written out here: a helper function
-                    # taking the arrays costs numba reference counting on every call)
-                    if ra < 0:
-                        ra = _find(parent, v)
-                    rb = _find(parent, w)
-                    if ra != rb:
+                done = False
+                lo = w0
+                for v in range(c0, c1):
+                    izv = viz[v]
+                    while lo < w1 and viz[lo] < izv - 2:
+                        lo += 1
+                    w = lo if phase == 1 else max(lo, v + 1)  # same column: each pair once
+                    if not by_column:
+                        ra = -1  # root of v, found at the first candidate w
+                    while w < w1:
+                        dz = viz[w] - izv
+                        if dz > 2:
+                            break
+                        if corner_xy and (dz == 2 or dz == -2):
+                            w += 1
+                            continue
+                        if not by_column:
+                            if ra < 0:
+                                ra = _find(parent, v)
+                            rb = _find(parent, w)
+                            if ra == rb:
+                                w += 1
+                                continue
+                        # -- link test of cells v and w (written out here: a helper function
+                        # taking the arrays costs numba reference counting on every call)
+                        linked = False
                         gx = max(max(box[w, 0] - box[v, 1], box[v, 0] - box[w, 1]), 0.0)
                         gy = max(max(box[w, 2] - box[v, 3], box[v, 2] - box[w, 3]), 0.0)
                         gz = max(max(box[w, 4] - box[v, 5], box[v, 4] - box[w, 5]), 0.0)
@@ -343,14 +365,27 @@ def _union_cells(vstart, vix, viy, viz, px, py, pz, box, nvx, nvy, tol):
                                             linked = True
                                             break
                                 i += 1
-                            if linked:  # the lower root becomes the root of both
-                                if ra < rb:
-                                    parent[rb] = ra
-                                else:
-                                    parent[ra] = rb
-                                    ra = rb
-                    w += 1
-        c0 = c1
+                        if linked:  # the lower root becomes the root of both
+                            if ra < rb:
+                                parent[rb] = ra
+                            else:
+                                parent[ra] = rb
+                                ra = rb
+                            if by_column:
+                                done = True
+                                break
+                        w += 1
+                    if done:
+                        break
+            if phase == 0:
+                r = _find(parent, c0)
+                one = True
+                for v in range(c0 + 1, c1):
+                    if _find(parent, v) != r:
+                        one = False
+                        break
+                whole[c0] = one
+            c0 = c1
     return parent
 
 
