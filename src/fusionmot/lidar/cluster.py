@@ -279,6 +279,13 @@ def _union_cells(vstart, vix, viy, viz, px, py, pz, box, nvx, nvy, tol):
             iy = viy[v]
             first[btab[(ix >> 3) * ncy + (iy >> 3)], ((ix & 7) << 3) + (iy & 7)] = v
 
+    # end[v]: one past the last cell of v's column
+    end = np.empty(nv, np.int64)
+    c1 = nv
+    for v in range(nv - 1, -1, -1):
+        if v + 1 < nv and (vix[v + 1] != vix[v] or viy[v + 1] != viy[v]):
+            c1 = v + 1
+        end[v] = c1
     parent = np.arange(nv)
     # whole[c0]: every cell of the column starting at cell c0 is in one component (known
     # after phase 0; unions only merge components, so it stays true)
@@ -290,9 +297,7 @@ def _union_cells(vstart, vix, viy, viz, px, py, pz, box, nvx, nvy, tol):
             # this column's cells are c0 .. c1 - 1
             ix = vix[c0]
             iy = viy[c0]
-            c1 = c0 + 1
-            while c1 < nv and vix[c1] == ix and viy[c1] == iy:
-                c1 += 1
+            c1 = end[c0]
             for t in range(phase, 1 if phase == 0 else len(_FORWARD_COLUMNS)):
                 dx, dy = _FORWARD_COLUMNS[t]
                 jx = ix + dx
@@ -305,9 +310,7 @@ def _union_cells(vstart, vix, viy, viz, px, py, pz, box, nvx, nvy, tol):
                 w0 = first[cb, ((jx & 7) << 3) + (jy & 7)]
                 if w0 < 0:
                     continue
-                w1 = w0 + 1  # the neighbour column's cells are w0 .. w1 - 1
-                while w1 < nv and vix[w1] == jx and viy[w1] == jy:
-                    w1 += 1
+                w1 = end[w0]  # the neighbour column's cells are w0 .. w1 - 1
                 corner_xy = dx == 2 and (dy == 2 or dy == -2)
                 # Two columns that are each one component need one linked pair at most:
                 # their roots are found once, and the first link ends the column pair.
