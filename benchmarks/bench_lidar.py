@@ -30,7 +30,7 @@ numba's own start-up). ``--no-first-call`` skips it.
 
 Run::
 
-    .venv/bin/python benchmarks/bench_lidar.py            # ~1-2 min on a quiet core
+    .venv/bin/python benchmarks/bench_lidar.py            # ~1-2 min (+ a cold compile)
     .venv/bin/python benchmarks/bench_lidar.py --json out.json
 
 The data folder is ``--data``, else ``$FUSIONMOT_SHARED_DATA``, else ``<repo>/../shared/data``.

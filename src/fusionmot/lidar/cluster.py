@@ -246,10 +246,10 @@ def _union_cells(vstart, vix, viy, viz, px, py, pz, box, nvx, nvy, tol):
     or when their point boxes are farther apart than ``tol``; it is joined at once when the
     boxes' farthest corners are within ``tol``; otherwise the points are compared, skipping
     the points of one cell farther than ``tol`` from the other's box. Two columns that are
-    each one component after the first phase (most are: a column holds 2-3 cells on
-    average) are compared by their roots once, and their first linked pair ends the column
-    pair. The box tests use a relative margin of 1e-9 on ``tol^2`` in the conservative
-    direction, so the partition is exactly that of testing every pair.
+    each one component after the first phase (most columns hold a few cells) are compared by
+    their roots once, and their first linked pair ends the column pair. The box tests use a
+    relative margin of 1e-9 on ``tol^2`` in the conservative direction, so the partition is
+    exactly that of testing every pair.
 
     Returns
     -------
