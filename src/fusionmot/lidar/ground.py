@@ -3,7 +3,8 @@
 The default method (``ground_method="grid"``) is this package's own; it follows the idea of
 Patchwork / Patchwork++ (Lim et al. 2021; Lee et al. 2022, the kind of method the paper's
 reference [13] describes) but is written from scratch, numba-compiled and single-threaded
-(about 5 ms of CPU for a 124k-point HDL-64E scan; Patchwork++ takes about 30 ms):
+(a few milliseconds for a 124k-point HDL-64E scan, several times less than Patchwork++;
+``benchmarks/bench_lidar.py`` measures both):
 
 1. **Binning.** Each point goes to a bin of a polar grid of concentric zones
    (``zone_radii``); zone ``k`` has ``zone_rings[k]`` rings and ``zone_sectors[k]`` azimuth
@@ -51,9 +52,10 @@ import logging
 import math
 from dataclasses import dataclass
 
-import numba as nb
 import numpy as np
 
+from ._jit import njit
+from ._scratch import Scratch
 from .config import LidarConfig
 
 __all__ = [
@@ -148,15 +150,16 @@ class PolarGrid:
 # --------------------------------------------------------------------------------------
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True, inline="always")
+@njit(nogil=True, fastmath=True, inline="always")
 def fast_atan2(y, x):
-    """atan2 to about 1e-5 rad (odd minimax polynomial on [0, 1]); enough for binning."""
+    """atan2 to about 1e-5 rad (odd minimax polynomial on [0, 1]); enough for binning.
+
+    Branch-free (so that loops calling it vectorise); ``fast_atan2(0, 0) = 0``.
+    """
     ax = abs(x)
     ay = abs(y)
     mx = max(ax, ay)
-    if mx == 0.0:
-        return 0.0
-    t = min(ax, ay) / mx
+    t = min(ax, ay) / (mx if mx > 0.0 else 1.0)
     t2 = t * t
     r = t * (0.9998660 + t2 * (-0.3302995 + t2 * (0.1801410 + t2 * (-0.0851330 + t2 * 0.0208351))))
     if ay > ax:
@@ -168,90 +171,149 @@ def fast_atan2(y, x):
     return r
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
-def _bin_index(x, y, zone_radii, zone_ring_start, zone_ring_width, ring_nsec, ring_offset):
-    """Bin of every point (radius clamped into the grid, so every point has a bin)."""
+@njit(nogil=True, fastmath=False)
+def split_columns(pts, x, y, z):
+    """Copy the first three columns of ``pts`` (N, >=3) into ``x, y, z`` (N,), same dtype.
+
+    Later passes then read contiguous arrays, which vectorise (strided rows of a (N, 4) scan
+    do not). Returns True when every coordinate is finite (``v - v`` is 0 for a finite ``v``
+    and NaN otherwise; no fastmath here).
+    """
+    acc = 0.0
+    for i in range(pts.shape[0]):
+        a = pts[i, 0]
+        b = pts[i, 1]
+        c = pts[i, 2]
+        x[i] = a
+        y[i] = b
+        z[i] = c
+        acc += np.float64((a - a) + (b - b) + (c - c))
+    return acc == 0.0
+
+
+@njit(nogil=True, fastmath=False)
+def _rings(r, zone_radii, zone_ring_start, zone_ring_width, n_rings, ring):
+    """Ring of every radius ``r`` (N,) [m], already clamped into the grid, into ``ring`` (N,).
+
+    Zone by zone from the inside out, for the radii at or beyond the zone's inner edge, so
+    the last zone written is the radius's zone (the edges increase). No fastmath: it would
+    turn the division by the zone's ring width into a multiplication by its reciprocal,
+    which moves radii lying exactly on a ring edge to the ring below.
+    """
+    n_zones = zone_radii.shape[0] - 1
+    for k in range(n_zones):
+        edge = zone_radii[k]
+        width = zone_ring_width[k]
+        first = zone_ring_start[k]
+        last = zone_ring_start[k + 1] - 1 if k < n_zones - 1 else n_rings - 1
+        for i in range(r.shape[0]):
+            if r[i] >= edge:
+                ring[i] = min(first + int((r[i] - edge) / width), last)
+
+
+@njit(nogil=True, fastmath=True)
+def _bin_points(
+    x,
+    y,
+    zone_radii,
+    zone_ring_start,
+    zone_ring_width,
+    ring_nsec,
+    ring_offset,
+    n_bins,
+    r_clamped,
+    azimuth,
+    ring,
+    bins,
+):
+    """Polar-grid bin of every point, and where each bin starts in bin order.
+
+    Parameters
+    ----------
+    x, y : (N,) float32 or float64
+        Coordinates [m]; the radius is computed in their own precision.
+    r_clamped, azimuth : (N,) float64
+        Scratch: the radius clamped into the grid [m] and the azimuth + pi [rad].
+    ring : (N,) int32
+        Scratch: the ring of every point.
+    bins : (N,) int32
+        Output: ``bins[i]`` is the bin of point ``i``; the radius is clamped into the grid,
+        so every point has a bin.
+
+    Returns
+    -------
+    start : (n_bins + 1,) int64
+        Bin ``b`` holds ``start[b + 1] - start[b]`` points.
+
+    Notes
+    -----
+    One simple loop per step, so that most vectorise: radius and azimuth; the ring
+    (:func:`_rings`); the sector; the bin counts.
+    """
     n = x.shape[0]
     n_zones = zone_radii.shape[0] - 1
-    out = np.empty(n, dtype=np.int64)
     r_min = zone_radii[0]
     r_max = zone_radii[n_zones]
     for i in range(n):
-        r = math.sqrt(x[i] * x[i] + y[i] * y[i])
-        if r < r_min:
-            r = r_min
-        elif r >= r_max:
-            r = r_max - 1e-9
-        z = 0
-        while z < n_zones - 1 and r >= zone_radii[z + 1]:
-            z += 1
-        ring = int((r - zone_radii[z]) / zone_ring_width[z])
-        g = zone_ring_start[z] + ring
-        if z < n_zones - 1 and g >= zone_ring_start[z + 1]:
-            g = zone_ring_start[z + 1] - 1
-        elif g >= ring_nsec.shape[0]:
-            g = ring_nsec.shape[0] - 1
+        r = np.float64(math.sqrt(x[i] * x[i] + y[i] * y[i]))
+        r_clamped[i] = r_min if r < r_min else (r_max - 1e-9 if r >= r_max else r)
+        azimuth[i] = fast_atan2(y[i], x[i]) + math.pi
+    _rings(r_clamped, zone_radii, zone_ring_start, zone_ring_width, ring_nsec.shape[0], ring)
+    for i in range(n):
+        g = ring[i]
         ns = ring_nsec[g]
-        a = fast_atan2(y[i], x[i]) + math.pi
-        s = int(a * ns / (2.0 * math.pi))
-        if s >= ns:
-            s = ns - 1
-        out[i] = ring_offset[g] + s
-    return out
+        s = min(int(azimuth[i] * ns / (2.0 * math.pi)), ns - 1)
+        bins[i] = ring_offset[g] + s
+    start = np.zeros(n_bins + 1, np.int64)
+    for i in range(n):
+        start[bins[i] + 1] += 1
+    for b in range(n_bins):
+        start[b + 1] += start[b]
+    return start
 
 
-@nb.njit(cache=True, nogil=True)
-def _counting_sort(keys, n_keys):
-    """Stable counting sort: (order, start) with bin b's items at order[start[b]:start[b+1]]."""
-    counts = np.zeros(n_keys + 1, dtype=np.int64)
-    for k in keys:
-        counts[k + 1] += 1
-    for b in range(n_keys):
-        counts[b + 1] += counts[b]
-    start = counts.copy()
-    pos = counts[:-1].copy()
-    order = np.empty(keys.shape[0], dtype=np.int64)
-    for i in range(keys.shape[0]):
-        k = keys[i]
-        order[pos[k]] = i
-        pos[k] += 1
-    return order, start
+@njit(nogil=True, fastmath=False)
+def _scatter_by_bin(x, y, z, bins, start, xs, ys, zs):
+    """Copy the coordinates into bin order (a stable counting sort, read sequentially).
+
+    ``xs[start[b]:start[b + 1]]`` (and ``ys``, ``zs``; float64 scratch of length N) are
+    then the points of bin ``b``, in input order.
+    """
+    pos = start[:-1].copy()
+    for i in range(x.shape[0]):
+        b = bins[i]
+        q = pos[b]
+        pos[b] = q + 1
+        xs[q] = x[i]
+        ys[q] = y[i]
+        zs[q] = z[i]
 
 
-@nb.njit(cache=True, nogil=True, inline="always")
-def _gather_columns(pts, order):
-    """(x, y, z): float64 columns of the rows ``pts[order]`` (points sorted by bin or cell)."""
-    n = order.shape[0]
-    xs = np.empty(n)
-    ys = np.empty(n)
-    zs = np.empty(n)
-    for j in range(n):
-        p = order[j]
-        xs[j] = pts[p, 0]
-        ys[j] = pts[p, 1]
-        zs[j] = pts[p, 2]
-    return xs, ys, zs
+#: "No limit" for the band / height cap of :func:`_fit_plane` (finite: under fastmath the
+#: compiler may assume that no value is infinite).
+_NO_LIMIT = 1e300
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
-def _fit_plane(xs, ys, zs, a0, a1, stride, excl, plane, band, zcap, ridge, thr):
+@njit(nogil=True, fastmath=True)
+def _fit_plane(xs, ys, zs, excl, plane, band, zcap, ridge, thr):
     """Ridge least-squares plane ``z = mz + a (x - mx) + b (y - my)`` through selected points.
 
-    The points ``a0:a1:stride`` not excluded are selected by ``plane = (nx, ny, nz, d)``,
+    ``xs, ys, zs, excl`` are one bin's points (or an even subsample of them) and exclusion
+    flags, shape (m,). The points not excluded are selected by ``plane = (nx, ny, nz, d)``,
     ``band`` and ``zcap``: those with ``|n . p + d| < band`` and ``z <= zcap`` (seeds:
-    ``band = inf`` and ``zcap`` the seed height; refits: ``zcap = inf``). The fit minimises
-    ``sum (z_j - mz - a dx_j - b dy_j)^2 + ridge * m * (a^2 + b^2)`` over the ``m`` selected
-    points (``dx = x - mean x``): the ridge term pulls the slope towards horizontal when the
-    points barely span the bin (one scan line at long range lies almost on a curve, where a
-    plain fit, or PCA, would pick an arbitrary tilt). One pass of sums, taken relative to the
-    bin's first point (well conditioned far from the origin). Also counts the points within
-    ``thr`` of the *selecting* plane (its support, among the strided points). Returns
-    ``(nx, ny, nz, d, ok, support)``.
+    ``band = _NO_LIMIT`` and ``zcap`` the seed height; refits: ``zcap = _NO_LIMIT``). The fit
+    minimises ``sum (z_j - mz - a dx_j - b dy_j)^2 + ridge * m * (a^2 + b^2)`` over the ``m``
+    selected points (``dx = x - mean x``): the ridge term pulls the slope towards horizontal
+    when the points barely span the bin (one scan line at long range lies almost on a curve,
+    where a plain fit, or PCA, would pick an arbitrary tilt). One pass of sums, taken relative
+    to the first point (well conditioned far from the origin), written without branches so
+    that it vectorises. Also counts the points within ``thr`` of the *selecting* plane (its
+    support). Returns ``(nx, ny, nz, d, ok, support)``.
     """
     pnx, pny, pnz, pd = plane
-    ox = xs[a0]
-    oy = ys[a0]
-    oz = zs[a0]
+    ox = xs[0]
+    oy = ys[0]
+    oz = zs[0]
     m = 0
     support = 0
     sx = 0.0
@@ -262,17 +324,18 @@ def _fit_plane(xs, ys, zs, a0, a1, stride, excl, plane, band, zcap, ridge, thr):
     syy = 0.0
     sxz = 0.0
     syz = 0.0
-    for j in range(a0, a1, stride):
-        if excl[j]:
-            continue
-        dist = pnx * xs[j] + pny * ys[j] + pnz * zs[j] + pd
-        if abs(dist) < thr:
-            support += 1
-        if dist >= band or dist <= -band or zs[j] > zcap:
-            continue
-        dx = xs[j] - ox
-        dy = ys[j] - oy
-        dz = zs[j] - oz
+    for j in range(xs.shape[0]):
+        x = xs[j]
+        y = ys[j]
+        z = zs[j]
+        use = not excl[j]
+        dist = pnx * x + pny * y + pnz * z + pd
+        support += use & (abs(dist) < thr)
+        sel = use & (dist < band) & (dist > -band) & (z <= zcap)
+        w = 1.0 if sel else 0.0
+        dx = w * (x - ox)
+        dy = w * (y - oy)
+        dz = w * (z - oz)
         sx += dx
         sy += dy
         sz += dz
@@ -281,7 +344,7 @@ def _fit_plane(xs, ys, zs, a0, a1, stride, excl, plane, band, zcap, ridge, thr):
         syy += dy * dy
         sxz += dx * dz
         syz += dy * dz
-        m += 1
+        m += sel
     if m < 3:
         return 0.0, 0.0, 1.0, 0.0, False, support
     mx = sx / m
@@ -308,7 +371,8 @@ def _fit_plane(xs, ys, zs, a0, a1, stride, excl, plane, band, zcap, ridge, thr):
     return nx, ny, nz, d, True, support
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
+
+@njit(nogil=True, fastmath=True)
 def _ls_plane(x, y, h, keep, ridge):
     """Ridge least-squares ``h = a x + b y + c`` over the kept entries; (a, b, c, count)."""
     k = 0
@@ -352,7 +416,7 @@ def _ls_plane(x, y, h, keep, ridge):
     return a, b, mh - a * mx - b * my, k
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
+@njit(nogil=True, fastmath=True)
 def _reference_plane(x, y, h, sa, sb, max_step, ridge):
     """Consensus plane ``h = a x + b y + c`` through the centre heights of bins.
 
@@ -365,8 +429,8 @@ def _reference_plane(x, y, h, sa, sb, max_step, ridge):
     Returns ``(a, b, c)``; ``(0, 0, median h)`` for fewer than 3 bins.
     """
     m = h.shape[0]
-    if m < 3:
-        return 0.0, 0.0, (np.median(h) if m > 0 else 0.0)
+    if m < 3:  # the median of at most two heights (np.median would cost seconds of compile)
+        return 0.0, 0.0, (0.0 if m == 0 else (h[0] if m == 1 else (h[0] + h[1]) / 2))
     best_n = -1
     best_c0 = np.inf
     ba = 0.0
@@ -398,15 +462,15 @@ def _reference_plane(x, y, h, sa, sb, max_step, ridge):
     return ba, bb, bc
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
+@njit(nogil=True, fastmath=True)
 def _bin_plane(
     xs,
     ys,
     zs,
-    a0,
-    a1,
     excl,
     low,
+    sub,
+    sub_excl,
     lpr_points,
     seed_height,
     refit,
@@ -415,25 +479,28 @@ def _bin_plane(
     ridge,
     min_support,
 ):
-    """Local plane of the points ``a0:a1`` (see the module docstring, step 2).
+    """Local plane of one bin's points ``xs, ys, zs`` (m,) (see the module docstring, step 2).
 
     A plane that fewer than ``min_support`` of the bin's points support (within
     ``threshold``) lies on a few stray returns below the road (multipath "mirror" points
     under a vehicle or cyclist): those points and everything under the plane are excluded
-    and the fit is redone, at most twice. Returns ``(nx, ny, nz, d, ok)``.
+    and the fit is redone, at most twice. ``excl`` (m,) bool must be all False on entry and is
+    all False again on return; ``low`` (>= lpr_points), ``sub`` (3, >= 2 FIT_POINTS) and
+    ``sub_excl`` (>= 2 FIT_POINTS) are scratch. Returns ``(nx, ny, nz, d, ok)``.
     """
-    m = a1 - a0
-    # Dense near-range bins are fitted on an even subsample of at most ~FIT_POINTS points
-    # (the lowest-point search and the classification always use every point).
+    m = xs.shape[0]
+    # Dense near-range bins are refitted on an even subsample (every ``stride``-th point, at
+    # most 2 FIT_POINTS of them); the lowest-point search, the seed fit and the
+    # classification always use every point.
     stride = max(1, m // FIT_POINTS)
-    for j in range(a0, a1):
-        excl[j] = False
+    n_sub = (m + stride - 1) // stride
     nx, ny, nz, d, ok = 0.0, 0.0, 1.0, 0.0, False
+    excluded = False
     for _attempt in range(3):
         # lowest point representative: mean of the k lowest heights (insertion selection)
         k = lpr_points
         nlow = 0
-        for j in range(a0, a1):
+        for j in range(m):
             if excl[j]:
                 continue
             z = zs[j]
@@ -449,38 +516,53 @@ def _bin_plane(
                 q -= 1
             low[q] = z
         if nlow < 3:
-            return nx, ny, nz, d, ok
+            break
         lpr = 0.0
         for j in range(nlow):
             lpr += low[j]
         lpr /= nlow
         zseed = max(lpr + seed_height, low[2])
         nx, ny, nz, d, ok, _ = _fit_plane(
-            xs, ys, zs, a0, a1, 1, excl, (0.0, 0.0, 1.0, 0.0), np.inf, zseed, ridge, 0.0
+            xs, ys, zs, excl, (0.0, 0.0, 1.0, 0.0), _NO_LIMIT, zseed, ridge, 0.0
         )
         if not ok:
-            return nx, ny, nz, d, ok
+            break
+        if stride == 1:
+            fx, fy, fz, fe = xs, ys, zs, excl
+        else:
+            for q in range(n_sub):
+                sub[0, q] = xs[q * stride]
+                sub[1, q] = ys[q * stride]
+                sub[2, q] = zs[q * stride]
+                sub_excl[q] = excl[q * stride]
+            fx, fy, fz, fe = sub[0, :n_sub], sub[1, :n_sub], sub[2, :n_sub], sub_excl[:n_sub]
         support = 0
         for it in range(iterations + 1):
             # the last pass only counts the support of the final plane
             band = refit if it < iterations else 0.0
             nx2, ny2, nz2, d2, ok2, support = _fit_plane(
-                xs, ys, zs, a0, a1, stride, excl, (nx, ny, nz, d), band, np.inf, ridge, threshold
+                fx, fy, fz, fe, (nx, ny, nz, d), band, _NO_LIMIT, ridge, threshold
             )
             if it == iterations or not ok2:
                 break
             nx, ny, nz, d = nx2, ny2, nz2, d2
         if support * stride >= min_support * m:
-            return nx, ny, nz, d, True
-        for j in range(a0, a1):
+            ok = True
+            break
+        for j in range(m):
             if nx * xs[j] + ny * ys[j] + nz * zs[j] + d < threshold:
                 excl[j] = True
+        excluded = True
+    if excluded:
+        excl[:] = False
     return nx, ny, nz, d, ok
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
+@njit(nogil=True, fastmath=True)
 def _grid_ground(
-    pts,
+    x,
+    y,
+    z,
     zone_radii,
     zone_ring_start,
     zone_ring_width,
@@ -500,38 +582,63 @@ def _grid_ground(
     reference_radius,
     ridge,
     min_support,
+    bins,
+    xs,
+    ys,
+    zs,
+    excl,
+    r_clamped,
+    azimuth,
+    ring,
 ):
     """Signed height of every point above its bin's final local plane; see module docs.
 
-    Returns (height (N,), planes (n_bins, 4), own (n_bins,) bool: bin kept its own plane).
+    ``x, y, z`` are (N,) float32/float64 coordinates; ``bins`` (int32), ``xs, ys, zs``,
+    ``r_clamped``, ``azimuth`` (float64), ``excl`` (bool) and ``ring`` (int32) are scratch
+    of length N (see :mod:`fusionmot.lidar._scratch`).
+
+    Returns (height (N,) float64, ground mask (N,) bool, planes (n_bins, 4), own (n_bins,)
+    bool: bin kept its own plane).
     """
-    n = pts.shape[0]
-    bins = _bin_index(
-        pts[:, 0], pts[:, 1], zone_radii, zone_ring_start, zone_ring_width, ring_nsec, ring_offset
+    n = x.shape[0]
+    start = _bin_points(
+        x,
+        y,
+        zone_radii,
+        zone_ring_start,
+        zone_ring_width,
+        ring_nsec,
+        ring_offset,
+        n_bins,
+        r_clamped,
+        azimuth,
+        ring,
+        bins,
     )
-    order, start = _counting_sort(bins, n_bins)
-    xs, ys, zs = _gather_columns(pts, order)
+    _scatter_by_bin(x, y, z, bins, start, xs, ys, zs)
+    excl[:] = False
     low = np.empty(max(lpr_points, 3))
+    sub = np.empty((3, 2 * FIT_POINTS))
+    sub_excl = np.zeros(2 * FIT_POINTS, dtype=np.bool_)
     refit = 0.5 * threshold  # tighter than the classification threshold: object bottoms
     # inside a bin would otherwise lift the plane
 
     # Pass 1: independent local plane per bin.
     fit = np.zeros((n_bins, 4))
     fitted = np.zeros(n_bins, dtype=np.bool_)
-    excl = np.zeros(n, dtype=np.bool_)
     for b in range(n_bins):
         a0 = start[b]
         a1 = start[b + 1]
         if a1 - a0 < min_bin_points:
             continue
         nx, ny, nz, d, ok = _bin_plane(
-            xs,
-            ys,
-            zs,
-            a0,
-            a1,
-            excl,
+            xs[a0:a1],
+            ys[a0:a1],
+            zs[a0:a1],
+            excl[a0:a1],
             low,
+            sub,
+            sub_excl,
             lpr_points,
             seed_height,
             refit,
@@ -583,7 +690,7 @@ def _grid_ground(
                 nh += 1
     ga, gb, gc = _reference_plane(hx[:nh], hy[:nh], hs[:nh], ha[:nh], hb[:nh], max_step, ridge)
     if nh == 0:
-        gc = np.min(pts[:, 2]) if n > 0 else 0.0
+        gc = np.min(z) if n > 0 else 0.0
     inv = 1.0 / math.sqrt(1.0 + ga * ga + gb * gb)
     ref_plane = (-ga * inv, -gb * inv, inv, -gc * inv)
 
@@ -625,17 +732,15 @@ def _grid_ground(
                 planes[b, 2] = rnz
                 planes[b, 3] = rd
 
-    # Pass 3: signed height of every point above its bin's plane.
+    # Pass 3: signed height of every point above its bin's plane, and the ground mask.
     height = np.empty(n)
+    mask = np.empty(n, dtype=np.bool_)
     for i in range(n):
         b = bins[i]
-        height[i] = (
-            planes[b, 0] * pts[i, 0]
-            + planes[b, 1] * pts[i, 1]
-            + planes[b, 2] * pts[i, 2]
-            + planes[b, 3]
-        )
-    return height, planes, own
+        h = planes[b, 0] * x[i] + planes[b, 1] * y[i] + planes[b, 2] * z[i] + planes[b, 3]
+        height[i] = h
+        mask[i] = h < threshold
+    return height, mask, planes, own
 
 
 # --------------------------------------------------------------------------------------
@@ -649,6 +754,11 @@ class GridGround:
     Parameters
     ----------
     config : LidarConfig
+
+    Notes
+    -----
+    The kernels' temporary arrays (about 60 bytes per point) are kept between calls, one set
+    per calling thread, so that a scan does not pay page faults on fresh memory.
     """
 
     def __init__(self, config: LidarConfig) -> None:
@@ -658,20 +768,39 @@ class GridGround:
         self.last_planes: np.ndarray | None = None
         #: (n_bins,) bool, bins that kept their own fitted plane in the last call.
         self.last_own: np.ndarray | None = None
+        self._scratch = Scratch()
 
     def __call__(self, xyz: np.ndarray) -> GroundResult:
         """Segment finite (N, >=3) points (float32 or float64; extra columns are ignored).
 
         Returns the ground mask and the signed heights above the local planes.
         """
-        c = self.config
-        g = self.grid
         pts = np.asarray(xyz)
         if pts.dtype not in (np.float32, np.float64):
             pts = pts.astype(np.float64)
         pts = np.ascontiguousarray(pts)
-        height, planes, own = _grid_ground(
-            pts,
+        n = pts.shape[0]
+        scratch = self._scratch
+        x = scratch.get("x", n, pts.dtype)
+        y = scratch.get("y", n, pts.dtype)
+        z = scratch.get("z", n, pts.dtype)
+        split_columns(pts, x, y, z)
+        return self.segment_columns(x, y, z)
+
+    def segment_columns(self, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> GroundResult:
+        """:meth:`__call__` for points given as three (N,) C-contiguous coordinate arrays.
+
+        ``x, y, z`` must be finite and share one dtype, float32 or float64 (the results are
+        those of the (N, 3) array of the same dtype).
+        """
+        c = self.config
+        g = self.grid
+        n = x.shape[0]
+        scratch = self._scratch
+        height, mask, planes, own = _grid_ground(
+            x,
+            y,
+            z,
             g.zone_radii,
             g.zone_ring_start,
             g.zone_ring_width,
@@ -691,10 +820,18 @@ class GridGround:
             c.reference_radius,
             c.plane_ridge,
             c.min_plane_support,
+            scratch.get("bins", n, np.int32),
+            scratch.get("xs", n, np.float64),
+            scratch.get("ys", n, np.float64),
+            scratch.get("zs", n, np.float64),
+            scratch.get("excl", n, np.bool_),
+            scratch.get("r_clamped", n, np.float64),
+            scratch.get("azimuth", n, np.float64),
+            scratch.get("ring", n, np.int32),
         )
         self.last_planes = planes
         self.last_own = own
-        return GroundResult(mask=height < c.ground_threshold, height=height)
+        return GroundResult(mask=mask, height=height)
 
 
 def estimate_sensor_height(xyz: np.ndarray) -> float:

@@ -29,28 +29,29 @@ import time
 from dataclasses import dataclass, field
 from functools import cached_property
 
-import numba as nb
 import numpy as np
 
 from ..geometry import Box3D
 from ..types import LidarMeasurement
+from ._jit import njit
+from ._scratch import Scratch
 from .cluster import (
     cluster_statistics,
+    clusters_in_box,
     convex_hull,
     dbscan_clusters,
-    euclidean_clusters,
     fit_lshape,
-    group_by_label,
+    group_clusters,
 )
 from .config import LidarConfig
-from .ground import GridGround, GroundResult, PatchworkGround, make_ground
+from .ground import GridGround, GroundResult, PatchworkGround, make_ground, split_columns
 
 __all__ = ["Cluster", "LidarProcessor", "as_point_array"]
 
 log = logging.getLogger(__name__)
 
 
-@nb.njit(cache=True, nogil=True, inline="always")
+@njit(nogil=True, fastmath=False, inline="always")
 def _row_finite(arr, i):
     """True when the coordinates (first three columns) of row ``i`` are finite."""
     # x - x is 0 for a finite x and NaN for NaN/inf (no fastmath here, so it stays)
@@ -61,7 +62,7 @@ def _row_finite(arr, i):
     return acc == 0.0
 
 
-@nb.njit(cache=True, nogil=True, inline="always")
+@njit(nogil=True, fastmath=False, inline="always")
 def _take_xyz(arr, rows):
     """float64 (len(rows), 3): the first three columns of the given rows."""
     out = np.empty((rows.shape[0], 3))
@@ -71,7 +72,7 @@ def _take_xyz(arr, rows):
     return out
 
 
-@nb.njit(cache=True, nogil=True)
+@njit(nogil=True, fastmath=False)
 def _finite_rows(arr):
     """(xyz float64 (M, 3) of the rows with finite coordinates, their row indices)."""
     n = arr.shape[0]
@@ -84,30 +85,32 @@ def _finite_rows(arr):
     return _take_xyz(arr, rows[:m]), rows[:m]
 
 
-@nb.njit(cache=True, nogil=True)
-def _all_finite(arr):
-    """True when the coordinates (first three columns) of every row are finite."""
-    for i in range(arr.shape[0]):
-        if not _row_finite(arr, i):
-            return False
-    return True
+@njit(nogil=True, fastmath=False)
+def _candidates(x, y, z, ground, height, max_height, r_min2, r_max2, idx, sub, lo, hi):
+    """Non-ground points inside the region of interest; returns their number ``m``.
 
-
-@nb.njit(cache=True, nogil=True)
-def _candidates(xyz, ground, height, max_height, r_min2, r_max2):
-    """Rows of the non-ground points inside the ROI and their coordinates."""
-    n = xyz.shape[0]
-    idx = np.empty(n, np.int64)
+    ``x, y, z`` (N,) are the coordinates (``x^2 + y^2`` in their own precision). Writes the
+    rows into ``idx[:m]``, the coordinates (float64) into ``sub[:m]`` (scratch of shapes
+    (N,) and (N, 3)) and their bounding box into ``lo, hi`` (3,).
+    """
+    lo[:] = np.inf
+    hi[:] = -np.inf
     m = 0
-    for i in range(n):
+    for i in range(x.shape[0]):
         if ground[i] or height[i] >= max_height:
             continue
-        r2 = xyz[i, 0] * xyz[i, 0] + xyz[i, 1] * xyz[i, 1]
+        r2 = x[i] * x[i] + y[i] * y[i]
         if r2 < r_min2 or r2 > r_max2:
             continue
         idx[m] = i
+        sub[m, 0] = x[i]
+        sub[m, 1] = y[i]
+        sub[m, 2] = z[i]
+        for j in range(3):
+            lo[j] = min(lo[j], sub[m, j])
+            hi[j] = max(hi[j], sub[m, j])
         m += 1
-    return idx[:m], _take_xyz(xyz, idx[:m])
+    return m
 
 
 @dataclass(frozen=True, eq=False)
@@ -143,6 +146,37 @@ class Cluster:
     points: np.ndarray = field(repr=False)
     indices: np.ndarray = field(repr=False)
     box_fit_step_deg: float = field(default=1.0, repr=False)
+
+    @classmethod
+    def _from_fields(
+        cls,
+        x: float,
+        y: float,
+        n_points: int,
+        z_min: float,
+        z_max: float,
+        centroid: np.ndarray,
+        height_above_ground: float,
+        points: np.ndarray,
+        indices: np.ndarray,
+        box_fit_step_deg: float,
+    ) -> Cluster:
+        """A Cluster built without the frozen dataclass ``__init__`` (which pays one
+        ``object.__setattr__`` per field: most of the Python cost of a scan's clusters)."""
+        obj = object.__new__(cls)
+        obj.__dict__.update(
+            x=x,
+            y=y,
+            n_points=n_points,
+            z_min=z_min,
+            z_max=z_max,
+            centroid=centroid,
+            height_above_ground=height_above_ground,
+            points=points,
+            indices=indices,
+            box_fit_step_deg=box_fit_step_deg,
+        )
+        return obj
 
     @cached_property
     def footprint(self) -> np.ndarray:
@@ -226,6 +260,13 @@ class LidarProcessor:
         :meth:`ground_mask` returns it: False on NaN/inf rows), so that a caller who needs both
         need not segment the scan twice (``Pipeline(lidar_ground=True)``).
 
+    Notes
+    -----
+    The numba kernels are compiled on first use and cached on disk (see
+    :mod:`fusionmot.lidar._jit` for where), so only the first process on a machine pays the
+    compile. Temporary arrays (about 120 bytes per input point with the grid ground) are kept
+    between calls, one set per calling thread.
+
     Examples
     --------
     >>> proc = LidarProcessor(LidarConfig())
@@ -241,49 +282,63 @@ class LidarProcessor:
         self.last_stats: dict[str, float] = {}
         self.last_ground_mask = np.zeros(0, dtype=bool)
         self._warned_nonfinite = False
+        self._scratch = Scratch()
 
     # ------------------------------------------------------------------ helpers
-    def _finite(self, points: object) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
-        """(cloud, intensity (M,) or None, kept row indices or None if all rows are kept).
+    def _finite(
+        self, points: object
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None, tuple[np.ndarray, ...]]:
+        """(cloud, intensity (M,) or None, kept row indices or None if all rows are kept,
+        the cloud's coordinate columns ``(x, y, z)``).
 
         ``cloud`` is a C-contiguous float32/float64 (M, >=3) array of the rows with finite
         coordinates; on the common path (all of them finite) it is the input itself, not a
         copy, with any intensity column as given (the numba kernels read float32 KITTI scans
-        directly, saving a conversion per scan).
+        directly, saving a conversion per scan). ``x, y, z`` are (M,) contiguous copies of
+        its first three columns (scratch, valid until the next call), which the kernels
+        read faster than the strided rows.
         """
         arr = as_point_array(points)
         if arr.dtype not in (np.float32, np.float64):
             arr = arr.astype(np.float64)
         arr = np.ascontiguousarray(arr)
-        if _all_finite(arr):
+        n = arr.shape[0]
+        scratch = self._scratch
+        cols = tuple(scratch.get(name, n, arr.dtype) for name in ("x", "y", "z"))
+        if split_columns(arr, *cols):
             xyz = arr
             kept = None
             n_bad = 0
         else:
             xyz, kept = _finite_rows(arr)
-            n_bad = int(arr.shape[0] - kept.shape[0])
-        self.last_stats["n_input"] = int(arr.shape[0])
+            n_bad = int(n - kept.shape[0])
+            m = kept.shape[0]
+            cols = tuple(scratch.get(name, m, np.float64) for name in ("x", "y", "z"))
+            split_columns(xyz, *cols)
+        self.last_stats["n_input"] = int(n)
         self.last_stats["n_nonfinite"] = n_bad
         rows = None
         if n_bad:
             msg = "dropped %d of %d points with NaN/inf coordinates"
             if not self._warned_nonfinite:
-                log.warning(msg + " (further drops are logged at DEBUG)", n_bad, arr.shape[0])
+                log.warning(msg + " (further drops are logged at DEBUG)", n_bad, n)
                 self._warned_nonfinite = True
             else:
-                log.debug(msg, n_bad, arr.shape[0])
+                log.debug(msg, n_bad, n)
             rows = kept
         intensity = None  # only Patchwork++ uses it
         if arr.shape[1] == 4 and isinstance(self.ground, PatchworkGround):
             intensity = (arr[:, 3] if rows is None else arr[rows, 3]).astype(np.float64)
             intensity[~np.isfinite(intensity)] = 0.0  # the coordinates are what matter
-        return xyz, intensity, rows
+        return xyz, intensity, rows, cols
 
-    def _segment(self, xyz: np.ndarray, intensity: np.ndarray | None) -> GroundResult:
+    def _segment(
+        self, xyz: np.ndarray, intensity: np.ndarray | None, cols: tuple[np.ndarray, ...]
+    ) -> GroundResult:
         if xyz.shape[0] == 0:
             return GroundResult(np.zeros(0, dtype=bool), np.zeros(0))
         if isinstance(self.ground, GridGround):
-            return self.ground(xyz)
+            return self.ground.segment_columns(*cols)
         xyz64 = np.ascontiguousarray(xyz[:, :3], dtype=np.float64)
         if isinstance(self.ground, PatchworkGround):
             return self.ground(xyz64, intensity)
@@ -298,8 +353,8 @@ class LidarProcessor:
         ValueError
             If ``points`` is not (N, 3) or (N, 4).
         """
-        xyz, intensity, rows = self._finite(points)
-        result = self._segment(xyz, intensity)
+        xyz, intensity, rows, cols = self._finite(points)
+        result = self._segment(xyz, intensity, cols)
         if rows is None:
             return result.mask
         mask = np.zeros(self.last_stats["n_input"], dtype=bool)
@@ -329,9 +384,9 @@ class LidarProcessor:
         c = self.config
         t0 = time.perf_counter()
         self.last_stats = {}
-        xyz, intensity, rows = self._finite(points)
+        xyz, intensity, rows, cols = self._finite(points)
         stats = self.last_stats
-        ground = self._segment(xyz, intensity)
+        ground = self._segment(xyz, intensity, cols)
         if rows is None:
             self.last_ground_mask = ground.mask
         else:
@@ -339,16 +394,28 @@ class LidarProcessor:
             self.last_ground_mask[rows] = ground.mask
         t1 = time.perf_counter()
 
-        cand_idx, sub = _candidates(
-            xyz,
+        n = xyz.shape[0]
+        scratch = self._scratch
+        lo = np.empty(3)  # the candidates' bounding box
+        hi = np.empty(3)
+        n_cand = _candidates(
+            *cols,
             ground.mask,
             ground.height,
             c.max_height_above_ground,
             c.min_range**2,
             c.max_range**2,
+            scratch.get("cand_idx", n, np.int64),
+            scratch.get("cand_xyz", 3 * n, np.float64).reshape(n, 3),
+            lo,
+            hi,
         )
+        cand_idx = scratch.get("cand_idx", n, np.int64)[:n_cand]
+        sub = scratch.get("cand_xyz", 3 * n, np.float64).reshape(n, 3)[:n_cand]
         if c.cluster_method == "euclidean":
-            labels, k, cells, cell_labels = euclidean_clusters(sub, c.cluster_tolerance)
+            labels, k, cells, cell_labels = clusters_in_box(
+                sub, c.cluster_tolerance, lo, hi, scratch
+            )
         else:
             labels, k = dbscan_clusters(
                 sub, c.cluster_tolerance, c.dbscan_min_points, c.dbscan_voxel_size
@@ -356,7 +423,7 @@ class LidarProcessor:
             cells, cell_labels = None, None
         t2 = time.perf_counter()
 
-        st = cluster_statistics(sub, labels, k, cells, cell_labels, ground.height[cand_idx])
+        st = cluster_statistics(sub, labels, k, cells, cell_labels, ground.height, cand_idx)
         bb = st["bbox"]
         extent = np.hypot(bb[:, 1] - bb[:, 0], bb[:, 3] - bb[:, 2])
         good = (
@@ -369,37 +436,38 @@ class LidarProcessor:
         keep = np.flatnonzero(good)
         clusters: list[Cluster] = []
         if keep.size:
-            # Group the candidate points by cluster with one O(M) counting sort; each
-            # cluster's points and row indices are then read-only views (slices).
-            order, start = group_by_label(np.asarray(labels, np.int64), k)
-            grouped = sub[order]
-            grouped.setflags(write=False)
+            # The kept clusters' points and input rows, grouped by cluster with one O(M)
+            # counting sort; each cluster's points and rows are read-only slices of them.
             row_of = cand_idx if rows is None else rows[cand_idx]
-            grouped_rows = row_of[order]
+            grouped, grouped_rows, start = group_clusters(
+                sub, np.asarray(labels, np.int64), keep, row_of
+            )
+            grouped.setflags(write=False)
             grouped_rows.setflags(write=False)
             pos = st["cell_mean"] if c.position == "voxel_centroid" else st["mean"][:, :2]
-            a0 = start[keep].tolist()
-            a1 = start[keep + 1].tolist()
+            bounds = start.tolist()
             xs = pos[keep, 0].tolist()
             ys = pos[keep, 1].tolist()
             counts = st["count"][keep].tolist()
             zlo = st["z_min"][keep].tolist()
             zhi = st["z_max"][keep].tolist()
             top = st["aux_max"][keep].tolist()
-            means = st["mean"][keep]
+            means = list(st["mean"][keep])  # row views
+            step = c.box_fit_step_deg
             for j in range(keep.size):
+                a0, a1 = bounds[j], bounds[j + 1]
                 clusters.append(
-                    Cluster(
-                        x=xs[j],
-                        y=ys[j],
-                        n_points=counts[j],
-                        z_min=zlo[j],
-                        z_max=zhi[j],
-                        centroid=means[j],
-                        height_above_ground=top[j],
-                        points=grouped[a0[j] : a1[j]],
-                        indices=grouped_rows[a0[j] : a1[j]],
-                        box_fit_step_deg=c.box_fit_step_deg,
+                    Cluster._from_fields(
+                        xs[j],
+                        ys[j],
+                        counts[j],
+                        zlo[j],
+                        zhi[j],
+                        means[j],
+                        top[j],
+                        grouped[a0:a1],
+                        grouped_rows[a0:a1],
+                        step,
                     )
                 )
             if c.position == "box":
@@ -411,7 +479,7 @@ class LidarProcessor:
         t3 = time.perf_counter()
         stats.update(
             n_ground=int(np.count_nonzero(ground.mask)),
-            n_candidates=int(cand_idx.size),
+            n_candidates=int(n_cand),
             n_raw_clusters=int(k),
             n_clusters=len(clusters),
             t_ground_ms=(t1 - t0) * 1e3,
