@@ -45,7 +45,7 @@ def test_njit_falls_back_to_no_cache(
 ) -> None:
     """numba raises at decoration when no cache directory is writable (read-only install,
     no writable home): the kernel is then compiled without a cache, with one warning."""
-    from fusionmot.lidar import _jit
+    from fusionmot import _jit
 
     real = numba.njit
 
@@ -60,7 +60,7 @@ def test_njit_falls_back_to_no_cache(
     def add_one(a):
         return a + 1
 
-    with caplog.at_level(logging.WARNING, logger="fusionmot.lidar._jit"):
+    with caplog.at_level(logging.WARNING, logger="fusionmot._jit"):
         f = _jit.njit(nogil=True)(add_one)
         g = _jit.njit()(add_one)
     assert f(np.int64(2)) == 3 and g(1.5) == 2.5

@@ -16,7 +16,7 @@ points, for the camera). open3d and pypatchworkpp are imported only when a funct
 them is called; numba only when the processor is first used (so ``fusionmot.lidar.io`` and
 ``LidarConfig`` need neither). The numba kernels are cached on disk: in ``__pycache__`` next
 to the sources, or, for a read-only installation, in ``~/.cache/numba`` (``$NUMBA_CACHE_DIR``
-overrides both; see :mod:`fusionmot.lidar._jit`).
+overrides both; see :mod:`fusionmot._jit`).
 """
 
 from __future__ import annotations

@@ -28,7 +28,7 @@ import math
 
 import numpy as np
 
-from ._jit import njit
+from .._jit import njit
 from ._scratch import Scratch
 
 #: Above this many grid blocks (a cloud spread over kilometres) :func:`euclidean_clusters`

@@ -31,9 +31,9 @@ from functools import cached_property
 
 import numpy as np
 
+from .._jit import njit
 from ..geometry import Box3D
 from ..types import LidarMeasurement
-from ._jit import njit
 from ._scratch import Scratch
 from .cluster import (
     cluster_statistics,
@@ -263,7 +263,7 @@ class LidarProcessor:
     Notes
     -----
     The numba kernels are compiled on first use and cached on disk (see
-    :mod:`fusionmot.lidar._jit` for where), so only the first process on a machine pays the
+    :mod:`fusionmot._jit` for where), so only the first process on a machine pays the
     compile. Temporary arrays (about 120 bytes per input point with the grid ground) are kept
     between calls, one set per calling thread.
 

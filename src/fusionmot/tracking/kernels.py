@@ -17,29 +17,26 @@ import math
 import numpy as np
 
 try:  # numba is an optional accelerator
-    from numba import njit
+    from .._jit import njit
 
     AVAILABLE = True
 except ImportError:  # pragma: no cover - exercised only without numba
     AVAILABLE = False
 
-    def njit(*args, **kwargs):  # type: ignore[no-redef]
-        def wrap(f):
-            return f
-
-        return wrap if not args or not callable(args[0]) else args[0]
+    def njit(**options):  # type: ignore[no-redef]
+        return lambda f: f
 
 
 __all__ = ["AVAILABLE", "predict_ctrv", "update_rows"]
 
 
-@njit(cache=True)
+@njit()
 def _wrap(a: float) -> float:
     # the same as geometry.wrap_angle: pi - mod(pi - a, 2 pi), in (-pi, pi]
     return math.pi - np.mod(math.pi - a, 2.0 * math.pi)
 
 
-@njit(cache=True)
+@njit()
 def predict_ctrv(
     X: np.ndarray,
     P: np.ndarray,
@@ -134,7 +131,7 @@ def predict_ctrv(
     return Xo, Po
 
 
-@njit(cache=True)
+@njit()
 def update_rows(
     X: np.ndarray,
     P: np.ndarray,

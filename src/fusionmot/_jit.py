@@ -1,8 +1,9 @@
 """``njit``: numba's ``njit`` with an on-disk cache, and without it when there is nowhere to write.
 
-The LiDAR kernels are compiled once per machine and kept in numba's on-disk cache, so later
-processes load them instead of compiling (cold compile: seconds; a warm first call pays only
-numba's own start-up, a few hundred milliseconds). numba looks for a writable cache directory
+The compiled kernels (LiDAR processing, the tracker's filter loops) are compiled once per
+machine and kept in numba's on-disk cache, so later processes load them instead of compiling
+(cold compile: seconds; a warm first call pays only numba's own start-up, a few hundred
+milliseconds). numba looks for a writable cache directory
 in this order:
 
 1. ``$NUMBA_CACHE_DIR`` if that environment variable is set (set it before numba is imported);
@@ -52,7 +53,7 @@ def njit(**options: Any) -> Callable[[Callable[..., Any]], Any]:
                 raise
             if not _warned:
                 log.warning(
-                    "numba finds no writable cache directory (%s); the LiDAR kernels are "
+                    "numba finds no writable cache directory (%s); the compiled kernels are "
                     "compiled in every process. Set NUMBA_CACHE_DIR to a writable directory.",
                     exc,
                 )
