@@ -56,3 +56,22 @@ def test_update_kernel_matches_the_numpy_update(rows, angle):
     np.testing.assert_allclose(got_X, want_X, rtol=0, atol=1e-10)
     np.testing.assert_allclose(got_P, want_P, rtol=1e-10, atol=1e-10)
     np.testing.assert_array_equal(np.delete(got_X, tj, 0), np.delete(X, tj, 0))  # others kept
+
+
+def test_warm_up_compiles_the_signatures_a_tracker_uses():
+    """After ``warm_up`` (which every Tracker runs as it is built), a tracker's frames add no
+    new compiled signature: no frame pays a compile or a cache load."""
+    from fusionmot import CameraMeasurement, EgoMotion, LidarMeasurement, Tracker
+    from fusionmot.tracking import ekf
+
+    ekf.warm_up()
+    assert ekf.warm_up() == 0.0  # once per process
+    before = {f: len(f.signatures) for f in (kernels.predict_ctrv, kernels.update_rows)}
+    assert all(n > 0 for n in before.values())
+    tracker = Tracker()
+    for k in range(4):
+        tracker.step(0.1 * k, ego=EgoMotion(v=5.0, omega=0.05),
+                     lidar=[LidarMeasurement(x=10.0 + 0.3 * k, y=1.0)],
+                     camera=[CameraMeasurement(x=10.2 + 0.3 * k, y=1.0, psi=0.1, cls="car")])
+    assert tracker.tracks, "the scenario must exercise the update kernels"
+    assert {f: len(f.signatures) for f in before} == before

@@ -703,7 +703,8 @@ def _run(args: argparse.Namespace) -> int:
     if info["tracker_fps"] is not None:
         where = "" if info["workers"] == 1 else f", summed over {info['workers']} workers"
         print(f"tracker only (no I/O{where}): {info['frames']} frames in "
-              f"{info['tracker_seconds']:.3f} s = {info['tracker_fps']:.1f} FPS")
+              f"{info['tracker_seconds']:.3f} s = {info['tracker_fps']:.1f} FPS (the compiled "
+              f"kernels' one-off load before it: {info['kernel_load_seconds']:.2f} s)")
     if "evaluation" in info:
         print(f"evaluation {info['evaluation']}")
         return 0
@@ -740,8 +741,10 @@ def run_kitti(
         ``tracker_fps`` and ``evaluated_sequences``.
     """
     from ..eval.kitti import KITTI_CLASSES, evaluate_kitti, format_table, write_metrics
+    from ..tracking import ekf
 
     data, out = Path(data), Path(out)
+    load_seconds = ekf.warm_up()  # once per process; each worker pays its own, untimed
     n_rows, step_seconds = track_split(data, seqs, detector, tracker_cfg, run_cfg, out,
                                        use_2d=use_2d, workers=workers, progress=progress,
                                        desc=f"kitti {detector} {split_name}")
@@ -755,7 +758,7 @@ def run_kitti(
         "box2d": run_cfg.box2d, "sequences": [s for s, _ in seqs], "frames": total_frames,
         "rows": n_rows, "tracker_seconds": step_seconds,
         "tracker_fps": total_frames / step_seconds if step_seconds > 0 else None,
-        "workers": workers,
+        "kernel_load_seconds": load_seconds, "workers": workers,
         "config": {"tracker": to_dict(tracker_cfg), "kitti": to_dict(run_cfg)},
     }
     reason = None

@@ -21,7 +21,8 @@ import numpy as np
 from ..geometry import wrap_angle
 
 __all__ = [
-    "predict", "update", "update_tracks", "joseph_covariance", "angle_residual", "symmetrize",
+    "predict", "update", "update_tracks", "warm_up", "joseph_covariance", "angle_residual",
+    "symmetrize",
 ]
 
 Residual = Callable[[np.ndarray, np.ndarray], np.ndarray]
@@ -206,3 +207,33 @@ def compiled():  # noqa: ANN201 - the kernels module, or None
             kernels = None  # type: ignore[assignment]
         _COMPILED.append(kernels if kernels is not None and kernels.AVAILABLE else None)
     return _COMPILED[0]
+
+
+_WARM: list[float] = []
+
+
+def warm_up() -> float:
+    """Load the compiled kernels now and run each once; returns the seconds it took (0.0 after
+    the first call in a process, and where numba is not installed).
+
+    The first use of the kernels imports numba and loads them from its on-disk cache (a few
+    hundred milliseconds; a first compile on a new machine takes seconds).
+    :class:`~fusionmot.Tracker` calls this as it is built, so that no frame pays it: a real-time
+    loop must not stall on its first update."""
+    if _WARM:
+        return 0.0
+    import time
+
+    t0 = time.perf_counter()
+    k = compiled()
+    if k is not None:
+        X, P = np.zeros((1, 5)), np.eye(5)[None].copy()
+        one = np.ones(1)
+        X, P = k.predict_ctrv(X, P, 0.1, 0.0, 0.0, 0.0, one, one, np.ones(3), one)
+        tj = np.zeros(1, dtype=np.intp)
+        for rows, angle in ((np.array([0, 1]), -1), (np.array([0, 1, 2]), 2),
+                            (np.array([2]), 0), (np.array([4]), -1)):
+            m = rows.size
+            k.update_rows(X, P, tj, np.zeros((1, m)), np.eye(m)[None].copy(), rows, angle)
+    _WARM.append(time.perf_counter() - t0)
+    return _WARM[0]

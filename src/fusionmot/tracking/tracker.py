@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..types import CameraMeasurement, EgoMotion, LidarMeasurement, Track
+from . import ekf
 from .anchor import LidarTrackNoise, track_dims, track_offsets
 from .association import AssociationResult
 from .births import BIRTHS, Birth, BirthContext, admit, new_tracks
@@ -157,6 +158,7 @@ class Tracker:
         if not isinstance(config, TrackerConfig):
             raise ValueError(f"config must be a TrackerConfig, got {type(config).__name__}")
         self.config = config
+        ekf.warm_up()  # the compiled kernels' one-off load, here rather than in a frame
         self.table = ClassTable(config)
         # the surface correction needs the object's box, which only the camera's class gives
         self.use_surface = (
