@@ -1,7 +1,9 @@
 """``fusionmot track``: track the road users of a recording (ROS 1 / ROS 2 bag, MCAP).
 
 The recording is opened with :class:`fusionmot.io.Recording` and its sensor messages, in
-capture-stamp order, feed one :class:`fusionmot.StreamTracker`:
+capture-stamp order, feed one :class:`fusionmot.StreamTracker` through
+:class:`fusionmot.apps.stream_run.StreamRun` (the loop ``fusionmot demo --async`` feeds the
+simulator's messages through):
 
 * ``sensor_msgs/PointCloud2`` (in the base frame through TF) ->
   :class:`fusionmot.lidar.LidarProcessor` (the config's ``lidar:`` section) -> one
@@ -21,9 +23,10 @@ each input ``auto``-detected by type where unambiguous), overridden by ``--lidar
 is the ``tracker:`` section (packaged ``configs/default.yaml`` when no ``--config``), the stream
 settings the ``stream:`` section (:class:`StreamSettings`; ``--max-delay`` overrides).
 
-Output (in ``--out``), at every processed LiDAR stamp, or with ``--rate HZ`` at every multiple
-of ``1 / HZ`` (``StreamTracker.tracks(t)``: the tracks predicted to ``t`` from everything
-captured up to ``t``):
+Output (in ``--out``), at every LiDAR stamp, or with ``--rate HZ`` at every multiple of
+``1 / HZ``: the confirmed tracks predicted to the stamp ``t`` from every frame captured up to
+``t``, once the newest stamp is ``max_delay`` past it (:class:`~fusionmot.apps.stream_run.
+Output`):
 
 * ``tracks.jsonl`` always (:class:`fusionmot.io.TracksJsonlWriter`; with ``x_odom``,
   ``y_odom`` when the odometry has a pose);
@@ -60,6 +63,7 @@ import numpy as np
 
 from .._validate import nonneg_float, positive_float
 from ..config import from_dict, load_yaml, packaged_config
+from .stream_run import Output, StreamRun, StreamSettings
 
 __all__ = [
     "StreamSettings",
@@ -78,33 +82,6 @@ SECTIONS = ("recording", "lidar", "tracker", "detector", "stream")
 #: Sections of a scenario file (and kitti.yaml's), allowed and ignored: a scenario file can be
 #: the config.
 IGNORED_SECTIONS = ("scenario", "demo", "camera_noise", "timing", "kitti")
-
-
-@dataclass(frozen=True)
-class StreamSettings:
-    """The ``stream:`` section: the :class:`fusionmot.StreamTracker` settings (see there).
-
-    Attributes
-    ----------
-    max_delay : float
-        How late [s] a frame may be and still be used. A recording is read in stamp order,
-        so this only matters for messages whose stamps are out of order within it.
-    pair_window, cycle, sync_tolerance, future_horizon, max_odometry_gap : float
-        As :class:`fusionmot.StreamTracker` [s].
-    """
-
-    max_delay: float = 0.2
-    pair_window: float = 0.1
-    cycle: float = 0.1
-    sync_tolerance: float = 1e-6
-    future_horizon: float = 10.0
-    max_odometry_gap: float = 0.5
-
-    def __post_init__(self) -> None:
-        for name in ("max_delay", "pair_window", "sync_tolerance"):
-            nonneg_float(f"stream.{name}", getattr(self, name))
-        for name in ("cycle", "future_horizon", "max_odometry_gap"):
-            positive_float(f"stream.{name}", getattr(self, name))
 
 
 @dataclass(frozen=True)
@@ -349,7 +326,6 @@ def run_track(
         TracksJsonlWriter,
     )
     from ..lidar import LidarProcessor
-    from ..tracking import StreamTracker
 
     t_all = time.perf_counter()
     settings = config if isinstance(config, TrackSettings) else load_track_config(config)
@@ -407,12 +383,8 @@ def run_track(
         if rerun and roles.camera_info is not None:
             with contextlib.suppress(ValueError):
                 calib = rec.camera_calib()
-        st = StreamTracker(tracker_cfg, max_delay=stream_cfg.max_delay,
-                           pair_window=stream_cfg.pair_window, cycle=stream_cfg.cycle,
-                           sync_tolerance=stream_cfg.sync_tolerance,
-                           future_horizon=stream_cfg.future_horizon,
-                           max_odometry_gap=stream_cfg.max_odometry_gap,
-                           assume_static_ego=assume_static_ego)
+        run = StreamRun(tracker_cfg, stream_cfg, rate=rate, assume_static_ego=assume_static_ego)
+        st = run.tracker
         poses = _Poses()
         scans: dict[float, tuple[np.ndarray, list[Any]]] = {}
         cams: dict[float, tuple[list[Any], np.ndarray | None, Any]] = {}
@@ -453,17 +425,17 @@ def run_track(
                 outputs += 1
                 ms["output"] += time.perf_counter() - clock
 
-            def handle(frames: list[Any]) -> None:
+            def handle(items: list[Any]) -> None:
                 nonlocal last_cam, last_scan
-                for f in frames:
+                for item in items:
+                    if isinstance(item, Output):
+                        emit(item.t, item.tracks, last_scan)
+                        continue
                     n_stage["tracker"] += 1
-                    scan = scans.pop(f.t, None) if "lidar" in f.sensors else None
-                    if scan is not None:
-                        last_scan = scan
-                    if "camera" in f.sensors:
-                        last_cam = cams.pop(f.t, last_cam)
-                    if rate is None and "lidar" in f.sensors:
-                        emit(f.t, f.tracks, scan)
+                    if "lidar" in item.sensors:
+                        last_scan = scans.pop(item.t, None)
+                    if "camera" in item.sensors:
+                        last_cam = cams.pop(item.t, last_cam)
                 done = st.time
                 if done is not None:  # frames dropped as late are never processed
                     for d in (scans, cams):
@@ -472,11 +444,10 @@ def run_track(
 
             def track(call: Any, *args: Any) -> None:
                 clock = time.perf_counter()
-                frames = call(*args)
+                items = call(*args)
                 ms["tracker"] += time.perf_counter() - clock
-                handle(frames)
+                handle(items)
 
-            next_out: float | None = None
             first: float | None = None
             events = iter(rec.events(use))
             while True:
@@ -491,21 +462,12 @@ def run_track(
                 counts[getattr(ev, "topic", None) or roles.odom or "odom"] += 1
                 if first is None:
                     first = ev.t
-                    if rate is not None:
-                        next_out = math.ceil(first * rate - 1e-9) / rate
                 if bar is not None:
                     bar.n = min(max(ev.t - first, 0.0), bar.total)
                     bar.refresh()
-                while next_out is not None and ev.t > next_out:
-                    track(st.flush)
-                    clock = time.perf_counter()
-                    tracks = st.tracks(next_out)
-                    ms["tracker"] += time.perf_counter() - clock
-                    emit(next_out, tracks, last_scan)
-                    next_out = (round(next_out * rate) + 1) / rate
                 if isinstance(ev, OdometrySample):
                     poses.add(ev.t, ev.pose, ev.v, ev.omega, ev.vy)
-                    track(st.add_ego, ev.t, ev.v, ev.omega, ev.vy)
+                    track(run.add_ego, ev.t, ev.v, ev.omega, ev.vy)
                 elif isinstance(ev, LidarScan):
                     clock = time.perf_counter()
                     clusters = processor.process(ev.points)
@@ -514,7 +476,7 @@ def run_track(
                     n_stage["lidar"] += 1
                     if fox is not None or rrd is not None:
                         scans[ev.t] = (ev.points, meas)
-                    track(st.add_lidar, ev.t, meas)
+                    track(run.add_lidar, ev.t, meas)
                 elif isinstance(ev, CameraImage | CameraDetections):
                     clock = time.perf_counter()
                     if isinstance(ev, CameraImage):
@@ -529,18 +491,14 @@ def run_track(
                         cams[ev.t] = (dets, None, None)
                     ms["camera"] += time.perf_counter() - clock
                     n_stage["camera"] += 1
-                    track(st.add_camera, ev.t, dets)
-            track(st.flush)
-            if next_out is not None and st.time is not None:
-                while next_out <= st.time + 1e-9:
-                    emit(next_out, st.tracks(max(next_out, st.time)), last_scan)
-                    next_out = (round(next_out * rate) + 1) / rate
+                    track(run.add_camera, ev.t, dets)
+            track(run.finish)
             if bar is not None:
                 bar.n = bar.total
                 bar.close()
         result.files = [out / "tracks.jsonl"] + ([out / "tracks.mcap"] if mcap else []) + (
             [out / "run.rrd"] if rerun else [])
-        summary = _summary(rec, st, counts, ms, n_stage, outputs, use,
+        summary = _summary(rec, run, counts, ms, n_stage, outputs, use,
                            time.perf_counter() - t_all, settings.source)
 
     if truth is not None:
@@ -564,10 +522,10 @@ def run_track(
     return result
 
 
-def _summary(rec: Any, st: Any, counts: Counter[str], ms: Mapping[str, float],
+def _summary(rec: Any, run: StreamRun, counts: Counter[str], ms: Mapping[str, float],
              n_stage: Counter[str], outputs: int, use: list[str], seconds: float,
              config: str) -> dict[str, Any]:
-    stats = st.stats
+    stats = run.tracker.stats
     dropped: dict[str, Any] = {
         f"tracker:{kind}:{sensor}": n
         for kind in ("late", "duplicate", "future", "ignored")
@@ -575,6 +533,8 @@ def _summary(rec: Any, st: Any, counts: Counter[str], ms: Mapping[str, float],
     }
     if stats.odometry_dropped:
         dropped["tracker:odometry"] = stats.odometry_dropped
+    if run.missed_outputs:
+        dropped["outputs:missed"] = run.missed_outputs
     dropped.update({f"recording:{k}": int(v) for k, v in sorted(rec.stats.items()) if v})
     per_frame = {k: 1e3 * v / n_stage[k] for k, v in ms.items()
                  if k != "output" and n_stage[k]}
