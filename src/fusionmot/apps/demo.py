@@ -17,7 +17,22 @@ chains them.
 
 It prints Table II (fused, per agent) next to the paper's values and Table III (per mode), and
 writes into ``--out``: ``tables.md``, ``metrics.json``, ``errors_<mode>.png``,
-``bev_<mode>.png`` and ``bev.gif``.
+``bev_<mode>.png`` and ``bev.gif``; with ``--mcap`` / ``--rerun`` also ``tracks.mcap`` /
+``run.rrd`` of the fused mode (:mod:`fusionmot.apps.viewers`).
+
+Asynchronous sensors (``--async``, ``--timing FILE``, or a scenario with a ``timing:``
+section): the same drive is run a second time with every sensor at its own rate and phase and
+every message late by a random latency (:mod:`fusionmot.sim.timing`; the scenario's
+``timing:`` section, else the packaged ``configs/async_timing.yaml``), all draws from the same
+seed. :meth:`DemoSensors.stream` yields the messages in arrival order, the LiDAR scans through
+the same LiDAR processor, the camera images (rendered at the camera stamps) through the same
+CNN, or the detection-noise model's detections; :func:`track_stream` feeds them to one
+:class:`fusionmot.StreamTracker` per mode through :class:`fusionmot.apps.stream_run.StreamRun`
+(the loop ``fusionmot track`` runs a recording through; the ``stream:`` section sets it) and
+scores each mode at the LiDAR stamps (:mod:`fusionmot.eval.stream`). With ``--camera noise``
+this is what ``fusionmot sim-bag`` + ``fusionmot track --truth`` compute on the same seed. The
+async tables are printed and written next to the synchronous ones (``async`` in
+``metrics.json``, ``errors_async_<mode>.png``, ``tracks_async.mcap``, ``run_async.rrd``).
 
 Visibility (which frames are scored, and coverage, fragmentation, time to confirm): an agent is
 *visible* in a frame when it is within ``demo.max_range`` of the ego (per class, as in the
@@ -28,6 +43,7 @@ camera visible fraction of at least ``demo.min_camera_visible`` (inside the imag
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import logging
 import time
@@ -41,17 +57,22 @@ import numpy as np
 from .._validate import bool_flag, positive_float, positive_int, prob_float
 from ..classes import CLASS_NAMES
 from ..config import available_scenarios, from_dict, load_yaml
+from .viewers import ViewerWriters
 
 if TYPE_CHECKING:
     from ..eval.state import StateEvalResult
+    from ..sim.timing import TimingConfig
     from ..tracking import Tracker, TrackerConfig
     from ..types import Track
     from ..viz import BevFrame
 
 __all__ = [
-    "DemoConfig", "DemoResult", "DemoSensors", "SensorFrame", "TrackedFrame", "add_arguments",
-    "bev_frame", "demo_metrics", "evaluate_modes", "mode_trackers", "plot_modes", "run",
-    "run_demo", "step_trackers", "track_paths", "write_report",
+    "AsyncRun", "DemoConfig", "DemoResult", "DemoSensors", "SensorFrame", "StreamInput",
+    "TrackedFrame", "add_arguments", "async_metrics", "bev_frame", "demo_metrics",
+    "demo_timing", "evaluate_modes", "feed_stream", "mode_trackers",
+    "paper_comparison_pair_markdown", "plot_modes", "position_rmse", "run", "run_demo",
+    "side_by_side", "step_trackers", "stream_runs", "sync_async_comparison", "track_paths",
+    "track_stream", "write_report",
 ]
 
 logger = logging.getLogger(__name__)
@@ -177,6 +198,8 @@ class DemoResult:
     out: Path
     camera_mode: str
     timings: dict[str, float] = field(default_factory=dict)
+    async_run: AsyncRun | None = None
+    files: list[Path] = field(default_factory=list)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -198,6 +221,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lidar-seg", choices=("processor", "labels"), default="processor",
                         help="LiDAR measurements from fusionmot.lidar (processor) or from the "
                         "simulator's labels (labels: perfect segmentation, same centroid bias)")
+    parser.add_argument("--async", dest="asynchronous", action="store_true",
+                        help="also run the drive with the sensors at their own rates and "
+                        "latencies (StreamTracker, messages in arrival order) and report it "
+                        "next to the synchronous run; on by itself for a scenario with a "
+                        "timing: section")
+    parser.add_argument("--timing", default=None,
+                        help="a YAML file with a timing: section for --async (implies it; "
+                        "default: the scenario's, else the packaged configs/async_timing.yaml)")
+    parser.add_argument("--mcap", action="store_true",
+                        help="also write tracks.mcap (Foxglove) of the fused mode "
+                        "(tracks_async.mcap for --async)")
+    parser.add_argument("--rerun", action="store_true",
+                        help="also write run.rrd (rerun) of the fused mode (run_async.rrd)")
     parser.add_argument("--no-gif", action="store_true", help="skip the animated GIF")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -206,7 +242,7 @@ def _load_sections(path: Path) -> dict[str, Any]:
     data = load_yaml(path)
     if not isinstance(data, dict):
         raise ValueError(f"scenario file {str(path)!r} must hold a mapping")
-    known = {"scenario", "demo", "tracker", "lidar", "camera_noise"}
+    known = {"scenario", "demo", "tracker", "lidar", "camera_noise", "timing", "stream"}
     unknown = sorted(set(data) - known)
     if unknown:
         raise ValueError(f"{path}: unknown top-level section(s) {unknown}; known: {sorted(known)}")
@@ -291,6 +327,8 @@ class SensorFrame:
         Detections (the CNN's with ``demo.cnn_sigma_scale`` applied, or the noise model's).
     visible : set of str
         Names of the agents scored in this frame (module docstring).
+    image : ndarray (H, W, 3) uint8 or None
+        The rendered image the CNN saw (CNN camera only).
     """
 
     frame: Any
@@ -298,6 +336,45 @@ class SensorFrame:
     lidar: list[Any]
     camera: list[Any]
     visible: set[str]
+    image: np.ndarray | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class StreamInput:
+    """One sensor message of the asynchronous run (``--async``), measured.
+
+    Attributes
+    ----------
+    sensor : str
+        ``lidar``, ``camera`` or ``odometry``.
+    t, arrival : float
+        Capture stamp and arrival time [s].
+    ego : EgoMotion
+        The ego's instantaneous speeds at ``t`` (what an odometry message holds).
+    pose : tuple of float
+        The ego's map pose ``(x, y, psi)`` at ``t`` [m, m, rad].
+    lidar : list of LidarMeasurement or None
+        LiDAR: the clusters' measurements.
+    camera : list of CameraMeasurement or None
+        Camera: the detections (CNN, ``demo.cnn_sigma_scale`` applied, or the noise model's).
+    scan : fusionmot.sim.lidar.LidarScan or None
+        LiDAR: the raw scan.
+    image : ndarray or None
+        Camera: the rendered image (CNN camera).
+    truth : fusionmot.eval.stream.TruthStamp or None
+        LiDAR: the truth at ``t`` and the agents scored there.
+    """
+
+    sensor: str
+    t: float
+    arrival: float
+    ego: Any
+    pose: tuple[float, float, float]
+    lidar: list[Any] | None = None
+    camera: list[Any] | None = None
+    scan: Any = None
+    image: np.ndarray | None = None
+    truth: Any = None
 
 
 class DemoSensors:
@@ -346,6 +423,7 @@ class DemoSensors:
                                            cnn_camera=camera_preset)
         self.demo_config = demo_cfg
         noise_cfg = from_dict(CameraNoiseConfig, data.get("camera_noise") or {}, "camera_noise")
+        self.noise_config = noise_cfg
         self.tracker_config = TrackerConfig.from_mapping({"tracker": data.get("tracker") or {}})
         self._lidar_sim = LidarSimulator(demo_cfg.lidar_sensor)
         if demo_cfg.cnn_lidar_ground and lidar_seg != "processor":
@@ -375,6 +453,8 @@ class DemoSensors:
         self._lidar_rng = np.random.default_rng([seed, 1])
         self._render_rng = np.random.default_rng([seed, 3])
         self.timings = {"lidar_sim": 0.0, "lidar_proc": 0.0, "camera": 0.0}
+        self.stream_timings = {"scenario": 0.0, "lidar_sim": 0.0, "lidar_proc": 0.0,
+                               "camera": 0.0}
 
     def __len__(self) -> int:
         return len(self.scenario)
@@ -387,11 +467,12 @@ class DemoSensors:
             t0 = time.perf_counter()
             scan = self._lidar_sim.scan(f.world, rng=self._lidar_rng)
             self.timings["lidar_sim"] += time.perf_counter() - t0
-            lidar, camera = self._measure(f, scan)
-            yield SensorFrame(f, scan, lidar, camera, self._visible(f, scan))
+            lidar, camera, image = self._measure(f, scan)
+            yield SensorFrame(f, scan, lidar, camera, self._visible(f, scan), image)
 
-    def _measure(self, frame: Any, scan: Any) -> tuple[list[Any], list[Any]]:
-        """The frame's LiDAR and camera measurements, through :attr:`pipeline`."""
+    def _measure(self, frame: Any, scan: Any) -> tuple[list[Any], list[Any], Any]:
+        """The frame's LiDAR and camera measurements, through :attr:`pipeline`, and the
+        rendered image (CNN camera)."""
         t0 = time.perf_counter()
         lidar = label_measurements(scan) if self.lidar_seg == "labels" else None
         t_labels = time.perf_counter() - t0
@@ -410,7 +491,71 @@ class DemoSensors:
         )
         self.timings["lidar_proc"] += t_labels + meas.seconds.get("lidar", 0.0)
         self.timings["camera"] += t_camera + meas.seconds.get("camera", 0.0)
-        return meas.lidar, meas.camera
+        return meas.lidar, meas.camera, image
+
+    def stream(self, timing: TimingConfig, n: int | None = None) -> Iterator[StreamInput]:
+        """The drive's sensor messages with ``timing`` (:class:`fusionmot.sim.timing.
+        SensorStream`, the random streams of the seed), in arrival order, measured through
+        :attr:`pipeline` as :meth:`frames` measures; ``n`` LiDAR periods' worth of the
+        scenario's frames (all by default). Once per call; :attr:`stream_timings` adds up
+        the seconds per stage.
+
+        Raises
+        ------
+        ValueError
+            With ``demo.cnn_lidar_ground``: it needs a scan and an image of one instant.
+        """
+        from ..eval.stream import AgentState, TruthStamp, visible_agents
+        from ..sim.timing import SensorStream
+
+        cfg = self.demo_config
+        if cfg.cnn_lidar_ground and self.camera_mode == "cnn":
+            raise ValueError(
+                "demo.cnn_lidar_ground needs a LiDAR scan and an image of the same instant; "
+                "the asynchronous run (--async) has none: set it false for --async"
+            )
+        duration = None
+        if n is not None:
+            duration = min((n - 1) / self.scenario.config.rate, self.scenario.config.duration)
+        stream = SensorStream(self.scenario, timing, seed=self.seed, lidar=self._lidar_sim,
+                              camera=self.calib, camera_noise=self.noise_config,
+                              detections=self.camera_mode == "noise",
+                              images=self.camera_mode == "cnn", visibility=True,
+                              duration=duration)
+        spent = self.stream_timings
+        for msg in stream:
+            ev = msg.event
+            if msg.sensor == "odometry":
+                yield StreamInput("odometry", msg.stamp, msg.arrival, ev.ego, ev.pose)
+                continue
+            t0 = time.perf_counter()
+            if msg.sensor == "lidar":
+                scan = msg.scan
+                if self.lidar_seg == "labels":
+                    lidar = label_measurements(scan)
+                else:
+                    lidar = self.pipeline.measure(scan.points).lidar
+                spent["lidar_proc"] += time.perf_counter() - t0
+                truth = ev.frame.truth
+                visible = visible_agents(truth, msg.lidar_points, msg.camera_visible,
+                                         cfg.max_range, cfg.min_lidar_points,
+                                         cfg.min_camera_visible)
+                yield StreamInput("lidar", msg.stamp, msg.arrival, ev.ego, ev.pose,
+                                  lidar=lidar, scan=scan,
+                                  truth=TruthStamp(msg.stamp, tuple(AgentState.of(a)
+                                                                    for a in truth), visible))
+                continue
+            if self.camera_mode == "cnn":
+                camera = self.pipeline.measure(image=msg.image, calib=self.calib).camera
+            else:
+                camera = list(msg.detections or [])
+            spent["camera"] += time.perf_counter() - t0
+            yield StreamInput("camera", msg.stamp, msg.arrival, ev.ego, ev.pose, camera=camera,
+                              image=msg.image)
+        for stage, key in (("lidar", "lidar_sim"), ("images", "camera"),
+                           ("detections", "camera"), ("visibility", "camera"),
+                           ("scenario", "scenario")):
+            spent[key] += stream.seconds[stage]
 
     def _visible(self, frame: Any, scan: Any) -> set[str]:
         """The agents scored in ``frame`` (module docstring)."""
@@ -494,14 +639,225 @@ def evaluate_modes(log: Sequence[TrackedFrame], gate: float) -> dict[str, StateE
     return {m: ev.result() for m, ev in evals.items()}
 
 
+# --------------------------------------------------------------------------------------------
+# The asynchronous run (--async): the same sensors, timed, through StreamTracker
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class AsyncRun:
+    """What the asynchronous run (:func:`track_stream`) produced.
+
+    Attributes
+    ----------
+    timing : TimingConfig
+        The sensors' rates, phases and latencies.
+    settings : StreamSettings
+        The stream trackers' settings.
+    results : dict of str to StateEvalResult
+        Per mode, the errors at the LiDAR stamps (:mod:`fusionmot.eval.stream`).
+    stats : dict of str to StreamStats
+        Per mode, what its tracker received, processed and dropped.
+    missed_outputs : dict of str to int
+        Per mode, LiDAR stamps without an output (the LiDAR frame came too late).
+    stamps : int
+        LiDAR stamps scored.
+    timings : dict of str to float
+        Seconds per stage (simulation, measurement, tracking).
+    """
+
+    timing: Any
+    settings: Any
+    results: dict[str, StateEvalResult]
+    stats: dict[str, Any]
+    missed_outputs: dict[str, int]
+    stamps: int
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+def stream_runs(config: TrackerConfig, settings: Any = None,
+                modes: Sequence[str] = MODES) -> dict[str, Any]:
+    """One :class:`fusionmot.apps.stream_run.StreamRun` per mode, each with ``config`` in
+    that mode and ``settings`` (:class:`~fusionmot.apps.stream_run.StreamSettings`)."""
+    from .stream_run import StreamRun
+
+    return {m: StreamRun(config.replace(mode=m), settings) for m in modes}
+
+
+def feed_stream(runs: Mapping[str, Any], inp: StreamInput) -> dict[str, list[Any]]:
+    """Feed one message to every run; per mode, what it released (frames and outputs)."""
+    if inp.sensor == "odometry":
+        return {m: r.add_ego(inp.t, inp.ego.v, inp.ego.omega, inp.ego.vy)
+                for m, r in runs.items()}
+    if inp.sensor == "lidar":
+        return {m: r.add_lidar(inp.t, inp.lidar) for m, r in runs.items()}
+    return {m: r.add_camera(inp.t, inp.camera) for m, r in runs.items()}
+
+
+def track_stream(
+    sensors: DemoSensors,
+    timing: Any,
+    settings: Any = None,
+    n: int | None = None,
+    progress: bool = False,
+    on_release: Any = None,
+) -> AsyncRun:
+    """The asynchronous run: the drive's messages with ``timing``, in arrival order
+    (:meth:`DemoSensors.stream`), into one stream tracker per mode (:func:`stream_runs`,
+    :func:`feed_stream`), each scored at the LiDAR stamps (:func:`fusionmot.eval.stream.
+    score_stream`, gate ``demo.match_gate``). ``on_release(inp, released)``, if given, sees
+    every message with what each mode released after it (``inp`` None at the end)."""
+    from ..eval.stream import score_stream
+    from .stream_run import Output, StreamSettings
+
+    settings = StreamSettings() if settings is None else settings
+    runs = stream_runs(sensors.tracker_config, settings)
+    outputs: dict[str, list[tuple[float, list[Track]]]] = {m: [] for m in runs}
+    truth = []
+    tracking = 0.0
+    bar: Any = None
+    if progress:
+        from tqdm import tqdm
+
+        total = len(sensors.scenario) if n is None else min(n, len(sensors.scenario))
+        bar = tqdm(total=total, unit="scan", desc=f"demo --async {sensors.scenario.config.name} "
+                   f"({sensors.camera_mode} camera)")
+    for inp in sensors.stream(timing, n):
+        t0 = time.perf_counter()
+        released = feed_stream(runs, inp)
+        tracking += time.perf_counter() - t0
+        if inp.truth is not None:
+            truth.append(inp.truth)
+            if bar is not None:
+                bar.update(1)
+        for m, items in released.items():
+            outputs[m] += [(o.t, o.tracks) for o in items if isinstance(o, Output)]
+        if on_release is not None:
+            on_release(inp, released)
+    t0 = time.perf_counter()
+    released = {m: r.finish() for m, r in runs.items()}
+    tracking += time.perf_counter() - t0
+    for m, items in released.items():
+        outputs[m] += [(o.t, o.tracks) for o in items if isinstance(o, Output)]
+    if on_release is not None:
+        on_release(None, released)
+    if bar is not None:
+        bar.close()
+    gate = sensors.demo_config.match_gate
+    results = {m: score_stream(truth, outputs[m], gate=gate) for m in runs}
+    return AsyncRun(timing, settings, results, {m: r.tracker.stats for m, r in runs.items()},
+                    {m: r.missed_outputs for m, r in runs.items()}, len(truth),
+                    {**sensors.stream_timings, "tracking": tracking})
+
+
+def position_rmse(result: StateEvalResult) -> dict[str, float | None]:
+    """A run's position RMSE [m]: ``mean`` over the agents of each agent's RMSE (Table II)
+    and ``pooled`` over all matched frames (Table III)."""
+    per_agent = [a.stats["pos"].rmse for a in result.agents.values()
+                 if np.isfinite(a.stats["pos"].rmse)]
+    pooled = result.pooled["pos"].rmse
+    return {"mean": float(np.mean(per_agent)) if per_agent else None,
+            "pooled": float(pooled) if np.isfinite(pooled) else None}
+
+
+def sync_async_comparison(sync: Mapping[str, StateEvalResult],
+                          asyn: Mapping[str, StateEvalResult]) -> dict[str, Any]:
+    """The async run against the synchronous one: the fused position RMSE of both (mean over
+    agents and pooled) and the ratio async / sync, and whether the async fused mode has the
+    lowest pooled RMSE of every quantity."""
+    from ..eval.state import QUANTITIES
+
+    a, b = position_rmse(sync["fused"]), position_rmse(asyn["fused"])
+    out: dict[str, Any] = {"fused_pos_rmse": {"sync": a, "async": b}}
+    out["fused_pos_rmse_ratio"] = {k: (b[k] / a[k] if a[k] and b[k] is not None else None)
+                                   for k in a}
+    out["async_fused_beats"] = {
+        m: {q: bool(asyn["fused"].pooled[q].rmse < asyn[m].pooled[q].rmse) for q in QUANTITIES}
+        for m in asyn if m != "fused"
+    }
+    return out
+
+
+def async_metrics(run: AsyncRun, sync: Mapping[str, StateEvalResult]) -> dict[str, Any]:
+    """The ``async`` entry of ``metrics.json``."""
+    from ..config import to_dict
+    from ..eval.state import beats_paper
+
+    return {
+        "timing": to_dict(run.timing),
+        "stream": to_dict(run.settings),
+        "stamps": run.stamps,
+        "modes": {m: r.to_dict() for m, r in run.results.items()},
+        "beats_paper_table2_rmse": beats_paper(run.results["fused"]),
+        "stats": {m: dataclasses.asdict(st) for m, st in run.stats.items()},
+        "missed_outputs": dict(run.missed_outputs),
+        "comparison": sync_async_comparison(sync, run.results),
+    }
+
+
+def paper_comparison_pair_markdown(sync: StateEvalResult, asyn: StateEvalResult) -> str:
+    """The fused RMSE of both runs next to the paper's Table II, a pass mark for each run:
+    cells ``sync / async / paper``."""
+    from ..eval.state import PAPER_TABLE_II, QUANTITIES
+
+    labels = {"pos": "pos [m]", "psi_deg": "psi [deg]", "v": "v [m/s]",
+              "omega_deg": "omega [deg/s]"}
+
+    def cell(x: float, ref: float | None) -> str:
+        if not np.isfinite(x):
+            return "- (no match)"
+        return f"{x:.3f}" if ref is None else f"{x:.3f} {'ok' if x < ref else 'WORSE'}"
+
+    lines = ["| agent | " + " | ".join(f"RMSE {labels[q]} sync / async / paper"
+                                       for q in QUANTITIES) + " |",
+             "|---" * (1 + len(QUANTITIES)) + "|"]
+    for name, a in sync.agents.items():
+        ref = PAPER_TABLE_II.get(name)
+        b = asyn.agents.get(name)
+        cells = []
+        for q in QUANTITIES:
+            r = None if ref is None else ref["rmse"][q]
+            x = a.stats[q].rmse
+            y = b.stats[q].rmse if b is not None else float("nan")
+            cells.append(f"{cell(x, r)} / {cell(y, r)} / " + ("-" if r is None else f"{r:g}"))
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def side_by_side(sync: Mapping[str, StateEvalResult],
+                 asyn: Mapping[str, StateEvalResult]) -> dict[str, StateEvalResult]:
+    """Both runs' modes, interleaved (``fused sync``, ``fused async``, ...), for Table III."""
+    out: dict[str, StateEvalResult] = {}
+    for m in sync:
+        out[f"{m} sync"] = sync[m]
+        if m in asyn:
+            out[f"{m} async"] = asyn[m]
+    return out
+
+
+def position_summary(comparison: Mapping[str, Any]) -> str:
+    """One line: the fused position RMSE of both runs and the change."""
+    a, b = comparison["fused_pos_rmse"]["sync"], comparison["fused_pos_rmse"]["async"]
+    ratio = comparison["fused_pos_rmse_ratio"]
+    parts = []
+    for k, label in (("mean", "mean over agents"), ("pooled", "pooled")):
+        if a[k] is None or b[k] is None:
+            parts.append(f"{label}: -")
+            continue
+        parts.append(f"{label} {a[k]:.4f} -> {b[k]:.4f} m ({100 * (ratio[k] - 1):+.1f} %)")
+    return "fused position RMSE sync -> async: " + "; ".join(parts) + "\n"
+
+
 def demo_metrics(
-    sensors: DemoSensors, n: int, results: Mapping[str, StateEvalResult]
+    sensors: DemoSensors, n: int, results: Mapping[str, StateEvalResult],
+    asynchronous: AsyncRun | None = None,
 ) -> dict[str, Any]:
-    """The content of ``metrics.json``: the run's settings and every mode's results."""
+    """The content of ``metrics.json``: the run's settings and every mode's results (and,
+    with ``asynchronous``, the async run's under ``async``)."""
     from ..eval.state import beats_paper
 
     cfg, camera_mode = sensors.demo_config, sensors.camera_mode
-    return {
+    out = {
         "scenario": sensors.scenario.config.name,
         "seed": int(sensors.seed),
         "camera": camera_mode,
@@ -512,12 +868,17 @@ def demo_metrics(
         "modes": {m: r.to_dict() for m, r in results.items()},
         "beats_paper_table2_rmse": beats_paper(results["fused"]),
     }
+    if asynchronous is not None:
+        out["async"] = async_metrics(asynchronous, results)
+    return out
 
 
 def write_report(
-    out: Path, metrics: Mapping[str, Any], results: Mapping[str, StateEvalResult]
+    out: Path, metrics: Mapping[str, Any], results: Mapping[str, StateEvalResult],
+    async_results: Mapping[str, StateEvalResult] | None = None,
 ) -> None:
-    """Write ``metrics.json`` and ``tables.md`` (Tables II and III, continuity) into ``out``."""
+    """Write ``metrics.json`` and ``tables.md`` (Tables II and III, continuity) into ``out``;
+    with ``async_results`` also the async run's, next to the synchronous ones."""
     from ..eval.state import (
         paper_comparison_markdown,
         table2_markdown,
@@ -544,7 +905,38 @@ def write_report(
         "time to confirm)\n\n"
         + tracking_markdown(results)
     )
+    if async_results is not None:
+        md += async_markdown(metrics, results, async_results)
     (out / "tables.md").write_text(md, encoding="utf-8")
+
+
+def async_markdown(metrics: Mapping[str, Any], results: Mapping[str, StateEvalResult],
+                   async_results: Mapping[str, StateEvalResult]) -> str:
+    """The async run's sections of ``tables.md``."""
+    from ..eval.state import table2_markdown, table3_markdown, tracking_markdown
+
+    a = metrics["async"]
+    timing = ", ".join(
+        f"{k} {v['rate']:g} Hz (phase {1e3 * v['phase']:g} ms, latency "
+        f"{1e3 * v['latency']['mean']:g} +- {1e3 * v['latency']['std']:g} ms)"
+        for k, v in a["timing"].items())
+    stats = a["stats"]["fused"]
+    return (
+        "\n# Asynchronous run (StreamTracker, sensors at their own rates, messages in arrival "
+        f"order)\n\nTiming: {timing}; max_delay {a['stream']['max_delay']:g} s; "
+        f"{a['stamps']} LiDAR stamps scored. Fused tracker: {stats['processed']} frames "
+        f"processed, {stats['cross_births']} births across stamps, late drops "
+        f"{stats['late']}.\n\n"
+        + "## Table II (fused, async): state-estimation errors per agent\n\n"
+        + table2_markdown(async_results["fused"])
+        + "\n## Fused RMSE, sync / async, vs the paper's Table II\n\n"
+        + paper_comparison_pair_markdown(results["fused"], async_results["fused"])
+        + "\n" + position_summary(a["comparison"])
+        + "\n## Table III: errors per mode (pooled over agents), sync and async\n\n"
+        + table3_markdown(side_by_side(results, async_results))
+        + "\n## Track continuity per agent, async\n\n"
+        + tracking_markdown(async_results)
+    )
 
 
 def track_paths(log: Sequence[TrackedFrame], mode: str) -> dict[int, np.ndarray]:
@@ -579,6 +971,19 @@ def plot_modes(
                         title=f"{name}, {m} mode: tracks (thin, by id) vs truth")
 
 
+def demo_timing(sensors: DemoSensors, timing: str | Path | None = None) -> Any:
+    """The async run's sensor timing: the ``timing:`` section of the file ``timing``, else
+    the scenario's, else the packaged preset (:func:`fusionmot.sim.timing.load_timing`)."""
+    from ..sim.timing import load_timing
+
+    if timing is None:
+        return load_timing(sensors.data)
+    given = load_yaml(timing)
+    if not isinstance(given, dict) or not isinstance(given.get("timing"), dict):
+        raise ValueError(f"--timing file {str(timing)!r} has no timing: section")
+    return load_timing(given)
+
+
 def run_demo(
     scenario: str | Path = "urban",
     seed: int = 0,
@@ -590,19 +995,40 @@ def run_demo(
     camera_preset: str | None = None,
     gif: bool = True,
     progress: bool = True,
+    asynchronous: bool = False,
+    timing: str | Path | None = None,
+    mcap: bool = False,
+    rerun: bool = False,
 ) -> DemoResult:
     """Run the demo (see the module docstring) and write its report; returns the metrics.
 
     Simulate and measure (:class:`DemoSensors`), track every mode (:func:`step_trackers`),
     evaluate (:func:`evaluate_modes`), write the report (:func:`write_report`), plot
     (:func:`plot_modes`) and animate the fused mode (:func:`fusionmot.viz.animate_bev`).
+
+    With ``asynchronous`` (or a ``timing`` file, or a scenario with a ``timing:`` section)
+    the same drive is also run with the sensors at their own rates (:func:`track_stream`)
+    and reported next to the synchronous run. ``mcap`` / ``rerun`` write ``tracks.mcap`` /
+    ``run.rrd`` of the fused mode (and ``tracks_async.mcap`` / ``run_async.rrd``).
     """
-    from ..viz import animate_bev
+    from ..viz import animate_bev, plot_errors
 
     if frames is not None and frames < 2:
         raise ValueError(f"frames must be >= 2, got {frames}")
     sensors = DemoSensors(scenario, seed, camera, lidar_sensor, lidar_seg, camera_preset)
     scen, demo_cfg = sensors.scenario, sensors.demo_config
+    asynchronous = bool(asynchronous or timing is not None or sensors.data.get("timing"))
+    timing_cfg = demo_timing(sensors, timing) if asynchronous else None
+    settings = None
+    if asynchronous:
+        from .stream_run import StreamSettings
+
+        settings = from_dict(StreamSettings, sensors.data.get("stream") or {}, "stream")
+        if demo_cfg.cnn_lidar_ground and sensors.camera_mode == "cnn":
+            raise ValueError(
+                "demo.cnn_lidar_ground needs a LiDAR scan and an image of the same instant; "
+                "the asynchronous run (--async) has none: set it false for --async"
+            )
     n = len(scen) if frames is None else min(frames, len(scen))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -611,26 +1037,86 @@ def run_demo(
     log: list[TrackedFrame] = []
     bev: list[BevFrame] = []
     tracking = 0.0
-    for sf in _progress(sensors.frames(n), n, f"demo {scen.config.name} "
-                        f"({sensors.camera_mode} camera)", progress):
-        t0 = time.perf_counter()
-        tracks = step_trackers(trackers, sf)
-        tracking += time.perf_counter() - t0
-        log.append(TrackedFrame(sf.frame, sf.visible, tracks))
-        if gif and sf.frame.index % demo_cfg.gif_stride == 0:
-            bev.append(bev_frame(sf, tracks["fused"], demo_cfg))
+    files: list[Path] = []
+    with contextlib.ExitStack() as stack:
+        writers = ViewerWriters(stack, out, mcap=mcap, rerun=rerun, calib=sensors.calib,
+                                point_stride=demo_cfg.point_stride)
+        files += writers.files
+        for sf in _progress(sensors.frames(n), n, f"demo {scen.config.name} "
+                            f"({sensors.camera_mode} camera)", progress):
+            t0 = time.perf_counter()
+            tracks = step_trackers(trackers, sf)
+            tracking += time.perf_counter() - t0
+            log.append(TrackedFrame(sf.frame, sf.visible, tracks))
+            if gif and sf.frame.index % demo_cfg.gif_stride == 0:
+                bev.append(bev_frame(sf, tracks["fused"], demo_cfg))
+            if writers:
+                writers.write(sf.frame.t, tracks["fused"], points=sf.scan.points,
+                              clusters=sf.lidar, detections=sf.camera, image=sf.image,
+                              calib=sensors.calib, pose=sf.frame.ego_pose)
+
+    async_run = None
+    if asynchronous:
+        with contextlib.ExitStack() as stack:
+            writers = ViewerWriters(stack, out, "_async", mcap=mcap, rerun=rerun,
+                                    calib=sensors.calib, point_stride=demo_cfg.point_stride)
+            files += writers.files
+            async_run = track_stream(sensors, timing_cfg, settings, n, progress,
+                                     on_release=_async_writer(writers, sensors.calib)
+                                     if writers else None)
 
     results = evaluate_modes(log, demo_cfg.match_gate)
-    metrics = demo_metrics(sensors, n, results)
-    write_report(out, metrics, results)
+    metrics = demo_metrics(sensors, n, results, async_run)
+    write_report(out, metrics, results, None if async_run is None else async_run.results)
     plot_modes(out, scen, log, results)
+    if async_run is not None:
+        for m, result in async_run.results.items():
+            plot_errors(result, out / f"errors_async_{m}.png",
+                        title=f"{scen.config.name}: {m} mode, async")
     if bev:
         animate_bev(bev, out / "bev.gif", fps=demo_cfg.gif_fps,
                     title=f"{scen.config.name} fused")
     timings = {**sensors.timings, "tracking": tracking}
+    if async_run is not None:
+        timings.update({f"async_{k}": v for k, v in async_run.timings.items()})
     logger.info("timings [s]: %s", {k: round(v, 1) for k, v in timings.items()})
     return DemoResult(metrics=metrics, results=results, out=out,
-                      camera_mode=sensors.camera_mode, timings=timings)
+                      camera_mode=sensors.camera_mode, timings=timings,
+                      async_run=async_run, files=files)
+
+
+def _async_writer(writers: ViewerWriters, calib: Any) -> Any:
+    """``on_release`` of :func:`track_stream` that writes the fused outputs with the scan at
+    their stamp and the latest camera frame processed before them."""
+    from .stream_run import Output
+
+    scans: dict[float, StreamInput] = {}
+    state: dict[str, StreamInput | None] = {"camera": None}
+    cams: dict[float, StreamInput] = {}
+
+    def on_release(inp: StreamInput | None, released: Mapping[str, list[Any]]) -> None:
+        if inp is not None and inp.sensor == "lidar":
+            scans[inp.t] = inp
+        elif inp is not None and inp.sensor == "camera":
+            cams[inp.t] = inp
+        for item in released.get("fused", []):
+            if not isinstance(item, Output):
+                if "camera" in item.sensors:
+                    state["camera"] = cams.pop(item.t, state["camera"])
+                continue
+            scan = scans.pop(item.t, None)
+            cam = state["camera"]
+            writers.write(item.t, item.tracks,
+                          points=None if scan is None else scan.scan.points,
+                          clusters=None if scan is None else scan.lidar,
+                          detections=None if cam is None else cam.camera,
+                          image=None if cam is None else cam.image, calib=calib,
+                          pose=None if scan is None else scan.pose)
+            for d in (scans, cams):
+                for t in [t for t in d if t < item.t]:
+                    del d[t]
+
+    return on_release
 
 
 def _progress(frames: Iterator[SensorFrame], n: int, desc: str, show: bool) -> Iterator[Any]:
@@ -658,14 +1144,31 @@ def run(args: argparse.Namespace) -> int:
         camera_preset=args.camera_preset,
         gif=not args.no_gif,
         progress=not args.no_progress,
+        asynchronous=args.asynchronous,
+        timing=args.timing,
+        mcap=args.mcap,
+        rerun=args.rerun,
     )
     print(f"\nTable II (fused, camera = {res.camera_mode}): state-estimation errors per agent\n")
     print(table2_markdown(res.results["fused"]))
-    print("Fused RMSE vs the paper's Table II\n")
-    print(paper_comparison_markdown(res.results["fused"]))
-    print("Table III: errors per mode (pooled over agents)\n")
-    print(table3_markdown(res.results))
+    a = res.async_run
+    if a is None:
+        print("Fused RMSE vs the paper's Table II\n")
+        print(paper_comparison_markdown(res.results["fused"]))
+        print("Table III: errors per mode (pooled over agents)\n")
+        print(table3_markdown(res.results))
+    else:
+        st = a.stats["fused"]
+        print(f"Table II (fused, async, camera = {res.camera_mode}): {a.stamps} LiDAR stamps, "
+              f"{st.processed} frames processed, {st.cross_births} births across stamps\n")
+        print(table2_markdown(a.results["fused"]))
+        print("Fused RMSE, sync / async, vs the paper's Table II\n")
+        print(paper_comparison_pair_markdown(res.results["fused"], a.results["fused"]))
+        print(position_summary(res.metrics["async"]["comparison"]))
+        print("Table III: errors per mode (pooled over agents), sync and async\n")
+        print(table3_markdown(side_by_side(res.results, a.results)))
     t = {k: round(v, 1) for k, v in res.timings.items()}
-    print(f"report: {res.out}/ (tables.md, metrics.json, *.png, bev.gif); "
+    extra = "".join(f", {p.name}" for p in res.files)
+    print(f"report: {res.out}/ (tables.md, metrics.json, *.png, bev.gif{extra}); "
           f"{time.perf_counter() - t0:.0f} s total, stages [s] {t}")
     return 0
