@@ -672,6 +672,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=1,
                         help="track this many sequences at once, in separate processes (the "
                              "results are the same; the tracker FPS is summed over them)")
+    parser.add_argument("--mcap", action="store_true",
+                        help="also write OUT/SSSS/tracks.mcap per sequence (Foxglove: the "
+                             "written tracks and the detections, in the ego frame)")
+    parser.add_argument("--rerun", action="store_true",
+                        help="also write OUT/SSSS/run.rrd per sequence (rerun: the same, and "
+                             "the image_02 frames the data has, with the tracks projected)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -700,6 +706,13 @@ def _run(args: argparse.Namespace) -> int:
     info = run_kitti(data, seqs, split_name, args.detector, tracker_cfg, run_cfg, out,
                      use_2d=args.use_2d, workers=args.workers, progress=not args.no_progress)
     print(f"wrote {info['rows']} rows for {len(seqs)} sequences to {out / 'data'}")
+    if args.mcap or args.rerun:
+        from .viewers import write_kitti_viewers
+
+        files = write_kitti_viewers(data, seqs, args.detector, tracker_cfg, run_cfg, out,
+                                    mcap=args.mcap, rerun=args.rerun, use_2d=args.use_2d)
+        print(f"wrote {len(files)} viewer files to {out}/SSSS/ ("
+              + ", ".join(sorted({f.name for f in files})) + ")")
     if info["tracker_fps"] is not None:
         where = "" if info["workers"] == 1 else f", summed over {info['workers']} workers"
         print(f"tracker only (no I/O{where}): {info['frames']} frames in "
