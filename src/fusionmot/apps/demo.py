@@ -98,10 +98,11 @@ class DemoConfig:
         Per class, ``(position, heading)`` factors on the standard deviations of the CNN's own
         per-detection covariance (a calibration of the detector's uncertainty; a class not
         listed keeps the covariance as the network reports it). Measured by
-        ``benchmarks/cnn_sigma_calibration.py``; see ``configs/sim/urban.yaml``.
+        ``benchmarks/cnn_sigma_calibration.py`` (``docs/decisions.md#cnn_sigma_scale``).
     cnn_flip_test : bool
         Run the CNN with ``DetectorConfig(flip_test=True)`` (the image and its mirror image,
-        outputs averaged). ``cnn_sigma_scale`` must be measured with the same setting.
+        outputs averaged). ``cnn_sigma_scale`` must be measured with the same setting. Off in
+        the shipped scenes (``docs/decisions.md#cnn_flip_test``).
     cnn_refine_depth : bool
         Run the CNN with ``DetectorConfig(refine_depth=True)`` (the second-stage depth
         refiner, :class:`fusionmot.camera.refine.DepthRefiner`). ``cnn_sigma_scale`` must be
@@ -112,9 +113,8 @@ class DemoConfig:
         :class:`~fusionmot.lidar.surface.GroundSurface`), and load the refiner trained for a
         known ground (``refine_ground_sim.pt``). Needs ``cnn_refine_depth`` and the LiDAR
         processor (``--lidar-seg processor``, the default). Not a camera-only figure: the
-        camera-only mode then uses the LiDAR's ground too. Off in both shipped scenes: on
-        the slope scene it helped the camera-only mode and hurt the fused one (README, the
-        demo section).
+        camera-only mode then uses the LiDAR's ground too. Off in both shipped scenes
+        (``docs/decisions.md#cnn_lidar_ground``).
     match_gate : float
         Track-truth matching gate [m].
     min_lidar_points, min_camera_visible : int, float

@@ -16,12 +16,9 @@ How
    (``quantile``, default the 20th percentile) of their ``z``.
 2. Nodes that stand more than ``max_rise`` above the plane fitted (least squares) to the
    other nodes within ``radius`` are dropped, twice over. Ground removal lets through some
-   low points of cars (their sills and bumpers are within its height band): in three of the
-   camera's held-out scenes scanned by a simulated HDL-64E (default
-   :class:`~fusionmot.lidar.LidarConfig`), 0.2-1.8 % of the ground mask. With a cell-wise
-   median the surface stood more than 0.1 m above the road at the footprint of 30 % of the
-   cars (40 scenes, 124 cars at 5-45 m; median 6 cm, 90th percentile 0.2 m), enough to move
-   the camera's refined depth of those cars by metres.
+   low points of cars (their sills and bumpers are within its height band); a cell-wise
+   median would lift the surface under many cars by centimetres to decimetres, enough to
+   move the camera's refined depth by metres (``docs/decisions.md#groundsurface``).
    Such points only ever lie *above* the road, so the low quantile and the one-sided test
    remove them. The price: on a grade the low quantile sits below the cell's mean point, by
    up to ``grade x cell / 2`` (4 cm on a 4 % grade with 2 m cells; about 2 cm with dense
@@ -220,11 +217,9 @@ def _near_obstacles(
     ``s >= clearance`` over the points' extent marks the cells holding an obstacle and their
     eight neighbours; an obstacle closer than ``clearance <= s`` to a point lies in the
     point's cell or a neighbour, so the points outside the marked cells are clear, and only
-    the others go to the KD-tree. On the 7 KITTI scans of ``benchmarks/bench_ground_surface.py``
-    (one core, 0.3 m clearance) 17-21 % of the ground points were candidates, and the
-    clearance took 23 ms instead of 48 ms for a query of every point (median over the scans;
-    the same mask on all of them). ``s`` grows beyond ``clearance`` only to keep the raster
-    under ``max_cells`` cells.
+    the others go to the KD-tree (about half the time of a query of every point on KITTI
+    scans: ``docs/results.md#ground-surface``). ``s`` grows beyond ``clearance`` only to keep
+    the raster under ``max_cells`` cells.
     """
     xy = np.ascontiguousarray(xy.T).T  # column-wise reductions on an (N, 2) view are slow
     lo = np.array([xy[:, 0].min(), xy[:, 1].min()])
