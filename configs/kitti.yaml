@@ -12,6 +12,7 @@ tracker:
   ego_sigma_omega: 0.005
   attribute_smoothing: 0.3
   reverse_speed_threshold: 0.5
+  class_aware_association: true  # a detection updates tracks of its class only (always on here)
   per_class:
     car:
       sigma_accel: 2.0
@@ -60,12 +61,18 @@ kitti:
       box2d_width_scale: {pedestrian: 0.66}   # labelled / detected width, train median
       birth_min_score: {car: 0.95, pedestrian: 0.95}  # sigmoid(2.94): confident boxes only
       output_min_score: {car: 0.85, pedestrian: 0.9}  # write tracks with smoothed score >= this
+      suppressed_by: {pedestrian: [cyclist]}  # most cyclists are also reported as pedestrians
+      suppress_iou: 0.5       # image IoU at which a stronger cyclist box is the same object
     pvrcnn:                 # raw scores are probabilities
       min_score: {car: 0.3, pedestrian: 0.3}
       box2d_width_scale: {pedestrian: 0.75}
       birth_min_score: {car: 0.7, pedestrian: 0.7}
   rrc2d:                    # only with --use-2d
-    min_score: {car: 0.5, pedestrian: 0.5}
+    min_score: {car: 0.5, pedestrian: 0.7}
     min_iou: 0.5
     refine_classes: [car]     # write the RRC box of matched car tracks (pedestrians: worse)
     keep_alive: false         # mark_seen on RRC-confirmed tracks: Car +0.06, Ped -0.26 on train
+    image_classes: [car, pedestrian]  # RRC boxes no 3D track explains: image-only tracks
+    image_min_score: {car: 0.5, pedestrian: 0.8}  # RRC score to start an image-only track
+    image_min_iou: 0.3        # IoU of a continuing box with the track's predicted box
+    image_max_age: 10         # frames (1 s) an output identity waits to be continued

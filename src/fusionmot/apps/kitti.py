@@ -100,6 +100,11 @@ __all__ = [
     "load_sequence",
     "run_kitti",
     "track_sequence",
+    "sequence_frames",
+    "FrameOutput",
+    "tracks_to_rows",
+    "frame_rows",
+    "ImageTracks",
     "track_split",
     "resolve_split",
     "kitti_data_dir",
@@ -167,15 +172,36 @@ class DetectorSettings:
     output_min_score : dict
         Class -> minimum smoothed track score (same [0, 1] units) for a track to be written;
         missing classes: 0. The track keeps running below it, it is only not reported.
+    suppressed_by : dict
+        Class -> classes of this detector whose detections suppress it: a detection of the key
+        class is dropped when a detection of a listed class in the same frame overlaps its 2D
+        box with IoU >= ``suppress_iou`` and has a higher score (raw units of this detector,
+        one network's scores). A detector labels an ambiguous object twice (PointRCNN reports
+        most cyclists also as pedestrians, with a lower logit), KITTI labels it once. The
+        listed classes need not be tracked; their files are read for this only.
+    suppress_iou : float
+        The image IoU in (0, 1] above which two detections of different classes are the same
+        object, for ``suppressed_by``.
     """
 
     min_score: dict[str, float] = field(default_factory=dict)
     box2d_width_scale: dict[str, float] = field(default_factory=dict)
     birth_min_score: dict[str, float] = field(default_factory=dict)
     output_min_score: dict[str, float] = field(default_factory=dict)
+    suppressed_by: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    suppress_iou: float = 0.5
 
     def __post_init__(self) -> None:
         _check_class_range("output_min_score", self.output_min_score, 0.0, 1.0)
+        for c, others in self.suppressed_by.items():
+            for name in (c, *others):
+                if name not in _KITTI_TYPE:
+                    raise ValueError(f"suppressed_by: unknown class {name!r}; expected one of "
+                                     f"{sorted(_KITTI_TYPE)}")
+            if c in others:
+                raise ValueError(f"suppressed_by.{c} lists the class itself")
+        if not 0.0 < self.suppress_iou <= 1.0:
+            raise ValueError(f"suppress_iou must be in (0, 1], got {self.suppress_iou!r}")
         _check_class_range("birth_min_score", self.birth_min_score, 0.0, 1.0)
         _check_class_range("box2d_width_scale", self.box2d_width_scale, 0.0, 2.0, low_open=True)
 
@@ -198,6 +224,18 @@ class Rrc2dSettings:
         Report coasting tracks confirmed by an RRC box to the tracker as seen
         (:meth:`fusionmot.Tracker.mark_seen`), so the M/N deletion rule counts the frame as a
         hit; the filter state is not updated (a 2D box has no depth).
+    image_classes : tuple of str
+        Classes whose RRC boxes that no 3D track explains are tracked in the image
+        (:class:`ImageTracks`) and written as image-only rows: the camera sees objects the
+        LiDAR detector misses (far, few points, occluded), and KITTI scores in the image.
+    image_min_score : dict
+        Class -> minimum RRC score for an unexplained box to start an image-only track (a box
+        continuing a track needs only ``min_score``).
+    image_min_iou : float
+        Minimum IoU between an output track's predicted image box and a box continuing it.
+    image_max_age : int
+        Frames an output track may go unseen and still be continued by an image box (or
+        handed to a new 3D track), >= 1.
     """
 
     min_score: dict[str, float] = field(
@@ -206,10 +244,27 @@ class Rrc2dSettings:
     min_iou: float = 0.5
     refine_classes: tuple[str, ...] = ()
     keep_alive: bool = True
+    image_classes: tuple[str, ...] = ()
+    image_min_score: dict[str, float] = field(default_factory=dict)
+    image_min_iou: float = 0.3
+    image_max_age: int = 3
 
     def __post_init__(self) -> None:
         if not 0.0 < self.min_iou <= 1.0:
             raise ValueError(f"rrc2d.min_iou must be in (0, 1], got {self.min_iou!r}")
+        if not 0.0 < self.image_min_iou <= 1.0:
+            raise ValueError(
+                f"rrc2d.image_min_iou must be in (0, 1], got {self.image_min_iou!r}"
+            )
+        if isinstance(self.image_max_age, bool) or not isinstance(self.image_max_age, int) \
+                or self.image_max_age < 1:
+            raise ValueError(
+                f"rrc2d.image_max_age must be an int >= 1, got {self.image_max_age!r}"
+            )
+        for c in self.image_classes:
+            if c not in _KITTI_TYPE:
+                raise ValueError(f"rrc2d.image_classes: unknown class {c!r}")
+        _check_class_range("rrc2d.image_min_score", self.image_min_score, 0.0, 1.0)
         for c in self.refine_classes:
             if c not in _KITTI_TYPE:
                 raise ValueError(f"rrc2d.refine_classes: unknown class {c!r}")
@@ -352,6 +407,16 @@ def _detection_to_measurement(
     )
 
 
+def _suppressed(det: KittiDetection, rivals: list[KittiDetection], min_iou: float) -> bool:
+    """Whether a more confident detection of another class covers ``det`` (image IoU >=
+    ``min_iou``): the same object, labelled twice by the detector."""
+    stronger = [r.bbox for r in rivals if r.score > det.score]
+    if not stronger:
+        return False
+    iou = _iou_matrix(np.asarray([det.bbox], float), np.asarray(stronger, float))
+    return bool(iou.max() >= min_iou)
+
+
 def load_sequence(
     data: str | Path,
     seq: str,
@@ -394,14 +459,21 @@ def load_sequence(
         raise ValueError(
             f"{root / 'oxts' / f'{seq}.txt'}: {len(ego)} frames, but the seqmap says {n_frames}"
         )
-    min_score = run_cfg.detectors[detector].min_score
+    settings = run_cfg.detectors[detector]
     logit = DETECTORS[detector]
+    by_class: dict[str, list[list[KittiDetection]]] = {}
+    for cls in dict.fromkeys((*run_cfg.classes, *(c for v in settings.suppressed_by.values()
+                                                    for c in v))):
+        path = data / "detections" / detector / cls.capitalize() / f"{seq}.txt"
+        by_class[cls] = group_by_frame(read_detections(path), n_frames, path)
     measurements: list[list[CameraMeasurement]] = [[] for _ in range(n_frames)]
     for cls in run_cfg.classes:
-        path = data / "detections" / detector / cls.capitalize() / f"{seq}.txt"
-        dets = [d for d in read_detections(path) if d.score >= min_score[cls]]
-        for frame, frame_dets in enumerate(group_by_frame(dets, n_frames, path)):
-            measurements[frame] += [_detection_to_measurement(d, calib, logit) for d in frame_dets]
+        others = settings.suppressed_by.get(cls, ())
+        for frame, frame_dets in enumerate(by_class[cls]):
+            rivals = [d for c in others for d in by_class[c][frame]]
+            kept = [d for d in frame_dets if d.score >= settings.min_score[cls]
+                    and not _suppressed(d, rivals, settings.suppress_iou)]
+            measurements[frame] += [_detection_to_measurement(d, calib, logit) for d in kept]
     det2d: list[list[Detection2D]] | None = None
     if use_2d:
         det2d = [[] for _ in range(n_frames)]
@@ -490,7 +562,20 @@ def tracks_to_rows(
     Coasting tracks confirmed by an RRC box are appended to ``seen`` when it is given (the caller
     reports them to the tracker with :meth:`fusionmot.Tracker.mark_seen`).
     """
+    return frame_rows(frame, tracks, seq, run_cfg, seen)[0]
+
+
+def frame_rows(
+    frame: int,
+    tracks: list[Track],
+    seq: SequenceInput,
+    run_cfg: KittiRunConfig,
+    seen: list[Track] | None = None,
+) -> tuple[list[KittiResult], list[Detection2D]]:
+    """:func:`tracks_to_rows`, and the frame's RRC boxes that no candidate track matched (in
+    ``seq.detections2d`` order; empty without the RRC stream)."""
     rows: list[KittiResult] = []
+    free: list[Detection2D] = []
     cands: list[tuple[Track, Box3D, np.ndarray, bool]] = []  # (track, box, box2d, write)
     for track in tracks:
         if not track.is_confirmed or track.cls not in run_cfg.classes:
@@ -512,7 +597,7 @@ def tracks_to_rows(
         box2d = _scale_width(box2d, seq.width_scale.get(track.cls, 1.0))
         write = updated or _misses(track) <= run_cfg.output_max_age
         cands.append((track, box, box2d, write))
-    if seq.detections2d is not None and cands:
+    if seq.detections2d is not None:
         for cls in run_cfg.classes:
             idx = [k for k, c in enumerate(cands) if c[0].cls == cls]
             dets = [d for d in seq.detections2d[frame] if d.cls == cls]
@@ -527,10 +612,198 @@ def tracks_to_rows(
                 if track.last_update == "none" and seen is not None:
                     seen.append(track)
                 cands[idx[i]] = (track, box, box2d, True)
+            matched = {j for _, j in pairs}
+            free += [d for j, d in enumerate(dets) if j not in matched]
     for track, box, box2d, write in cands:
         if write:
             rows.append(_row(frame, track, box, box2d, seq.calib))
-    return rows
+    return rows, free
+
+
+#: 3D fields of an image-only row (KITTI's "unknown": dims -1 m, location -1000 m, rotation -10).
+_NO_3D = {"h": -1.0, "w": -1.0, "l": -1.0, "x": -1000.0, "y": -1000.0, "z": -1000.0,
+          "rotation_y": -10.0}
+
+
+def yaw_warp(box2d: np.ndarray, dtheta: float, camera: CameraCalib) -> np.ndarray:
+    """Image boxes ``(..., 4)`` ``(x1, y1, x2, y2)`` [px] moved as a turn of the ego by
+    ``dtheta`` [rad, CCW, about the vertical] moves them.
+
+    The turn is taken as a pure rotation about the camera's vertical axis: the bearing
+    ``b = atan((cx - u) / fx)`` of each edge drops by ``dtheta`` and ``u = cx - fx tan(b)``
+    again (bearings clipped to +-1.5 rad); ``y1, y2`` are kept (their change is second order in
+    ``dtheta``), the ego's translation and ``P[0, 3]`` are ignored. Why: a turning ego sweeps
+    every box sideways by tens of pixels per frame, far more than the objects' own motion.
+    """
+    if not np.isfinite(dtheta):
+        raise ValueError(f"yaw_warp: dtheta must be finite, got {dtheta!r}")
+    box = np.array(box2d, dtype=float)
+    if box.shape[-1:] != (4,):
+        raise ValueError(f"yaw_warp: box2d must have shape (..., 4), got {box.shape}")
+    if dtheta == 0.0:
+        return box
+    fx, cx = camera.P[0, 0], camera.P[0, 2]
+    for k in (0, 2):
+        bearing = np.arctan((cx - box[..., k]) / fx)
+        box[..., k] = cx - fx * np.tan(np.clip(bearing - dtheta, -1.5, 1.5))
+    return box
+
+
+@dataclass
+class _OutputTrack:
+    """One written identity of :class:`ImageTracks`: its last row, the frame and ego heading
+    [rad] it was written at, and its own image motion [px / frame] with the ego's turn
+    removed."""
+
+    row: KittiResult
+    frame: int
+    heading: float
+    velocity: np.ndarray  # (4,): (x1, y1, x2, y2) change per frame [px]
+
+    def predict(self, frame: int, heading: float, camera: CameraCalib) -> np.ndarray:
+        """The box ``(4,)`` [px] expected at ``frame`` with the ego at ``heading`` [rad]."""
+        box = yaw_warp(np.asarray(self.row.bbox, float), heading - self.heading, camera)
+        return box + (frame - self.frame) * self.velocity
+
+
+class ImageTracks:
+    """Output identities across the 3D tracks and the RRC boxes no 3D track explains.
+
+    The 3D tracker only knows objects the LiDAR detector found; the 2D detector also sees
+    far and occluded ones, and KITTI scores in the image. Per frame and class of
+    ``settings.image_classes``:
+
+    1. rows of 3D tracks already written keep their output id; a 3D track written for the
+       first time takes over the id of an output track (an image-only one, or an ended 3D
+       one) last written within ``image_max_age`` frames whose predicted box overlaps its box
+       with IoU >= ``image_min_iou`` (Hungarian), else gets a new id;
+    2. the free RRC boxes (those overlapping no row written this frame by ``min_iou``)
+       continue the remaining such output tracks the same way (written with the RRC box and
+       the track's last 3D fields), and a free box with score >= ``image_min_score`` that
+       continues none starts an image-only track (written with KITTI's "unknown" 3D fields).
+
+    A predicted box is the last box turned with the ego's heading change since
+    (:func:`yaw_warp`) plus the box's own last motion per frame. Rows of other classes pass
+    through, their tracker ids mapped to new output ids the same way (one each).
+
+    Parameters
+    ----------
+    settings : Rrc2dSettings
+        ``image_classes``, ``image_min_score``, ``image_min_iou``, ``image_max_age`` and
+        ``min_iou`` are used.
+    camera : CameraCalib
+        The camera of the boxes (``P``'s ``fx`` and ``cx`` [px] for :func:`yaw_warp`).
+    """
+
+    def __init__(self, settings: Rrc2dSettings, camera: CameraCalib) -> None:
+        self.settings = settings
+        self.camera = camera
+        self._out_id: dict[int, int] = {}  # 3D tracker id -> output id
+        self._owner: dict[int, int] = {}  # output id -> the 3D tracker id that holds it
+        self._tracks: dict[int, _OutputTrack] = {}  # output id -> last written state
+        self._next = 1
+        self._frame = -1
+
+    def _new_id(self) -> int:
+        oid = self._next
+        self._next += 1
+        return oid
+
+    def step(self, frame: int, rows: list[KittiResult], free: list[Detection2D],
+             heading: float = 0.0, alive: set[int] | frozenset[int] = frozenset()
+             ) -> list[KittiResult]:
+        """The frame's rows with output ids, plus the image-only rows.
+
+        Parameters
+        ----------
+        frame : int
+            Frame index, increasing from call to call.
+        rows : list of KittiResult
+            The rows of 3D tracks written this frame (:func:`frame_rows`), with tracker ids.
+        free : list of Detection2D
+            The frame's RRC boxes that no 3D track matched (:func:`frame_rows`).
+        heading : float
+            The ego's heading [rad, CCW] integrated since the start; only its changes matter.
+        alive : set of int
+            Ids of the 3D tracks the tracker still holds: their output tracks stay open while
+            it does, however long ago they were written.
+        """
+        if isinstance(frame, bool) or not isinstance(frame, (int, np.integer)) \
+                or frame <= self._frame:
+            raise ValueError(f"ImageTracks.step: frame must be an int > {self._frame} (the "
+                             f"previous one), got {frame!r}")
+        if not np.isfinite(heading):
+            raise ValueError(f"ImageTracks.step: heading must be finite, got {heading!r}")
+        self._frame = frame
+        out: list[KittiResult] = []
+        taken: set[int] = set()
+        fresh: list[KittiResult] = []
+        for row in rows:
+            oid = self._out_id.get(row.track_id)
+            if oid is None or self._owner.get(oid) != row.track_id or oid in taken:
+                fresh.append(row)  # new, or its id was handed to a newer 3D track
+            else:
+                out.append(dataclasses.replace(row, track_id=oid))
+                taken.add(oid)
+        max_age = self.settings.image_max_age
+        classes = {r.type for r in fresh} | {_KITTI_TYPE[d.cls] for d in free}
+        for ktype in sorted(classes):
+            cls = next(c for c, t in _KITTI_TYPE.items() if t == ktype)
+            image = cls in self.settings.image_classes
+            new3d = [r for r in fresh if r.type == ktype]
+            open_ids = [oid for oid, t in self._tracks.items() if image and oid not in taken
+                        and t.row.type == ktype
+                        and (frame - t.frame <= max_age or self._owner.get(oid) in alive)]
+            pairs = self._match(frame, heading, open_ids, [r.bbox for r in new3d])
+            for i, row in enumerate(new3d):
+                oid = open_ids[pairs[i]] if i in pairs else self._new_id()
+                self._out_id[row.track_id] = oid
+                self._owner[oid] = row.track_id
+                out.append(dataclasses.replace(row, track_id=oid))
+                taken.add(oid)
+            if not image:
+                continue
+            written = np.array([r.bbox for r in out if r.type == ktype], float).reshape(-1, 4)
+            boxes = [d for d in free if d.cls == cls and not (
+                len(written) and _iou_matrix(np.asarray([d.bbox], float), written).max()
+                >= self.settings.min_iou)]
+            open_ids = [oid for oid in open_ids if oid not in taken]
+            pairs = self._match(frame, heading, open_ids, [d.bbox for d in boxes])
+            for i, det in enumerate(boxes):
+                bbox = tuple(float(v) for v in det.bbox)
+                if i in pairs:  # the track's last 3D fields: the best guess the image has
+                    oid = open_ids[pairs[i]]
+                    out.append(dataclasses.replace(self._tracks[oid].row, frame=frame,
+                                                   track_id=oid, bbox=bbox,
+                                                   score=float(det.score)))
+                elif det.score >= self.settings.image_min_score.get(cls, 0.0):
+                    oid = self._new_id()
+                    out.append(KittiResult(frame, oid, ktype, bbox, score=float(det.score),
+                                           **_NO_3D))
+                else:
+                    continue
+                taken.add(oid)
+        for row in out:
+            prev = self._tracks.get(row.track_id)
+            box = np.asarray(row.bbox, float)
+            vel = np.zeros(4) if prev is None else (
+                box - yaw_warp(np.asarray(prev.row.bbox, float), heading - prev.heading,
+                               self.camera)) / max(frame - prev.frame, 1)
+            self._tracks[row.track_id] = _OutputTrack(row, frame, heading, vel)
+        self._tracks = {k: t for k, t in self._tracks.items()
+                        if frame - t.frame <= max_age or self._owner.get(k) in alive}
+        return out
+
+    def _match(self, frame: int, heading: float, ids: list[int], boxes: list[Any]
+               ) -> dict[int, int]:
+        """Hungarian match (IoU >= ``image_min_iou``) of ``boxes`` to the predicted boxes of
+        the output tracks ``ids``: box index -> index into ``ids``."""
+        if not ids or not boxes:
+            return {}
+        pred = np.array([self._tracks[oid].predict(frame, heading, self.camera) for oid in ids])
+        pairs = match_2d(np.asarray(boxes, float).reshape(-1, 4), pred,
+                         self.settings.image_min_iou)
+        return dict(pairs)
 
 
 def _scale_width(box2d: np.ndarray, scale: float) -> np.ndarray:
@@ -573,20 +846,34 @@ def kitti_tracker_config(
                                per_class=per_class, class_aware_association=True)
 
 
-def track_sequence(
-    seq: SequenceInput, tracker_cfg: TrackerConfig, run_cfg: KittiRunConfig, progress: Any = None
-) -> SequenceOutput:
-    """Run a fresh :class:`fusionmot.Tracker` (:func:`kitti_tracker_config`) over one sequence.
+@dataclass(frozen=True)
+class FrameOutput:
+    """One frame of :func:`sequence_frames`: the tracker's tracks after the step, the ones
+    written (3D rows), the rows written (output ids) and the time inside the tracker [s]."""
 
-    Only ``Tracker.step`` and ``Tracker.mark_seen`` are timed (``time.perf_counter``), so
-    ``n_frames / step_seconds`` is the tracker's own throughput, excluding file I/O,
-    conversion and output. ``progress`` (a tqdm bar) advances one per frame.
+    frame: int
+    tracks: list[Track]
+    written: list[Track]
+    rows: list[KittiResult]
+    step_seconds: float
+
+
+def sequence_frames(
+    seq: SequenceInput, tracker_cfg: TrackerConfig, run_cfg: KittiRunConfig
+) -> Iterator[FrameOutput]:
+    """Step a fresh :class:`fusionmot.Tracker` (:func:`kitti_tracker_config`) over one
+    sequence, frame by frame: the loop of :func:`track_sequence` and of the viewers.
+
+    With the RRC stream and ``rrc2d.image_classes`` the rows go through
+    :class:`ImageTracks` (output ids, image-only rows). Only ``Tracker.step`` and
+    ``Tracker.mark_seen`` are timed (``time.perf_counter``).
     """
     from ..tracking import Tracker
 
     tracker = Tracker(kitti_tracker_config(tracker_cfg, run_cfg.classes, seq.birth_min_score))
-    rows: list[KittiResult] = []
-    step_seconds = 0.0
+    image = ImageTracks(run_cfg.rrc2d, seq.camera) if seq.detections2d is not None \
+        and run_cfg.rrc2d.image_classes else None
+    heading = 0.0  # [rad], integrated OXTS yaw rate
     for frame in range(seq.n_frames):
         # OXTS gives instantaneous speeds and Tracker.step wants the motion over the
         # interval; the frame's own sample is used. On the 10 training sequences the
@@ -596,13 +883,35 @@ def track_sequence(
         t0 = time.perf_counter()
         tracks = tracker.step(frame * KITTI_DT, ego=seq.ego[frame], lidar=[],
                               camera=seq.measurements[frame])
-        step_seconds += time.perf_counter() - t0
+        seconds = time.perf_counter() - t0
         seen: list[Track] = []
-        rows += tracks_to_rows(frame, tracks, seq, run_cfg, seen)
+        rows, free = frame_rows(frame, tracks, seq, run_cfg, seen)
+        ids = {r.track_id for r in rows}
+        written = [t for t in tracks if t.id in ids]
+        heading += seq.ego[frame].omega * KITTI_DT
+        if image is not None:
+            rows = image.step(frame, rows, free, heading, {t.id for t in tracks})
         if seen and run_cfg.rrc2d.keep_alive:
             t0 = time.perf_counter()
             tracker.mark_seen([trk.id for trk in seen])
-            step_seconds += time.perf_counter() - t0
+            seconds += time.perf_counter() - t0
+        yield FrameOutput(frame, tracks, written, rows, seconds)
+
+
+def track_sequence(
+    seq: SequenceInput, tracker_cfg: TrackerConfig, run_cfg: KittiRunConfig, progress: Any = None
+) -> SequenceOutput:
+    """Run a fresh :class:`fusionmot.Tracker` (:func:`kitti_tracker_config`) over one sequence
+    (:func:`sequence_frames`).
+
+    ``n_frames / step_seconds`` is the tracker's own throughput, excluding file I/O,
+    conversion and output. ``progress`` (a tqdm bar) advances one per frame.
+    """
+    rows: list[KittiResult] = []
+    step_seconds = 0.0
+    for out in sequence_frames(seq, tracker_cfg, run_cfg):
+        rows += out.rows
+        step_seconds += out.step_seconds
         if progress is not None:
             progress.update(1)
     return SequenceOutput(seq.name, rows, step_seconds, seq.n_frames)

@@ -120,22 +120,13 @@ def integrate_poses(ego: Sequence[EgoMotion], dt: float) -> list[tuple[float, fl
 def kitti_frames(
     seq: SequenceInput, tracker_cfg: Any, run_cfg: KittiRunConfig
 ) -> Iterator[tuple[int, list[Track], list[Any]]]:
-    """``(frame, tracks, rows)`` of one sequence: the tracker's confirmed tracks and the rows
-    :func:`fusionmot.apps.kitti.tracks_to_rows` makes of them, stepped as
-    :func:`fusionmot.apps.kitti.track_sequence` steps (the same rows, tested)."""
-    from ..datasets.kitti import KITTI_DT
-    from ..tracking import Tracker
-    from .kitti import kitti_tracker_config, tracks_to_rows
+    """``(frame, tracks, rows)`` of one sequence: the confirmed tracks written that frame and
+    the rows written (:func:`fusionmot.apps.kitti.sequence_frames`, the command's own loop;
+    with image-only tracks the rows' ids are output ids, not the tracks')."""
+    from .kitti import sequence_frames
 
-    tracker = Tracker(kitti_tracker_config(tracker_cfg, run_cfg.classes, seq.birth_min_score))
-    for frame in range(seq.n_frames):
-        tracks = tracker.step(frame * KITTI_DT, ego=seq.ego[frame], lidar=[],
-                              camera=seq.measurements[frame])
-        seen: list[Track] = []
-        rows = tracks_to_rows(frame, tracks, seq, run_cfg, seen)
-        if seen and run_cfg.rrc2d.keep_alive:
-            tracker.mark_seen([trk.id for trk in seen])
-        yield frame, tracks, rows
+    for out in sequence_frames(seq, tracker_cfg, run_cfg):
+        yield out.frame, out.written, out.rows
 
 
 def write_kitti_viewers(
@@ -165,10 +156,9 @@ def write_kitti_viewers(
         folder.mkdir(parents=True, exist_ok=True)
         with contextlib.ExitStack() as stack:
             writers = ViewerWriters(stack, folder, mcap=mcap, rerun=rerun, calib=seq.camera)
-            for frame, tracks, rows in kitti_frames(seq, tracker_cfg, run_cfg):
-                written = {r.track_id for r in rows}
+            for frame, tracks, _ in kitti_frames(seq, tracker_cfg, run_cfg):
                 png = images / f"{frame:06d}.png"
-                writers.write(frame * KITTI_DT, [t for t in tracks if t.id in written],
+                writers.write(frame * KITTI_DT, tracks,
                               detections=seq.measurements[frame],
                               image=read_image(png) if rerun and png.is_file() else None,
                               calib=seq.camera, pose=poses[frame])
