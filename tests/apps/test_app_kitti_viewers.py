@@ -38,7 +38,6 @@ def test_kitti_viewer_files_hold_the_written_tracks(shared_data: Path, tmp_path:
     from mcap_protobuf.decoder import DecoderFactory
 
     from fusionmot.apps import kitti as app
-    from fusionmot.apps.viewers import kitti_frames
     from fusionmot.datasets.kitti import read_tracking_labels, write_tracking_results
 
     kitti = shared_data / "kitti"
@@ -51,8 +50,7 @@ def test_kitti_viewer_files_hold_the_written_tracks(shared_data: Path, tmp_path:
     # the viewer's tracker is the command's: the same rows, byte for byte
     tracker_cfg, run_cfg = app.load_config()
     seq = app.load_sequence(kitti, "0000", 154, "pointrcnn", run_cfg)
-    rows = [r for _, _, frame_rows in kitti_frames(seq, tracker_cfg, run_cfg)
-            for r in frame_rows]
+    rows = [r for frame in app.sequence_frames(seq, tracker_cfg, run_cfg) for r in frame.rows]
     write_tracking_results(tmp_path / "again.txt", rows)
     assert (tmp_path / "again.txt").read_bytes() == (out / "data" / "0000.txt").read_bytes()
     per_frame = Counter(r.frame for r in read_tracking_labels(out / "data" / "0000.txt"))

@@ -17,7 +17,9 @@ the same box also as a LiDAR centroid would count one observation twice; the tra
 
 PointRCNN scores are logits (about -1 ... 16) and are mapped to [0, 1] with a sigmoid; PV-RCNN
 scores already are probabilities. The per-class ``min_score`` filters of ``configs/kitti.yaml``
-are in the detector's *raw* units.
+are in the detector's *raw* units. ``suppressed_by`` drops a detection that a more confident one
+of another class of the same detector covers in the image (PointRCNN reports most cyclists also
+as pedestrians; KITTI labels them once).
 
 The official KITTI evaluation is in the image plane, so each output row needs a 2D box. A
 track that was updated this frame has two estimates of it: the 2D box of its associated
@@ -44,12 +46,16 @@ image IoU with the track's 2D box (Hungarian, IoU >= ``rrc2d.min_iou``). A match
 LiDAR detector missed) and, with ``rrc2d.keep_alive``, reported to the tracker with
 ``Tracker.mark_seen`` so that the frame counts as a hit for deletion. Matched tracks of the
 ``rrc2d.refine_classes`` are written with the RRC box even when a 3D detection updated them. The
-2D box has no depth, so it never corrects the filter state.
+2D box has no depth, so it never corrects the filter state. The RRC boxes of the
+``rrc2d.image_classes`` that no written track explains are tracked in the image
+(:class:`ImageTracks`) and written as image-only rows (KITTI's unknown 3D fields), under one
+numbering of output ids shared with the 3D tracks, so that an identity passes between the two.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import logging
 import os
@@ -102,6 +108,7 @@ __all__ = [
     "track_sequence",
     "sequence_frames",
     "FrameOutput",
+    "write_kitti_viewers",
     "tracks_to_rows",
     "frame_rows",
     "ImageTracks",
@@ -917,6 +924,45 @@ def track_sequence(
     return SequenceOutput(seq.name, rows, step_seconds, seq.n_frames)
 
 
+def write_kitti_viewers(
+    data: str | Path,
+    seqs: list[tuple[str, int]],
+    detector: str,
+    tracker_cfg: TrackerConfig,
+    run_cfg: KittiRunConfig,
+    out: str | Path,
+    *,
+    mcap: bool = False,
+    rerun: bool = False,
+    use_2d: bool = False,
+) -> list[Path]:
+    """Write ``OUT/SSSS/tracks.mcap`` and / or ``OUT/SSSS/run.rrd`` of every sequence
+    (:mod:`fusionmot.apps.viewers`): per frame the 3D tracks written (:func:`sequence_frames`,
+    the command's own loop; image-only rows have no 3D box to show), the detections, the
+    ``image_02`` frame where the data has it, the dead-reckoned OXTS pose. Returns the files."""
+    from ..datasets.kitti import read_image
+    from .viewers import ViewerWriters, integrate_poses
+
+    data, out = Path(data), Path(out)
+    files: list[Path] = []
+    for name, n in seqs:
+        seq = load_sequence(data, name, n, detector, run_cfg, use_2d)
+        images = data / "tracking" / "training" / "image_02" / name
+        poses = integrate_poses(seq.ego, KITTI_DT)
+        folder = out / name
+        folder.mkdir(parents=True, exist_ok=True)
+        with contextlib.ExitStack() as stack:
+            writers = ViewerWriters(stack, folder, mcap=mcap, rerun=rerun, calib=seq.camera)
+            for frame in sequence_frames(seq, tracker_cfg, run_cfg):
+                png = images / f"{frame.frame:06d}.png"
+                writers.write(frame.frame * KITTI_DT, frame.written,
+                              detections=seq.measurements[frame.frame],
+                              image=read_image(png) if rerun and png.is_file() else None,
+                              calib=seq.camera, pose=poses[frame.frame])
+            files += writers.files
+    return files
+
+
 # --------------------------------------------------------------------------------------------
 # CLI
 # --------------------------------------------------------------------------------------------
@@ -1016,8 +1062,6 @@ def _run(args: argparse.Namespace) -> int:
                      use_2d=args.use_2d, workers=args.workers, progress=not args.no_progress)
     print(f"wrote {info['rows']} rows for {len(seqs)} sequences to {out / 'data'}")
     if args.mcap or args.rerun:
-        from .viewers import write_kitti_viewers
-
         files = write_kitti_viewers(data, seqs, args.detector, tracker_cfg, run_cfg, out,
                                     mcap=args.mcap, rerun=args.rerun, use_2d=args.use_2d)
         print(f"wrote {len(files)} viewer files to {out}/SSSS/ ("

@@ -8,12 +8,13 @@ detections, the camera image with the tracks' boxes projected onto it where ther
 (rerun), and the ego pose in the odometry frame (Foxglove ``/tf``). ``fusionmot track`` writes
 the same files from a recording with the same writers.
 
-KITTI (:func:`write_kitti_viewers`): one pair of files per sequence, ``OUT/SSSS/tracks.mcap``
-and ``OUT/SSSS/run.rrd``, frame ``k`` at ``t = 0.1 k`` s; the tracks are those written to
-``OUT/data/SSSS.txt`` that frame, in the ego (IMU/OXTS) frame; the detections are the
-published 3D boxes the tracker got; no point cloud (the data has one scan in all); the
-``image_02`` frames the data has, with the projected track boxes; the odometry pose is the
-OXTS speeds integrated from the sequence's start (dead reckoning: KITTI's global pose is not
+KITTI (:func:`fusionmot.apps.kitti.write_kitti_viewers`, with :func:`integrate_poses`; it lives
+there so that this module does not import the KITTI app): one pair of files per sequence,
+``OUT/SSSS/tracks.mcap`` and ``OUT/SSSS/run.rrd``, frame ``k`` at ``t = 0.1 k`` s; the tracks
+are the 3D tracks written to ``OUT/data/SSSS.txt`` that frame, in the ego (IMU/OXTS) frame; the
+detections are the published 3D boxes the tracker got; no point cloud (the data has one scan in
+all); the ``image_02`` frames the data has, with the projected track boxes; the odometry pose is
+the OXTS speeds integrated from the sequence's start (dead reckoning: KITTI's global pose is not
 read).
 """
 
@@ -21,18 +22,17 @@ from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 if TYPE_CHECKING:
     from ..geometry import CameraCalib
     from ..types import CameraMeasurement, EgoMotion, LidarMeasurement, Track
-    from .kitti import KittiRunConfig, SequenceInput
 
-__all__ = ["ViewerWriters", "integrate_poses", "kitti_frames", "write_kitti_viewers"]
+__all__ = ["ViewerWriters", "integrate_poses"]
 
 
 class ViewerWriters:
@@ -115,52 +115,3 @@ def integrate_poses(ego: Sequence[EgoMotion], dt: float) -> list[tuple[float, fl
         yaw = math.remainder(yaw + e.omega * dt, 2 * math.pi)
         out.append((x, y, yaw))
     return out
-
-
-def kitti_frames(
-    seq: SequenceInput, tracker_cfg: Any, run_cfg: KittiRunConfig
-) -> Iterator[tuple[int, list[Track], list[Any]]]:
-    """``(frame, tracks, rows)`` of one sequence: the confirmed tracks written that frame and
-    the rows written (:func:`fusionmot.apps.kitti.sequence_frames`, the command's own loop;
-    with image-only tracks the rows' ids are output ids, not the tracks')."""
-    from .kitti import sequence_frames
-
-    for out in sequence_frames(seq, tracker_cfg, run_cfg):
-        yield out.frame, out.written, out.rows
-
-
-def write_kitti_viewers(
-    data: str | Path,
-    seqs: Sequence[tuple[str, int]],
-    detector: str,
-    tracker_cfg: Any,
-    run_cfg: KittiRunConfig,
-    out: str | Path,
-    *,
-    mcap: bool = False,
-    rerun: bool = False,
-    use_2d: bool = False,
-) -> list[Path]:
-    """Write ``OUT/SSSS/tracks.mcap`` and / or ``OUT/SSSS/run.rrd`` of every sequence (module
-    docstring); returns the files written."""
-    from ..datasets.kitti import KITTI_DT, read_image
-    from .kitti import load_sequence
-
-    data, out = Path(data), Path(out)
-    files: list[Path] = []
-    for name, n in seqs:
-        seq = load_sequence(data, name, n, detector, run_cfg, use_2d)
-        images = data / "tracking" / "training" / "image_02" / name
-        poses = integrate_poses(seq.ego, KITTI_DT)
-        folder = out / name
-        folder.mkdir(parents=True, exist_ok=True)
-        with contextlib.ExitStack() as stack:
-            writers = ViewerWriters(stack, folder, mcap=mcap, rerun=rerun, calib=seq.camera)
-            for frame, tracks, _ in kitti_frames(seq, tracker_cfg, run_cfg):
-                png = images / f"{frame:06d}.png"
-                writers.write(frame * KITTI_DT, tracks,
-                              detections=seq.measurements[frame],
-                              image=read_image(png) if rerun and png.is_file() else None,
-                              calib=seq.camera, pose=poses[frame])
-            files += writers.files
-    return files
