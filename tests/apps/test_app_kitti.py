@@ -41,8 +41,9 @@ def test_cli_two_sequences_end_to_end(kitti: Path, tmp_path: Path, capsys) -> No
     assert metrics["frames"] == 299 and metrics["tracker_fps"] > 0
     car, ped = metrics["metrics"]["car"], metrics["metrics"]["pedestrian"]
     # Sequence 0000 has 9 evaluated cars, tracked well by PointRCNN; 0017 has 9 pedestrians.
-    # Measured 76.05 / 57.70 (deterministic); the margin leaves room for tuning, not for a
-    # regression of the kind a broken frame conversion or association would cause.
+    # Measured 76.05 / 60.55 (deterministic; 57.70 before the cyclist suppression); the margin
+    # leaves room for tuning, not for a regression of the kind a broken frame conversion or
+    # association would cause.
     assert 72.0 < car["HOTA"] <= 100.0
     assert 52.0 < ped["HOTA"] <= 100.0
     assert car["IDSW"] <= 5
