@@ -2,8 +2,7 @@
 # `tracker:` is a fusionmot.TrackerConfig; `kitti:` is fusionmot.apps.kitti.KittiRunConfig.
 # Every tracker value that matters here is pinned (not left to the library defaults, which may
 # change). Tuned on the 10-sequence train split only (the val labels are held back); what was
-# measured: docs/results.md#kitti-tracking and docs/decisions.md#kitti-application (the
-# NOTE_kitti.md named below was never committed).
+# measured: docs/results.md#kitti-tracking and docs/decisions.md#kitti-application.
 tracker:
   mode: camera              # the 3D detections enter as camera measurements (x, y, psi)
   classes: [car, pedestrian]
@@ -52,7 +51,7 @@ tracker:
       heading_flip: true
 kitti:
   classes: [car, pedestrian]
-  box2d: blend              # detection | projection | blend (NOTE_kitti.md: blend scores best)
+  box2d: blend              # detection | projection | blend (blend scores best: docs/decisions.md#box2d)
   blend_weight: 0.5         # weight of the detection's 2D box in the blend
   output_max_age: 0         # also write tracks coasting for up to this many frames
   detectors:
@@ -71,7 +70,7 @@ kitti:
     min_score: {car: 0.5, pedestrian: 0.7}
     min_iou: 0.5
     refine_classes: [car]     # write the RRC box of matched car tracks (pedestrians: worse)
-    keep_alive: false         # mark_seen on RRC-confirmed tracks: Car +0.06, Ped -0.26 on train
+    keep_alive: false         # mark_seen on RRC-confirmed tracks (docs/decisions.md#rrc2d)
     image_classes: [car, pedestrian]  # RRC boxes no 3D track explains: image-only tracks
     image_min_score: {car: 0.5, pedestrian: 0.8}  # RRC score to start an image-only track
     image_min_iou: 0.3        # IoU of a continuing box with the track's predicted box

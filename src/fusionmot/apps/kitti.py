@@ -25,11 +25,10 @@ The official KITTI evaluation is in the image plane, so each output row needs a 
 track that was updated this frame has two estimates of it: the 2D box of its associated
 detection (``box2d: detection``) and its filtered 3D box (EKF state, smoothed dims and height)
 projected through ``P2`` and clipped to the image (``box2d: projection``). ``box2d: blend``
-writes ``w * detection + (1 - w) * projection``; on the train split the blend (w = 0.5) scores
-best (Car HOTA +1.0 over either alone), presumably because the errors of the two are only partly
-correlated. A coasting track always reports its projection. KITTI's 2D *pedestrian* labels are
-much narrower than the published boxes (median labelled / detected width 0.66 for PointRCNN on
-train), so written boxes are narrowed per detector and class by ``box2d_width_scale``.
+writes ``w * detection + (1 - w) * projection`` (the two errors are only partly correlated;
+``docs/decisions.md#box2d``). A coasting track always reports its projection. KITTI's 2D
+*pedestrian* labels are much narrower than the published boxes, so written boxes are narrowed
+per detector and class by ``box2d_width_scale`` (``docs/decisions.md#box2d_width_scale``).
 
 All classes are tracked by one :class:`fusionmot.Tracker` with ``class_aware_association``
 (:func:`kitti_tracker_config`), so a detection can only update a track of its own class, as in
@@ -169,10 +168,8 @@ class DetectorSettings:
     box2d_width_scale : dict
         Class -> factor applied about the centre to the width of the 2D boxes written for this
         detector's tracks (missing classes: 1). KITTI's 2D pedestrian labels are much narrower
-        than the published boxes: on the train split the median ratio of labelled to detected
-        width of matched (IoU >= 0.5) boxes is 0.66 for PointRCNN pedestrians, 0.75 for PV-RCNN
-        pedestrians and 1.00 for cars of both (0.81 against the projection of the labelled 3D
-        cuboid itself: people are narrower than their boxes).
+        than the published boxes: the factor is the median labelled / detected width of
+        matched boxes on the train split (``docs/decisions.md#box2d_width_scale``).
     birth_min_score : dict
         Class -> the tracker's ``birth_min_score`` for this detector (scores mapped to [0, 1]:
         sigmoid of the PointRCNN logit, PV-RCNN as is); missing classes keep the tracker's.
@@ -883,10 +880,8 @@ def sequence_frames(
     heading = 0.0  # [rad], integrated OXTS yaw rate
     for frame in range(seq.n_frames):
         # OXTS gives instantaneous speeds and Tracker.step wants the motion over the
-        # interval; the frame's own sample is used. On the 10 training sequences the
-        # trapezoid mean of the samples at both ends changed HOTA by -0.13 (Car) and
-        # +0.06 (Pedestrian) points, the start sample by -0.36 / +0.18: the OXTS timing
-        # relative to the LiDAR sweep is not known well enough to prefer either.
+        # interval; the frame's own sample is used
+        # (docs/decisions.md#ego-motion-over-the-interval).
         t0 = time.perf_counter()
         tracks = tracker.step(frame * KITTI_DT, ego=seq.ego[frame], lidar=[],
                               camera=seq.measurements[frame])
