@@ -5,10 +5,16 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from fusionmot.geometry import wrap_angle
-from fusionmot.tracking import ekf, kernels
+from fusionmot.tracking import ekf, kernels, management
+from fusionmot.tracking.classtable import ClassTable
+from fusionmot.tracking.config import ClassParams, TrackerConfig
+from fusionmot.tracking.management import next_status
 from fusionmot.tracking.motion import predict_terms
+from fusionmot.tracking.trackset import STATUSES, TrackSet
 
 pytestmark = pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not installed")
 
@@ -66,7 +72,8 @@ def test_warm_up_compiles_the_signatures_a_tracker_uses():
 
     ekf.warm_up()
     assert ekf.warm_up() == 0.0  # once per process
-    before = {f: len(f.signatures) for f in (kernels.predict_ctrv, kernels.update_rows)}
+    compiled = (kernels.predict_ctrv, kernels.update_rows, kernels.close_cycle_rows)
+    before = {f: len(f.signatures) for f in compiled}
     assert all(n > 0 for n in before.values())
     tracker = Tracker()
     for k in range(4):
@@ -74,4 +81,64 @@ def test_warm_up_compiles_the_signatures_a_tracker_uses():
                      lidar=[LidarMeasurement(x=10.0 + 0.3 * k, y=1.0)],
                      camera=[CameraMeasurement(x=10.2 + 0.3 * k, y=1.0, psi=0.1, cls="car")])
     assert tracker.tracks, "the scenario must exercise the update kernels"
+    # camera mode (as fusionmot kitti runs it): camera-track pairs only
+    tracker = Tracker(TrackerConfig(mode="camera"))
+    for k in range(4):
+        tracker.step(0.1 * k, ego=EgoMotion(v=5.0, omega=0.05),
+                     camera=[CameraMeasurement(x=10.2 + 0.3 * k, y=1.0, psi=0.1, cls="car"),
+                             CameraMeasurement(x=20.0, y=-3.0 + 0.2 * k, psi=0.0, cls="car")])
+    assert len(tracker.tracks) == 2
     assert {f: len(f.signatures) for f in before} == before
+
+
+@settings(max_examples=100, deadline=None)
+@given(data=st.data(), mn=st.lists(st.tuples(st.integers(1, 4), st.integers(0, 3),
+                                              st.integers(1, 5), st.integers(0, 6)),
+                                    min_size=2, max_size=2))
+def test_close_cycle_kernel_matches_the_reference_rules(data, mn):
+    """close_cycle (compiled) against next_status on lists, track by track, and against the
+    numpy form it replaces: fresh tracks untouched, a hit appended (confirmed tracks with a
+    hit kept as they are), ages and hits counted."""
+    per_class = {c: ClassParams(confirm_hits=m_c, confirm_window=m_c + x_c, delete_hits=m_e,
+                                delete_window=m_e + x_e)
+                 for c, (m_c, x_c, m_e, x_e) in zip(("car", "pedestrian"), mn, strict=True)}
+    table = ClassTable(TrackerConfig(classes=("car", "pedestrian"), per_class=per_class))
+    h = table.history_length
+    n = data.draw(st.integers(1, 8))
+    tracks = TrackSet.empty(h, 2)
+    rows, want = [], []
+    for _ in range(n):
+        age = data.draw(st.integers(0, 3 * h))
+        full = [True] + data.draw(st.lists(st.booleans(), min_size=age, max_size=age))
+        cls = data.draw(st.integers(0, 1))
+        status = data.draw(st.sampled_from([0, 1, 2]))
+        hit, fresh = data.draw(st.booleans()), data.draw(st.booleans())
+        hits = sum(full)
+        row = np.zeros(h, dtype=bool)
+        row[h - min(len(full), h):] = full[-h:]
+        rows.append((cls, status, age, hits, row, hit, fresh))
+        if fresh:
+            want.append((status, age, hits, full[-h:]))
+            continue
+        kept = (full + [hit])[-h:]
+        m_c, n_c, m_e, n_e = table.mn[cls]
+        new = status if (hit and status == 1) else STATUSES.index(
+            next_status(STATUSES[status], kept, m_c, n_c, m_e, n_e))
+        want.append((new, age + 1, hits + hit, kept))
+    cls, status, age, hits, history, hit, fresh = (np.array(c) for c in zip(*rows, strict=True))
+    tracks = tracks.replace(ids=np.arange(n), cls=cls, status=status, age=age, hits=hits,
+                            history=history, cycle_hit=hit, fresh=fresh)
+    got = management.close_cycle(tracks, table)
+    for j, (w_status, w_age, w_hits, w_hist) in enumerate(want):
+        valid = min(w_age + 1, h)
+        assert (got.status[j], got.age[j], got.hits[j]) == (w_status, w_age, w_hits)
+        assert got.history[j, h - valid:].tolist() == w_hist[-valid:]
+    assert not got.cycle_hit.any() and not got.fresh.any()
+    ekf._COMPILED.insert(0, None)  # the numpy form
+    try:
+        ref = management.close_cycle(tracks, table)
+    finally:
+        ekf._COMPILED.pop(0)
+    for name in ("status", "age", "hits", "history", "cycle_hit", "fresh"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(ref, name))
+        assert getattr(got, name).dtype == getattr(ref, name).dtype

@@ -219,7 +219,7 @@ def lidar_centres(
         return no_axis
     anchor = table.lidar_face_anchor[cls[tj]] & (table.lidar_surface_offset[cls[tj]] > 0)
     anchor &= surface
-    rows = [k for k in np.flatnonzero(anchor) if lid.points[li[k]] is not None]
+    rows = [k for k in anchor.nonzero()[0] if lid.points[li[k]] is not None]
     if not rows:
         return no_axis
     dims = dims[tj[rows]]
@@ -240,7 +240,7 @@ def lidar_centres(
     )
     z[rows] = centroids - fit.offset
     floor = table.lidar_axis_sigma[cls[tj[rows]]]
-    use = np.flatnonzero(np.isfinite(fit.axis) & (floor > 0))
+    use = (np.isfinite(fit.axis) & (floor > 0)).nonzero()[0]
     return LidarCentres(
         z, int(fit.anchored.sum()), np.asarray(rows, dtype=int)[use], fit.axis[use],
         fit.axis_var[use] + floor[use] ** 2, frozenset(owner),

@@ -78,11 +78,12 @@ def gated_assignment(
     col_ok = valid.any(axis=0)
     if not row_ok.any():
         return _empty_pairs()
-    row_idx = np.flatnonzero(row_ok)
-    col_idx = np.flatnonzero(col_ok)
+    row_idx = row_ok.nonzero()[0]
+    col_idx = col_ok.nonzero()[0]
     if row_idx.size < cost.shape[0] or col_idx.size < cost.shape[1]:
-        valid = valid[np.ix_(row_idx, col_idx)]
-        cost = cost[np.ix_(row_idx, col_idx)]
+        sub = (row_idx[:, None], col_idx)  # np.ix_, without its per-call overhead
+        valid = valid[sub]
+        cost = cost[sub]
     # BIG exceeds the total of any min(n, m) admissible costs (all >= 0 after the shift)
     low = float(np.where(valid, cost, np.inf).min())
     if low < 0.0:
@@ -232,13 +233,13 @@ def track_stages(
     used_l[li] = True
     used_c = np.zeros(n_cam, dtype=bool)
     used_c[cw] = True
-    free_lidar = np.flatnonzero(~used_l)
+    free_lidar = (~used_l).nonzero()[0]
     extra: list[int] = []
     if free_lidar.size and n_tracks:
         in_gate = (d_lt[free_lidar] <= np.broadcast_to(gate_lidar_track, d_lt.shape)[
             free_lidar]).any(axis=1)
         extra = free_lidar[in_gate].tolist()
-    return TrackStages(lidar_of, camera_of, free_lidar, np.flatnonzero(~used_c), extra)
+    return TrackStages(lidar_of, camera_of, free_lidar, (~used_c).nonzero()[0], extra)
 
 
 def pair_stage(
@@ -253,30 +254,36 @@ def pair_stage(
         Distances between the free clusters and the free detections.
     gate_lidar_camera : float or ndarray broadcastable to that shape
     """
-    lidar_of, cam_of = stages.lidar_of, stages.camera_of
-    has_l, has_c = lidar_of >= 0, cam_of >= 0
     out = AssociationResult()
-    both = np.flatnonzero(has_l & has_c)
-    only_l = np.flatnonzero(has_l & ~has_c)
-    only_c = np.flatnonzero(~has_l & has_c)
-    out.groups = list(
-        zip(lidar_of[both].tolist(), cam_of[both].tolist(), both.tolist(), strict=True)
-    )
-    out.lidar_track = _pairs(lidar_of[only_l], only_l)
-    out.camera_track = _pairs(cam_of[only_c], only_c)
-    out.unmatched_tracks = np.flatnonzero(~has_l & ~has_c).tolist()
+    # one pass over the (few) tracks in Python: cheaper than a mask and an index per set
+    for j, (i, w) in enumerate(
+        zip(stages.lidar_of.tolist(), stages.camera_of.tolist(), strict=True)
+    ):
+        if i >= 0:
+            if w >= 0:
+                out.groups.append((i, w, j))
+            else:
+                out.lidar_track.append((i, j))
+        elif w >= 0:
+            out.camera_track.append((w, j))
+        else:
+            out.unmatched_tracks.append(j)
     free_lidar, free_cam = stages.free_lidar, stages.free_camera
-    paired_l = np.zeros(free_lidar.size, dtype=bool)
-    paired_c = np.zeros(free_cam.size, dtype=bool)
     if free_lidar.size and free_cam.size:
         r, c = gated_assignment(d_lidar_camera, gate_lidar_camera)
         out.lidar_camera = _pairs(free_lidar[r], free_cam[c])
+        paired_l = np.zeros(free_lidar.size, dtype=bool)
+        paired_c = np.zeros(free_cam.size, dtype=bool)
         paired_l[r] = True
         paired_c[c] = True
-    out.unmatched_lidar = free_lidar[~paired_l].tolist()
-    out.unmatched_camera = free_cam[~paired_c].tolist()
-    extra = set(stages.extra_lidar)
-    out.extra_lidar = [i for i in out.unmatched_lidar if i in extra]
+        out.unmatched_lidar = free_lidar[~paired_l].tolist()
+        out.unmatched_camera = free_cam[~paired_c].tolist()
+    else:
+        out.unmatched_lidar = free_lidar.tolist()
+        out.unmatched_camera = free_cam.tolist()
+    if stages.extra_lidar:
+        extra = set(stages.extra_lidar)
+        out.extra_lidar = [i for i in out.unmatched_lidar if i in extra]
     return out
 
 

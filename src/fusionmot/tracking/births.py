@@ -306,7 +306,7 @@ def new_tracks(
     height = np.full(n, np.nan)
     score = np.ones(n)
     box2d = np.full((n, 4), np.nan)
-    rows = np.flatnonzero(w >= 0)
+    rows = (w >= 0).nonzero()[0]
     if rows.size:
         agree[rows] = cam.R[w[rows], 2, 2] <= table.vote_max_var[cls[rows]]
         absorb_detections(

@@ -227,13 +227,22 @@ def warm_up() -> float:
     t0 = time.perf_counter()
     k = compiled()
     if k is not None:
-        X, P = np.zeros((1, 5)), np.eye(5)[None].copy()
+        # each argument layout the tracker passes is its own compiled version, loaded on its
+        # first call: read-only (frozen) and writable states; contiguous track indices and
+        # a column of an (K, 2) index array (strided)
         one = np.ones(1)
-        X, P = k.predict_ctrv(X, P, 0.1, 0.0, 0.0, 0.0, one, one, np.ones(3), one)
-        tj = np.zeros(1, dtype=np.intp)
-        for rows, angle in ((np.array([0, 1]), -1), (np.array([0, 1, 2]), 2),
-                            (np.array([2]), 0), (np.array([4]), -1)):
-            m = rows.size
-            k.update_rows(X, P, tj, np.zeros((1, m)), np.eye(m)[None].copy(), rows, angle)
+        for writeable in (False, True):
+            X, P = np.zeros((1, 5)), np.eye(5)[None].copy()
+            X.flags.writeable = P.flags.writeable = writeable
+            X, P = k.predict_ctrv(X, P, 0.1, 0.0, 0.0, 0.0, one, one, np.ones(3), one)
+        for tj in (np.zeros(1, dtype=np.intp), np.zeros((2, 2), dtype=np.intp).T[0]):
+            for rows, angle in ((np.array([0, 1]), -1), (np.array([0, 1, 2]), 2),
+                                (np.array([2]), 0), (np.array([4]), -1)):
+                m = rows.size
+                k.update_rows(X, P, tj, np.zeros((tj.size, m)),
+                              np.repeat(np.eye(m)[None], tj.size, axis=0), rows, angle)
+        i = np.zeros(1, dtype=np.int64)
+        k.close_cycle_rows(np.ones((1, 3), dtype=bool), i, i, i, i, np.ones(1, dtype=bool),
+                           np.zeros(1, dtype=bool), np.ones((1, 4), dtype=np.int64))
     _WARM.append(time.perf_counter() - t0)
     return _WARM[0]

@@ -111,7 +111,7 @@ def normalise_reverse(X: np.ndarray, P: np.ndarray, threshold: float) -> None:
     used without the turn (the update is equivariant under ``J``). The votes therefore
     matter for slow tracks only, whose speed cannot tell front from back.
     """
-    rev = np.flatnonzero(X[:, IV] < -threshold)
+    rev = (X[:, IV] < -threshold).nonzero()[0]
     if rev.size:
         turn_around(X, P, rev)
 

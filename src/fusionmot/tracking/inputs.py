@@ -187,12 +187,12 @@ def lidar_batch(items: object, name: str = "lidar") -> LidarBatch:
     pos = np.array([(z.x, z.y) for z in items], dtype=float).reshape(m, 2)
     bad = ~np.isfinite(pos).all(axis=1)
     if bad.any():
-        i = int(np.flatnonzero(bad)[0])
+        i = int(bad.nonzero()[0][0])
         raise ValueError(f"{name}[{i}] has a non-finite position {tuple(pos[i])!r}")
     _check_position_range(name, pos)
     has_cov = np.array([z.covariance is not None for z in items], dtype=bool)
     cov = np.zeros((m, 2, 2))
-    for i in np.flatnonzero(has_cov):
+    for i in has_cov.nonzero()[0]:
         cov[i] = _check_cov(f"{name}[{i}].covariance", items[i].covariance, 2)
     points = [
         None if z.points_xy is None else _check_points(f"{name}[{i}].points_xy", z.points_xy)
@@ -240,7 +240,7 @@ def camera_batch(items: object, table: ClassTable, name: str = "camera") -> Came
     has_dims, has_z, has_box = vals[:, 1] > 0, vals[:, 2] > 0, vals[:, 3] > 0
     has_cov, has_other = vals[:, 4] > 0, vals[:, 5] > 0
     vals = vals[:, 6:]
-    for i in np.flatnonzero(has_other):
+    for i in has_other.nonzero()[0]:
         if any(c not in index for c, _ in items[i].other_scores):
             return _camera_batch_checked(items, table, name)
     pos = vals[:, :2]
@@ -258,7 +258,7 @@ def camera_batch(items: object, table: ClassTable, name: str = "camera") -> Came
         pos, table.camera_sigma_depth[cls], table.camera_sigma_lateral[cls],
         table.camera_sigma_psi[cls],
     )
-    for i in np.flatnonzero(has_cov):
+    for i in has_cov.nonzero()[0]:
         R[i] = _check_cov(f"{name}[{i}].covariance", items[i].covariance, 3)
     dims = np.where(has_dims[:, None], dims, table.default_dims[cls])
     return CameraBatch(
@@ -275,14 +275,14 @@ def _camera_batch_checked(items: Sequence, table: ClassTable, name: str) -> Came
     vals = np.array([(z.x, z.y, z.psi, z.score) for z in items], dtype=float).reshape(w, 4)
     bad = ~np.isfinite(vals).all(axis=1)
     if bad.any():
-        i = int(np.flatnonzero(bad)[0])
+        i = int(bad.nonzero()[0][0])
         raise ValueError(
             f"{name}[{i}] has a non-finite value in (x, y, psi, score) {tuple(vals[i])!r}"
         )
     _check_position_range(name, vals[:, :2])
     out_of_range = (vals[:, 3] < 0.0) | (vals[:, 3] > 1.0)
     if out_of_range.any():
-        i = int(np.flatnonzero(out_of_range)[0])
+        i = int(out_of_range.nonzero()[0][0])
         raise ValueError(f"{name}[{i}].score must be in [0, 1], got {vals[i, 3]!r}")
     index = table.index
     cls = np.empty(w, dtype=int)
@@ -315,7 +315,7 @@ def _camera_batch_checked(items: Sequence, table: ClassTable, name: str) -> Came
             d = np.full((len(given), 0), np.nan)
         ok = (d.shape == (len(given), 3)) and np.isfinite(d).all(axis=1) & (d > 0).all(axis=1)
         if not np.all(ok):
-            i = given[int(np.flatnonzero(~np.broadcast_to(ok, len(given)))[0])]
+            i = given[int((~np.broadcast_to(ok, len(given))).nonzero()[0][0])]
             raise ValueError(f"{name}[{i}].dims must be 3 positive numbers, got {items[i].dims!r}")
         dims[given] = d
     height = np.full(w, np.nan)
@@ -365,7 +365,7 @@ def _check_position_range(name: str, pos: np.ndarray) -> None:
     """ValueError naming the first measurement with ``|x|`` or ``|y|`` above MAX_POSITION."""
     far = (np.abs(pos) > MAX_POSITION).any(axis=1)
     if far.any():
-        i = int(np.flatnonzero(far)[0])
+        i = int(far.nonzero()[0][0])
         raise ValueError(
             f"{name}[{i}] position {tuple(pos[i].tolist())!r} is farther than "
             f"MAX_POSITION={MAX_POSITION:g} m from the ego"

@@ -27,7 +27,7 @@ except ImportError:  # pragma: no cover - exercised only without numba
         return lambda f: f
 
 
-__all__ = ["AVAILABLE", "predict_ctrv", "update_rows"]
+__all__ = ["AVAILABLE", "predict_ctrv", "update_rows", "close_cycle_rows"]
 
 
 @njit()
@@ -207,3 +207,68 @@ def update_rows(
                         kr += Kt[c, a] * R[k, c, d] * Kt[d, b]
                 P[j, a, b] = acc + kr
                 P[j, b, a] = acc + kr
+
+
+@njit()
+def close_cycle_rows(
+    history: np.ndarray,
+    age: np.ndarray,
+    hits: np.ndarray,
+    status: np.ndarray,
+    cls: np.ndarray,
+    cycle_hit: np.ndarray,
+    fresh: np.ndarray,
+    mn: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """New ``(history, age, hits, status)`` of N tracks at the end of a management cycle:
+    :func:`.management.close_cycle` with :func:`.management.next_status_codes`, one track at a
+    time (integer arithmetic only, so the same numbers).
+
+    Status codes as :mod:`.trackset` (0 tentative, 1 confirmed, 2 deleted); ``mn`` (K, 4) the
+    classes' ``(M_c, N_c, M_e, N_e)``.
+    """
+    n, h = history.shape
+    hist_o = history.copy()
+    age_o = age.copy()
+    hits_o = hits.copy()
+    status_o = status.copy()
+    run = np.empty(h, dtype=np.int64)
+    for j in range(n):
+        if fresh[j]:
+            continue
+        hit = cycle_hit[j]
+        for c in range(h - 1):
+            hist_o[j, c] = history[j, c + 1]
+        hist_o[j, h - 1] = hit
+        a = age[j] + 1
+        age_o[j] = a
+        if hit:
+            hits_o[j] = hits[j] + 1
+        s = status[j]
+        if hit and s == 1:
+            continue
+        k = cls[j]
+        m_c, n_c, m_e, n_e = mn[k, 0], mn[k, 1], mn[k, 2], mn[k, 3]
+        length = min(a + 1, h)
+        acc = 0
+        for c in range(h):  # run[c]: hits in the last c + 1 columns
+            if hist_o[j, h - 1 - c]:
+                acc += 1
+            run[c] = acc
+        seen_first = min(n_c, length)
+        older = length - seen_first
+        newer = run[older - 1] if older > 0 else 0
+        hits_first = run[length - 1] - newer
+        misses_first = seen_first - hits_first
+        seen_last = min(n_e, length)
+        hits_last = run[(seen_last - 1) % h] + n_e - seen_last
+        out = 2
+        if s == 0:
+            if misses_first <= n_c - m_c:
+                out = 0
+            if hits_first >= m_c:
+                out = 1
+        elif s == 1 and hits_last >= m_e:
+            out = 1
+        status_o[j] = out
+    return hist_o, age_o, hits_o, status_o

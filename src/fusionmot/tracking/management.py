@@ -25,6 +25,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..types import TrackStatus
+from . import ekf
 from .association import AssociationResult
 from .attributes import absorb_detections
 from .classtable import ClassTable
@@ -194,12 +195,12 @@ def absorb_frame(
     dims, height, score, box2d = (
         tracks.dims.copy(), tracks.z.copy(), tracks.score.copy(), tracks.box2d.copy()
     )
-    rows = np.flatnonzero(has_c)
+    rows = has_c.nonzero()[0]
     absorb_detections(
         rows, camera_of[rows], cls, votes, dims, height, score, box2d, cam, table, smoothing,
         vote_class,
     )
-    changed = np.flatnonzero(cls != tracks.cls)
+    changed = (cls != tracks.cls).nonzero()[0]
     if changed.size:  # the new class's yaw-rate bound applies from now on
         limit = table.max_yaw_rate[cls[changed]]
         X[changed, IOMEGA] = np.clip(X[changed, IOMEGA], -limit, limit)
@@ -219,6 +220,17 @@ def close_cycle(tracks: TrackSet, table: ClassTable) -> TrackSet:
     A hit never deletes a confirmed track. Tracks born in the cycle (``fresh``) are left as
     they are: their birth is the cycle's hit. Every track starts the next cycle without a hit.
     """
+    n = len(tracks)
+    k = ekf.compiled()
+    if k is not None:
+        history, age, hits, status = k.close_cycle_rows(
+            tracks.history, tracks.age, tracks.hits, tracks.status, tracks.cls,
+            tracks.cycle_hit, tracks.fresh, table.mn,
+        )
+        return tracks.replace(
+            status=status, age=age, hits=hits, history=history,
+            cycle_hit=np.zeros(n, dtype=bool), fresh=np.zeros(n, dtype=bool),
+        )
     counted = ~tracks.fresh
     hit = tracks.cycle_hit & counted
     shifted = np.concatenate([tracks.history[:, 1:], hit[:, None]], axis=1)
@@ -228,7 +240,6 @@ def close_cycle(tracks: TrackSet, table: ClassTable) -> TrackSet:
     status = np.where(
         judged, next_status_codes(tracks.status, history, age, tracks.cls, table), tracks.status
     )
-    n = len(tracks)
     return tracks.replace(
         status=status, age=age, hits=tracks.hits + hit, history=history,
         cycle_hit=np.zeros(n, dtype=bool), fresh=np.zeros(n, dtype=bool),

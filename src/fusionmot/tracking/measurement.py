@@ -558,7 +558,7 @@ def anchored_surface_fit(
     dims = np.column_stack([np.asarray(length, dtype=float).reshape(n),
                             np.asarray(width, dtype=float).reshape(n)])
     sizes = np.array([p.shape[0] for p in points], dtype=int).reshape(n)
-    rows = np.flatnonzero((sigma <= _ANCHOR_MAX_HEADING_STD) & (sizes >= _FACE_MIN_POINTS))
+    rows = ((sigma <= _ANCHOR_MAX_HEADING_STD) & (sizes >= _FACE_MIN_POINTS)).nonzero()[0]
     anchored = np.zeros(n, dtype=bool)
     axis, axis_var = np.full(n, np.nan), np.full(n, np.nan)
     if rows.size == 0:
@@ -624,7 +624,7 @@ def anchored_surface_fit(
     # a cluster with a clear long axis of its own (a side seen broadside) bounds the box's
     # direction: the coarse search only looks within 3 sigma of the heading, and from a heading
     # 40 deg off it can settle on a wrong direction that the refinement then fits to 2 deg
-    vague = np.flatnonzero(sigma[rows] > _AXIS_CHECK_MIN_STD)  # only these are checked
+    vague = (sigma[rows] > _AXIS_CHECK_MIN_STD).nonzero()[0]  # only these are checked
     if vague.size:
         long_axis = _long_axes(pts[vague], valid[vague], given[vague, 0])
         off_axis = np.abs(np.mod(theta[vague] - long_axis + 0.5 * np.pi, np.pi) - 0.5 * np.pi)

@@ -327,9 +327,9 @@ class StreamTracker:
         Raises ValueError for ``t`` before the last processed frame.
         """
         tracks, names = self._tracks, self._core.table.names
-        rows = list(range(len(tracks))) if include_tentative else np.flatnonzero(
+        rows = list(range(len(tracks))) if include_tentative else (
             tracks.status == CONFIRMED
-        ).tolist()
+        ).nonzero()[0].tolist()
         if t is None or self._t is None:
             return tracks.snapshots(rows, names)
         t = _stamp(t)
@@ -511,10 +511,10 @@ class StreamTracker:
         table = self._core.table
         if sensor == "lidar":
             lid, cam = batch, _moved_camera(left.batch, pose)
-            free_l, free_c = free_now, np.flatnonzero(left.free)
+            free_l, free_c = free_now, left.free.nonzero()[0]
         else:
             lid, cam = _moved_lidar(left.batch, pose), batch
-            free_l, free_c = np.flatnonzero(left.free), free_now
+            free_l, free_c = left.free.nonzero()[0], free_now
         if not (free_l.size and free_c.size):
             return _CrossPairs([], cam, other, left)
         growth = _GATE_SIGMAS * table.init_sigma_v[cam.cls] * dt

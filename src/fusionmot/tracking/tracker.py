@@ -443,9 +443,9 @@ class Tracker:
 
     def _snapshots(self, include_tentative: bool) -> list[Track]:
         tracks, names = self._tracks, self.table.names
-        rows = list(range(len(tracks))) if include_tentative else np.flatnonzero(
+        rows = list(range(len(tracks))) if include_tentative else (
             tracks.status == CONFIRMED
-        ).tolist()
+        ).nonzero()[0].tolist()
         return tracks.snapshots(rows, names)
 
 

@@ -77,7 +77,7 @@ def predict(
         Xp[:, IPSI] = wrap_angle(Xp[:, IPSI])
         bound_yaw_rate(Xp, cls, table)
     if heading_unknown is not None and velocity is not None and heading_unknown.any():
-        rows = np.flatnonzero(heading_unknown)
+        rows = heading_unknown.nonzero()[0]
         velocity = tuple(a.copy() for a in velocity)  # type: ignore[assignment]
         Xp[rows, :4] = X[rows, :4]  # predicted from the Cartesian state instead
         Pp[rows, :2, :2] = P[rows, :2, :2]
@@ -214,7 +214,7 @@ def update(
         li, cw, tj = np.array(assoc.groups, dtype=int).T
         new = unknown[tj] & (cam.R[cw, 2, 2] > UNKNOWN_HEADING_STD**2)
         unknown[tj[~new]] = False  # a precise heading fixes it
-        old = np.flatnonzero(~new)
+        old = (~new).nonzero()[0]
         psi, flipped = flip_votes(
             cam.psi[cw[old]], cam.R[cw[old], 2, 2], X, P, tj[old], cls[tj[old]], streak, agree,
             table,
@@ -235,7 +235,7 @@ def update(
         no_heading[[j for _, j in assoc.camera_track]] = False
         no_heading[[j for _, _, j in assoc.groups]] = False
         sig = table.yaw_rate_prior_sigma[cls]
-        tj = np.flatnonzero(no_heading & (sig > 0))
+        tj = (no_heading & (sig > 0)).nonzero()[0]
         if tj.size:
             update_tracks(X, P, tj, np.zeros((tj.size, 1)), (sig[tj] ** 2)[:, None, None],
                           _OMEGA, -1)  # fmt: skip
