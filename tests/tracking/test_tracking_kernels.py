@@ -142,3 +142,49 @@ def test_close_cycle_kernel_matches_the_reference_rules(data, mn):
     for name in ("status", "age", "hits", "history", "cycle_hit", "fresh"):
         np.testing.assert_array_equal(getattr(got, name), getattr(ref, name))
         assert getattr(got, name).dtype == getattr(ref, name).dtype
+
+
+@pytest.mark.parametrize("first", [False, True])
+def test_absorb_kernel_matches_the_numpy_form(first):
+    """absorb_detections (compiled) bit for bit against the numpy form: own and other_scores
+    votes below and above birth_min_score, class switches, missing dims / z / box2d on either
+    side, the smoothing."""
+    from fusionmot import CameraMeasurement
+    from fusionmot.tracking.attributes import absorb_detections
+    from fusionmot.tracking.inputs import camera_batch
+
+    cfg = TrackerConfig(classes=("car", "pedestrian", "cyclist"))
+    table = ClassTable(cfg)
+    rng = np.random.default_rng(3)
+    dets = []
+    for w in range(7):
+        cls = ("car", "pedestrian", "cyclist")[w % 3]
+        other = "car" if cls == "cyclist" else "cyclist"
+        others = ((other, float(rng.uniform())),) if w % 2 else ()
+        dets.append(CameraMeasurement(
+            x=float(rng.uniform(5, 40)), y=float(rng.uniform(-5, 5)), psi=0.1, cls=cls,
+            score=float(rng.uniform(0, 1)),
+            dims=None if w == 3 else tuple(rng.uniform(0.5, 4, 3)),
+            z=None if w == 4 else float(rng.uniform(-1, 1)),
+            box2d=None if w == 5 else (10.0, 20.0, 30.0 + w, 40.0), other_scores=others))
+    cam = camera_batch(dets, table)
+    n = 9
+    state = dict(cls=rng.integers(0, 3, n), votes=rng.uniform(0, 2, (n, 3)),
+                 dims=rng.uniform(0.5, 4, (n, 3)), height=rng.uniform(-1, 1, n),
+                 score=rng.uniform(0, 1, n), box2d=rng.uniform(0, 100, (n, 4)))
+    state["dims"][[1, 6]] = np.nan
+    state["height"][[2, 6]] = np.nan
+    state["votes"][4] = 0.0
+    rows, which = np.array([0, 1, 2, 4, 6, 7, 8]), np.array([6, 0, 1, 2, 3, 4, 5])
+    got = {k: v.copy() for k, v in state.items()}
+    absorb_detections(rows, which, *got.values(), cam, table, 0.3, True, first)
+    want = {k: v.copy() for k, v in state.items()}
+    ekf._COMPILED.insert(0, None)  # the numpy form
+    try:
+        absorb_detections(rows, which, *want.values(), cam, table, 0.3, True, first)
+    finally:
+        ekf._COMPILED.pop(0)
+    for k in state:
+        np.testing.assert_array_equal(got[k], want[k], err_msg=k)
+    assert not np.array_equal(got["votes"], state["votes"])
+    assert not np.array_equal(got["cls"], state["cls"]) or first

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import ekf
 from .classtable import ClassTable
 from .inputs import CameraBatch
 
@@ -59,6 +60,15 @@ def absorb_detections(
     if rows.size == 0:
         return
     a = 1.0 if first else smoothing
+    k = ekf.compiled()
+    if k is not None:
+        extra = _other_votes(rows, dets, cam, table)
+        k.absorb_rows(
+            rows, cam.cls[dets], cam.score[dets], cam.has_dims[dets], cam.dims[dets],
+            cam.height[dets], cam.box2d[dets], *extra, cls, votes, dims, height, score, box2d,
+            table.birth_min_score, MIN_VOTE, a, first, vote_class,
+        )
+        return
     k = cam.cls[dets]
     s = cam.score[dets]
     own = first | (s >= table.birth_min_score[k])
@@ -88,3 +98,28 @@ def absorb_detections(
     given = ~np.isnan(cam.box2d[dets, 0])
     if given.any():
         box2d[rows[given]] = cam.box2d[dets[given]]
+
+
+_NO_VOTES = (np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp), np.zeros(0))
+
+
+def _other_votes(
+    rows: np.ndarray, dets: np.ndarray, cam: CameraBatch, table: ClassTable
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The votes of the detections' ``other_scores`` (track rows, classes, votes), in the
+    order :func:`absorb_detections` adds them."""
+    others = cam.has_other[dets]
+    if not others.any():
+        return _NO_VOTES
+    r_out, k_out, v_out = [], [], []
+    for r, w in zip(rows[others].tolist(), dets[others].tolist(), strict=True):
+        for c, sc in cam.meas[w].other_scores:
+            kc = table.index[c]
+            if sc >= table.birth_min_score[kc]:
+                r_out.append(r)
+                k_out.append(kc)
+                v_out.append(max(sc, MIN_VOTE))
+    if not r_out:
+        return _NO_VOTES
+    return (np.array(r_out, dtype=np.intp), np.array(k_out, dtype=np.intp),
+            np.array(v_out, dtype=float))

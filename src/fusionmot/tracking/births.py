@@ -295,9 +295,8 @@ def new_tracks(
     it was precise enough (``heading_vote_max_std``). ``fresh``: born inside a management
     cycle that is still open (the birth is that cycle's hit)."""
     n = len(births)
-    tracks = TrackSet.empty(table.history_length, len(table.names))
     if n == 0:
-        return tracks
+        return _no_tracks(table.history_length, len(table.names))
     cls = np.array([b.cls for b in births], dtype=int)
     w = np.array([b.camera_index for b in births], dtype=int)
     agree = np.zeros(n, dtype=int)
@@ -341,3 +340,18 @@ def new_tracks(
         cycle_hit=np.zeros(n, dtype=bool),
         fresh=np.full(n, fresh),
     )
+
+
+_NO_TRACKS: dict[tuple[int, int], TrackSet] = {}
+
+
+def _no_tracks(history_length: int, n_classes: int) -> TrackSet:
+    """One shared empty :class:`TrackSet` per shape, its arrays read-only (most frames start no
+    track, and building the 24 empty arrays each time was a measurable part of a step)."""
+    key = (history_length, n_classes)
+    if key not in _NO_TRACKS:
+        tracks = TrackSet.empty(history_length, n_classes)
+        for a in tracks.__dict__.values():
+            a.flags.writeable = False
+        _NO_TRACKS[key] = tracks
+    return _NO_TRACKS[key]

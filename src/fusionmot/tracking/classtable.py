@@ -43,6 +43,8 @@ class ClassTable:
         ``(init_sigma_psi, init_sigma_v, init_sigma_omega)``.
     mn : ndarray of int, shape (K, 4)
         ``(M_c, N_c, M_e, N_e)``: confirm hits / window, delete hits / window.
+    any_yaw_rate_prior : bool
+        Whether any class has a ``yaw_rate_prior_sigma`` (the prior update runs at all).
     history_length : int
         The longest M/N window over all classes, ``max(N_c, N_e)``: how much of a track's
         hit/miss history the rules can ever read.
@@ -67,6 +69,7 @@ class ClassTable:
             axis=1,
         )
         self.history_length = int(self.mn[:, [1, 3]].max())
+        self.any_yaw_rate_prior = bool(np.any(self.yaw_rate_prior_sigma > 0))
         self.default_dims_tuples = [tuple(p.default_dims) for p in params]
 
     def __getattr__(self, name: str) -> Any:  # only reached for a missing column

@@ -241,7 +241,11 @@ def warm_up() -> float:
                 m = rows.size
                 k.update_rows(X, P, tj, np.zeros((tj.size, m)),
                               np.repeat(np.eye(m)[None], tj.size, axis=0), rows, angle)
-        i = np.zeros(1, dtype=np.int64)
+        i, f = np.zeros(1, dtype=np.int64), np.zeros(1)
+        for first in (False, True):
+            k.absorb_rows(i, i, f, np.ones(1, dtype=bool), np.ones((1, 3)), f, np.ones((1, 4)),
+                          i, i, f, i.copy(), np.ones((1, 2)), np.ones((1, 3)), f.copy(), f.copy(),
+                          np.ones((1, 4)), f, 1e-6, 0.5, first, True)
         k.close_cycle_rows(np.ones((1, 3), dtype=bool), i, i, i, i, np.ones(1, dtype=bool),
                            np.zeros(1, dtype=bool), np.ones((1, 4), dtype=np.int64))
     _WARM.append(time.perf_counter() - t0)

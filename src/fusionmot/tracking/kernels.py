@@ -27,7 +27,7 @@ except ImportError:  # pragma: no cover - exercised only without numba
         return lambda f: f
 
 
-__all__ = ["AVAILABLE", "predict_ctrv", "update_rows", "close_cycle_rows"]
+__all__ = ["AVAILABLE", "predict_ctrv", "update_rows", "close_cycle_rows", "absorb_rows"]
 
 
 @njit()
@@ -272,3 +272,64 @@ def close_cycle_rows(
             out = 1
         status_o[j] = out
     return hist_o, age_o, hits_o, status_o
+
+
+@njit()
+def absorb_rows(
+    rows: np.ndarray,
+    det_cls: np.ndarray,
+    det_score: np.ndarray,
+    det_has_dims: np.ndarray,
+    det_dims: np.ndarray,
+    det_height: np.ndarray,
+    det_box2d: np.ndarray,
+    extra_rows: np.ndarray,
+    extra_cls: np.ndarray,
+    extra_votes: np.ndarray,
+    cls: np.ndarray,
+    votes: np.ndarray,
+    dims: np.ndarray,
+    height: np.ndarray,
+    score: np.ndarray,
+    box2d: np.ndarray,
+    min_score: np.ndarray,
+    min_vote: float,
+    a: float,
+    first: bool,
+    vote_class: bool,
+) -> None:
+    """:func:`.attributes.absorb_detections` on tracks ``rows`` (K,), in place, one track at a
+    time: the detection of each (its class, score, dims, height, box; NaN where missing)
+    votes, then the ``extra`` votes (its ``other_scores``, in order), then the class may
+    switch and the attributes are smoothed with weight ``a`` (``first``: taken as they are).
+    The same arithmetic as the numpy form, in the same order."""
+    nk = votes.shape[1]
+    for i in range(rows.shape[0]):
+        s = det_score[i]
+        if first or s >= min_score[det_cls[i]]:
+            votes[rows[i], det_cls[i]] += max(s, min_vote)
+    for e in range(extra_rows.shape[0]):
+        votes[extra_rows[e], extra_cls[e]] += extra_votes[e]
+    b = 1 - a
+    for i in range(rows.shape[0]):
+        r = rows[i]
+        if vote_class:
+            best = 0
+            for c in range(1, nk):
+                if votes[r, c] > votes[r, best]:
+                    best = c
+            if votes[r, best] > votes[r, cls[r]]:
+                cls[r] = best
+        s = det_score[i]
+        score[r] = s if first else b * score[r] + a * s
+        if det_has_dims[i]:
+            keep = first or math.isnan(dims[r, 0])
+            for c in range(3):
+                d = det_dims[i, c]
+                dims[r, c] = d if keep else b * dims[r, c] + a * d
+        h = det_height[i]
+        if not math.isnan(h):
+            height[r] = h if (first or math.isnan(height[r])) else b * height[r] + a * h
+        if not math.isnan(det_box2d[i, 0]):
+            for c in range(4):
+                box2d[r, c] = det_box2d[i, c]

@@ -179,11 +179,14 @@ def update(
     X, P = X.copy(), P.copy()
     streak, agree = tracks.flip_streak.copy(), tracks.heading_agree.copy()
     unknown = tracks.heading_unknown.copy()
-    velocity = tuple(a.copy() for a in velocity)  # type: ignore[assignment]
-    origin = np.asarray(config.lidar_origin, dtype=float)
+    any_unknown = bool(unknown.any())
+    if any_unknown:  # only the heading-unknown tracks' update changes them
+        velocity = tuple(a.copy() for a in velocity)  # type: ignore[assignment]
     flipped_total = 0
     anchored = 0
-    free = frozenset(assoc.unmatched_lidar)  # clusters a track may gather as fragments
+    if assoc.lidar_track or assoc.groups:
+        origin = np.asarray(config.lidar_origin, dtype=float)
+        free = frozenset(assoc.unmatched_lidar)  # clusters a track may gather as fragments
     if assoc.lidar_track:
         li, tj = np.array(assoc.lidar_track, dtype=int).T
         c = lidar_centres(X, P, cls, dims, lid, li, tj, off_t, free, table, origin, use_surface)
@@ -196,19 +199,23 @@ def update(
         old = ~new
         update_tracks(X, P, tj[old], c.z[old], R[old], _XY, -1)
         axis_update(X, P, tj[c.axis_rows], c.axis, c.axis_var)
+    cam_tj = None
     if assoc.camera_track:
         cw, tj = np.array(assoc.camera_track, dtype=int).T
-        new = unknown[tj] & (cam.R[cw, 2, 2] > UNKNOWN_HEADING_STD**2)
-        unknown[tj[~new]] = False  # a precise heading fixes it
-        if new.any():
-            _initiate(X, P, tj[new], cam.pos[cw[new]], cam.R[cw[new], :2, :2], cls, table,
-                      unknown, velocity)  # fmt: skip
-            cw, tj = cw[~new], tj[~new]
-        psi, flipped = flip_votes(
-            cam.psi[cw], cam.R[cw, 2, 2], X, P, tj, cls[tj], streak, agree, table
-        )
+        cam_tj = tj
+        var_psi = cam.R[cw, 2, 2]
+        if any_unknown:
+            new = unknown[tj] & (var_psi > UNKNOWN_HEADING_STD**2)
+            unknown[tj[~new]] = False  # a precise heading fixes it
+            if new.any():
+                _initiate(X, P, tj[new], cam.pos[cw[new]], cam.R[cw[new], :2, :2], cls, table,
+                          unknown, velocity)  # fmt: skip
+                cw, tj, var_psi = cw[~new], tj[~new], var_psi[~new]
+        psi, flipped = flip_votes(cam.psi[cw], var_psi, X, P, tj, cls[tj], streak, agree, table)
         flipped_total += int(flipped.sum())
-        z = np.column_stack([cam.pos[cw], psi])
+        z = np.empty((tj.size, 3))
+        z[:, :2] = cam.pos[cw]
+        z[:, 2] = psi
         update_tracks(X, P, tj, z, cam.R[cw], _XY_PSI, 2)
     if assoc.groups:
         li, cw, tj = np.array(assoc.groups, dtype=int).T
@@ -230,10 +237,12 @@ def update(
         update_tracks(X, P, tj[old], z, R, _XY_PSI, 2)
         axis_update(X, P, tj[c.axis_rows], c.axis, c.axis_var)
     n = len(X)
-    if n and np.any(table.yaw_rate_prior_sigma > 0):
+    if n and table.any_yaw_rate_prior:
         no_heading = np.ones(n, dtype=bool)
-        no_heading[[j for _, j in assoc.camera_track]] = False
-        no_heading[[j for _, _, j in assoc.groups]] = False
+        if cam_tj is not None:
+            no_heading[cam_tj] = False
+        if assoc.groups:
+            no_heading[[j for _, _, j in assoc.groups]] = False
         sig = table.yaw_rate_prior_sigma[cls]
         tj = (no_heading & (sig > 0)).nonzero()[0]
         if tj.size:
