@@ -237,32 +237,42 @@ def camera_batch(items: object, table: ClassTable, name: str = "camera") -> Came
     if vals.shape != (w, 18):
         return _camera_batch_checked(items, table, name)
     cls = vals[:, 0].astype(int)
-    has_dims, has_z, has_box = vals[:, 1] > 0, vals[:, 2] > 0, vals[:, 3] > 0
-    has_cov, has_other = vals[:, 4] > 0, vals[:, 5] > 0
+    has_dims, has_z, has_box, has_cov, has_other = (vals[:, 1:6] > 0).T
     vals = vals[:, 6:]
-    for i in has_other.nonzero()[0]:
-        if any(c not in index for c, _ in items[i].other_scores):
-            return _camera_batch_checked(items, table, name)
+    if has_other.any():
+        for i in has_other.nonzero()[0]:
+            if any(c not in index for c, _ in items[i].other_scores):
+                return _camera_batch_checked(items, table, name)
     pos = vals[:, :2]
     dims = vals[:, 4:7]
-    if not (
-        np.isfinite(vals[:, :4]).all()
-        and (np.abs(pos) <= MAX_POSITION).all()
-        and ((vals[:, 3] >= 0.0) & (vals[:, 3] <= 1.0)).all()
-        and (np.isfinite(dims[has_dims]) & (dims[has_dims] > 0)).all()
-        and np.isfinite(vals[has_z, 7]).all()
-        and np.isfinite(vals[has_box, 8:]).all()
-    ):
+    score = vals[:, 3]
+    if np.isfinite(vals).all():  # every detection gave dims, z and box2d, all finite
+        ok = (
+            (np.abs(pos) <= MAX_POSITION).all() and (score >= 0.0).all()
+            and (score <= 1.0).all() and (dims > 0).all()
+        )  # fmt: skip
+    else:
+        ok = (
+            np.isfinite(vals[:, :4]).all()
+            and (np.abs(pos) <= MAX_POSITION).all()
+            and ((score >= 0.0) & (score <= 1.0)).all()
+            and (np.isfinite(dims[has_dims]) & (dims[has_dims] > 0)).all()
+            and np.isfinite(vals[has_z, 7]).all()
+            and np.isfinite(vals[has_box, 8:]).all()
+        )
+    if not ok:
         return _camera_batch_checked(items, table, name)
     R = camera_noise(
         pos, table.camera_sigma_depth[cls], table.camera_sigma_lateral[cls],
         table.camera_sigma_psi[cls],
     )
-    for i in has_cov.nonzero()[0]:
-        R[i] = _check_cov(f"{name}[{i}].covariance", items[i].covariance, 3)
-    dims = np.where(has_dims[:, None], dims, table.default_dims[cls])
+    if has_cov.any():
+        for i in has_cov.nonzero()[0]:
+            R[i] = _check_cov(f"{name}[{i}].covariance", items[i].covariance, 3)
+    if not has_dims.all():
+        dims = np.where(has_dims[:, None], dims, table.default_dims[cls])
     return CameraBatch(
-        items, pos, wrap_angle(vals[:, 2]), cls, vals[:, 3], R, dims, has_dims, vals[:, 7],
+        items, pos, wrap_angle(vals[:, 2]), cls, score, R, dims, has_dims, vals[:, 7],
         vals[:, 8:], has_other,
     )
 

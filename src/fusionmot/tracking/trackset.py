@@ -24,6 +24,13 @@ STATUSES = (TrackStatus.TENTATIVE, TrackStatus.CONFIRMED, TrackStatus.DELETED)
 UPDATE_KINDS = ("none", "lidar", "camera", "fused", "birth", "seen")
 
 
+#: The columns :meth:`TrackSet.snapshots` turns into Python values.
+_SNAPSHOT_COLUMNS = (
+    "ids", "cls", "status", "age", "hits", "dims", "z", "score", "box2d", "votes",
+    "flip_streak", "heading_agree", "last_update", "lidar_index", "camera_index",
+)
+
+
 @dataclass(frozen=True)
 class TrackSet:
     """N tracks as arrays; every attribute has N rows.
@@ -165,11 +172,14 @@ class TrackSet:
         if not rows:
             return []
         h = self.history.shape[1]
-        sub = self.select(np.asarray(rows, dtype=int)) if len(rows) != len(self) else self
-        cols = {k: sub.__dict__[k].tolist() for k in (
-            "ids", "cls", "status", "age", "hits", "dims", "z", "score", "box2d", "votes",
-            "flip_streak", "heading_agree", "last_update", "lidar_index", "camera_index")}
-        history = sub.history.tolist()
+        columns = self.__dict__
+        if len(rows) != len(self):  # only the columns a snapshot reads
+            idx = np.asarray(rows, dtype=int)
+            cols = {k: columns[k][idx].tolist() for k in _SNAPSHOT_COLUMNS}
+            history = self.history[idx].tolist()
+        else:
+            cols = {k: columns[k].tolist() for k in _SNAPSHOT_COLUMNS}
+            history = self.history.tolist()
         out = []
         for r, j in enumerate(rows):
             age = cols["age"][r]
