@@ -46,7 +46,7 @@ def wrap_angle(angle: float | np.ndarray) -> float | np.ndarray:
         ``angle + 2 k pi`` for the integer ``k`` that puts it in (-pi, pi].
     """
     wrapped = np.pi - np.mod(np.pi - np.asarray(angle, dtype=float), TWO_PI)
-    if np.ndim(wrapped) == 0:
+    if wrapped.ndim == 0:  # a numpy scalar
         return float(wrapped)
     return wrapped
 

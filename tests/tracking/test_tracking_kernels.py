@@ -188,3 +188,24 @@ def test_absorb_kernel_matches_the_numpy_form(first):
         np.testing.assert_array_equal(got[k], want[k], err_msg=k)
     assert not np.array_equal(got["votes"], state["votes"])
     assert not np.array_equal(got["cls"], state["cls"]) or first
+
+
+@pytest.mark.parametrize("readonly", [False, True])
+def test_mahalanobis_kernel_matches_the_numpy_distances(readonly):
+    """The camera-track distances (compiled) bit for bit against mahalanobis_sq on the same
+    views (a frozen track stack included), and against the explicit inverse."""
+    from fusionmot.tracking.association import mahalanobis_sq
+
+    rng = np.random.default_rng(5)
+    X, P = _stack(rng, 6)
+    X.flags.writeable = P.flags.writeable = not readonly
+    z = rng.uniform(-40, 40, (4, 3))[:, :2]  # a strided view, as CameraBatch.pos
+    B = rng.normal(size=(4, 3, 3))
+    R = B @ np.swapaxes(B, 1, 2) + 0.1 * np.eye(3)
+    got = kernels.mahalanobis_pairs(z, X[:, :2], P[:, :2, :2], R[:, :2, :2])
+    want = mahalanobis_sq(z, X[:, :2], P[:, :2, :2], R[:, :2, :2])
+    np.testing.assert_array_equal(got, want)
+    nu = z[:, None, :] - X[None, :, :2]
+    S = P[None, :, :2, :2] + R[:, None, :2, :2]
+    direct = np.einsum("mni,mnij,mnj->mn", nu, np.linalg.inv(S), nu)
+    np.testing.assert_allclose(got, direct, rtol=1e-10)

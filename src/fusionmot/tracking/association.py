@@ -46,6 +46,10 @@ __all__ = [
 ]
 
 
+_NO_INDEX = np.zeros(0, dtype=np.intp)
+_NO_INDEX.flags.writeable = False
+
+
 def _empty_pairs() -> tuple[np.ndarray, np.ndarray]:
     return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
 
@@ -85,12 +89,13 @@ def gated_assignment(
         valid = valid[sub]
         cost = cost[sub]
     # BIG exceeds the total of any min(n, m) admissible costs (all >= 0 after the shift)
-    low = float(np.where(valid, cost, np.inf).min())
-    if low < 0.0:
-        cost = cost - low
     adm = np.where(valid, cost, 0.0)
+    if adm.min() < 0.0:  # some admissible cost is negative: shift them all
+        low = float(np.where(valid, cost, np.inf).min())
+        cost = cost - low
+        adm = np.where(valid, cost, 0.0)
     big = 2.0 * min(valid.shape) * float(adm.max()) + 1.0
-    adm[~valid] = big
+    adm = np.where(valid, adm, big)
     r, c = linear_sum_assignment(adm)
     keep = valid[r, c]
     return row_idx[r[keep]], col_idx[c[keep]]
@@ -223,17 +228,20 @@ def track_stages(
         raise ValueError(
             f"inconsistent distance matrices: lidar-track {d_lt.shape}, camera-track {d_ct.shape}"
         )
-    li, lj = gated_assignment(d_lt, gate_lidar_track)
-    cw, cj = gated_assignment(d_ct, gate_camera_track)
     lidar_of = np.full(n_tracks, -1)
-    lidar_of[lj] = li
+    if n_lidar:
+        li, lj = gated_assignment(d_lt, gate_lidar_track)
+        lidar_of[lj] = li
+        used_l = np.zeros(n_lidar, dtype=bool)
+        used_l[li] = True
+        free_lidar = (~used_l).nonzero()[0]
+    else:  # no clusters (camera mode, or a camera-only frame)
+        free_lidar = _NO_INDEX
+    cw, cj = gated_assignment(d_ct, gate_camera_track)
     camera_of = np.full(n_tracks, -1)
     camera_of[cj] = cw
-    used_l = np.zeros(n_lidar, dtype=bool)
-    used_l[li] = True
     used_c = np.zeros(n_cam, dtype=bool)
     used_c[cw] = True
-    free_lidar = (~used_l).nonzero()[0]
     extra: list[int] = []
     if free_lidar.size and n_tracks:
         in_gate = (d_lt[free_lidar] <= np.broadcast_to(gate_lidar_track, d_lt.shape)[

@@ -45,6 +45,8 @@ class ClassTable:
         ``(M_c, N_c, M_e, N_e)``: confirm hits / window, delete hits / window.
     any_yaw_rate_prior : bool
         Whether any class has a ``yaw_rate_prior_sigma`` (the prior update runs at all).
+    any_camera_max_distance : bool
+        Whether any class caps its camera-track distance (``camera_max_distance``).
     history_length : int
         The longest M/N window over all classes, ``max(N_c, N_e)``: how much of a track's
         hit/miss history the rules can ever read.
@@ -70,6 +72,7 @@ class ClassTable:
         )
         self.history_length = int(self.mn[:, [1, 3]].max())
         self.any_yaw_rate_prior = bool(np.any(self.yaw_rate_prior_sigma > 0))
+        self.any_camera_max_distance = bool(np.any(self.camera_max_distance > 0))
         self.default_dims_tuples = [tuple(p.default_dims) for p in params]
 
     def __getattr__(self, name: str) -> Any:  # only reached for a missing column

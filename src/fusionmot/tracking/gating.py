@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import ekf
 from .anchor import LidarTrackNoise, camera_offsets
 from .association import (
     AssociationResult,
@@ -97,9 +98,14 @@ def camera_track_costs(
     if not (w and n):
         return np.zeros((w, n)), gate
     pos, Ppos = X[:, :2], P[:, :2, :2]
-    d = mahalanobis_sq(cam.pos, pos, Ppos, cam.R[:, :2, :2])
+    k = ekf.compiled()
+    if k is not None and X.flags.writeable == P.flags.writeable and cam.pos.flags.writeable \
+            and cam.R.flags.writeable:
+        d = k.mahalanobis_pairs(cam.pos, pos, Ppos, cam.R[:, :2, :2])
+    else:
+        d = mahalanobis_sq(cam.pos, pos, Ppos, cam.R[:, :2, :2])
     cap = table.camera_max_distance[cam.cls][:, None]  # (w, 1), 0 = no cap
-    if np.any(cap > 0):
+    if table.any_camera_max_distance and np.any(cap > 0):
         dist = np.linalg.norm(cam.pos[:, None, :] - pos[None, :, :], axis=-1)
         d = np.where((cap > 0) & (dist > cap), np.inf, d)
     if config.class_aware_association:

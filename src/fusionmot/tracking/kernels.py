@@ -17,17 +17,31 @@ import math
 import numpy as np
 
 try:  # numba is an optional accelerator
+    from numba import types as _nbt
+
     from .._jit import njit
 
     AVAILABLE = True
+
+    def _pairs_signatures() -> list:
+        # any layout (views of the state stacks); the tracks' X and P read-only (a frozen
+        # TrackSet) or not: one compiled version each, not one per layout seen
+        def arr(ndim: int, readonly: bool = False):  # noqa: ANN202
+            return _nbt.Array(_nbt.float64, ndim, "A", readonly=readonly)
+
+        return [arr(2)(arr(2), arr(2, ro), arr(3, ro), arr(3)) for ro in (False, True)]
+
+    _PAIRS_SIGNATURES = _pairs_signatures()
 except ImportError:  # pragma: no cover - exercised only without numba
     AVAILABLE = False
+    _PAIRS_SIGNATURES = None
 
     def njit(**options):  # type: ignore[no-redef]
         return lambda f: f
 
 
-__all__ = ["AVAILABLE", "predict_ctrv", "update_rows", "close_cycle_rows", "absorb_rows"]
+__all__ = ["AVAILABLE", "predict_ctrv", "update_rows", "close_cycle_rows", "absorb_rows",
+           "mahalanobis_pairs"]
 
 
 @njit()
@@ -333,3 +347,26 @@ def absorb_rows(
         if not math.isnan(det_box2d[i, 0]):
             for c in range(4):
                 box2d[r, c] = det_box2d[i, c]
+
+
+@njit(signature_or_function=_PAIRS_SIGNATURES)
+def mahalanobis_pairs(
+    z: np.ndarray, mean: np.ndarray, S: np.ndarray, S_meas: np.ndarray
+) -> np.ndarray:
+    """(M, N) squared Mahalanobis distances of :func:`.association.mahalanobis_sq` with a
+    per-track ``S`` (N, 2, 2) plus a per-measurement ``S_meas`` (M, 2, 2), pair by pair with
+    the same arithmetic in the same order. Compiled for arrays of any layout, ``mean`` and
+    ``S`` read-only or both writable; ``z`` and ``S_meas`` writable."""
+    m, n = z.shape[0], mean.shape[0]
+    out = np.empty((m, n))
+    for i in range(m):
+        am, dm = S_meas[i, 0, 0], S_meas[i, 1, 1]
+        bm = 0.5 * (S_meas[i, 0, 1] + S_meas[i, 1, 0])
+        for j in range(n):
+            nx = z[i, 0] - mean[j, 0]
+            ny = z[i, 1] - mean[j, 1]
+            a = S[j, 0, 0] + am
+            d = S[j, 1, 1] + dm
+            b = 0.5 * (S[j, 0, 1] + S[j, 1, 0]) + bm
+            out[i, j] = (d * nx * nx - 2.0 * b * nx * ny + a * ny * ny) / (a * d - b * b)
+    return out
