@@ -18,7 +18,8 @@ best of ``--kitti-repeats`` runs of each implementation. Needs the shared KITTI 
 StreamTracker rows: the same frames given as separate LiDAR, camera and odometry messages at
 the frame stamps (``sync``: one synchronous frame per stamp, the same work as ``Tracker.step``),
 or with the camera 50 ms after the LiDAR (``async``: two sensor frames per stamp); the cost is
-per processed sensor frame.
+per processed sensor frame. Their repeats alternate with the ``Tracker`` column's, so that a
+ratio compares runs taken at the same moment of a shared machine.
 
 Scene: ``n`` objects on a grid in front of a turning ego, each seen every frame by one LiDAR
 cluster and one camera detection (plus 5 % clutter), so each step runs prediction, the three
@@ -365,10 +366,12 @@ def main() -> int:
         for fr in frames[:warmup]:
             probe.step(*fr)
         n_conf = sum(trk.is_confirmed for trk in probe.tracks)
-        _, ours, _ = time_runner(lambda: Tracker(config), frames, warmup, args.repeats)
+        ours = sync = asyn = np.inf
+        for _ in range(args.repeats):  # interleaved: each ratio compares runs of one moment
+            ours = min(ours, time_runner(lambda: Tracker(config), frames, warmup, 1)[1])
+            sync = min(sync, time_stream(config, frames, warmup, 1, 0.0))
+            asyn = min(asyn, time_stream(config, frames, warmup, 1, 0.05))
         _, loop, _ = time_runner(lambda: PerTrackLoop(config), frames, warmup, args.repeats)
-        sync = time_stream(config, frames, warmup, args.repeats, 0.0)
-        asyn = time_stream(config, frames, warmup, args.repeats, 0.05)
         p = prev.get(str(n))
         prev_cols = (f"{p * 1e3:>9.3f} {p / ours:>6.2f}x" if p else f"{'-':>9} {'-':>7}")
         row = (f"{n:>8} {n_conf:>7} {ours * 1e3:>9.3f} {prev_cols} {loop * 1e3:>9.3f} "

@@ -29,6 +29,8 @@ __all__ = ["Odometry", "MotionQuality", "Pose2D", "compose_motion"]
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(5)
 _GL_NODES = 0.5 * (_GL_NODES + 1.0)  # on [0, 1]
 _GL_WEIGHTS = 0.5 * _GL_WEIGHTS
+_ZERO = np.zeros((1, 1))
+_ZERO.flags.writeable = False
 
 
 @dataclass(frozen=True)
@@ -137,26 +139,27 @@ class Odometry:
         if t1 == t0:
             return Pose2D(0.0, 0.0, 0.0), MotionQuality(0.0, 0.0)
         ts = self._t
-        inner = ts[bisect.bisect_right(ts, t0): bisect.bisect_left(ts, t1)]
-        knots = np.array([t0, *inner, t1])
-        vals = np.array([self.speeds(t) for t in knots])  # (K, 3): v, vy, omega
-        a, b = knots[:-1], knots[1:]
-        h = b - a
-        w0, w1 = vals[:-1, 2], vals[1:, 2]
-        dtheta = 0.5 * (w0 + w1) * h
-        theta0 = np.concatenate([[0.0], np.cumsum(dtheta)[:-1]])
-        tau = h[:, None] * _GL_NODES[None, :]  # (P, 5) time into each piece
-        f = _GL_NODES[None, :]
-        theta = theta0[:, None] + w0[:, None] * tau + 0.5 * ((w1 - w0) / h)[:, None] * tau**2
-        v = vals[:-1, 0, None] + f * (vals[1:, 0] - vals[:-1, 0])[:, None]
-        vy = vals[:-1, 1, None] + f * (vals[1:, 1] - vals[:-1, 1])[:, None]
+        first, last = bisect.bisect_right(ts, t0), bisect.bisect_left(ts, t1)
+        knots_list = [t0, *ts[first:last], t1]
+        knots = np.array(knots_list)
+        vals = np.array([self.speeds(t) for t in knots_list])  # (K, 3): v, vy, omega
+        h = knots[1:] - knots[:-1]
+        start, dv = vals[:-1], vals[1:] - vals[:-1]  # (P, 3) each piece's start and change
+        w0 = start[:, 2]
+        dtheta = 0.5 * (w0 + vals[1:, 2]) * h
+        # (P, 1) heading at each piece's start
+        theta0 = _ZERO if h.size == 1 else np.concatenate([[0.0], np.cumsum(dtheta)[:-1]])[:, None]
+        tau = h[:, None] * _GL_NODES  # (P, 5) time into each piece
+        theta = theta0 + w0[:, None] * tau + 0.5 * (dv[:, 2] / h)[:, None] * tau**2
+        v = start[:, 0, None] + _GL_NODES * dv[:, 0, None]
+        vy = start[:, 1, None] + _GL_NODES * dv[:, 1, None]
         c, s = np.cos(theta), np.sin(theta)
-        wts = h[:, None] * _GL_WEIGHTS[None, :]
+        wts = h[:, None] * _GL_WEIGHTS
         x = float(np.sum(wts * (v * c - vy * s)))
         y = float(np.sum(wts * (v * s + vy * c)))
         extra = min(max(0.0, ts[0] - t0) + max(0.0, t1 - ts[-1]), t1 - t0)
-        lo = max(bisect.bisect_right(ts, t0) - 1, 0)  # the samples that bracket [t0, t1]
-        hi = min(bisect.bisect_left(ts, t1), len(ts) - 1)
+        lo = max(first - 1, 0)  # the samples that bracket [t0, t1]
+        hi = min(last, len(ts) - 1)
         gap = max((ts[k + 1] - ts[k] for k in range(lo, hi)), default=0.0)
         return Pose2D(x, y, float(np.sum(dtheta))), MotionQuality(extra, gap)
 
