@@ -8,6 +8,13 @@ the few tracks of a KITTI frame this is where the tracker's time went: the vecto
 forms spend most of it in the per-call overhead of ~60 small array operations. Compiled once
 per installation (``cache=True``) and imported on first use (:func:`.ekf.compiled`);
 without numba the tracker uses the numpy forms.
+
+The same holds for three bookkeeping loops of a frame, which give the same numbers as their
+numpy forms to the bit (integer arithmetic, or the same float operations in the same order;
+tests compare them): the end of a management cycle (:func:`close_cycle_rows`), the
+detections' votes and attributes (:func:`absorb_rows`) and the camera-track distances
+(:func:`mahalanobis_pairs`). Every argument layout the tracker passes is compiled by
+:func:`.ekf.warm_up`, so no frame pays a compile or a cache load.
 """
 
 from __future__ import annotations
