@@ -8,6 +8,13 @@ the few tracks of a KITTI frame this is where the tracker's time went: the vecto
 forms spend most of it in the per-call overhead of ~60 small array operations. Compiled once
 per installation (``cache=True``) and imported on first use (:func:`.ekf.compiled`);
 without numba the tracker uses the numpy forms.
+
+The same holds for three bookkeeping loops of a frame, which give the same numbers as their
+numpy forms to the bit (integer arithmetic, or the same float operations in the same order;
+tests compare them): the end of a management cycle (:func:`close_cycle_rows`), the
+detections' votes and attributes (:func:`absorb_rows`) and the camera-track distances
+(:func:`mahalanobis_pairs`). Every argument layout the tracker passes is compiled by
+:func:`.ekf.warm_up`, so no frame pays a compile or a cache load.
 """
 
 from __future__ import annotations
@@ -17,17 +24,31 @@ import math
 import numpy as np
 
 try:  # numba is an optional accelerator
+    from numba import types as _nbt
+
     from .._jit import njit
 
     AVAILABLE = True
+
+    def _pairs_signatures() -> list:
+        # any layout (views of the state stacks); the tracks' X and P read-only (a frozen
+        # TrackSet) or not: one compiled version each, not one per layout seen
+        def arr(ndim: int, readonly: bool = False):  # noqa: ANN202
+            return _nbt.Array(_nbt.float64, ndim, "A", readonly=readonly)
+
+        return [arr(2)(arr(2), arr(2, ro), arr(3, ro), arr(3)) for ro in (False, True)]
+
+    _PAIRS_SIGNATURES = _pairs_signatures()
 except ImportError:  # pragma: no cover - exercised only without numba
     AVAILABLE = False
+    _PAIRS_SIGNATURES = None
 
     def njit(**options):  # type: ignore[no-redef]
         return lambda f: f
 
 
-__all__ = ["AVAILABLE", "predict_ctrv", "update_rows"]
+__all__ = ["AVAILABLE", "predict_ctrv", "update_rows", "close_cycle_rows", "absorb_rows",
+           "mahalanobis_pairs"]
 
 
 @njit()
@@ -207,3 +228,152 @@ def update_rows(
                         kr += Kt[c, a] * R[k, c, d] * Kt[d, b]
                 P[j, a, b] = acc + kr
                 P[j, b, a] = acc + kr
+
+
+@njit()
+def close_cycle_rows(
+    history: np.ndarray,
+    age: np.ndarray,
+    hits: np.ndarray,
+    status: np.ndarray,
+    cls: np.ndarray,
+    cycle_hit: np.ndarray,
+    fresh: np.ndarray,
+    mn: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """New ``(history, age, hits, status)`` of N tracks at the end of a management cycle:
+    :func:`.management.close_cycle` with :func:`.management.next_status_codes`, one track at a
+    time (integer arithmetic only, so the same numbers).
+
+    Status codes as :mod:`.trackset` (0 tentative, 1 confirmed, 2 deleted); ``mn`` (K, 4) the
+    classes' ``(M_c, N_c, M_e, N_e)``.
+    """
+    n, h = history.shape
+    hist_o = history.copy()
+    age_o = age.copy()
+    hits_o = hits.copy()
+    status_o = status.copy()
+    run = np.empty(h, dtype=np.int64)
+    for j in range(n):
+        if fresh[j]:
+            continue
+        hit = cycle_hit[j]
+        for c in range(h - 1):
+            hist_o[j, c] = history[j, c + 1]
+        hist_o[j, h - 1] = hit
+        a = age[j] + 1
+        age_o[j] = a
+        if hit:
+            hits_o[j] = hits[j] + 1
+        s = status[j]
+        if hit and s == 1:
+            continue
+        k = cls[j]
+        m_c, n_c, m_e, n_e = mn[k, 0], mn[k, 1], mn[k, 2], mn[k, 3]
+        length = min(a + 1, h)
+        acc = 0
+        for c in range(h):  # run[c]: hits in the last c + 1 columns
+            if hist_o[j, h - 1 - c]:
+                acc += 1
+            run[c] = acc
+        seen_first = min(n_c, length)
+        older = length - seen_first
+        newer = run[older - 1] if older > 0 else 0
+        hits_first = run[length - 1] - newer
+        misses_first = seen_first - hits_first
+        seen_last = min(n_e, length)
+        hits_last = run[(seen_last - 1) % h] + n_e - seen_last
+        out = 2
+        if s == 0:
+            if misses_first <= n_c - m_c:
+                out = 0
+            if hits_first >= m_c:
+                out = 1
+        elif s == 1 and hits_last >= m_e:
+            out = 1
+        status_o[j] = out
+    return hist_o, age_o, hits_o, status_o
+
+
+@njit()
+def absorb_rows(
+    rows: np.ndarray,
+    det_cls: np.ndarray,
+    det_score: np.ndarray,
+    det_has_dims: np.ndarray,
+    det_dims: np.ndarray,
+    det_height: np.ndarray,
+    det_box2d: np.ndarray,
+    extra_rows: np.ndarray,
+    extra_cls: np.ndarray,
+    extra_votes: np.ndarray,
+    cls: np.ndarray,
+    votes: np.ndarray,
+    dims: np.ndarray,
+    height: np.ndarray,
+    score: np.ndarray,
+    box2d: np.ndarray,
+    min_score: np.ndarray,
+    min_vote: float,
+    a: float,
+    first: bool,
+    vote_class: bool,
+) -> None:
+    """:func:`.attributes.absorb_detections` on tracks ``rows`` (K,), in place, one track at a
+    time: the detection of each (its class, score, dims, height, box; NaN where missing)
+    votes, then the ``extra`` votes (its ``other_scores``, in order), then the class may
+    switch and the attributes are smoothed with weight ``a`` (``first``: taken as they are).
+    The same arithmetic as the numpy form, in the same order."""
+    nk = votes.shape[1]
+    for i in range(rows.shape[0]):
+        s = det_score[i]
+        if first or s >= min_score[det_cls[i]]:
+            votes[rows[i], det_cls[i]] += max(s, min_vote)
+    for e in range(extra_rows.shape[0]):
+        votes[extra_rows[e], extra_cls[e]] += extra_votes[e]
+    b = 1 - a
+    for i in range(rows.shape[0]):
+        r = rows[i]
+        if vote_class:
+            best = 0
+            for c in range(1, nk):
+                if votes[r, c] > votes[r, best]:
+                    best = c
+            if votes[r, best] > votes[r, cls[r]]:
+                cls[r] = best
+        s = det_score[i]
+        score[r] = s if first else b * score[r] + a * s
+        if det_has_dims[i]:
+            keep = first or math.isnan(dims[r, 0])
+            for c in range(3):
+                d = det_dims[i, c]
+                dims[r, c] = d if keep else b * dims[r, c] + a * d
+        h = det_height[i]
+        if not math.isnan(h):
+            height[r] = h if (first or math.isnan(height[r])) else b * height[r] + a * h
+        if not math.isnan(det_box2d[i, 0]):
+            for c in range(4):
+                box2d[r, c] = det_box2d[i, c]
+
+
+@njit(signature_or_function=_PAIRS_SIGNATURES)
+def mahalanobis_pairs(
+    z: np.ndarray, mean: np.ndarray, S: np.ndarray, S_meas: np.ndarray
+) -> np.ndarray:
+    """(M, N) squared Mahalanobis distances of :func:`.association.mahalanobis_sq` with a
+    per-track ``S`` (N, 2, 2) plus a per-measurement ``S_meas`` (M, 2, 2), pair by pair with
+    the same arithmetic in the same order. Compiled for arrays of any layout, ``mean`` and
+    ``S`` read-only or both writable; ``z`` and ``S_meas`` writable."""
+    m, n = z.shape[0], mean.shape[0]
+    out = np.empty((m, n))
+    for i in range(m):
+        am, dm = S_meas[i, 0, 0], S_meas[i, 1, 1]
+        bm = 0.5 * (S_meas[i, 0, 1] + S_meas[i, 1, 0])
+        for j in range(n):
+            nx = z[i, 0] - mean[j, 0]
+            ny = z[i, 1] - mean[j, 1]
+            a = S[j, 0, 0] + am
+            d = S[j, 1, 1] + dm
+            b = 0.5 * (S[j, 0, 1] + S[j, 1, 0]) + bm
+            out[i, j] = (d * nx * nx - 2.0 * b * nx * ny + a * ny * ny) / (a * d - b * b)
+    return out
