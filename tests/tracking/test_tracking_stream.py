@@ -145,6 +145,43 @@ def test_out_of_order_delivery_within_max_delay_gives_the_in_order_tracks():
         _assert_same(a.tracks, b.tracks)
 
 
+
+@pytest.mark.parametrize("steps", [1, 4])
+def test_process_noise_per_second_does_not_depend_on_the_frame_rate(steps):
+    """A car born at t = 0, predicted to t = 0.1 s through ``steps`` empty LiDAR frames: its
+    speed and yaw-rate variances grow by sigma^2 * noise_period * 0.1 s however the interval is
+    split (the per-step Q of Tracker.step would give 1 / steps of that)."""
+    config = TrackerConfig.from_mapping(
+        {"tracker": {"per_class": {"car": {"yaw_rate_prior_sigma": 0.0}}}})  # no pseudo-update
+    st = StreamTracker(config, max_delay=1.0)
+    st.add_ego(0.0, 0.0, 0.0)
+    st.add_ego(0.5, 0.0, 0.0)
+    st.add_lidar(0.0, [LidarMeasurement(10.0, 1.0, reference="centre")])
+    st.add_camera(0.0, [CameraMeasurement(10.0, 1.0, 0.3, "car", 0.9)])
+    st.flush()
+    (born,) = st.tracks(include_tentative=True)
+    for k in range(1, steps):
+        st.add_lidar(0.1 * k / steps, [])
+    st.flush()
+    (after,) = st.tracks(0.1, include_tentative=True)
+    gain = np.diag(after.covariance - born.covariance)
+    car = config.params("car")
+    np.testing.assert_allclose(gain[3], car.sigma_accel**2 * 0.1 * 0.1, rtol=1e-9)
+    np.testing.assert_allclose(gain[4], car.sigma_yaw_accel**2 * 0.1 * 0.1, rtol=1e-9)
+    # at exactly noise_period the step is Tracker.step's; noise_period = 0 is the per-step Q
+    plain = StreamTracker(config, max_delay=1.0, noise_period=0.0)
+    for m in (plain.add_ego(0.0, 0.0, 0.0), plain.add_ego(0.5, 0.0, 0.0)):
+        assert m == []
+    plain.add_lidar(0.0, [LidarMeasurement(10.0, 1.0, reference="centre")])
+    plain.add_camera(0.0, [CameraMeasurement(10.0, 1.0, 0.3, "car", 0.9)])
+    for k in range(1, steps):
+        plain.add_lidar(0.1 * k / steps, [])
+    plain.flush()
+    (coarse,) = plain.tracks(0.1, include_tentative=True)
+    np.testing.assert_allclose(coarse.covariance[3, 3] - born.covariance[3, 3],
+                               car.sigma_accel**2 * 0.1 * 0.1 / steps, rtol=1e-9)
+
+
 # ----------------------------------------------------------------------------- async births
 
 

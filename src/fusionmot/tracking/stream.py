@@ -17,6 +17,15 @@ composes the same pieces as :meth:`fusionmot.Tracker.step`:
   sensor rates. Beyond the last sample the speeds are held, with a logged warning (counted).
 * **Each sensor frame**: predict every track to its stamp, run that sensor's association
   stage (LiDAR-track or camera-track), update.
+* **Process noise counts time.** :meth:`~fusionmot.Tracker.step`'s ``Q`` holds the
+  accelerations constant over a step of length ``T`` (discrete white noise), so a speed gains
+  the variance ``sigma_a^2 T^2`` per step, ``sigma_a^2 T`` per second: the noise per second
+  shrinks with the frame rate. The shipped noise values are tuned at 10 Hz; interleaved LiDAR
+  and camera stamps give steps of a few tens of milliseconds, which would make every track
+  stiffer than tuned. So each step's ``Q`` (object and ego-speed terms) is multiplied by
+  ``noise_period / dt``: a speed and a yaw rate gain ``sigma^2 noise_period`` per second
+  whatever the rates, and a step of exactly ``noise_period`` is :meth:`~fusionmot.Tracker.
+  step`'s (``noise_period = 0``: the per-step ``Q`` unscaled).
 * **Births** still come from camera-LiDAR pairs (fused mode). Besides the pairs of a
   synchronous frame, a frame of one sensor that arrives alone pairs its unmatched measurements
   with those left by the other sensor's latest frame, if that is at most ``pair_window`` older.
@@ -46,6 +55,7 @@ sensor saw nothing) is a valid frame: it predicts and counts misses.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import heapq
 import itertools
@@ -60,6 +70,7 @@ from .._validate import finite_float, nonneg_float, positive_float
 from ..types import CameraMeasurement, EgoMotion, LidarMeasurement, Track
 from .association import TrackStages
 from .births import Birth, admit, fused_births
+from .classtable import ClassTable
 from .config import TrackerConfig
 from .gating import lidar_camera_stage
 from .inputs import (
@@ -192,6 +203,9 @@ class StreamTracker:
         0.1, about one LiDAR period).
     cycle : float
         Length [s] of the management cycles the M/N rules count.
+    noise_period : float
+        Step length [s] at which the process noise is :meth:`fusionmot.Tracker.step`'s; a
+        step ``dt`` uses ``Q * noise_period / dt`` (module docstring). 0: unscaled.
     sync_tolerance : float
         LiDAR and camera frames this close [s] are one synchronous frame.
     future_horizon : float
@@ -224,6 +238,7 @@ class StreamTracker:
         max_delay: float = 0.2,
         pair_window: float = 0.1,
         cycle: float = 0.1,
+        noise_period: float = 0.1,
         sync_tolerance: float = 1e-6,
         future_horizon: float = 10.0,
         max_odometry_gap: float = 0.5,
@@ -234,6 +249,7 @@ class StreamTracker:
         self.max_delay = nonneg_float("max_delay", max_delay)
         self.pair_window = nonneg_float("pair_window", pair_window)
         self.cycle = positive_float("cycle", cycle)
+        self.noise_period = nonneg_float("noise_period", noise_period)
         self.sync_tolerance = nonneg_float("sync_tolerance", sync_tolerance)
         self.future_horizon = positive_float("future_horizon", future_horizon)
         self.max_odometry_gap = positive_float("max_odometry_gap", max_odometry_gap)
@@ -341,12 +357,7 @@ class StreamTracker:
         if t == self._t or not rows:
             return tracks.snapshots(rows, names)
         tracks = tracks.select(np.asarray(rows, dtype=int))
-        ego = self._ego(self._t, t, count=False)
-        X, P, _ = predict(
-            tracks.X, tracks.P, tracks.cls, t - self._t, ego, self._core.table, self.config,
-            tracks.heading_unknown, (tracks.velocity, tracks.velocity_cov, tracks.velocity_cross),
-        )
-        tracks = tracks.replace(X=X, P=P).freeze()
+        tracks = self._predict(tracks, t - self._t, self._ego(self._t, t, count=False)).freeze()
         return tracks.snapshots(list(range(len(tracks))), names)
 
     # ------------------------------------------------------------------ buffering
@@ -414,7 +425,8 @@ class StreamTracker:
         dt = 0.0 if self._t is None else s - self._t
         ego = self._ego(self._t, s) if dt > 0 else EgoMotion(0.0, 0.0)
         before = tracks
-        out = core.advance(tracks, lid, cam, dt, ego, s)
+        # predicted here with the step's noise (module docstring), so advance() does not
+        out = core.advance(self._predict(tracks, dt, ego), lid, cam, 0.0, ego, s)
         if self.config.mode == "fused" and len(sensors) == 1:
             cross = self._cross_pairs(s, sensors[0], frame[sensors[0]], out.association)
             births, batch = admit(cross.births, out.after.X[:, :2], table), cross.camera
@@ -441,6 +453,26 @@ class StreamTracker:
         report = FrameReport(s, dt, out.association, born.ids.tolist(), deleted, out.flipped,
                              before.ids.tolist(), out.anchored)  # fmt: skip
         return StreamFrame(s, sensors, self.tracks(), report)
+
+    def _predict(self, tracks: TrackSet, dt: float, ego: EgoMotion) -> TrackSet:
+        """``tracks`` predicted over ``dt`` [s] with ``Q * noise_period / dt`` (module
+        docstring). Raises ValueError if the states overflow (an extreme ``dt`` or ``ego``)."""
+        if not len(tracks) or dt <= 0.0:
+            return tracks
+        table, config = self._core.table, self.config
+        if self.noise_period > 0.0:
+            table, config = _scaled_noise(table, config, math.sqrt(self.noise_period / dt))
+        with np.errstate(over="ignore", invalid="ignore"):
+            X, P, vel = predict(tracks.X, tracks.P, tracks.cls, dt, ego, table, config,
+                                tracks.heading_unknown,
+                                (tracks.velocity, tracks.velocity_cov, tracks.velocity_cross))
+        if not (np.isfinite(X).all() and np.isfinite(P).all()):
+            raise ValueError(
+                f"frame rejected: the track states overflow when predicted over dt={dt!r} s "
+                f"with ego={ego!r}; the stamps or the odometry are out of any physical range"
+            )
+        return tracks.replace(X=X, P=P, velocity=vel[0], velocity_cov=vel[1],
+                              velocity_cross=vel[2])  # fmt: skip
 
     def _ego(self, t0: float | None, t1: float, count: bool = True) -> EgoMotion:
         """The ego's motion over ``[t0, t1]`` from the odometry (warned where extrapolated)."""
@@ -570,6 +602,25 @@ class StreamTracker:
             return
         self._warned.add(key)
         logger.warning(message)
+
+
+def _scaled_noise(
+    table: ClassTable, config: TrackerConfig, factor: float
+) -> tuple[ClassTable, TrackerConfig]:
+    """``table`` and ``config`` with every process-noise standard deviation (``sigma_accel``,
+    ``sigma_yaw_accel``, ``ego_sigma_*``) times ``factor``: :func:`.updater.predict`'s ``Q``
+    times ``factor ** 2``."""
+    if factor == 1.0:
+        return table, config
+    scaled = copy.copy(table)
+    scaled.sigma_accel = table.sigma_accel * factor
+    scaled.sigma_yaw_accel = table.sigma_yaw_accel * factor
+    config = dataclasses.replace(
+        config, ego_sigma_v=config.ego_sigma_v * factor,
+        ego_sigma_vy=config.ego_sigma_vy * factor,
+        ego_sigma_omega=config.ego_sigma_omega * factor,
+    )
+    return scaled, config
 
 
 def _position_var(var: float) -> np.ndarray:
