@@ -182,6 +182,39 @@ def test_process_noise_per_second_does_not_depend_on_the_frame_rate(steps):
                                car.sigma_accel**2 * 0.1 * 0.1 / steps, rtol=1e-9)
 
 
+
+def _camera_after_lidar(camera_x, camera_t, group_window=0.1):
+    """A car moving at 5 m/s along x, in three synchronous frames (0, 0.1, 0.2 s), seen by the
+    LiDAR alone at 0.3 s and then by the camera alone at ``camera_t`` at ``x = camera_x``; its
+    state after."""
+    st = StreamTracker(max_delay=1.0, group_window=group_window)
+    for k in range(6):
+        st.add_ego(0.1 * k, 0.0, 0.0)
+    for k in range(3):
+        t = 0.1 * k
+        st.add_lidar(t, [LidarMeasurement(10.0 + 5.0 * t, 1.0, reference="centre")])
+        st.add_camera(t, [CameraMeasurement(10.0 + 5.0 * t, 1.0, 0.0, "car", 0.9)])
+    st.add_lidar(0.3, [LidarMeasurement(11.5, 1.0, reference="centre")])
+    st.add_camera(camera_t, [CameraMeasurement(camera_x, 1.2, 0.05, "car", 0.9)])
+    frames = st.flush()
+    assert frames[-1].sensors == ("camera",) and frames[-1].report.association.camera_track
+    (track,) = st.tracks(include_tentative=True)
+    return track.state
+
+
+def test_a_camera_frame_after_a_lidar_update_gives_the_heading_only():
+    """The paper's group across stamps: within group_window of the track's LiDAR update the
+    camera's position is not used (the state does not depend on it), its heading is."""
+    a, b = _camera_after_lidar(11.65, 0.33), _camera_after_lidar(12.15, 0.33)
+    np.testing.assert_array_equal(a, b)
+    assert a[2] > 1e-3  # the camera heading (0.05 rad) was used
+    # past the window, or with group_window = 0, the camera's position counts
+    far = _camera_after_lidar(12.7, 0.45) - _camera_after_lidar(12.2, 0.45)
+    off = (_camera_after_lidar(12.15, 0.33, group_window=0.0)
+           - _camera_after_lidar(11.65, 0.33, group_window=0.0))
+    assert far[0] > 0.01 and off[0] > 0.01
+
+
 # ----------------------------------------------------------------------------- async births
 
 

@@ -65,7 +65,8 @@ class StreamSettings:
     max_delay : float
         How late [s] a frame may be and still be used: frames are processed, and outputs
         made, this much behind the newest stamp seen.
-    pair_window, cycle, noise_period, sync_tolerance, future_horizon, max_odometry_gap : float
+    pair_window, cycle, noise_period, group_window, sync_tolerance, future_horizon, \
+max_odometry_gap : float
         As :class:`fusionmot.StreamTracker` [s].
     """
 
@@ -73,12 +74,14 @@ class StreamSettings:
     pair_window: float = 0.1
     cycle: float = 0.1
     noise_period: float = 0.1
+    group_window: float = 0.1
     sync_tolerance: float = 1e-6
     future_horizon: float = 10.0
     max_odometry_gap: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in ("max_delay", "pair_window", "noise_period", "sync_tolerance"):
+        for name in ("max_delay", "pair_window", "noise_period", "group_window",
+                     "sync_tolerance"):
             nonneg_float(f"stream.{name}", getattr(self, name))
         for name in ("cycle", "future_horizon", "max_odometry_gap"):
             positive_float(f"stream.{name}", getattr(self, name))
@@ -97,7 +100,7 @@ def stream_tracker(
     s = StreamSettings() if settings is None else settings
     return StreamTracker(config, max_delay=s.max_delay if max_delay is None else max_delay,
                          pair_window=s.pair_window, cycle=s.cycle,
-                         noise_period=s.noise_period,
+                         noise_period=s.noise_period, group_window=s.group_window,
                          sync_tolerance=s.sync_tolerance, future_horizon=s.future_horizon,
                          max_odometry_gap=s.max_odometry_gap,
                          assume_static_ego=assume_static_ego)

@@ -17,6 +17,12 @@ composes the same pieces as :meth:`fusionmot.Tracker.step`:
   sensor rates. Beyond the last sample the speeds are held, with a logged warning (counted).
 * **Each sensor frame**: predict every track to its stamp, run that sensor's association
   stage (LiDAR-track or camera-track), update.
+* **Groups across stamps.** In a synchronous frame a track seen by both sensors takes the
+  LiDAR position and the camera heading (the paper's group): the camera's position, less
+  precise and with errors correlated from frame to frame, is not used. Likewise here (fused
+  mode): a camera detection of a track that a LiDAR frame updated at most ``group_window``
+  earlier updates its heading only; a track the LiDAR has not seen that recently takes the
+  camera's ``(x, y, psi)``.
 * **Process noise counts time.** :meth:`~fusionmot.Tracker.step`'s ``Q`` holds the
   accelerations constant over a step of length ``T`` (discrete white noise), so a speed gains
   the variance ``sigma_a^2 T^2`` per step, ``sigma_a^2 T`` per second: the noise per second
@@ -206,6 +212,10 @@ class StreamTracker:
     noise_period : float
         Step length [s] at which the process noise is :meth:`fusionmot.Tracker.step`'s; a
         step ``dt`` uses ``Q * noise_period / dt`` (module docstring). 0: unscaled.
+    group_window : float
+        A camera detection of a track updated by a LiDAR frame at most this long before [s]
+        gives its heading only (module docstring; default 0.1, one LiDAR period). 0: only
+        in a synchronous frame.
     sync_tolerance : float
         LiDAR and camera frames this close [s] are one synchronous frame.
     future_horizon : float
@@ -239,6 +249,7 @@ class StreamTracker:
         pair_window: float = 0.1,
         cycle: float = 0.1,
         noise_period: float = 0.1,
+        group_window: float = 0.1,
         sync_tolerance: float = 1e-6,
         future_horizon: float = 10.0,
         max_odometry_gap: float = 0.5,
@@ -250,6 +261,7 @@ class StreamTracker:
         self.pair_window = nonneg_float("pair_window", pair_window)
         self.cycle = positive_float("cycle", cycle)
         self.noise_period = nonneg_float("noise_period", noise_period)
+        self.group_window = nonneg_float("group_window", group_window)
         self.sync_tolerance = nonneg_float("sync_tolerance", sync_tolerance)
         self.future_horizon = positive_float("future_horizon", future_horizon)
         self.max_odometry_gap = positive_float("max_odometry_gap", max_odometry_gap)
@@ -270,6 +282,7 @@ class StreamTracker:
         self._t0: float | None = None  # stamp the cycles count from
         self._open = 0  # index of the open cycle
         self._leftovers: dict[str, _Leftovers | None] = dict.fromkeys(SENSORS)
+        self._lidar_seen: dict[int, float] = {}  # track id -> stamp of its last LiDAR update
         self._warned: set[str] = set()
         self._pair_attempts = 0
         self._pairs_made = 0
@@ -426,7 +439,9 @@ class StreamTracker:
         ego = self._ego(self._t, s) if dt > 0 else EgoMotion(0.0, 0.0)
         before = tracks
         # predicted here with the step's noise (module docstring), so advance() does not
-        out = core.advance(self._predict(tracks, dt, ego), lid, cam, 0.0, ego, s)
+        out = core.advance(self._predict(tracks, dt, ego), lid, cam, 0.0, ego, s,
+                           self._grouped(s, sensors, tracks))  # fmt: skip
+        self._saw_lidar(s, tracks, out.association)
         if self.config.mode == "fused" and len(sensors) == 1:
             cross = self._cross_pairs(s, sensors[0], frame[sensors[0]], out.association)
             births, batch = admit(cross.births, out.after.X[:, :2], table), cross.camera
@@ -447,6 +462,8 @@ class StreamTracker:
             self._t0 = s
         if self._at_cycle_end(s):
             tracks = self._close(tracks, deleted)
+        for i in deleted:
+            self._lidar_seen.pop(i, None)
         self._tracks = tracks.freeze()
         self._t = s
         self._odometry.forget_before(s - self.pair_window)  # leftovers may need them
@@ -473,6 +490,21 @@ class StreamTracker:
             )
         return tracks.replace(X=X, P=P, velocity=vel[0], velocity_cov=vel[1],
                               velocity_cross=vel[2])  # fmt: skip
+
+    def _grouped(self, s: float, sensors: tuple[str, ...], tracks: TrackSet) -> np.ndarray | None:
+        """(N,) bool: the tracks a camera frame alone at ``s`` updates in heading only (a
+        LiDAR frame updated them at most ``group_window`` before), None for none."""
+        if sensors != ("camera",) or self.config.mode != "fused" or not self.group_window:
+            return None
+        limit = s - self.group_window * (1.0 + _CYCLE_TOL)
+        seen = self._lidar_seen
+        return np.array([seen.get(i, -math.inf) >= limit for i in tracks.ids.tolist()], bool)
+
+    def _saw_lidar(self, s: float, tracks: TrackSet, assoc) -> None:
+        """Remember which tracks this frame's LiDAR measurements updated."""
+        rows = [j for _, j in assoc.lidar_track] + [j for _, _, j in assoc.groups]
+        for i in tracks.ids[rows].tolist():
+            self._lidar_seen[i] = s
 
     def _ego(self, t0: float | None, t1: float, count: bool = True) -> EgoMotion:
         """The ego's motion over ``[t0, t1]`` from the odometry (warned where extrapolated)."""

@@ -294,10 +294,12 @@ class Tracker:
         dt: float,
         ego: EgoMotion,
         t: float,
+        heading_only: np.ndarray | None = None,
     ) -> FrameOutcome:
         """Predict ``tracks`` over ``dt``, associate and update them with one frame, and fold
         in the detections: a step without the M/N rules, the births and the commit (no state
-        of the tracker changes).
+        of the tracker changes). ``heading_only`` ((N,) bool): tracks that take only the
+        heading of their camera detection (:func:`.updater.update`).
 
         Raises ValueError if the states overflow (an extreme ``dt`` or ``ego``).
         """
@@ -320,7 +322,7 @@ class Tracker:
                               tracks.heading_unknown)  # fmt: skip
             upd = update(
                 tracks, X, P, dims, lid, cam, noise, off_t, frame.sets, velocity, table, config,
-                self.use_surface,
+                self.use_surface, heading_only,
             )
         if not (np.isfinite(upd.X).all() and np.isfinite(upd.P).all()):
             # measurements are bounded by the checks, so only an extreme (finite) t or ego can

@@ -36,6 +36,7 @@ __all__ = ["predict", "update", "bound_yaw_rate", "UpdateResult"]
 
 #: Measured state rows: LiDAR (x, y); camera and groups (x, y, psi); the yaw-rate prior.
 _XY, _XY_PSI, _OMEGA = np.array([IX, IY]), np.array([IX, IY, IPSI]), np.array([IOMEGA])
+_PSI = np.array([IPSI])  # a camera heading alone (``heading_only``)
 
 
 Velocity = tuple[np.ndarray, np.ndarray, np.ndarray]
@@ -139,6 +140,7 @@ def update(
     table: ClassTable,
     config: TrackerConfig,
     use_surface: bool,
+    heading_only: np.ndarray | None = None,
 ) -> UpdateResult:
     """Update every associated track once with the measurement of its set.
 
@@ -169,6 +171,9 @@ def update(
         The predicted Cartesian velocities of heading-unknown tracks (:func:`predict`).
     table, config, use_surface
         Settings; ``use_surface`` is whether the visible-surface correction applies.
+    heading_only : ndarray of bool, shape (N,), optional
+        Tracks whose camera-track pair takes only the camera heading, as a group does (the
+        stream's groups across stamps, :mod:`.stream`).
 
     Returns
     -------
@@ -200,16 +205,19 @@ def update(
         cw, tj = np.array(assoc.camera_track, dtype=int).T
         new = unknown[tj] & (cam.R[cw, 2, 2] > UNKNOWN_HEADING_STD**2)
         unknown[tj[~new]] = False  # a precise heading fixes it
+        alone = np.zeros(tj.size, bool) if heading_only is None else heading_only[tj]
         if new.any():
-            _initiate(X, P, tj[new], cam.pos[cw[new]], cam.R[cw[new], :2, :2], cls, table,
+            init = new & ~alone  # without a position nor a precise heading: nothing to use
+            _initiate(X, P, tj[init], cam.pos[cw[init]], cam.R[cw[init], :2, :2], cls, table,
                       unknown, velocity)  # fmt: skip
-            cw, tj = cw[~new], tj[~new]
+            cw, tj, alone = cw[~new], tj[~new], alone[~new]
         psi, flipped = flip_votes(
             cam.psi[cw], cam.R[cw, 2, 2], X, P, tj, cls[tj], streak, agree, table
         )
         flipped_total += int(flipped.sum())
         z = np.column_stack([cam.pos[cw], psi])
-        update_tracks(X, P, tj, z, cam.R[cw], _XY_PSI, 2)
+        update_tracks(X, P, tj[~alone], z[~alone], cam.R[cw[~alone]], _XY_PSI, 2)
+        update_tracks(X, P, tj[alone], psi[alone, None], cam.R[cw[alone], 2:, 2:], _PSI, 0)
     if assoc.groups:
         li, cw, tj = np.array(assoc.groups, dtype=int).T
         new = unknown[tj] & (cam.R[cw, 2, 2] > UNKNOWN_HEADING_STD**2)
