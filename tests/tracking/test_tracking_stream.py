@@ -145,6 +145,76 @@ def test_out_of_order_delivery_within_max_delay_gives_the_in_order_tracks():
         _assert_same(a.tracks, b.tracks)
 
 
+
+@pytest.mark.parametrize("steps", [1, 4])
+def test_process_noise_per_second_does_not_depend_on_the_frame_rate(steps):
+    """A car born at t = 0, predicted to t = 0.1 s through ``steps`` empty LiDAR frames: its
+    speed and yaw-rate variances grow by sigma^2 * noise_period * 0.1 s however the interval is
+    split (the per-step Q of Tracker.step would give 1 / steps of that)."""
+    config = TrackerConfig.from_mapping(
+        {"tracker": {"per_class": {"car": {"yaw_rate_prior_sigma": 0.0}}}})  # no pseudo-update
+    st = StreamTracker(config, max_delay=1.0)
+    st.add_ego(0.0, 0.0, 0.0)
+    st.add_ego(0.5, 0.0, 0.0)
+    st.add_lidar(0.0, [LidarMeasurement(10.0, 1.0, reference="centre")])
+    st.add_camera(0.0, [CameraMeasurement(10.0, 1.0, 0.3, "car", 0.9)])
+    st.flush()
+    (born,) = st.tracks(include_tentative=True)
+    for k in range(1, steps):
+        st.add_lidar(0.1 * k / steps, [])
+    st.flush()
+    (after,) = st.tracks(0.1, include_tentative=True)
+    gain = np.diag(after.covariance - born.covariance)
+    car = config.params("car")
+    np.testing.assert_allclose(gain[3], car.sigma_accel**2 * 0.1 * 0.1, rtol=1e-9)
+    np.testing.assert_allclose(gain[4], car.sigma_yaw_accel**2 * 0.1 * 0.1, rtol=1e-9)
+    # at exactly noise_period the step is Tracker.step's; noise_period = 0 is the per-step Q
+    plain = StreamTracker(config, max_delay=1.0, noise_period=0.0)
+    for m in (plain.add_ego(0.0, 0.0, 0.0), plain.add_ego(0.5, 0.0, 0.0)):
+        assert m == []
+    plain.add_lidar(0.0, [LidarMeasurement(10.0, 1.0, reference="centre")])
+    plain.add_camera(0.0, [CameraMeasurement(10.0, 1.0, 0.3, "car", 0.9)])
+    for k in range(1, steps):
+        plain.add_lidar(0.1 * k / steps, [])
+    plain.flush()
+    (coarse,) = plain.tracks(0.1, include_tentative=True)
+    np.testing.assert_allclose(coarse.covariance[3, 3] - born.covariance[3, 3],
+                               car.sigma_accel**2 * 0.1 * 0.1 / steps, rtol=1e-9)
+
+
+
+def _camera_after_lidar(camera_x, camera_t, group_window=0.1):
+    """A car moving at 5 m/s along x, in three synchronous frames (0, 0.1, 0.2 s), seen by the
+    LiDAR alone at 0.3 s and then by the camera alone at ``camera_t`` at ``x = camera_x``; its
+    state after."""
+    st = StreamTracker(max_delay=1.0, group_window=group_window)
+    for k in range(6):
+        st.add_ego(0.1 * k, 0.0, 0.0)
+    for k in range(3):
+        t = 0.1 * k
+        st.add_lidar(t, [LidarMeasurement(10.0 + 5.0 * t, 1.0, reference="centre")])
+        st.add_camera(t, [CameraMeasurement(10.0 + 5.0 * t, 1.0, 0.0, "car", 0.9)])
+    st.add_lidar(0.3, [LidarMeasurement(11.5, 1.0, reference="centre")])
+    st.add_camera(camera_t, [CameraMeasurement(camera_x, 1.2, 0.05, "car", 0.9)])
+    frames = st.flush()
+    assert frames[-1].sensors == ("camera",) and frames[-1].report.association.camera_track
+    (track,) = st.tracks(include_tentative=True)
+    return track.state
+
+
+def test_a_camera_frame_after_a_lidar_update_gives_the_heading_only():
+    """The paper's group across stamps: within group_window of the track's LiDAR update the
+    camera's position is not used (the state does not depend on it), its heading is."""
+    a, b = _camera_after_lidar(11.65, 0.33), _camera_after_lidar(12.15, 0.33)
+    np.testing.assert_array_equal(a, b)
+    assert a[2] > 1e-3  # the camera heading (0.05 rad) was used
+    # past the window, or with group_window = 0, the camera's position counts
+    far = _camera_after_lidar(12.7, 0.45) - _camera_after_lidar(12.2, 0.45)
+    off = (_camera_after_lidar(12.15, 0.33, group_window=0.0)
+           - _camera_after_lidar(11.65, 0.33, group_window=0.0))
+    assert far[0] > 0.01 and off[0] > 0.01
+
+
 # ----------------------------------------------------------------------------- async births
 
 

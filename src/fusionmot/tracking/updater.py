@@ -36,6 +36,7 @@ __all__ = ["predict", "update", "bound_yaw_rate", "UpdateResult"]
 
 #: Measured state rows: LiDAR (x, y); camera and groups (x, y, psi); the yaw-rate prior.
 _XY, _XY_PSI, _OMEGA = np.array([IX, IY]), np.array([IX, IY, IPSI]), np.array([IOMEGA])
+_PSI = np.array([IPSI])  # a camera heading alone (``heading_only``)
 
 
 Velocity = tuple[np.ndarray, np.ndarray, np.ndarray]
@@ -139,6 +140,7 @@ def update(
     table: ClassTable,
     config: TrackerConfig,
     use_surface: bool,
+    heading_only: np.ndarray | None = None,
 ) -> UpdateResult:
     """Update every associated track once with the measurement of its set.
 
@@ -169,6 +171,9 @@ def update(
         The predicted Cartesian velocities of heading-unknown tracks (:func:`predict`).
     table, config, use_surface
         Settings; ``use_surface`` is whether the visible-surface correction applies.
+    heading_only : ndarray of bool, shape (N,), optional
+        Tracks whose camera-track pair takes only the camera heading, as a group does (the
+        stream's groups across stamps, :mod:`.stream`).
 
     Returns
     -------
@@ -204,19 +209,28 @@ def update(
         cw, tj = np.array(assoc.camera_track, dtype=int).T
         cam_tj = tj
         var_psi = cam.R[cw, 2, 2]
+        alone = None if heading_only is None else heading_only[tj]
         if any_unknown:
             new = unknown[tj] & (var_psi > UNKNOWN_HEADING_STD**2)
             unknown[tj[~new]] = False  # a precise heading fixes it
             if new.any():
-                _initiate(X, P, tj[new], cam.pos[cw[new]], cam.R[cw[new], :2, :2], cls, table,
+                # a heading-only detection has neither a position nor a precise heading to use
+                init = new if alone is None else new & ~alone
+                _initiate(X, P, tj[init], cam.pos[cw[init]], cam.R[cw[init], :2, :2], cls, table,
                           unknown, velocity)  # fmt: skip
                 cw, tj, var_psi = cw[~new], tj[~new], var_psi[~new]
+                alone = None if alone is None else alone[~new]
         psi, flipped = flip_votes(cam.psi[cw], var_psi, X, P, tj, cls[tj], streak, agree, table)
         flipped_total += int(flipped.sum())
         z = np.empty((tj.size, 3))
         z[:, :2] = cam.pos[cw]
         z[:, 2] = psi
-        update_tracks(X, P, tj, z, cam.R[cw], _XY_PSI, 2)
+        if alone is None or not alone.any():
+            update_tracks(X, P, tj, z, cam.R[cw], _XY_PSI, 2)
+        else:
+            both = ~alone
+            update_tracks(X, P, tj[both], z[both], cam.R[cw[both]], _XY_PSI, 2)
+            update_tracks(X, P, tj[alone], psi[alone, None], cam.R[cw[alone], 2:, 2:], _PSI, 0)
     if assoc.groups:
         li, cw, tj = np.array(assoc.groups, dtype=int).T
         new = unknown[tj] & (cam.R[cw, 2, 2] > UNKNOWN_HEADING_STD**2)
