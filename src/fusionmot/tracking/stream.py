@@ -61,7 +61,6 @@ sensor saw nothing) is a valid frame: it predicts and counts misses.
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import heapq
 import itertools
@@ -76,7 +75,6 @@ from .._validate import finite_float, nonneg_float, positive_float
 from ..types import CameraMeasurement, EgoMotion, LidarMeasurement, Track
 from .association import TrackStages
 from .births import Birth, admit, fused_births
-from .classtable import ClassTable
 from .config import TrackerConfig
 from .gating import lidar_camera_stage
 from .inputs import (
@@ -476,13 +474,12 @@ class StreamTracker:
         docstring). Raises ValueError if the states overflow (an extreme ``dt`` or ``ego``)."""
         if not len(tracks) or dt <= 0.0:
             return tracks
-        table, config = self._core.table, self.config
-        if self.noise_period > 0.0:
-            table, config = _scaled_noise(table, config, math.sqrt(self.noise_period / dt))
+        scale = math.sqrt(self.noise_period / dt) if self.noise_period > 0.0 else 1.0
         with np.errstate(over="ignore", invalid="ignore"):
-            X, P, vel = predict(tracks.X, tracks.P, tracks.cls, dt, ego, table, config,
-                                tracks.heading_unknown,
-                                (tracks.velocity, tracks.velocity_cov, tracks.velocity_cross))
+            X, P, vel = predict(tracks.X, tracks.P, tracks.cls, dt, ego, self._core.table,
+                                self.config, tracks.heading_unknown,
+                                (tracks.velocity, tracks.velocity_cov, tracks.velocity_cross),
+                                noise_scale=scale)  # fmt: skip
         if not (np.isfinite(X).all() and np.isfinite(P).all()):
             raise ValueError(
                 f"frame rejected: the track states overflow when predicted over dt={dt!r} s "
@@ -634,25 +631,6 @@ class StreamTracker:
             return
         self._warned.add(key)
         logger.warning(message)
-
-
-def _scaled_noise(
-    table: ClassTable, config: TrackerConfig, factor: float
-) -> tuple[ClassTable, TrackerConfig]:
-    """``table`` and ``config`` with every process-noise standard deviation (``sigma_accel``,
-    ``sigma_yaw_accel``, ``ego_sigma_*``) times ``factor``: :func:`.updater.predict`'s ``Q``
-    times ``factor ** 2``."""
-    if factor == 1.0:
-        return table, config
-    scaled = copy.copy(table)
-    scaled.sigma_accel = table.sigma_accel * factor
-    scaled.sigma_yaw_accel = table.sigma_yaw_accel * factor
-    config = dataclasses.replace(
-        config, ego_sigma_v=config.ego_sigma_v * factor,
-        ego_sigma_vy=config.ego_sigma_vy * factor,
-        ego_sigma_omega=config.ego_sigma_omega * factor,
-    )
-    return scaled, config
 
 
 def _position_var(var: float) -> np.ndarray:

@@ -54,25 +54,31 @@ def predict(
     config: TrackerConfig,
     heading_unknown: np.ndarray | None = None,
     velocity: Velocity | None = None,
+    noise_scale: float = 1.0,
 ) -> tuple[np.ndarray, np.ndarray, Velocity | None]:
     """All tracks predicted over ``dt`` [s] with the ego's motion ``ego`` over that interval.
 
     ``x^- = f(x, u)``, ``P^- = F P F^T + Q`` (:func:`.motion.predict_terms`; ``Q`` from the
     class's acceleration noise plus the ego-speed noise of ``config``). Tracks whose heading is
     still unknown (``heading_unknown``, (N,) bool) are predicted with their Cartesian
-    ``velocity`` instead (:func:`.initiation.predict_unknown`). Returns new arrays.
+    ``velocity`` instead (:func:`.initiation.predict_unknown`). ``noise_scale`` multiplies
+    every process-noise standard deviation (``Q`` times its square; :class:`.StreamTracker`
+    scales ``Q`` with the step's length). Returns new arrays.
     """
     su = (config.ego_sigma_v, config.ego_sigma_vy, config.ego_sigma_omega)
+    sigma_accel, sigma_yaw = table.sigma_accel, table.sigma_yaw_accel
+    if noise_scale != 1.0:
+        su = tuple(s * noise_scale for s in su)
+        sigma_accel, sigma_yaw = sigma_accel * noise_scale, sigma_yaw * noise_scale
     k = ekf.compiled()
     if k is not None:
         Xp, Pp = k.predict_ctrv(
-            X, P, dt, ego.v, ego.vy, ego.omega, table.sigma_accel[cls],
-            table.sigma_yaw_accel[cls], np.array(su), table.max_yaw_rate[cls],
+            X, P, dt, ego.v, ego.vy, ego.omega, sigma_accel[cls],
+            sigma_yaw[cls], np.array(su), table.max_yaw_rate[cls],
         )
     else:
         fx, F, Q = predict_terms(
-            X, dt, ego.v, ego.vy, ego.omega, table.sigma_accel[cls],
-            table.sigma_yaw_accel[cls], su,
+            X, dt, ego.v, ego.vy, ego.omega, sigma_accel[cls], sigma_yaw[cls], su,
         )
         Xp, Pp = ekf.predict(fx, P, F, Q)
         Xp[:, IPSI] = wrap_angle(Xp[:, IPSI])
@@ -82,7 +88,7 @@ def predict(
         velocity = tuple(a.copy() for a in velocity)  # type: ignore[assignment]
         Xp[rows, :4] = X[rows, :4]  # predicted from the Cartesian state instead
         Pp[rows, :2, :2] = P[rows, :2, :2]
-        predict_unknown(Xp, Pp, rows, *velocity, dt, ego, table.sigma_accel[cls[rows]],
+        predict_unknown(Xp, Pp, rows, *velocity, dt, ego, sigma_accel[cls[rows]],
                         table.init_sigma_psi[cls[rows]])  # fmt: skip
         Xp[rows, IPSI] = wrap_angle(Xp[rows, IPSI])
         bound_yaw_rate(Xp, cls, table)
