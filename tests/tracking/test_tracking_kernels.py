@@ -209,3 +209,19 @@ def test_mahalanobis_kernel_matches_the_numpy_distances(readonly):
     S = P[None, :, :2, :2] + R[:, None, :2, :2]
     direct = np.einsum("mni,mnij,mnj->mn", nu, np.linalg.inv(S), nu)
     np.testing.assert_allclose(got, direct, rtol=1e-10)
+
+
+def test_pose_pieces_kernel_matches_the_numpy_integral():
+    """The compiled odometry integral against its numpy form, on random sample sets (one to
+    six pieces, turning and sliding): the same quadrature, so equal to round-off."""
+    from fusionmot.tracking.odometry import _GL_NODES, _GL_WEIGHTS, _pose_pieces
+
+    rng = np.random.default_rng(3)
+    for _ in range(300):
+        k = int(rng.integers(2, 8))
+        knots = np.sort(rng.uniform(0.0, 0.3, k))
+        knots[1:] = np.maximum(knots[1:], knots[:-1] + 1e-3)
+        vals = np.column_stack([rng.uniform(-5, 30, k), rng.uniform(-1, 1, k),
+                                rng.uniform(-1, 1, k)])
+        got = kernels.pose_pieces(knots, vals, _GL_NODES, _GL_WEIGHTS)
+        np.testing.assert_allclose(got, _pose_pieces(knots, vals), rtol=1e-12, atol=1e-12)

@@ -248,5 +248,6 @@ def warm_up() -> float:
                           np.ones((1, 4)), f, 1e-6, 0.5, first, True)
         k.close_cycle_rows(np.ones((1, 3), dtype=bool), i, i, i, i, np.ones(1, dtype=bool),
                            np.zeros(1, dtype=bool), np.ones((1, 4), dtype=np.int64))
+        k.pose_pieces(np.array([0.0, 0.1]), np.zeros((2, 3)), np.full(5, 0.5), np.full(5, 0.2))
     _WARM.append(time.perf_counter() - t0)
     return _WARM[0]

@@ -13,7 +13,9 @@ The same holds for three bookkeeping loops of a frame, which give the same numbe
 numpy forms to the bit (integer arithmetic, or the same float operations in the same order;
 tests compare them): the end of a management cycle (:func:`close_cycle_rows`), the
 detections' votes and attributes (:func:`absorb_rows`) and the camera-track distances
-(:func:`mahalanobis_pairs`). Every argument layout the tracker passes is compiled by
+(:func:`mahalanobis_pairs`). :func:`pose_pieces` is the stream's odometry integral
+(:meth:`.odometry.Odometry.pose_change`): scalar ``math.cos`` / ``math.sin`` instead of
+numpy's, so equal to round-off only. Every argument layout the tracker passes is compiled by
 :func:`.ekf.warm_up`, so no frame pays a compile or a cache load.
 """
 
@@ -47,8 +49,8 @@ except ImportError:  # pragma: no cover - exercised only without numba
         return lambda f: f
 
 
-__all__ = ["AVAILABLE", "predict_ctrv", "update_rows", "close_cycle_rows", "absorb_rows",
-           "mahalanobis_pairs"]
+__all__ = ["AVAILABLE", "predict_ctrv", "update_rows", "pose_pieces", "close_cycle_rows",
+           "absorb_rows", "mahalanobis_pairs"]
 
 
 @njit()
@@ -377,3 +379,32 @@ def mahalanobis_pairs(
             b = 0.5 * (S[j, 0, 1] + S[j, 1, 0]) + bm
             out[i, j] = (d * nx * nx - 2.0 * b * nx * ny + a * ny * ny) / (a * d - b * b)
     return out
+
+
+@njit()
+def pose_pieces(
+    knots: np.ndarray, vals: np.ndarray, nodes: np.ndarray, weights: np.ndarray
+) -> tuple[float, float, float]:
+    """The ego's displacement ``(x, y)`` [m] and heading change [rad] over the pieces between
+    ``knots`` (K,) [s], with the speeds ``vals`` (K, 3) ``(v, vy, omega)`` at them linear in
+    between: :meth:`.odometry.Odometry.pose_change`'s integral (heading exact, position by
+    Gauss-Legendre ``nodes`` / ``weights`` on [0, 1]), one piece at a time."""
+    x = 0.0
+    y = 0.0
+    theta0 = 0.0
+    for p in range(knots.shape[0] - 1):
+        h = knots[p + 1] - knots[p]
+        w0 = vals[p, 2]
+        dw = vals[p + 1, 2] - w0
+        dvx = vals[p + 1, 0] - vals[p, 0]
+        dvy = vals[p + 1, 1] - vals[p, 1]
+        for q in range(nodes.shape[0]):
+            tau = h * nodes[q]
+            th = theta0 + w0 * tau + 0.5 * (dw / h) * tau * tau
+            v = vals[p, 0] + nodes[q] * dvx
+            vy = vals[p, 1] + nodes[q] * dvy
+            c, s = math.cos(th), math.sin(th)
+            x += h * weights[q] * (v * c - vy * s)
+            y += h * weights[q] * (v * s + vy * c)
+        theta0 += 0.5 * (w0 + vals[p + 1, 2]) * h
+    return x, y, theta0

@@ -23,6 +23,7 @@ import numpy as np
 
 from .._validate import finite_float, positive_float
 from ..types import EgoMotion
+from . import ekf
 
 __all__ = ["Odometry", "MotionQuality", "Pose2D", "compose_motion"]
 
@@ -143,25 +144,16 @@ class Odometry:
         knots_list = [t0, *ts[first:last], t1]
         knots = np.array(knots_list)
         vals = np.array([self.speeds(t) for t in knots_list])  # (K, 3): v, vy, omega
-        h = knots[1:] - knots[:-1]
-        start, dv = vals[:-1], vals[1:] - vals[:-1]  # (P, 3) each piece's start and change
-        w0 = start[:, 2]
-        dtheta = 0.5 * (w0 + vals[1:, 2]) * h
-        # (P, 1) heading at each piece's start
-        theta0 = _ZERO if h.size == 1 else np.concatenate([[0.0], np.cumsum(dtheta)[:-1]])[:, None]
-        tau = h[:, None] * _GL_NODES  # (P, 5) time into each piece
-        theta = theta0 + w0[:, None] * tau + 0.5 * (dv[:, 2] / h)[:, None] * tau**2
-        v = start[:, 0, None] + _GL_NODES * dv[:, 0, None]
-        vy = start[:, 1, None] + _GL_NODES * dv[:, 1, None]
-        c, s = np.cos(theta), np.sin(theta)
-        wts = h[:, None] * _GL_WEIGHTS
-        x = float(np.sum(wts * (v * c - vy * s)))
-        y = float(np.sum(wts * (v * s + vy * c)))
         extra = min(max(0.0, ts[0] - t0) + max(0.0, t1 - ts[-1]), t1 - t0)
         lo = max(first - 1, 0)  # the samples that bracket [t0, t1]
         hi = min(last, len(ts) - 1)
         gap = max((ts[k + 1] - ts[k] for k in range(lo, hi)), default=0.0)
-        return Pose2D(x, y, float(np.sum(dtheta))), MotionQuality(extra, gap)
+        quality = MotionQuality(extra, gap)
+        k = ekf.compiled()
+        if k is not None:  # the same integral, compiled (the numpy form below is its reference)
+            x, y, theta = k.pose_pieces(knots, vals, _GL_NODES, _GL_WEIGHTS)
+            return Pose2D(x, y, theta), quality
+        return Pose2D(*_pose_pieces(knots, vals)), quality
 
     def motion(self, t0: float, t1: float) -> tuple[EgoMotion, MotionQuality]:
         """The ego's motion over ``[t0, t1]`` as :class:`~fusionmot.types.EgoMotion`
@@ -174,3 +166,23 @@ class Odometry:
 def compose_motion(ego: EgoMotion, dt: float) -> Pose2D:
     """The :class:`Pose2D` that ``ego`` over ``dt`` [s] stands for (translation, then turn)."""
     return Pose2D(ego.v * dt, ego.vy * dt, ego.omega * dt)
+
+
+def _pose_pieces(knots: np.ndarray, vals: np.ndarray) -> tuple[float, float, float]:
+    """:func:`.kernels.pose_pieces` in numpy: ``(x, y, theta)`` over the pieces between
+    ``knots`` (K,) with the speeds ``vals`` (K, 3) at them."""
+    h = knots[1:] - knots[:-1]
+    start, dv = vals[:-1], vals[1:] - vals[:-1]  # (P, 3) each piece's start and change
+    w0 = start[:, 2]
+    dtheta = 0.5 * (w0 + vals[1:, 2]) * h
+    # (P, 1) heading at each piece's start
+    theta0 = _ZERO if h.size == 1 else np.concatenate([[0.0], np.cumsum(dtheta)[:-1]])[:, None]
+    tau = h[:, None] * _GL_NODES  # (P, 5) time into each piece
+    theta = theta0 + w0[:, None] * tau + 0.5 * (dv[:, 2] / h)[:, None] * tau**2
+    v = start[:, 0, None] + _GL_NODES * dv[:, 0, None]
+    vy = start[:, 1, None] + _GL_NODES * dv[:, 1, None]
+    c, s = np.cos(theta), np.sin(theta)
+    wts = h[:, None] * _GL_WEIGHTS
+    x = float(np.sum(wts * (v * c - vy * s)))
+    y = float(np.sum(wts * (v * s + vy * c)))
+    return x, y, float(np.sum(dtheta))
