@@ -18,8 +18,9 @@ best of ``--kitti-repeats`` runs of each implementation. Needs the shared KITTI 
 StreamTracker rows: the same frames given as separate LiDAR, camera and odometry messages at
 the frame stamps (``sync``: one synchronous frame per stamp, the same work as ``Tracker.step``),
 or with the camera 50 ms after the LiDAR (``async``: two sensor frames per stamp); the cost is
-per processed sensor frame. Their repeats alternate with the ``Tracker`` column's, so that a
-ratio compares runs taken at the same moment of a shared machine.
+per processed sensor frame. Their "x step" is the median over repeats of a paired ratio: a
+``Tracker`` and a ``StreamTracker`` fed the same frames in turn, one frame each, timed by
+thread CPU time, so that both see the same moments of a shared machine (``time_stream``).
 
 Scene: ``n`` objects on a grid in front of a turning ego, each seen every frame by one LiDAR
 cluster and one camera detection (plus 5 % clutter), so each step runs prediction, the three
@@ -254,18 +255,24 @@ class StreamRunner:
         self.processed += len(done)
 
 
-def time_stream(config, frames, warmup, repeats, async_s) -> float:
-    """Best-of-repeats process CPU seconds per processed sensor frame of a StreamTracker."""
-    best = np.inf
-    for _ in range(repeats):
-        runner = StreamRunner(config, async_s)
-        for fr in frames[:warmup]:
-            runner.step(*fr)
-        before, start = runner.processed, time.process_time()
-        for fr in frames[warmup:]:
-            runner.step(*fr)
-        best = min(best, (time.process_time() - start) / max(runner.processed - before, 1))
-    return best
+def time_stream(config, frames, warmup, async_s) -> tuple[float, float]:
+    """Thread CPU seconds per step of a ``Tracker`` and per processed sensor frame of a
+    ``StreamTracker``, fed the same frames in turn, one frame each (paired: both see the same
+    moments of a shared machine, whose speed drifts within seconds)."""
+    tracker, runner = Tracker(config), StreamRunner(config, async_s)
+    for fr in frames[:warmup]:
+        tracker.step(*fr)
+        runner.step(*fr)
+    before, t_step, t_stream = runner.processed, 0.0, 0.0
+    for fr in frames[warmup:]:
+        t0 = time.thread_time()
+        tracker.step(*fr)
+        t1 = time.thread_time()
+        runner.step(*fr)
+        t_step += t1 - t0
+        t_stream += time.thread_time() - t1
+    n = len(frames) - warmup
+    return t_step / n, t_stream / max(runner.processed - before, 1)
 
 
 def baseline_tree(ref: str) -> Path | None:
@@ -366,17 +373,19 @@ def main() -> int:
         for fr in frames[:warmup]:
             probe.step(*fr)
         n_conf = sum(trk.is_confirmed for trk in probe.tracks)
-        ours = sync = asyn = np.inf
-        for _ in range(args.repeats):  # interleaved: each ratio compares runs of one moment
+        ours, sync, asyn, r_sync, r_asyn = np.inf, np.inf, np.inf, [], []
+        for _ in range(args.repeats):
             ours = min(ours, time_runner(lambda: Tracker(config), frames, warmup, 1)[1])
-            sync = min(sync, time_stream(config, frames, warmup, 1, 0.0))
-            asyn = min(asyn, time_stream(config, frames, warmup, 1, 0.05))
+            step_s, stream_s = time_stream(config, frames, warmup, 0.0)
+            sync, r_sync = min(sync, stream_s), [*r_sync, stream_s / step_s]
+            step_s, stream_s = time_stream(config, frames, warmup, 0.05)
+            asyn, r_asyn = min(asyn, stream_s), [*r_asyn, stream_s / step_s]
         _, loop, _ = time_runner(lambda: PerTrackLoop(config), frames, warmup, args.repeats)
         p = prev.get(str(n))
         prev_cols = (f"{p * 1e3:>9.3f} {p / ours:>6.2f}x" if p else f"{'-':>9} {'-':>7}")
         row = (f"{n:>8} {n_conf:>7} {ours * 1e3:>9.3f} {prev_cols} {loop * 1e3:>9.3f} "
-               f"{loop / ours:>6.1f}x {sync * 1e3:>9.3f} {sync / ours:>6.2f}x "
-               f"{asyn * 1e3:>9.3f} {asyn / ours:>6.2f}x")  # fmt: skip
+               f"{loop / ours:>6.1f}x {sync * 1e3:>9.3f} {np.median(r_sync):>6.2f}x "
+               f"{asyn * 1e3:>9.3f} {np.median(r_asyn):>6.2f}x")  # fmt: skip
         if args.points:
             with_pts = make_frames(n, warmup + args.frames, points=True)
             _, pts, _ = time_runner(lambda: Tracker(config), with_pts, warmup, args.repeats)
