@@ -215,6 +215,38 @@ def test_a_camera_frame_after_a_lidar_update_gives_the_heading_only():
     assert far[0] > 0.01 and off[0] > 0.01
 
 
+def _lidar_after_camera(lidar_t, group_window=0.1):
+    """A car turning (yaw rate 0.3 rad/s in its camera headings), in three synchronous frames
+    (0, 0.1, 0.2 s), then seen by the camera alone at 0.25 s and by the LiDAR alone at
+    ``lidar_t``: its yaw-rate estimate and variance after the LiDAR frame."""
+    st = StreamTracker(max_delay=1.0, group_window=group_window)
+    for k in range(6):
+        st.add_ego(0.1 * k, 0.0, 0.0)
+    for k in range(3):
+        t = 0.1 * k
+        st.add_lidar(t, [LidarMeasurement(10.0 + 5.0 * t, 1.0, reference="centre")])
+        st.add_camera(t, [CameraMeasurement(10.0 + 5.0 * t, 1.0, 0.3 * t, "car", 0.9)])
+    st.add_camera(0.25, [CameraMeasurement(11.25, 1.0, 0.075, "car", 0.9)])
+    st.add_lidar(lidar_t, [LidarMeasurement(10.0 + 5.0 * lidar_t, 1.0, reference="centre")])
+    frames = st.flush()
+    assert frames[-1].sensors == ("lidar",) and frames[-1].report.association.lidar_track
+    (track,) = st.tracks(include_tentative=True)
+    return track.state[4], track.covariance[4, 4]
+
+
+def test_a_lidar_frame_after_a_camera_heading_gets_no_yaw_rate_prior():
+    """The group across stamps, the other way round: a track whose camera heading came within
+    group_window gets no omega = 0 pseudo-measurement in a LiDAR frame alone (a synchronous
+    frame with that heading would get none); past the window it does, which shrinks the
+    yaw-rate variance and pulls the estimate towards 0."""
+    w_in, var_in = _lidar_after_camera(0.3)
+    w_off, var_off = _lidar_after_camera(0.3, group_window=0.0)
+    w_far, var_far = _lidar_after_camera(0.4)
+    assert var_off < var_in and abs(w_off) < abs(w_in)
+    # the prior's gain var / (var + sigma^2) is what the window spares the track
+    assert var_far < _lidar_after_camera(0.4, group_window=0.5)[1]
+
+
 # ----------------------------------------------------------------------------- async births
 
 

@@ -22,7 +22,9 @@ composes the same pieces as :meth:`fusionmot.Tracker.step`:
   precise and with errors correlated from frame to frame, is not used. Likewise here (fused
   mode): a camera detection of a track that a LiDAR frame updated at most ``group_window``
   earlier updates its heading only; a track the LiDAR has not seen that recently takes the
-  camera's ``(x, y, psi)``.
+  camera's ``(x, y, psi)``. The other way round, a LiDAR frame alone gives no yaw-rate prior
+  (``omega = 0``, applied in a frame without a camera heading) to the tracks a camera heading
+  updated at most ``group_window`` earlier: a synchronous frame with that heading gives none.
 * **Process noise counts time.** :meth:`~fusionmot.Tracker.step`'s ``Q`` holds the
   accelerations constant over a step of length ``T`` (discrete white noise), so a speed gains
   the variance ``sigma_a^2 T^2`` per step, ``sigma_a^2 T`` per second: the noise per second
@@ -281,6 +283,7 @@ class StreamTracker:
         self._open = 0  # index of the open cycle
         self._leftovers: dict[str, _Leftovers | None] = dict.fromkeys(SENSORS)
         self._lidar_seen: dict[int, float] = {}  # track id -> stamp of its last LiDAR update
+        self._camera_seen: dict[int, float] = {}  # track id -> stamp of its last camera heading
         self._warned: set[str] = set()
         self._pair_attempts = 0
         self._pairs_made = 0
@@ -438,8 +441,9 @@ class StreamTracker:
         before = tracks
         # predicted here with the step's noise (module docstring), so advance() does not
         out = core.advance(self._predict(tracks, dt, ego), lid, cam, 0.0, ego, s,
-                           self._grouped(s, sensors, tracks))  # fmt: skip
-        self._saw_lidar(s, tracks, out.association)
+                           self._grouped(s, sensors, tracks, "camera", self._lidar_seen),
+                           self._grouped(s, sensors, tracks, "lidar", self._camera_seen))
+        self._saw(s, tracks, out.association)
         if self.config.mode == "fused" and len(sensors) == 1:
             cross = self._cross_pairs(s, sensors[0], frame[sensors[0]], out.association)
             births, batch = admit(cross.births, out.after.X[:, :2], table), cross.camera
@@ -462,6 +466,7 @@ class StreamTracker:
             tracks = self._close(tracks, deleted)
         for i in deleted:
             self._lidar_seen.pop(i, None)
+            self._camera_seen.pop(i, None)
         self._tracks = tracks.freeze()
         self._t = s
         self._odometry.forget_before(s - self.pair_window)  # leftovers may need them
@@ -488,20 +493,27 @@ class StreamTracker:
         return tracks.replace(X=X, P=P, velocity=vel[0], velocity_cov=vel[1],
                               velocity_cross=vel[2])  # fmt: skip
 
-    def _grouped(self, s: float, sensors: tuple[str, ...], tracks: TrackSet) -> np.ndarray | None:
-        """(N,) bool: the tracks a camera frame alone at ``s`` updates in heading only (a
-        LiDAR frame updated them at most ``group_window`` before), None for none."""
-        if sensors != ("camera",) or self.config.mode != "fused" or not self.group_window:
+    def _grouped(
+        self, s: float, sensors: tuple[str, ...], tracks: TrackSet, alone: str,
+        seen: dict[int, float],
+    ) -> np.ndarray | None:
+        """(N,) bool for a frame of sensor ``alone`` only at ``s``: the tracks that ``seen``
+        (the other sensor's last updates) shows updated at most ``group_window`` before, as
+        if in one frame with it (module docstring); None for none. A camera frame: they take
+        the camera heading only; a LiDAR frame: they get no yaw-rate prior."""
+        if sensors != (alone,) or self.config.mode != "fused" or not self.group_window:
             return None
         limit = s - self.group_window * (1.0 + _CYCLE_TOL)
-        seen = self._lidar_seen
         return np.array([seen.get(i, -math.inf) >= limit for i in tracks.ids.tolist()], bool)
 
-    def _saw_lidar(self, s: float, tracks: TrackSet, assoc) -> None:
-        """Remember which tracks this frame's LiDAR measurements updated."""
-        rows = [j for _, j in assoc.lidar_track] + [j for _, _, j in assoc.groups]
-        for i in tracks.ids[rows].tolist():
+    def _saw(self, s: float, tracks: TrackSet, assoc) -> None:
+        """Remember which tracks this frame's LiDAR measurements and camera headings
+        updated."""
+        ids = tracks.ids
+        for i in ids[[j for _, j in assoc.lidar_track] + [j for _, _, j in assoc.groups]].tolist():
             self._lidar_seen[i] = s
+        for i in ids[[j for _, j in assoc.camera_track] + [j for _, _, j in assoc.groups]].tolist():
+            self._camera_seen[i] = s
 
     def _ego(self, t0: float | None, t1: float, count: bool = True) -> EgoMotion:
         """The ego's motion over ``[t0, t1]`` from the odometry (warned where extrapolated)."""

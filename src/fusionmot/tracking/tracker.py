@@ -295,11 +295,13 @@ class Tracker:
         ego: EgoMotion,
         t: float,
         heading_only: np.ndarray | None = None,
+        heading_recent: np.ndarray | None = None,
     ) -> FrameOutcome:
         """Predict ``tracks`` over ``dt``, associate and update them with one frame, and fold
         in the detections: a step without the M/N rules, the births and the commit (no state
         of the tracker changes). ``heading_only`` ((N,) bool): tracks that take only the
-        heading of their camera detection (:func:`.updater.update`).
+        heading of their camera detection, ``heading_recent`` ((N,) bool): tracks that get no
+        yaw-rate prior (:func:`.updater.update`).
 
         Raises ValueError if the states overflow (an extreme ``dt`` or ``ego``).
         """
@@ -322,7 +324,7 @@ class Tracker:
                               tracks.heading_unknown)  # fmt: skip
             upd = update(
                 tracks, X, P, dims, lid, cam, noise, off_t, frame.sets, velocity, table, config,
-                self.use_surface, heading_only,
+                self.use_surface, heading_only, heading_recent,
             )
         if not (np.isfinite(upd.X).all() and np.isfinite(upd.P).all()):
             # measurements are bounded by the checks, so only an extreme (finite) t or ego can

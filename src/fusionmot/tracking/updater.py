@@ -147,6 +147,7 @@ def update(
     config: TrackerConfig,
     use_surface: bool,
     heading_only: np.ndarray | None = None,
+    heading_recent: np.ndarray | None = None,
 ) -> UpdateResult:
     """Update every associated track once with the measurement of its set.
 
@@ -180,6 +181,9 @@ def update(
     heading_only : ndarray of bool, shape (N,), optional
         Tracks whose camera-track pair takes only the camera heading, as a group does (the
         stream's groups across stamps, :mod:`.stream`).
+    heading_recent : ndarray of bool, shape (N,), optional
+        Tracks that had a camera heading shortly before (the stream's groups across stamps):
+        like the tracks with one this frame, they get no yaw-rate prior.
 
     Returns
     -------
@@ -258,7 +262,7 @@ def update(
         axis_update(X, P, tj[c.axis_rows], c.axis, c.axis_var)
     n = len(X)
     if n and table.any_yaw_rate_prior:
-        no_heading = np.ones(n, dtype=bool)
+        no_heading = np.ones(n, dtype=bool) if heading_recent is None else ~heading_recent
         if cam_tj is not None:
             no_heading[cam_tj] = False
         if assoc.groups:
